@@ -1,0 +1,35 @@
+//! Error type shared by the engine's fallible operations.
+
+use thiserror::Error;
+
+/// Errors raised by `dags-core`. Each variant names the offending input so that a user can
+/// find it; no engine routine panics on bad data.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum CoreError {
+    /// An input array or image has the wrong size.
+    #[error("{what}: expected {expected}, got {got}")]
+    Shape {
+        what: String,
+        expected: String,
+        got: String,
+    },
+    /// An input holds NaN or infinite values.
+    #[error("{what}: non-finite value at index {index}")]
+    NonFinite { what: String, index: usize },
+    /// Too few samples for the requested estimate.
+    #[error("{what}: need at least {needed} samples, got {got}")]
+    TooFewSamples {
+        what: String,
+        needed: usize,
+        got: usize,
+    },
+    /// The input is degenerate for the requested estimate (collinear points, zero variance...).
+    #[error("{what}: degenerate input ({reason})")]
+    Degenerate { what: String, reason: String },
+    /// An invalid parameter value (camera intrinsics, config field...).
+    #[error("invalid {what}: {reason}")]
+    InvalidParameter { what: String, reason: String },
+}
+
+/// Result alias for `dags-core`.
+pub type CoreResult<T> = Result<T, CoreError>;

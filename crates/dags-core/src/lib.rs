@@ -1,0 +1,10 @@
+//! DAGS-SLAM engine core.
+//!
+//! Geometry (SO(3)/SE(3), pinhole camera, similarity alignment) lives in [`geometry`]; later
+//! subsystems (Gaussian map, rasteriser, tracking, motion probability, scheduler, mapping) sit
+//! beside it as modules of their own.
+
+pub mod error;
+pub mod geometry;
+
+pub use error::{CoreError, CoreResult};

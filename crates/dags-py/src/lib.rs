@@ -1,0 +1,16 @@
+//! Python bindings of the DAGS-SLAM engine (`dags_slam._core`).
+//!
+//! Thin wrappers: numpy arrays in and out, engine errors raised as `ValueError`, the GIL released
+//! while Rust computes. One file per subsystem registers its functions here.
+
+use pyo3::prelude::*;
+
+mod errors;
+mod geometry;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    geometry::register(m)?;
+    Ok(())
+}

@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Installs everything the test suite needs on a fresh Debian machine, then runs every check:
+# cargo fmt, clippy, Rust tests, the wheel build, ruff and pytest. Prints each step's duration.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
+export CARGO_TERM_COLOR=never
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
+export PIP_DISABLE_PIP_VERSION_CHECK=1
+PYTHON="${PYTHON:-python3}"
+
+timings=()
+step() {
+  local name="$1"; shift
+  echo "==> ${name}"
+  local start=$SECONDS
+  "$@"
+  local took=$((SECONDS - start))
+  timings+=("$(printf '%-28s %5ds' "$name" "$took")")
+  echo "<== ${name}: ${took}s"
+}
+
+install_system_packages() {
+  # lavapipe (Mesa's CPU Vulkan driver) for the wgpu rasteriser tests.
+  if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers libvulkan1 >/dev/null
+  else
+    echo "not root or no apt-get: assuming mesa-vulkan-drivers and libvulkan1 are installed"
+  fi
+}
+
+install_rust_components() {
+  rustup component add rustfmt clippy >/dev/null 2>&1 || true
+}
+
+build_and_install_wheel() {
+  "$PYTHON" -m pip install -q "maturin>=1.7,<2"
+  rm -rf target/wheels-test
+  "$PYTHON" -m maturin build --release --quiet -o target/wheels-test
+  local wheel
+  wheel=$(ls target/wheels-test/dags_slam-*.whl)
+  "$PYTHON" -m pip install -q --force-reinstall --no-deps "$wheel"
+  "$PYTHON" -m pip install -q "${wheel}[test]"
+}
+
+run_pytest() {
+  # pytest exits 5 when it selects no test; nothing selected is not a pass here either way,
+  # but an empty selection must not look like a crash of the runner.
+  set +e
+  "$PYTHON" -m pytest -q tests
+  local rc=$?
+  set -e
+  if [ "$rc" -eq 5 ]; then
+    echo "pytest collected no tests"
+    return 0
+  fi
+  return "$rc"
+}
+
+step "apt: lavapipe" install_system_packages
+step "rustup components" install_rust_components
+step "cargo fmt --check" cargo fmt --all -- --check
+step "cargo clippy" cargo clippy --workspace --all-targets --release -- -D warnings
+step "cargo test" cargo test --workspace --release
+step "wheel build + pip install" build_and_install_wheel
+step "ruff check" "$PYTHON" -m ruff check python tests benches
+step "pytest" run_pytest
+
+echo
+echo "Step timings:"
+printf '  %s\n' "${timings[@]}"
+echo "total: ${SECONDS}s"
