@@ -1,0 +1,140 @@
+"""Defaults and presets of ``dags-slam synth`` (mirrored, with sources, in configs/synth.yaml).
+
+``SynthConfig`` holds every tunable value; ``PRESETS`` maps each preset name to the overrides it
+applies on top of the defaults. A test checks that configs/synth.yaml and these defaults agree.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from dags_slam.errors import DatasetError
+
+
+@dataclass
+class SynthConfig:
+    # Camera (TUM fr3 intrinsics at 640x480; scaled to other sizes).
+    fx: float = 535.4
+    fy: float = 539.2
+    cx: float = 320.1
+    cy: float = 247.6
+    depth_scale: float = 5000.0
+    fps: float = 30.0
+    # Trajectory and room.
+    trajectory: str = "walking_xyz"
+    camera_height: float = 1.35
+    # Actors.
+    people: int = 2
+    sitting: bool = True
+    walk_speed: float = 1.0
+    person_tracking: bool = False
+    balloon: bool = False
+    carried_box: bool = False
+    cutouts: bool = False
+    # Shading.
+    ambient: float = 0.45
+    diffuse: float = 0.55
+    # Depth model.
+    depth_noise: bool = True
+    depth_min: float = 0.4
+    depth_max: float = 5.0
+    sigma0: float = 0.0012
+    sigma2: float = 0.0019
+    baseline_m: float = 0.075
+    subpixel: float = 8.0
+    projector_shadow: bool = True
+    edge_relative: float = 0.04
+    edge_hole_prob: float = 0.5
+    dark_albedo: float = 0.03
+    dark_hole_prob: float = 0.7
+    grazing_cos: float = 0.15
+    grazing_hole_prob: float = 0.8
+    dropout_prob: float = 0.002
+    # Colour model.
+    rgb_noise_sigma: float = 2.0
+    exposure_changes: bool = False
+    exposure_amplitude: float = 0.25
+    exposure_period_s: float = 7.0
+    motion_blur: bool = False
+    exposure_time_s: float = 0.02
+    blur_taps: int = 5
+    # Ground truth.
+    dynamic_speed: float = 0.01
+    velocity_dt: float = 0.005
+    cloud_spacing: float = 0.01
+    cloud_views: int = 40
+    png_compression: int = 1
+    extra: dict = field(default_factory=dict)
+
+    def with_overrides(self, overrides: dict[str, Any]) -> SynthConfig:
+        names = {f.name: f for f in dataclasses.fields(self)}
+        values = {}
+        for key, value in overrides.items():
+            if key not in names or key == "extra":
+                raise DatasetError(
+                    f"unknown synth option {key!r}; known: {', '.join(sorted(names))}"
+                )
+            default = getattr(self, key)
+            try:
+                if isinstance(default, bool):
+                    value = _as_bool(value)
+                elif isinstance(default, int):
+                    value = int(value)
+                elif isinstance(default, float):
+                    value = float(value)
+                elif isinstance(default, str):
+                    value = str(value)
+            except (TypeError, ValueError):
+                raise DatasetError(f"synth option {key}: bad value {value!r}") from None
+            values[key] = value
+        return dataclasses.replace(self, **values)
+
+
+def _as_bool(value) -> bool:
+    if isinstance(value, bool):
+        return value
+    if str(value).lower() in ("1", "true", "yes", "on"):
+        return True
+    if str(value).lower() in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(value)
+
+
+TUM_SEQUENCES = ("walking_xyz", "walking_static", "walking_rpy", "walking_halfsphere")
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "static": dict(trajectory="walking_xyz", people=0),
+    "walking_xyz": dict(trajectory="walking_xyz", people=2),
+    "walking_static": dict(trajectory="walking_static", people=2),
+    "walking_rpy": dict(trajectory="walking_rpy", people=2, motion_blur=True),
+    "walking_halfsphere": dict(
+        trajectory="walking_halfsphere", people=2, motion_blur=True, exposure_changes=True
+    ),
+    "crowd": dict(trajectory="walking_xyz", people=5, exposure_changes=True),
+    "person_tracking": dict(trajectory="walking_xyz", people=1, person_tracking=True),
+    "balloon": dict(trajectory="walking_xyz", people=1, balloon=True),
+    "moving_box": dict(trajectory="walking_xyz", people=1, carried_box=True),
+    "people_photo": dict(trajectory="walking_xyz", people=0, cutouts=True),
+}
+
+PRESET_HELP = {
+    "static": "no actors (the room only): a static-world control",
+    "walking_xyz": "two people walking, stopping, sitting; camera on TUM fr3 walking_xyz",
+    "walking_static": "two people; camera nearly still (TUM fr3 walking_static)",
+    "walking_rpy": "two people; camera mostly rotating (TUM fr3 walking_rpy), motion blur",
+    "walking_halfsphere": "two people; camera on a half-sphere, motion blur, exposure drift",
+    "crowd": "five people walking through the view, exposure drift",
+    "person_tracking": "one person kept ~1.3 m ahead of the camera (fills up to ~50% of view)",
+    "balloon": "a drifting balloon (class -1) and one person (BONN balloon-like)",
+    "moving_box": "a person carrying a box (box class -1) (BONN moving_box-like)",
+    "people_photo": "real person photos on cards (needs --people-dir), detectable by COCO models",
+}
+
+
+def preset_config(name: str, overrides: Optional[dict[str, Any]] = None) -> SynthConfig:
+    if name not in PRESETS:
+        raise DatasetError(f"unknown preset {name!r}; choose one of: {', '.join(PRESETS)}")
+    cfg = SynthConfig().with_overrides(PRESETS[name])
+    return cfg.with_overrides(overrides or {})

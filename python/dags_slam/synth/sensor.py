@@ -1,0 +1,145 @@
+"""Kinect-like sensor model: depth noise, quantisation and holes; colour noise, exposure, blur.
+
+Depth (``DepthModel.apply``), from the noise-free z-depth of the ray caster:
+1. axial noise with sigma(z) = sigma0 + sigma2 (z - 0.4)^2 (Nguyen, Izadi, Lovell 2012, Kinect v1);
+2. disparity quantisation: d = b fx / z rounded to 1/8 pixel (the Kinect's sub-pixel step), so the
+   depth step grows as z^2 / (8 b fx);
+3. holes: projector shadows (a point is dropped when a nearer surface within its disparity
+   difference blocks the projector, b metres to the side), random drop-outs at depth edges, on dark
+   albedo and on grazing surfaces, sparse random drop-outs, and the range limits.
+Colour (``ColourModel``): a global exposure gain that drifts over time (optional), Gaussian read
+noise, optional motion blur along the per-pixel image motion during the exposure.
+
+The same per-frame random stream is used for the normal and the actor-free frame, so their noise
+agrees pixel for pixel wherever their noise-free inputs agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class DepthModel:
+    fx: float
+    depth_min: float = 0.4
+    depth_max: float = 5.0
+    sigma0: float = 0.0012
+    sigma2: float = 0.0019
+    baseline_m: float = 0.075
+    subpixel: float = 8.0
+    projector_shadow: bool = True
+    edge_relative: float = 0.04
+    edge_hole_prob: float = 0.5
+    dark_albedo: float = 0.03
+    dark_hole_prob: float = 0.7
+    grazing_cos: float = 0.15
+    grazing_hole_prob: float = 0.8
+    dropout_prob: float = 0.002
+    enabled: bool = True
+
+    def sigma(self, z: np.ndarray) -> np.ndarray:
+        """Axial noise standard deviation (metres) at depth z."""
+        return self.sigma0 + self.sigma2 * (z - 0.4) ** 2
+
+    def quantisation_step(self, z: np.ndarray) -> np.ndarray:
+        """Depth step (metres) of the disparity quantisation at depth z."""
+        return z * z / (self.subpixel * self.baseline_m * self.fx)
+
+    def quantise(self, z: np.ndarray) -> np.ndarray:
+        bf = self.baseline_m * self.fx
+        with np.errstate(divide="ignore", invalid="ignore"):
+            disparity = np.round(bf / z * self.subpixel) / self.subpixel
+            out = np.where(disparity > 0, bf / disparity, 0.0)
+        return out
+
+    def shadow_mask(self, z: np.ndarray) -> np.ndarray:
+        """Pixels the projector cannot light: a nearer surface to their right blocks it."""
+        bf = self.baseline_m * self.fx
+        finite = np.isfinite(z) & (z > 0)
+        disparity = np.where(finite, bf / np.where(finite, z, 1.0), 0.0)
+        shadow = np.zeros(z.shape, bool)
+        span = float(disparity.max() - disparity[finite].min()) if finite.any() else 0.0
+        for k in range(1, min(int(np.ceil(span)) + 1, z.shape[1])):
+            shadow[:, :-k] |= disparity[:, k:] - disparity[:, :-k] >= k
+        return shadow
+
+    def apply(
+        self, z: np.ndarray, cos_incidence: np.ndarray, albedo_lum: np.ndarray,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """Measured depth (float32 metres, 0 = missing) from the noise-free z-depth ``z``."""
+        finite = np.isfinite(z)
+        zf = np.where(finite, z, 0.0)
+        # Draw every random field up front so the stream does not depend on the image content.
+        gauss = rng.standard_normal(z.shape)
+        u_edge = rng.random(z.shape)
+        u_dark = rng.random(z.shape)
+        u_graze = rng.random(z.shape)
+        u_drop = rng.random(z.shape)
+        if not self.enabled:
+            out = zf
+            valid = finite & (zf >= self.depth_min) & (zf <= self.depth_max)
+            return np.where(valid, out, 0.0).astype(np.float32)
+        noisy = zf + self.sigma(zf) * gauss
+        out = self.quantise(np.maximum(noisy, 1e-3))
+        valid = finite & (zf >= self.depth_min) & (zf <= self.depth_max)
+        holes = np.zeros(z.shape, bool)
+        if self.projector_shadow:
+            holes |= self.shadow_mask(np.where(finite, z, np.inf))
+        big = np.where(finite, zf, 1e3).astype(np.float32)
+        jump = np.zeros(z.shape, np.float32)
+        jump[:, 1:] = np.maximum(jump[:, 1:], np.abs(big[:, 1:] - big[:, :-1]))
+        jump[:, :-1] = np.maximum(jump[:, :-1], np.abs(big[:, 1:] - big[:, :-1]))
+        jump[1:] = np.maximum(jump[1:], np.abs(big[1:] - big[:-1]))
+        jump[:-1] = np.maximum(jump[:-1], np.abs(big[1:] - big[:-1]))
+        edges = (jump > self.edge_relative * big).astype(np.uint8)
+        edges = cv2.dilate(edges, np.ones((3, 3), np.uint8)).astype(bool)
+        holes |= edges & (u_edge < self.edge_hole_prob)
+        holes |= (albedo_lum < self.dark_albedo) & (u_dark < self.dark_hole_prob)
+        holes |= (np.abs(cos_incidence) < self.grazing_cos) & (u_graze < self.grazing_hole_prob)
+        holes |= u_drop < self.dropout_prob
+        return np.where(valid & ~holes, out, 0.0).astype(np.float32)
+
+
+@dataclass
+class ColourModel:
+    noise_sigma: float = 2.0  # grey levels
+    exposure_changes: bool = False
+    exposure_amplitude: float = 0.25
+    exposure_period_s: float = 7.0
+    exposure_phase: float = 0.0
+
+    def gain(self, t: float) -> float:
+        """Global exposure gain at time t (1 when exposure changes are off)."""
+        if not self.exposure_changes:
+            return 1.0
+        w = 2 * np.pi / self.exposure_period_s
+        return float(1.0 + self.exposure_amplitude * (0.7 * np.sin(w * t + self.exposure_phase)
+                                                      + 0.3 * np.sin(2.3 * w * t)))
+
+    def apply(self, rgb: np.ndarray, t: float, rng: np.random.Generator) -> np.ndarray:
+        """uint8 RGB from linear-ish colour in [0, 1]."""
+        noise = rng.standard_normal(rgb.shape).astype(np.float32)
+        out = rgb.astype(np.float32) * (255.0 * self.gain(t)) + self.noise_sigma * noise
+        return np.clip(np.round(out), 0, 255).astype(np.uint8)
+
+
+def motion_blur(rgb: np.ndarray, du: np.ndarray, dv: np.ndarray, taps: int) -> np.ndarray:
+    """Average ``rgb`` along each pixel's image motion (du, dv) during the exposure (``taps``).
+
+    (du, dv) is where the surface seen at the pixel was at the start of the exposure, relative to
+    the pixel; sampling the sharp image along that segment approximates the sensor's integration.
+    """
+    h, w = rgb.shape[:2]
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    acc = np.zeros(rgb.shape, np.float32)
+    for k in range(taps):
+        frac = k / max(taps - 1, 1)
+        acc += cv2.remap(rgb.astype(np.float32), u + frac * du.astype(np.float32),
+                         v + frac * dv.astype(np.float32), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+    return acc / taps
