@@ -1,0 +1,200 @@
+"""Pinhole camera intrinsics of an RGB-D sequence and the published TUM / BONN calibrations.
+
+SPEC (File formats): a sequence folder may carry ``intrinsics.yaml`` with keys
+``fx fy cx cy width height depth_scale`` and optional ``distortion: [k1, k2, p1, p2, k3]``;
+without it the TUM loader takes the freiburg1/2/3 calibration from the folder name
+(``rgbd_dataset_freiburg3_*``) and BONN's from ``rgbd_bonn_*``.
+
+Sources of the built-in values:
+
+* TUM RGB-D "File Formats" page (Intrinsic Camera Calibration of the Kinect): freiburg1
+  517.3 516.5 318.6 255.3, d = 0.2624 -0.9531 -0.0054 0.0026 1.1633; freiburg2 520.9 521.0
+  325.1 249.7, d = 0.2312 -0.7849 -0.0033 -0.0001 0.9172; freiburg3 535.4 539.2 320.1 247.6
+  (its images are already undistorted, so no distortion); 640x480; depth factor 5000.
+* BONN RGB-D Dynamic Dataset page (Palazzolo et al., IROS 2019): fx 542.822841,
+  fy 542.576870, cx 315.593520, cy 237.756098, d0..d4 = 0.039903 -0.099343 -0.000730
+  -0.000144 0.000000; 640x480; depth factor 5000 (same format as TUM).
+
+The TUM fr1/fr2 and BONN colour images are stored distorted; the loader does not undistort them,
+it reports ``distortion`` so a consumer can (``cv2.undistort(rgb, K, distortion)``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Optional, Tuple, Union
+
+import numpy as np
+import yaml
+
+from dags_slam.errors import DatasetError
+
+PathLike = Union[str, Path]
+Distortion = Tuple[float, float, float, float, float]
+
+_REQUIRED_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
+
+_TUM = {
+    1: (517.3, 516.5, 318.6, 255.3, (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)),
+    2: (520.9, 521.0, 325.1, 249.7, (0.2312, -0.7849, -0.0033, -0.0001, 0.9172)),
+    3: (535.4, 539.2, 320.1, 247.6, None),
+}
+_BONN = (
+    542.822841,
+    542.576870,
+    315.593520,
+    237.756098,
+    (0.039903, -0.099343, -0.000730, -0.000144, 0.000000),
+)
+
+_TUM_NAME = re.compile(r"^rgbd_dataset_freiburg([123])(_|$)")
+_BONN_NAME = re.compile(r"^rgbd_bonn(_|$)")
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics (pixels), image size, depth PNG factor and optional distortion.
+
+    ``depth_scale`` is the PNG value of one metre (TUM/BONN: 5000). ``distortion`` is OpenCV's
+    ``(k1, k2, p1, p2, k3)`` or ``None`` for an undistorted image.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    depth_scale: float = 5000.0
+    distortion: Optional[Distortion] = None
+
+    def __post_init__(self) -> None:
+        for name in ("fx", "fy", "depth_scale"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise DatasetError(f"intrinsics: {name} must be a positive finite number, "
+                                   f"got {value!r}")
+        for name in ("cx", "cy"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise DatasetError(f"intrinsics: {name} must be a finite number, got {value!r}")
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise DatasetError(f"intrinsics: {name} must be a positive integer, "
+                                   f"got {value!r}")
+        if self.distortion is not None:
+            dist = self.distortion
+            if len(dist) != 5 or not all(
+                isinstance(v, (int, float)) and math.isfinite(v) for v in dist
+            ):
+                raise DatasetError(
+                    f"intrinsics: distortion must be 5 finite numbers [k1, k2, p1, p2, k3], "
+                    f"got {dist!r}"
+                )
+            object.__setattr__(self, "distortion", tuple(float(v) for v in dist))
+
+    @property
+    def K(self) -> np.ndarray:  # noqa: N802 (the conventional name of the camera matrix)
+        """The 3x3 camera matrix [fx 0 cx; 0 fy cy; 0 0 1] (float64)."""
+        return np.array(
+            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]], dtype=np.float64
+        )
+
+    @classmethod
+    def for_tum(cls, freiburg_id: int) -> Intrinsics:
+        """The published calibration of TUM RGB-D freiburg1, 2 or 3 (640x480, factor 5000)."""
+        if freiburg_id not in _TUM:
+            raise DatasetError(f"unknown TUM camera freiburg{freiburg_id} (expected 1, 2 or 3)")
+        fx, fy, cx, cy, dist = _TUM[freiburg_id]
+        return cls(fx, fy, cx, cy, 640, 480, 5000.0, dist)
+
+    @classmethod
+    def for_bonn(cls) -> Intrinsics:
+        """The published calibration of the BONN RGB-D Dynamic Dataset (640x480, factor 5000)."""
+        fx, fy, cx, cy, dist = _BONN
+        return cls(fx, fy, cx, cy, 640, 480, 5000.0, dist)
+
+    @classmethod
+    def from_folder_name(cls, name: str) -> Optional[Intrinsics]:
+        """Intrinsics implied by a TUM (``rgbd_dataset_freiburgN_*``) or BONN
+        (``rgbd_bonn_*``) folder name, or ``None`` when the name says nothing."""
+        match = _TUM_NAME.match(name)
+        if match:
+            return cls.for_tum(int(match.group(1)))
+        if _BONN_NAME.match(name):
+            return cls.for_bonn()
+        return None
+
+    @classmethod
+    def from_yaml(cls, path: PathLike) -> Intrinsics:
+        """Read SPEC's ``intrinsics.yaml``; errors name the file and the offending key."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as err:
+            raise DatasetError(f"{path}: cannot read intrinsics file ({err.strerror})") from err
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            mark = getattr(err, "problem_mark", None)
+            where = f":{mark.line + 1}" if mark is not None else ""
+            problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+            raise DatasetError(f"{path}{where}: invalid YAML ({problem})") from err
+        if not isinstance(data, dict):
+            raise DatasetError(f"{path}: expected a mapping with keys {', '.join(_REQUIRED_KEYS)}")
+        missing = [key for key in _REQUIRED_KEYS if key not in data]
+        if missing:
+            raise DatasetError(f"{path}: missing key(s) {', '.join(missing)}")
+        known = set(_REQUIRED_KEYS) | {"depth_scale", "distortion"}
+        unknown = sorted(str(k) for k in data if k not in known)
+        if unknown:
+            raise DatasetError(f"{path}: unknown key(s) {', '.join(unknown)}")
+
+        def number(key: str) -> float:
+            value = data[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise DatasetError(f"{path}: {key} must be a number, got {value!r}")
+            return float(value)
+
+        def integer(key: str) -> int:
+            value = data[key]
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise DatasetError(f"{path}: {key} must be an integer, got {value!r}")
+            return value
+
+        distortion = data.get("distortion")
+        if distortion is not None:
+            if not isinstance(distortion, list) or len(distortion) != 5:
+                raise DatasetError(
+                    f"{path}: distortion must be a list [k1, k2, p1, p2, k3], got {distortion!r}"
+                )
+            if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in distortion):
+                raise DatasetError(f"{path}: distortion entries must be numbers")
+            distortion = tuple(float(v) for v in distortion)
+        depth_scale = number("depth_scale") if "depth_scale" in data else 5000.0
+        try:
+            return cls(
+                number("fx"),
+                number("fy"),
+                number("cx"),
+                number("cy"),
+                integer("width"),
+                integer("height"),
+                depth_scale,
+                distortion,
+            )
+        except DatasetError as err:
+            raise DatasetError(f"{path}: {err}") from err
+
+    def to_yaml(self, path: PathLike) -> None:
+        """Write SPEC's ``intrinsics.yaml`` (``distortion`` omitted when ``None``)."""
+        data = asdict(self)
+        if self.distortion is None:
+            del data["distortion"]
+        else:
+            data["distortion"] = list(self.distortion)
+        Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
