@@ -35,7 +35,7 @@ from dags_slam.errors import DatasetError
 PathLike = Union[str, Path]
 
 
-@dataclass
+@dataclass(eq=False)
 class Frame:
     """One associated RGB-D frame; images load on first access and are then cached."""
 

@@ -11,9 +11,10 @@ RPE (``evaluate_rpe.py``'s definition on the associated pairs): for pairs of ass
 ``(i, j)`` a fixed ``delta`` apart, ``E = (gt_i^-1 gt_j)^-1 (est_i^-1 est_j)``; the translational
 error is ``||trans(E)||`` (m) and the rotational error the angle of ``rot(E)`` (degrees). With
 ``delta_unit="frames"`` ``j = i + delta`` in the associated list; with ``"seconds"``, ``j`` is the
-associated pose whose ground-truth stamp is nearest ``t_i + delta`` (pairs with ``j <= i`` are
-dropped). All pairs are used (the TUM script samples 10,000 when there are more). RPE needs no
-alignment and is not rescaled in Sim(3) mode.
+associated pose whose ground-truth stamp is nearest ``t_i + delta``, kept when ``j > i`` and that
+stamp is within ``max_difference`` of ``t_i + delta`` (so the end of the trajectory does not
+contribute shorter steps). All pairs are used (the TUM script samples 10,000 when there are
+more). RPE needs no alignment and is not rescaled in Sim(3) mode.
 """
 
 from __future__ import annotations
@@ -184,7 +185,7 @@ def rpe(
         nearest = np.where(np.abs(stamps[left] - target) <= np.abs(stamps[right] - target),
                            left, right)
         first = np.arange(n)
-        keep = nearest > first
+        keep = (nearest > first) & (np.abs(stamps[nearest] - target) < max_difference)
         first, second = first[keep], nearest[keep]
     else:
         raise ValueError(f"delta_unit must be 'frames' or 'seconds', got {delta_unit!r}")
