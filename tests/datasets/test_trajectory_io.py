@@ -153,3 +153,22 @@ def test_point_cloud_extra_properties_and_errors(tmp_path):
         read_point_cloud(path)
     with pytest.raises(DatasetError, match="not found"):
         read_point_cloud(tmp_path / "none.ply")
+
+
+def test_intrinsics_accepts_numpy_numbers_and_rejects_bad_values():
+    intr = Intrinsics(np.float32(500.0), np.float64(501.0), 320, 240, np.int64(640), 480,
+                      distortion=[0.1, 0, 0, 0, 0])
+    assert type(intr.fx) is float and type(intr.width) is int and intr.width == 640
+    assert intr.distortion == (0.1, 0.0, 0.0, 0.0, 0.0)
+    assert intr == Intrinsics(500.0, 501.0, 320.0, 240.0, 640, 480, distortion=(0.1, 0, 0, 0, 0))
+    for kwargs, message in (
+        ({"fx": 0.0}, "fx must be a positive"),
+        ({"cy": float("nan")}, "cy must be a finite"),
+        ({"width": 640.0}, "width must be a positive integer"),
+        ({"depth_scale": -1.0}, "depth_scale must be a positive"),
+        ({"distortion": (1.0, 2.0)}, "distortion must be 5 finite numbers"),
+    ):
+        args = {"fx": 500.0, "fy": 500.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480}
+        args.update(kwargs)
+        with pytest.raises(DatasetError, match=message):
+            Intrinsics(**args)

@@ -22,6 +22,7 @@ it reports ``distortion`` so a consumer can (``cv2.undistort(rgb, K, distortion)
 from __future__ import annotations
 
 import math
+import numbers
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -72,28 +73,31 @@ class Intrinsics:
     distortion: Optional[Distortion] = None
 
     def __post_init__(self) -> None:
-        for name in ("fx", "fy", "depth_scale"):
+        for name in ("fx", "fy", "cx", "cy", "depth_scale"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise DatasetError(f"intrinsics: {name} must be a positive finite number, "
-                                   f"got {value!r}")
-        for name in ("cx", "cy"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise DatasetError(f"intrinsics: {name} must be a finite number, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise DatasetError(f"intrinsics: {name} must be a number, got {value!r}")
+            value = float(value)
+            if not math.isfinite(value) or (name not in ("cx", "cy") and value <= 0):
+                kind = "a finite number" if name in ("cx", "cy") else "a positive finite number"
+                raise DatasetError(f"intrinsics: {name} must be {kind}, got {value!r}")
+            object.__setattr__(self, name, value)
         for name in ("width", "height"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise DatasetError(f"intrinsics: {name} must be a positive integer, "
-                                   f"got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value <= 0:
+                raise DatasetError(
+                    f"intrinsics: {name} must be a positive integer, got {value!r}"
+                )
+            object.__setattr__(self, name, int(value))
         if self.distortion is not None:
-            dist = self.distortion
+            dist = tuple(self.distortion)
             if len(dist) != 5 or not all(
-                isinstance(v, (int, float)) and math.isfinite(v) for v in dist
+                isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+                for v in dist
             ):
                 raise DatasetError(
                     f"intrinsics: distortion must be 5 finite numbers [k1, k2, p1, p2, k3], "
-                    f"got {dist!r}"
+                    f"got {self.distortion!r}"
                 )
             object.__setattr__(self, "distortion", tuple(float(v) for v in dist))
 
