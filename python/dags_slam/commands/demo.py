@@ -1,4 +1,4 @@
-"""`dags-slam demo`: not built yet; it arrives with the Synthetic-benchmark (generate and evaluate a dynamic sequence) and System (full SLAM run) issue."""
+"""`dags-slam demo`: not built yet; it arrives with the Synthetic-benchmark and System issue."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import sys
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "demo", help="(not built yet: Synthetic-benchmark (generate and evaluate a dynamic sequence) and System (full SLAM run) issue)", add_help=True
+        "demo", help="(not built yet: Synthetic-benchmark and System issues.", add_help=True
     )
     parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     parser.set_defaults(func=run)
@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     print(
-        "dags-slam demo is not built yet: it arrives with the Synthetic-benchmark (generate and evaluate a dynamic sequence) and System (full SLAM run) issue.",
+        "dags-slam demo is not built yet: arrives with the Synthetic-benchmark and System issues.",
         file=sys.stderr,
     )
     return 3
