@@ -7,6 +7,7 @@ import json
 import cv2
 import numpy as np
 import pytest
+
 from dags_slam.datasets import Intrinsics, load_depth, load_rgb, open_sequence, read_trajectory
 from dags_slam.errors import DagsError, DatasetError
 

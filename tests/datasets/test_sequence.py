@@ -8,8 +8,9 @@ import shutil
 import cv2
 import numpy as np
 import pytest
-from dags_slam.datasets import Intrinsics, load_depth, load_rgb, open_sequence
 from scipy.spatial.transform import Rotation
+
+from dags_slam.datasets import Intrinsics, load_depth, load_rgb, open_sequence
 
 
 def test_real_frame_depth_range_and_colour(tum_frame):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
+
 from dags_slam.datasets import (
     Intrinsics,
     associate,
@@ -13,7 +15,6 @@ from dags_slam.datasets import (
     write_trajectory,
 )
 from dags_slam.errors import DatasetError
-from scipy.spatial.transform import Rotation
 
 
 def tum_associate_reference(first, second, max_difference):

@@ -10,11 +10,12 @@ import re
 
 import numpy as np
 import pytest
+from evo.core import metrics, sync
+from evo.tools import file_interface
+
 from dags_slam.cli import main
 from dags_slam.datasets import read_trajectory
 from dags_slam.eval import ate_from_files, rpe, umeyama_alignment
-from evo.core import metrics, sync
-from evo.tools import file_interface
 
 STATS = ("rmse", "mean", "median", "std", "min", "max")
 

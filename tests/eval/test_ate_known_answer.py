@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dags_slam.datasets import read_trajectory
-from dags_slam.eval import ate
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
+
+from dags_slam.datasets import read_trajectory
+from dags_slam.eval import ate
 
 SIGMA = 0.01  # m
 

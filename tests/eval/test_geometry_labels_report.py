@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from dags_slam.datasets import Intrinsics
 from dags_slam.eval import (
     backproject,

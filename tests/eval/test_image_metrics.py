@@ -8,8 +8,9 @@ import importlib.util
 import cv2
 import numpy as np
 import pytest
-from dags_slam.eval import depth_l1, lpips_availability, lpips_distance, psnr, ssim, ssim_map
 from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+from dags_slam.eval import depth_l1, lpips_availability, lpips_distance, psnr, ssim, ssim_map
 
 
 def skimage_ssim(a, b, full=False):

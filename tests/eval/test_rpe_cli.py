@@ -8,10 +8,11 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
+
 from dags_slam.cli import main
 from dags_slam.datasets import read_trajectory, write_trajectory
 from dags_slam.eval import ate, rpe
-from scipy.spatial.transform import Rotation
 
 
 def straight_line(n=50, step=0.1, rate=10.0):
