@@ -124,22 +124,19 @@ def test_fr2_desk_pairing_difference_with_evo(shared):
 
 
 def test_rpe_agrees_with_evo(shared):
-    for gt_name, est_name in (
-        ("freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt"),
-        ("fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt"),
+    """On fr1/xyz evo and the TUM rule pair the same poses, so every RPE statistic must agree
+    (fr2/desk's RPE pair count is checked through the CLI's rpe.json)."""
+    gt_name, est_name = "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt"
+    ref, est = _evo(shared, gt_name, est_name)
+    folder = shared / "data" / "evo"
+    ours = rpe(*read_trajectory(folder / gt_name), *read_trajectory(folder / est_name))
+    assert ours.pairs == 785  # consecutive associated poses
+    for relation, key in (
+        (metrics.PoseRelation.translation_part, "translation"),
+        (metrics.PoseRelation.rotation_angle_deg, "rotation_deg"),
     ):
-        ref, est = _evo(shared, gt_name, est_name)
-        folder = shared / "data" / "evo"
-        ours = rpe(*read_trajectory(folder / gt_name), *read_trajectory(folder / est_name))
-        golden_pairs = 786 if gt_name.startswith("freiburg1") else 2223
-        assert ours.pairs == golden_pairs - 1  # consecutive associated poses
-        if gt_name.startswith("freiburg1"):  # same association as evo: identical pairs
-            for relation, key in (
-                (metrics.PoseRelation.translation_part, "translation"),
-                (metrics.PoseRelation.rotation_angle_deg, "rotation_deg"),
-            ):
-                evo_rpe = metrics.RPE(relation, delta=1, delta_unit=metrics.Unit.frames)
-                evo_rpe.process_data((copy.deepcopy(ref), copy.deepcopy(est)))
-                evo_stats = evo_rpe.get_all_statistics()
-                for stat in STATS:
-                    assert getattr(ours, key)[stat] == pytest.approx(evo_stats[stat], abs=1e-9)
+        evo_rpe = metrics.RPE(relation, delta=1, delta_unit=metrics.Unit.frames)
+        evo_rpe.process_data((copy.deepcopy(ref), copy.deepcopy(est)))
+        evo_stats = evo_rpe.get_all_statistics()
+        for stat in STATS:
+            assert getattr(ours, key)[stat] == pytest.approx(evo_stats[stat], abs=1e-9)
