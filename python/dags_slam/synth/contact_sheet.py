@@ -74,7 +74,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     img = sheet(args.presets, args.times, (w, h), people_dir=args.people_dir)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(args.out), img[..., ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 9])
-    print(f"wrote {args.out} ({args.out.stat().st_size / 1e6:.2f} MB, {img.shape[1]}x{img.shape[0]})")
+    mb = args.out.stat().st_size / 1e6
+    print(f"wrote {args.out} ({mb:.2f} MB, {img.shape[1]}x{img.shape[0]})")
     return 0
 
 

@@ -23,8 +23,8 @@ from typing import Optional
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from dags_slam.datasets import write_trajectory
 from dags_slam.errors import DatasetError
 from dags_slam.synth.config import TUM_SEQUENCES, SynthConfig, preset_config
 from dags_slam.synth.raycast import Box, Camera, Ellipsoid, RoomBox, world_dirs
@@ -75,8 +75,14 @@ def find_tum_trajectory(name: str) -> Optional[Path]:
 def scaled_intrinsics(cfg: SynthConfig, width: int, height: int) -> Camera:
     """TUM fr3 intrinsics rescaled to ``width`` x ``height`` (pixel centres at integers)."""
     sx, sy = width / 640.0, height / 480.0
-    return Camera(cfg.fx * sx, cfg.fy * sy, (cfg.cx + 0.5) * sx - 0.5, (cfg.cy + 0.5) * sy - 0.5,
-                  width, height)
+    return Camera(
+        cfg.fx * sx,
+        cfg.fy * sy,
+        (cfg.cx + 0.5) * sx - 0.5,
+        (cfg.cy + 0.5) * sy - 0.5,
+        width,
+        height,
+    )
 
 
 def load_trajectory(cfg: SynthConfig, trajectory: Optional[Path], seed: int):
@@ -88,14 +94,25 @@ def load_trajectory(cfg: SynthConfig, trajectory: Optional[Path], seed: int):
         found = find_tum_trajectory(cfg.trajectory)
         if found is not None:
             stamps, poses = read_tum_trajectory(found)
-            return stamps, poses, {"source": "file", "path": str(found.resolve()),
-                                   "tum_sequence": f"freiburg3_{cfg.trajectory}"}
+            return (
+                stamps,
+                poses,
+                {
+                    "source": "file",
+                    "path": str(found.resolve()),
+                    "tum_sequence": f"freiburg3_{cfg.trajectory}",
+                },
+            )
         stamps, poses = procedural_trajectory(cfg.trajectory, seed)
-        return stamps, poses, {
-            "source": "procedural",
-            "mimics": f"freiburg3_{cfg.trajectory}",
-            "note": "real TUM file not found (set DAGS_TUM_GT or pass --trajectory)",
-        }
+        return (
+            stamps,
+            poses,
+            {
+                "source": "procedural",
+                "mimics": f"freiburg3_{cfg.trajectory}",
+                "note": "real TUM file not found (set DAGS_TUM_GT or pass --trajectory)",
+            },
+        )
     raise DatasetError(f"no trajectory named {cfg.trajectory!r}; pass trajectory=FILE")
 
 
@@ -121,12 +138,6 @@ def _window(stamps: np.ndarray, start: float, frames: Optional[int], fps: float,
         )
     ts = np.round(t0 + np.arange(frames) / fps, 6)
     return np.minimum(ts, stamps[-1])
-
-
-def _pose_line(t: float, pose: np.ndarray) -> str:
-    q = Rotation.from_matrix(pose[:3, :3]).as_quat()
-    x, y, z = pose[:3, 3]
-    return f"{t:.6f} {x:.9f} {y:.9f} {z:.9f} {q[0]:.9f} {q[1]:.9f} {q[2]:.9f} {q[3]:.9f}\n"
 
 
 def write_ply_points(path: Path, points: np.ndarray) -> None:
@@ -183,8 +194,14 @@ def sample_static_surfaces(primitives, spacing: float) -> np.ndarray:
             for la in lat:
                 n_lon = max(int(np.ceil(2 * np.pi * r * np.cos(la) / spacing)), 1)
                 lon = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
-                unit = np.stack([np.cos(la) * np.cos(lon), np.cos(la) * np.sin(lon),
-                                 np.full_like(lon, np.sin(la))], axis=1)
+                unit = np.stack(
+                    [
+                        np.cos(la) * np.cos(lon),
+                        np.cos(la) * np.sin(lon),
+                        np.full_like(lon, np.sin(la)),
+                    ],
+                    axis=1,
+                )
                 chunks.append(prim.world_from_local(unit))
     return np.concatenate(chunks) if chunks else np.zeros((0, 3))
 
@@ -212,8 +229,9 @@ def seen_voxels(camera: Camera, poses, depths, depth_min, depth_max, voxel) -> n
     return np.unique(np.concatenate(keys)) if keys else np.zeros(0, np.int64)
 
 
-def visible_points(points, camera: Camera, poses, depths, depth_min, depth_max,
-                   voxel: float = 0.02) -> np.ndarray:
+def visible_points(
+    points, camera: Camera, poses, depths, depth_min, depth_max, voxel: float = 0.02
+) -> np.ndarray:
     """Mask of surface ``points`` inside a ``voxel`` cell that some view sees (noise-free depth).
 
     Back-projecting each view's depth costs one pass over its pixels instead of projecting every
@@ -225,8 +243,13 @@ def visible_points(points, camera: Camera, poses, depths, depth_min, depth_max,
     return np.isin(voxel_keys(points, voxel), seen, assume_unique=False)
 
 
-def camera_motion_flow(camera: Camera, points: np.ndarray, velocity: np.ndarray,
-                       pose_before: np.ndarray, exposure: float):
+def camera_motion_flow(
+    camera: Camera,
+    points: np.ndarray,
+    velocity: np.ndarray,
+    pose_before: np.ndarray,
+    exposure: float,
+):
     """Pixel offsets to where each seen surface point was at the start of the exposure."""
     h, w = camera.height, camera.width
     moved = points.reshape(-1, 3) - velocity.reshape(-1, 3) * exposure
@@ -258,8 +281,18 @@ class Sequence:
     the depth and colour models (deterministic for the seed and i).
     """
 
-    def __init__(self, preset: str, cfg: SynthConfig, seed: int, camera: Camera,
-                 stamps_in, poses_in, ts, source: dict, people_dir: Optional[Path]):
+    def __init__(
+        self,
+        preset: str,
+        cfg: SynthConfig,
+        seed: int,
+        camera: Camera,
+        stamps_in,
+        poses_in,
+        ts,
+        source: dict,
+        people_dir: Optional[Path],
+    ):
         self.preset, self.cfg, self.seed, self.camera = preset, cfg, int(seed), camera
         self.timestamps = ts
         self.source = source
@@ -278,22 +311,49 @@ class Sequence:
 
         if cfg.cutouts and people_dir is None:
             people_dir = default_people_dir()
-        self.actors = build_actors(cfg, self.layout, np.random.default_rng([seed, 2]), 0.0,
-                                   float(tau[-1]), cam_position, cam_forward, people_dir)
-        self.scene = SyntheticScene(camera, self.layout.primitives, self.actors,
-                                    self.layout.light, cfg.ambient, cfg.diffuse, cfg.velocity_dt)
+        self.actors = build_actors(
+            cfg,
+            self.layout,
+            np.random.default_rng([seed, 2]),
+            0.0,
+            float(tau[-1]),
+            cam_position,
+            cam_forward,
+            people_dir,
+        )
+        self.scene = SyntheticScene(
+            camera,
+            self.layout.primitives,
+            self.actors,
+            self.layout.light,
+            cfg.ambient,
+            cfg.diffuse,
+            cfg.velocity_dt,
+        )
         self.depth_model = DepthModel(
-            fx=camera.fx, depth_min=cfg.depth_min, depth_max=cfg.depth_max, sigma0=cfg.sigma0,
-            sigma2=cfg.sigma2, baseline_m=cfg.baseline_m, subpixel=cfg.subpixel,
-            projector_shadow=cfg.projector_shadow, edge_relative=cfg.edge_relative,
-            edge_hole_prob=cfg.edge_hole_prob, dark_albedo=cfg.dark_albedo,
-            dark_hole_prob=cfg.dark_hole_prob, grazing_cos=cfg.grazing_cos,
-            grazing_hole_prob=cfg.grazing_hole_prob, dropout_prob=cfg.dropout_prob,
+            fx=camera.fx,
+            native_fx=cfg.fx,
+            depth_min=cfg.depth_min,
+            depth_max=cfg.depth_max,
+            sigma0=cfg.sigma0,
+            sigma2=cfg.sigma2,
+            baseline_m=cfg.baseline_m,
+            subpixel=cfg.subpixel,
+            projector_shadow=cfg.projector_shadow,
+            edge_relative=cfg.edge_relative,
+            edge_hole_prob=cfg.edge_hole_prob,
+            dark_albedo=cfg.dark_albedo,
+            dark_hole_prob=cfg.dark_hole_prob,
+            grazing_cos=cfg.grazing_cos,
+            grazing_hole_prob=cfg.grazing_hole_prob,
+            dropout_prob=cfg.dropout_prob,
             enabled=cfg.depth_noise,
         )
         self.colour_model = ColourModel(
-            noise_sigma=cfg.rgb_noise_sigma, exposure_changes=cfg.exposure_changes,
-            exposure_amplitude=cfg.exposure_amplitude, exposure_period_s=cfg.exposure_period_s,
+            noise_sigma=cfg.rgb_noise_sigma,
+            exposure_changes=cfg.exposure_changes,
+            exposure_amplitude=cfg.exposure_amplitude,
+            exposure_period_s=cfg.exposure_period_s,
             exposure_phase=float(np.random.default_rng([seed, 3]).uniform(0, 2 * np.pi)),
         )
         self.poses_before = None
@@ -310,28 +370,39 @@ class Sequence:
     def sensor(self, i: int, fr: Optional[FrameRender] = None) -> SensorFrame:
         cfg, seed = self.cfg, self.seed
         fr = fr if fr is not None else self.render(i)
-        depth = self.depth_model.apply(fr.depth, fr.cos_incidence, fr.albedo_lum,
-                                       np.random.default_rng([seed, i, 99]))
-        static_depth = self.depth_model.apply(fr.static_depth, fr.static_cos,
-                                              fr.static_albedo_lum,
-                                              np.random.default_rng([seed, i, 99]))
+        depth = self.depth_model.apply(
+            fr.depth, fr.cos_incidence, fr.albedo_lum, np.random.default_rng([seed, i, 99])
+        )
+        static_depth = self.depth_model.apply(
+            fr.static_depth,
+            fr.static_cos,
+            fr.static_albedo_lum,
+            np.random.default_rng([seed, i, 99]),
+        )
         rgb_lin, static_lin = fr.rgb, fr.static_rgb
         if self.poses_before is not None:
-            du, dv = camera_motion_flow(self.camera, fr.points, fr.velocity,
-                                        self.poses_before[i], cfg.exposure_time_s)
+            du, dv = camera_motion_flow(
+                self.camera, fr.points, fr.velocity, self.poses_before[i], cfg.exposure_time_s
+            )
             rgb_lin = motion_blur(rgb_lin, du, dv, cfg.blur_taps)
             d = world_dirs(self.camera, self.poses[i])
             z = np.where(np.isfinite(fr.static_depth), fr.static_depth, 0.0)
             points_s = np.stack([self.poses[i][k, 3] + d[k] * z for k in range(3)], axis=-1)
-            du, dv = camera_motion_flow(self.camera, points_s, np.zeros_like(points_s),
-                                        self.poses_before[i], cfg.exposure_time_s)
+            du, dv = camera_motion_flow(
+                self.camera,
+                points_s,
+                np.zeros_like(points_s),
+                self.poses_before[i],
+                cfg.exposure_time_s,
+            )
             static_lin = motion_blur(static_lin, du, dv, cfg.blur_taps)
         t = float(self.times[i])
         rgb = self.colour_model.apply(rgb_lin, t, np.random.default_rng([seed, i, 98]))
         static_rgb = self.colour_model.apply(static_lin, t, np.random.default_rng([seed, i, 98]))
         dynamic = ((fr.instance > 0) & (fr.speed > cfg.dynamic_speed)).astype(np.uint8) * 255
-        return SensorFrame(rgb, depth, static_rgb, static_depth, fr.instance.astype(np.uint16),
-                           dynamic)
+        return SensorFrame(
+            rgb, depth, static_rgb, static_depth, fr.instance.astype(np.uint16), dynamic
+        )
 
 
 def prepare(
@@ -425,11 +496,7 @@ def generate(
         writer.shutdown()
     _write_index(out / "rgb.txt", "color images", ts, stems, "rgb")
     _write_index(out / "depth.txt", "depth maps", ts, stems, "depth")
-    with (out / "groundtruth.txt").open("w") as fh:
-        fh.write("# ground truth trajectory (dags-slam synth, scene frame)\n")
-        fh.write("# timestamp tx ty tz qx qy qz qw\n")
-        for t, pose in zip(ts, poses):
-            fh.write(_pose_line(t, pose))
+    write_trajectory(out / "groundtruth.txt", ts, poses)
     with (out / "intrinsics.yaml").open("w") as fh:
         fh.write(
             f"fx: {camera.fx:.6f}\nfy: {camera.fy:.6f}\ncx: {camera.cx:.6f}\n"
@@ -442,8 +509,7 @@ def generate(
 
     t_cloud = time.perf_counter()
     surface = sample_static_surfaces(layout.primitives, cfg.cloud_spacing)
-    keep = visible_points(surface, camera, cloud_poses, cloud_depths, cfg.depth_min,
-                          cfg.depth_max)
+    keep = visible_points(surface, camera, cloud_poses, cloud_depths, cfg.depth_min, cfg.depth_max)
     write_ply_points(out / "static_cloud.ply", surface[keep])
     t_cloud = time.perf_counter() - t_cloud
 
@@ -458,12 +524,17 @@ def generate(
         "fps": cfg.fps,
         "trajectory": seq.source,
         "scene_from_input": seq.scene_from_input.tolist(),
-        "intrinsics": {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
-                       "width": width, "height": height, "depth_scale": cfg.depth_scale},
+        "intrinsics": {
+            "fx": camera.fx,
+            "fy": camera.fy,
+            "cx": camera.cx,
+            "cy": camera.cy,
+            "width": width,
+            "height": height,
+            "depth_scale": cfg.depth_scale,
+        },
         "layout": layout.describe(),
-        "actors": [
-            {"instance_id": k + 1, **a.describe()} for k, a in enumerate(actors.actors)
-        ],
+        "actors": [{"instance_id": k + 1, **a.describe()} for k, a in enumerate(actors.actors)],
         "visible_instances": sorted(seen_instances),
         "config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "extra"},
         "stats": {

@@ -2,8 +2,8 @@
 
 Depth (``DepthModel.apply``), from the noise-free z-depth of the ray caster:
 1. axial noise with sigma(z) = sigma0 + sigma2 (z - 0.4)^2 (Nguyen, Izadi, Lovell 2012, Kinect v1);
-2. disparity quantisation: d = b fx / z rounded to 1/8 pixel (the Kinect's sub-pixel step), so the
-   depth step grows as z^2 / (8 b fx);
+2. disparity quantisation: d = b fx / z rounded to 1/8 pixel (the Kinect's sub-pixel step, with
+   the sensor's native 640x480 focal), so the depth step grows as z^2 / (8 b fx);
 3. holes: projector shadows (a point is dropped when a nearer surface within its disparity
    difference blocks the projector, b metres to the side), random drop-outs at depth edges, on dark
    albedo and on grazing surfaces, sparse random drop-outs, and the range limits.
@@ -17,6 +17,7 @@ agrees pixel for pixel wherever their noise-free inputs agree.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import cv2
 import numpy as np
@@ -24,7 +25,12 @@ import numpy as np
 
 @dataclass
 class DepthModel:
+    """Kinect-v1-like depth: ``fx`` is the output image's focal (projector-shadow widths in
+    pixels); ``native_fx`` the sensor's own 640x480 focal, which sets the disparity quantisation
+    so that depth steps do not depend on the rendered size (None: ``fx``)."""
+
     fx: float
+    native_fx: Optional[float] = None
     depth_min: float = 0.4
     depth_max: float = 5.0
     sigma0: float = 0.0012
@@ -47,10 +53,14 @@ class DepthModel:
 
     def quantisation_step(self, z: np.ndarray) -> np.ndarray:
         """Depth step (metres) of the disparity quantisation at depth z."""
-        return z * z / (self.subpixel * self.baseline_m * self.fx)
+        return z * z / (self.subpixel * self.baseline_m * self._quant_fx)
+
+    @property
+    def _quant_fx(self) -> float:
+        return self.native_fx if self.native_fx is not None else self.fx
 
     def quantise(self, z: np.ndarray) -> np.ndarray:
-        bf = self.baseline_m * self.fx
+        bf = self.baseline_m * self._quant_fx
         with np.errstate(divide="ignore", invalid="ignore"):
             disparity = np.round(bf / z * self.subpixel) / self.subpixel
             out = np.where(disparity > 0, bf / disparity, 0.0)

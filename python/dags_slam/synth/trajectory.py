@@ -1,6 +1,6 @@
 """Camera trajectories for the synthetic benchmark: TUM files, resampling, procedural motion.
 
-- ``read_tum_trajectory`` parses a TUM ground-truth file (``t tx ty tz qx qy qz qw``).
+- ``read_tum_trajectory`` reads a TUM ground-truth file (``t tx ty tz qx qy qz qw``).
 - ``resample`` evaluates a trajectory at new timestamps: SLERP for rotations and linear
   interpolation for positions (scipy's ``Slerp``), as the issue asks (30 Hz).
 - ``scene_from_input`` expresses a trajectory in the scene frame: z up (the mean of the cameras'
@@ -21,48 +21,24 @@ from dags_slam.errors import DatasetError
 
 
 def read_tum_trajectory(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(timestamps (N,), world_from_camera (N, 4, 4)) from a TUM trajectory file."""
+    """(timestamps (N,), world_from_camera (N, 4, 4)) from a TUM trajectory file.
+
+    Parsing is the datasets module's ``read_trajectory``; here the poses are also put in time
+    order with repeated stamps dropped (SLERP needs strictly increasing times).
+    """
+    from dags_slam.datasets import read_trajectory
+
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"{path}: trajectory file not found")
-    stamps, poses = [], []
-    with path.open("r", encoding="utf-8", errors="replace") as fh:
-        for lineno, line in enumerate(fh, 1):
-            line = line.strip()
-            if not line or line.startswith("#"):
-                continue
-            parts = line.replace(",", " ").split()
-            if len(parts) != 8:
-                raise DatasetError(
-                    f"{path}:{lineno}: expected 8 values 't tx ty tz qx qy qz qw', got {len(parts)}"
-                )
-            try:
-                vals = np.array([float(p) for p in parts])
-            except ValueError as err:
-                raise DatasetError(f"{path}:{lineno}: not a number ({err})") from None
-            if not np.isfinite(vals).all():
-                raise DatasetError(f"{path}:{lineno}: non-finite value")
-            q = vals[4:8]
-            norm = np.linalg.norm(q)
-            if norm < 1e-9:
-                raise DatasetError(f"{path}:{lineno}: zero quaternion")
-            pose = np.eye(4)
-            pose[:3, :3] = Rotation.from_quat(q / norm).as_matrix()
-            pose[:3, 3] = vals[1:4]
-            stamps.append(vals[0])
-            poses.append(pose)
+    stamps, poses = read_trajectory(path)
+    order = np.argsort(stamps, kind="stable")
+    stamps, poses = stamps[order], poses[order]
+    keep = np.concatenate([[True], np.diff(stamps) > 0])
+    stamps, poses = stamps[keep], poses[keep]
     if len(stamps) < 2:
-        raise DatasetError(f"{path}: needs at least two poses, found {len(stamps)}")
-    stamps_arr = np.asarray(stamps)
-    order = np.argsort(stamps_arr, kind="stable")
-    stamps_arr = stamps_arr[order]
-    poses_arr = np.asarray(poses)[order]
-    # Real TUM files hold a few repeated timestamps (4-decimal stamps): keep the first pose.
-    keep = np.concatenate([[True], np.diff(stamps_arr) > 0])
-    stamps_arr, poses_arr = stamps_arr[keep], poses_arr[keep]
-    if len(stamps_arr) < 2:
-        raise DatasetError(f"{path}: needs at least two distinct timestamps")
-    return stamps_arr, poses_arr
+        raise DatasetError(f"{path}: needs at least two poses with distinct timestamps")
+    return stamps, poses
 
 
 def resample(stamps: np.ndarray, poses: np.ndarray, new_stamps: np.ndarray) -> np.ndarray:

@@ -1,0 +1,207 @@
+"""Generator-level behaviour: determinism, presets, config file, fallbacks and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from dags_slam.cli import main
+from dags_slam.datasets import open_sequence
+from dags_slam.errors import DatasetError
+from dags_slam.synth import PRESETS, SynthConfig, generate
+from dags_slam.synth import generator as gen
+from dags_slam.synth.generator import prepare
+from dags_slam.synth.trajectory import procedural_trajectory
+
+REPO = Path(__file__).resolve().parents[2]
+TINY = (64, 48)
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.name != "synth.json"}
+
+
+def test_same_seed_same_bytes_other_seed_other_scene(tmp_path):
+    a = generate("walking_xyz", tmp_path / "a", frames=4, size=TINY, seed=5, cloud_views=2)
+    b = generate("walking_xyz", tmp_path / "b", frames=4, size=TINY, seed=5, cloud_views=2)
+    c = generate("walking_xyz", tmp_path / "c", frames=4, size=TINY, seed=6, cloud_views=2)
+    fa, fb, fc = _files(a), _files(b), _files(c)
+    assert fa.keys() == fb.keys() and len(fa) > 20
+    assert all(fa[k] == fb[k] for k in fa)
+    ma, mb = (json.loads((p / "synth.json").read_text()) for p in (a, b))
+    ma.pop("stats"), mb.pop("stats")
+    assert ma == mb
+    assert any(fa[k] != fc[k] for k in fa if k.startswith("rgb/"))
+
+
+@pytest.mark.parametrize("preset", [p for p in PRESETS if p != "people_photo"])
+def test_every_preset_renders_a_loadable_sequence(tmp_path, preset):
+    out = generate(preset, tmp_path / preset, frames=3, size=TINY, start=4.0, cloud_views=1)
+    seq = open_sequence(out)
+    meta = json.loads((out / "synth.json").read_text())
+    assert len(seq) == 3 and meta["preset"] == preset
+    cfg = SynthConfig().with_overrides(PRESETS[preset])
+    expected = cfg.people + cfg.person_tracking + cfg.carried_box * 2 + cfg.balloon
+    assert len(meta["actors"]) == expected
+    classes = seq.classes
+    assert sorted(classes) == list(range(1, expected + 1))
+    kinds = {a["kind"]: a["coco_class"] for a in meta["actors"]}
+    if cfg.balloon:
+        assert kinds["balloon"] == -1
+    if cfg.carried_box:
+        assert kinds["carried_box"] == -1
+    for frame in seq:
+        assert frame.rgb.std() > 10  # textured, not blank
+        assert (frame.depth > 0).mean() > 0.6
+
+
+def test_people_photo_uses_the_real_cutouts(tmp_path, shared):
+    people = shared / "data" / "images" / "people"
+    out = generate("people_photo", tmp_path / "pp", frames=2, size=TINY, people_dir=people,
+                   cloud_views=1)
+    meta = json.loads((out / "synth.json").read_text())
+    photos = sorted(a["photo"] for a in meta["actors"])
+    assert photos == sorted(p.name for p in people.glob("*.png"))
+    assert all(a["coco_class"] == 0 for a in meta["actors"])
+    # Full-body photos are people-sized.
+    heights = [a["height"] for a in meta["actors"] if a["photo"].startswith("bus")]
+    assert all(1.6 <= h <= 1.9 for h in heights)
+
+
+def test_people_photo_without_photos_is_a_clear_error(tmp_path):
+    with pytest.raises(DatasetError, match="people_photo needs the RGBA person photos"):
+        prepare("people_photo", frames=2, size=TINY, people_dir=tmp_path / "missing")
+
+
+def _detect_people(session, rgb):
+    """YOLOv8n-seg person boxes (score > 0.5) in image pixels; the model's README decoding."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    scale = 320 / max(h, w)
+    nh, nw = round(h * scale), round(w * scale)
+    top, left = (320 - nh) // 2, (320 - nw) // 2
+    img = np.full((320, 320, 3), 114, np.uint8)
+    img[top : top + nh, left : left + nw] = cv2.resize(rgb, (nw, nh))
+    x = img.astype(np.float32).transpose(2, 0, 1)[None] / 255.0
+    out = session.run(None, {session.get_inputs()[0].name: x})[0][0]
+    boxes, person = out[:4].T, out[4]
+    keep = person > 0.5
+    cx, cy, bw, bh = boxes[keep].T
+    return np.stack([(cx - bw / 2 - left) / scale, (cy - bh / 2 - top) / scale,
+                     (cx + bw / 2 - left) / scale, (cy + bh / 2 - top) / scale], axis=1)
+
+
+def _iou(box, boxes):
+    ix = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
+    iy = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
+    inter = ix * iy
+    area = (box[2] - box[0]) * (box[3] - box[1])
+    areas = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    return inter / (area + areas - inter)
+
+
+def test_a_real_coco_detector_finds_the_photo_actors(shared):
+    ort = pytest.importorskip("onnxruntime")
+    model = shared / "models" / "yolov8n_seg_320.onnx"
+    if not model.is_file():
+        pytest.skip(f"{model} absent")
+    session = ort.InferenceSession(str(model), providers=["CPUExecutionProvider"])
+    seq = prepare("people_photo", frames=300, size=(320, 240),
+                  people_dir=shared / "data" / "images" / "people")
+    found = total = 0
+    for i in range(0, 300, 30):
+        frame = seq.sensor(i)
+        dets = _detect_people(session, frame.rgb)
+        for k in np.unique(frame.instance[frame.instance > 0]):
+            v, u = np.nonzero(frame.instance == k)
+            if len(u) < 1500:
+                continue
+            total += 1
+            box = np.array([u.min(), v.min(), u.max() + 1, v.max() + 1], float)
+            found += bool(len(dets)) and _iou(box, dets).max() >= 0.5
+    assert total >= 15
+    assert found / total >= 0.7, f"{found}/{total} photo actors detected"
+
+
+def test_config_file_matches_the_code_defaults():
+    data = yaml.safe_load((REPO / "configs" / "synth.yaml").read_text())
+    defaults = {f.name: getattr(SynthConfig(), f.name) for f in dataclasses.fields(SynthConfig)
+                if f.name != "extra"}
+    assert data == defaults
+
+
+def test_overrides_and_unknown_options(tmp_path):
+    seq = prepare("walking_xyz", frames=2, size=TINY, people=4, motion_blur="true")
+    assert len(seq.actors.actors) == 4 and seq.cfg.motion_blur is True
+    with pytest.raises(DatasetError, match="unknown synth option 'peple'"):
+        prepare("walking_xyz", frames=2, size=TINY, peple=4)
+    with pytest.raises(DatasetError, match="unknown preset"):
+        prepare("walking_nowhere", frames=2, size=TINY)
+
+
+def test_bad_windows_and_trajectory_files_name_the_problem(tmp_path, shared):
+    gt = shared / "data" / "tum_gt" / "rgbd_dataset_freiburg3_walking_xyz-groundtruth.txt"
+    with pytest.raises(DatasetError, match="trajectory has .* s left"):
+        prepare("walking_xyz", frames=5000, size=TINY, trajectory=gt)
+    with pytest.raises(DatasetError, match="past the trajectory's end"):
+        prepare("walking_xyz", frames=2, size=TINY, trajectory=gt, start=1000.0)
+    with pytest.raises(DatasetError, match="start must be >= 0"):
+        prepare("walking_xyz", frames=2, size=TINY, trajectory=gt, start=-1.0)
+    bad = tmp_path / "bad.txt"
+    bad.write_text("1.0 0 0 0 0 0 0 1\n2.0 0 0 zero 0 0 0 1\n")
+    with pytest.raises(DatasetError, match="bad.txt"):
+        prepare("walking_xyz", frames=2, size=TINY, trajectory=bad)
+    with pytest.raises(DatasetError, match="not found"):
+        prepare("walking_xyz", frames=2, size=TINY, trajectory=tmp_path / "none.txt")
+    with pytest.raises(DatasetError, match="size"):
+        prepare("walking_xyz", frames=2, size=(0, 48))
+
+
+def test_cli_reports_errors_as_one_line(tmp_path, capsys):
+    rc = main(["synth", "--preset", "walking_xyz", "--size", "64by48", "--out", str(tmp_path)])
+    assert rc == 2
+    assert "--size must look like 640x480" in capsys.readouterr().err
+    assert main(["synth", "--list-presets"]) == 0
+    listing = capsys.readouterr().out
+    assert all(p in listing for p in PRESETS)
+
+
+def test_user_trajectory_and_start_window(tmp_path, shared):
+    gt = shared / "data" / "tum_gt" / "rgbd_dataset_freiburg3_walking_rpy-groundtruth.txt"
+    out = generate("walking_xyz", tmp_path / "u", frames=3, size=TINY, trajectory=gt, start=2.5,
+                   cloud_views=1)
+    meta = json.loads((out / "synth.json").read_text())
+    assert meta["trajectory"]["path"] == str(gt.resolve())
+    first = float(gt.read_text().splitlines()[3].split()[0])
+    assert open_sequence(out).timestamps[0] == pytest.approx(first + 2.5, abs=1e-6)
+
+
+def test_fallback_procedural_trajectory_is_recorded(tmp_path, monkeypatch):
+    monkeypatch.setattr(gen, "tum_gt_dirs", lambda: [tmp_path / "nowhere"])
+    out = generate("walking_static", tmp_path / "p", frames=3, size=TINY, cloud_views=1)
+    meta = json.loads((out / "synth.json").read_text())
+    assert meta["trajectory"]["source"] == "procedural"
+    assert meta["trajectory"]["mimics"] == "freiburg3_walking_static"
+
+
+def test_procedural_trajectories_have_their_sequence_character():
+    def motion(kind):
+        t, poses = procedural_trajectory(kind, seed=0)
+        step = np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).mean() * 100  # m/s
+        cos = (np.einsum("nij,nij->n", poses[1:, :3, :3], poses[:-1, :3, :3]) - 1) / 2
+        turn = np.degrees(np.arccos(np.clip(cos, -1, 1))).mean() * 100  # deg/s
+        return step, turn
+
+    xyz, static, rpy, half = (motion(k) for k in
+                              ("walking_xyz", "walking_static", "walking_rpy",
+                               "walking_halfsphere"))
+    assert static[0] < 0.05 and static[0] < xyz[0] / 5
+    assert rpy[1] > 3 * xyz[1] and rpy[0] < xyz[0]
+    assert half[0] > 0.1 and half[1] > 5
