@@ -1,22 +1,105 @@
-"""`dags-slam demo`: not built yet; it arrives with the Synthetic-benchmark and System issue."""
+"""`dags-slam demo`: generate a short dynamic sequence, read it back and summarise it.
+
+    dags-slam demo [--out DIR] [--preset walking_xyz] [--frames 60] [--size 320x240] [--seed 0]
+
+Steps (each a function, so the SLAM run and ATE can be added between them later):
+1. ``make_sequence``: ``dags_slam.synth.generate`` into ``--out`` (default ./dags-slam-demo);
+2. ``summarise_sequence``: open it with the TUM loader and measure what the benchmark holds
+   (frames, dynamic-pixel share, depth-hole share, actors and their classes, static cloud size);
+3. ``print_report``.
+"""
 
 from __future__ import annotations
 
 import argparse
-import sys
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "demo", help="(not built yet: Synthetic-benchmark and System issues.", add_help=True
+        "demo",
+        help="generate a short synthetic dynamic sequence, read it back and summarise it",
+        description="Generate a short synthetic dynamic RGB-D sequence, load it back with the "
+        "TUM loader and print what it contains.",
     )
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    parser.add_argument("--out", type=Path, default=Path("dags-slam-demo"),
+                        help="output folder (default ./dags-slam-demo)")
+    parser.add_argument("--preset", default="walking_xyz", help="synth preset (walking_xyz)")
+    parser.add_argument("--frames", type=int, default=60, help="frames (default 60)")
+    parser.add_argument("--size", default="320x240", help="image size WxH (default 320x240)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.set_defaults(func=run)
 
 
+def make_sequence(args: argparse.Namespace) -> Path:
+    from dags_slam.commands.synth import parse_size
+    from dags_slam.synth import generate
+
+    return generate(args.preset, args.out, frames=args.frames, size=parse_size(args.size),
+                    seed=args.seed)
+
+
+def summarise_sequence(path: Path) -> dict[str, Any]:
+    """Measured from the written files through the loader (not from the generator's memory)."""
+    from dags_slam.datasets import open_sequence, read_point_cloud
+
+    seq = open_sequence(path)
+    dynamic, holes, masked, instances = [], [], [], set()
+    for frame in seq:
+        depth = frame.depth
+        holes.append(float((depth == 0).mean()))
+        mask = frame.instance_mask
+        dyn = frame.dynamic_mask
+        if mask is not None:
+            masked.append(float((mask > 0).mean()))
+            instances.update(int(k) for k in np.unique(mask) if k)
+        if dyn is not None:
+            dynamic.append(float((dyn > 0).mean()))
+    classes = seq.classes or {}
+    meta_path = path / "synth.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    cloud = seq.static_cloud_path
+    gt = seq.groundtruth
+    path_length = 0.0
+    if gt is not None:
+        path_length = float(np.linalg.norm(np.diff(gt[1][:, :3, 3], axis=0), axis=1).sum())
+    return {
+        "path": str(path),
+        "frames": len(seq),
+        "size": f"{seq.intrinsics.width}x{seq.intrinsics.height}",
+        "duration_s": float(seq.timestamps[-1] - seq.timestamps[0]) if len(seq) else 0.0,
+        "camera_path_m": path_length,
+        "dynamic_pixel_share": float(np.mean(dynamic)) if dynamic else 0.0,
+        "max_dynamic_pixel_share": float(np.max(dynamic)) if dynamic else 0.0,
+        "actor_pixel_share": float(np.mean(masked)) if masked else 0.0,
+        "depth_hole_share": float(np.mean(holes)),
+        "actors": len(classes),
+        "actors_seen": len(instances),
+        "classes": {str(k): v for k, v in sorted(classes.items())},
+        "static_cloud_points": len(read_point_cloud(cloud)) if cloud else 0,
+        "trajectory_source": meta.get("trajectory", {}).get("source", "unknown"),
+    }
+
+
+def print_report(summary: dict[str, Any]) -> None:
+    print(f"dags-slam demo: sequence written to {summary['path']}")
+    print(f"  frames                {summary['frames']} ({summary['size']}, "
+          f"{summary['duration_s']:.2f} s, camera path {summary['camera_path_m']:.2f} m, "
+          f"trajectory {summary['trajectory_source']})")
+    print(f"  actors                {summary['actors']} (seen: {summary['actors_seen']}; "
+          f"COCO classes {summary['classes']})")
+    print(f"  actor pixels          {100 * summary['actor_pixel_share']:.1f} % mean")
+    print(f"  dynamic pixels        {100 * summary['dynamic_pixel_share']:.1f} % mean, "
+          f"{100 * summary['max_dynamic_pixel_share']:.1f} % max")
+    print(f"  depth holes           {100 * summary['depth_hole_share']:.1f} %")
+    print(f"  static cloud points   {summary['static_cloud_points']}")
+
+
 def run(args: argparse.Namespace) -> int:
-    print(
-        "dags-slam demo is not built yet: arrives with the Synthetic-benchmark and System issues.",
-        file=sys.stderr,
-    )
-    return 3
+    path = make_sequence(args)
+    print_report(summarise_sequence(path))
+    return 0

@@ -241,7 +241,7 @@ def _path_free(layout: Layout, a: np.ndarray, b: np.ndarray, skip_end: float = 0
 def walker_script(layout: Layout, rng, duration: float, speed: float,
                   chair: Optional[Chair]) -> Script:
     """Walk between free points, turn, stop and start again; sit on ``chair`` now and then."""
-    start = _random_free_point(layout, rng)
+    start = _random_free_point(layout, rng, in_view=1.0)
     heading = float(rng.uniform(-np.pi, np.pi))
     script = Script(start=start, heading=heading)
     pos, t = start, 0.0
