@@ -36,7 +36,7 @@ def test_textured_tilted_plane_depth_and_colour_are_analytic():
     plane_c = normal @ (centre - normal * half[2])  # the face towards the camera
     z_expected = plane_c / (normal[0] * x + normal[1] * y + normal[2])
     np.testing.assert_allclose(buffers.depth, z_expected, rtol=1e-12, atol=1e-12)
-    # Colour: the face's surface coordinates are the local (x, y) measured from the box corner.
+    # Colour: the (bottom, -z) face's surface coordinates are the local (x, y) from the corner.
     points = np.stack([x * z_expected, y * z_expected, z_expected], axis=-1)
     local = (points - centre) @ rot
     s, r = local[..., 0] + half[0], local[..., 1] + half[1]
@@ -94,3 +94,25 @@ def test_sphere_mask_and_depth_match_the_ray_sphere_solution():
                                rtol=1e-9)
     np.testing.assert_allclose(buffers.depth[~analytic_hit & margin], 3.0 - 0.01, rtol=1e-12)
     assert 0.05 < analytic_hit.mean() < 0.6
+
+
+def test_box_side_faces_show_their_texture_upright_and_unmirrored():
+    # Each side of an upright box in turn faces the camera; its 2x2-texel texture must appear
+    # with texel (0, 0) top-left and (0, 1) top-right, as a poster would.
+    half = np.array([0.4, 0.4, 0.4])
+    texture = Texture(CHECKER, 0.4)  # one texel per face quadrant
+    up = np.array([0.0, -1.0, 0.0])  # world up in the camera frame (y down)
+    for yaw in range(4):
+        c, s = np.cos(yaw * np.pi / 2), np.sin(yaw * np.pi / 2)
+        spin = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        base = np.stack([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], up], axis=1)  # x to camera, z up
+        rot = base @ spin  # yaw 0..3 turn the +x, -y, -x, +y face to the camera
+        box = Box((0.0, 0.0, 2.0), half, texture, rot)
+        buffers = render(CAM, np.eye(4), [box])
+        hit = buffers.prim == 0
+        v, u = np.nonzero(hit)
+        top, bottom, left, right = v.min(), v.max(), u.min(), u.max()
+        for fv, fu, texel in ((0.25, 0.25, (0, 0)), (0.25, 0.75, (0, 1)), (0.75, 0.25, (1, 0)),
+                              (0.75, 0.75, (1, 1))):
+            pixel = buffers.albedo[int(top + fv * (bottom - top)), int(left + fu * (right - left))]
+            np.testing.assert_array_equal(pixel, CHECKER[texel])

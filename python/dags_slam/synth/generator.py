@@ -370,14 +370,13 @@ class Sequence:
     def sensor(self, i: int, fr: Optional[FrameRender] = None) -> SensorFrame:
         cfg, seed = self.cfg, self.seed
         fr = fr if fr is not None else self.render(i)
+        # One noise draw per frame, shared by the normal and the actor-free frame.
+        depth_noise = self.depth_model.draw(fr.depth.shape, np.random.default_rng([seed, i, 99]))
         depth = self.depth_model.apply(
-            fr.depth, fr.cos_incidence, fr.albedo_lum, np.random.default_rng([seed, i, 99])
+            fr.depth, fr.cos_incidence, fr.albedo_lum, None, depth_noise
         )
         static_depth = self.depth_model.apply(
-            fr.static_depth,
-            fr.static_cos,
-            fr.static_albedo_lum,
-            np.random.default_rng([seed, i, 99]),
+            fr.static_depth, fr.static_cos, fr.static_albedo_lum, None, depth_noise
         )
         rgb_lin, static_lin = fr.rgb, fr.static_rgb
         if self.poses_before is not None:
@@ -397,8 +396,9 @@ class Sequence:
             )
             static_lin = motion_blur(static_lin, du, dv, cfg.blur_taps)
         t = float(self.times[i])
-        rgb = self.colour_model.apply(rgb_lin, t, np.random.default_rng([seed, i, 98]))
-        static_rgb = self.colour_model.apply(static_lin, t, np.random.default_rng([seed, i, 98]))
+        colour_noise = self.colour_model.draw(fr.rgb.shape, np.random.default_rng([seed, i, 98]))
+        rgb = self.colour_model.apply(rgb_lin, t, None, colour_noise)
+        static_rgb = self.colour_model.apply(static_lin, t, None, colour_noise)
         dynamic = ((fr.instance > 0) & (fr.speed > cfg.dynamic_speed)).astype(np.uint8) * 255
         return SensorFrame(
             rgb, depth, static_rgb, static_depth, fr.instance.astype(np.uint16), dynamic

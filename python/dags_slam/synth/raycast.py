@@ -122,8 +122,8 @@ class RoomBox(Primitive):
 
     def face(self, origin, dirs):
         """Index 0..5 of the face each ray leaves through (-x, +x, -y, +y, -z, +z)."""
-        exits = np.stack(self._exits(origin, (dirs[:, 0], dirs[:, 1], dirs[:, 2])), axis=1)
-        axis = exits.argmin(axis=1)
+        tx, ty, tz = self._exits(origin, (dirs[:, 0], dirs[:, 1], dirs[:, 2]))
+        axis = np.where((tx <= ty) & (tx <= tz), 0, np.where(ty <= tz, 1, 2))
         positive = np.take_along_axis(dirs, axis[:, None], axis=1)[:, 0] > 0
         return axis * 2 + positive.astype(np.int64)
 
@@ -168,8 +168,9 @@ def _orthonormal(rotation) -> np.ndarray:
 class Box(Primitive):
     """An oriented box: centre, rotation (columns = box axes in the world) and half sizes.
 
-    One texture covers all faces; a face's surface coordinates are its two in-plane local
-    coordinates measured from the box corner.
+    One texture covers all faces. A side face's surface coordinates run to the right and
+    downwards as seen from outside (so text reads upright); the top and bottom faces use the local
+    (x, y) measured from the box corner.
     """
 
     def __init__(self, centre, half, texture: Texture, rotation=None):
@@ -213,8 +214,15 @@ class Box(Primitive):
         n_local[np.arange(len(axis)), axis] = sign
         normals = _mul(n_local, self.rotation.T)
         rel = local + self.half
-        s = np.where(axis == 0, rel[:, 1], rel[:, 0])
-        r = np.where(axis == 2, rel[:, 1], rel[:, 2])
+        top_down = self.half[2] - local[:, 2]
+        # Side faces read upright and unmirrored from outside (s to the viewer's right, r down);
+        # the top and bottom faces use local (x, y).
+        s = np.select(
+            [(axis == 0) & (sign > 0), axis == 0, (axis == 1) & (sign > 0), axis == 1],
+            [rel[:, 1], self.half[1] - local[:, 1], self.half[0] - local[:, 0], rel[:, 0]],
+            rel[:, 0],
+        )
+        r = np.where(axis == 2, rel[:, 1], top_down)
         return normals, self.texture.sample(s, r), local
 
     def world_from_local(self, local):
@@ -390,13 +398,14 @@ def zbuffer(
     depth: Optional[np.ndarray] = None,
     prim: Optional[np.ndarray] = None,
     id_offset: int = 0,
+    dirs: Optional[tuple] = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Ray-cast ``primitives`` into a z-buffer (optionally continuing an existing one).
 
     Returns (depth (H, W), primitive index (H, W), -1 = none) with indices offset by
     ``id_offset``. A pixel takes a primitive only where it is strictly nearer, so the first-drawn
     surface wins ties. Each primitive is tested only inside the screen rectangle of its bounding
-    points.
+    points. ``dirs`` may pass precomputed ``world_dirs``.
     """
     shape = (camera.height, camera.width)
     if depth is None:
@@ -404,7 +413,7 @@ def zbuffer(
         prim = np.full(shape, -1, dtype=np.int32)
     assert prim is not None
     origin = world_from_camera[:3, 3].astype(np.float64)
-    d = world_dirs(camera, world_from_camera)
+    d = dirs if dirs is not None else world_dirs(camera, world_from_camera)
     camera_from_world = np.linalg.inv(world_from_camera)
     for index, primitive in enumerate(primitives):
         if primitive.encloses_camera:

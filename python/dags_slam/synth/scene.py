@@ -238,6 +238,18 @@ def _path_free(layout: Layout, a: np.ndarray, b: np.ndarray, skip_end: float = 0
     return True
 
 
+def _route(layout: Layout, rng, a: np.ndarray, b: np.ndarray,
+           skip_end: float = 0.0) -> Optional[list[np.ndarray]]:
+    """Waypoints from a to b: straight when free, else via one free intermediate point."""
+    if _path_free(layout, a, b, skip_end):
+        return [b]
+    for _ in range(60):
+        via = _random_free_point(layout, rng, in_view=0.5)
+        if _path_free(layout, a, via) and _path_free(layout, via, b, skip_end):
+            return [via, b]
+    return None
+
+
 def walker_script(layout: Layout, rng, duration: float, speed: float,
                   chair: Optional[Chair]) -> Script:
     """Walk between free points, turn, stop and start again; sit on ``chair`` now and then."""
@@ -250,7 +262,7 @@ def walker_script(layout: Layout, rng, duration: float, speed: float,
     def turn_to(target_heading):
         nonlocal heading, t
         diff = (target_heading - heading + np.pi) % (2 * np.pi) - np.pi
-        dur = abs(diff) / 2.0 + 0.3
+        dur = abs(diff) / 3.0 + 0.3  # ~170 deg/s, as people turn on the spot
         script.segments.append(("turn", dur, {"to": heading + diff}))
         heading += diff
         t += dur
@@ -266,10 +278,13 @@ def walker_script(layout: Layout, rng, duration: float, speed: float,
 
     while t < duration:
         roll = rng.random()
-        if chair is not None and roll < (0.35 if not seated_once else 0.15) and t > 2.0:
+        if (chair is not None and roll < (0.45 if not seated_once else 0.2) and t > 1.0
+                and np.linalg.norm(pos - chair.stand_point) > 0.5):
             stand = chair.stand_point
-            if _path_free(layout, pos, stand, skip_end=0.45):
-                walk_to(stand)
+            route = _route(layout, rng, pos, stand, skip_end=0.45)
+            if route is not None:
+                for waypoint in route:
+                    walk_to(waypoint)
                 turn_to(chair.facing)
                 script.segments.append(("stop", 0.4, {}))
                 script.segments.append(("sit_down", 1.3, {"to": chair.seat}))
@@ -280,7 +295,7 @@ def walker_script(layout: Layout, rng, duration: float, speed: float,
                 pos = stand
                 seated_once = True
                 continue
-        if roll < 0.75:
+        if roll < 0.7:
             for _ in range(30):
                 target = _random_free_point(layout, rng, near=pos)
                 if _path_free(layout, pos, target):
@@ -450,9 +465,10 @@ class SyntheticScene:
         cam = self.camera
         shape = (cam.height, cam.width)
         n_static = len(self.static)
-        depth_s2, prim_s2 = zbuffer(cam, world_from_camera, self.static)
+        dirs_soa = world_dirs(cam, world_from_camera)
+        depth_s2, prim_s2 = zbuffer(cam, world_from_camera, self.static, dirs=dirs_soa)
         origin = world_from_camera[:3, 3]
-        dirs = np.stack([c.ravel() for c in world_dirs(cam, world_from_camera)], axis=1)
+        dirs = np.stack([c.ravel() for c in dirs_soa], axis=1)
         depth_s, prim_s = depth_s2.ravel(), prim_s2.ravel()
         n = depth_s.shape[0]
         normal = np.zeros((n, 3))
@@ -462,7 +478,7 @@ class SyntheticScene:
             normal[idx], albedo[idx] = nrm, alb
         points_s = origin + dirs * np.where(np.isfinite(depth_s), depth_s, 0.0)[:, None]
         rgb_s, cos_s = self.shade(points_s, normal, albedo, dirs)
-        lum_s = albedo @ _LUMA
+        lum_s = _luma(albedo)
 
         depth, prim = depth_s2.copy(), prim_s2.copy()
         instance = np.zeros(n, np.uint16)
@@ -470,7 +486,8 @@ class SyntheticScene:
         rgb, cos, lum, points = rgb_s.copy(), cos_s.copy(), lum_s.copy(), points_s.copy()
         if with_actors and self.actors.actors:
             prims, owner = self.actors.primitives(t)
-            zbuffer(cam, world_from_camera, prims, depth, prim, id_offset=n_static)
+            zbuffer(cam, world_from_camera, prims, depth, prim, id_offset=n_static,
+                    dirs=dirs_soa)
             depth, prim = depth.ravel(), prim.ravel()
             groups = list(group_pixels(prim, len(prims), offset=n_static))
             if groups:
@@ -482,13 +499,15 @@ class SyntheticScene:
                     pts = origin + dirs[idx] * depth[idx, None]
                     rgb[idx], cos[idx] = self.shade(pts, nrm, alb, dirs[idx])
                     points[idx] = pts
-                    lum[idx] = alb @ _LUMA
+                    lum[idx] = _luma(alb)
                     instance[idx] = owner[k]
                     velocity[idx] = (after[k].world_from_local(loc)
                                      - before[k].world_from_local(loc)) / (2 * dt)
         else:
             depth = depth.ravel()
-        speed = np.sqrt((velocity**2).sum(axis=1))
+        speed = np.zeros(n)
+        moving = np.nonzero(instance)[0]
+        speed[moving] = np.sqrt((velocity[moving] ** 2).sum(axis=1))
         return FrameRender(
             depth=depth.reshape(shape), rgb=rgb.reshape(shape + (3,)),
             instance=instance.reshape(shape), speed=speed.reshape(shape),
@@ -499,4 +518,5 @@ class SyntheticScene:
         )
 
 
-_LUMA = np.array([0.299, 0.587, 0.114])
+def _luma(rgb: np.ndarray) -> np.ndarray:
+    return 0.299 * rgb[:, 0] + 0.587 * rgb[:, 1] + 0.114 * rgb[:, 2]

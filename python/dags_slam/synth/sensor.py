@@ -67,51 +67,64 @@ class DepthModel:
         return out
 
     def shadow_mask(self, z: np.ndarray) -> np.ndarray:
-        """Pixels the projector cannot light: a nearer surface to their right blocks it."""
+        """Pixels the projector cannot light: a nearer surface to their right blocks it.
+
+        Pixel u is shadowed when some v > u on its row has D(v) - D(u) >= v - u (disparity D in
+        pixels), i.e. when max_{v > u} (D(v) - v) >= D(u) - u: one running maximum per row.
+        """
         bf = self.baseline_m * self.fx
         finite = np.isfinite(z) & (z > 0)
         disparity = np.where(finite, bf / np.where(finite, z, 1.0), 0.0)
-        shadow = np.zeros(z.shape, bool)
-        span = float(disparity.max() - disparity[finite].min()) if finite.any() else 0.0
-        for k in range(1, min(int(np.ceil(span)) + 1, z.shape[1])):
-            shadow[:, :-k] |= disparity[:, k:] - disparity[:, :-k] >= k
-        return shadow
+        f = disparity - np.arange(z.shape[1])[None, :]
+        suffix_max = np.maximum.accumulate(f[:, ::-1], axis=1)[:, ::-1]
+        beyond = np.full(z.shape, -np.inf)
+        beyond[:, :-1] = suffix_max[:, 1:]
+        return beyond >= f
+
+    def draw(self, shape, rng: np.random.Generator) -> dict:
+        """The per-frame random fields (drawn up front: the stream is content-independent)."""
+        return {
+            "gauss": rng.standard_normal(shape, dtype=np.float32),
+            "edge": rng.random(shape, dtype=np.float32),
+            "dark": rng.random(shape, dtype=np.float32),
+            "graze": rng.random(shape, dtype=np.float32),
+            "drop": rng.random(shape, dtype=np.float32),
+        }
 
     def apply(
         self, z: np.ndarray, cos_incidence: np.ndarray, albedo_lum: np.ndarray,
-        rng: np.random.Generator,
+        rng, noise: Optional[dict] = None,
     ) -> np.ndarray:
-        """Measured depth (float32 metres, 0 = missing) from the noise-free z-depth ``z``."""
+        """Measured depth (float32 metres, 0 = missing) from the noise-free z-depth ``z``.
+
+        ``rng`` is a ``numpy.random.Generator`` (or None when ``noise`` from ``draw`` is given,
+        which lets two renders of one frame share their noise).
+        """
+        noise = noise if noise is not None else self.draw(z.shape, rng)
         finite = np.isfinite(z)
         zf = np.where(finite, z, 0.0)
-        # Draw every random field up front so the stream does not depend on the image content.
-        gauss = rng.standard_normal(z.shape)
-        u_edge = rng.random(z.shape)
-        u_dark = rng.random(z.shape)
-        u_graze = rng.random(z.shape)
-        u_drop = rng.random(z.shape)
-        if not self.enabled:
-            out = zf
-            valid = finite & (zf >= self.depth_min) & (zf <= self.depth_max)
-            return np.where(valid, out, 0.0).astype(np.float32)
-        noisy = zf + self.sigma(zf) * gauss
-        out = self.quantise(np.maximum(noisy, 1e-3))
         valid = finite & (zf >= self.depth_min) & (zf <= self.depth_max)
-        holes = np.zeros(z.shape, bool)
+        if not self.enabled:
+            return np.where(valid, zf, 0.0).astype(np.float32)
+        noisy = zf + self.sigma(zf) * noise["gauss"]
+        out = self.quantise(np.maximum(noisy, 1e-3))
+        holes = noise["drop"] < self.dropout_prob
         if self.projector_shadow:
             holes |= self.shadow_mask(np.where(finite, z, np.inf))
         big = np.where(finite, zf, 1e3).astype(np.float32)
         jump = np.zeros(z.shape, np.float32)
-        jump[:, 1:] = np.maximum(jump[:, 1:], np.abs(big[:, 1:] - big[:, :-1]))
-        jump[:, :-1] = np.maximum(jump[:, :-1], np.abs(big[:, 1:] - big[:, :-1]))
-        jump[1:] = np.maximum(jump[1:], np.abs(big[1:] - big[:-1]))
-        jump[:-1] = np.maximum(jump[:-1], np.abs(big[1:] - big[:-1]))
+        dx = np.abs(big[:, 1:] - big[:, :-1])
+        dy = np.abs(big[1:] - big[:-1])
+        jump[:, 1:] = dx
+        jump[:, :-1] = np.maximum(jump[:, :-1], dx)
+        jump[1:] = np.maximum(jump[1:], dy)
+        jump[:-1] = np.maximum(jump[:-1], dy)
         edges = (jump > self.edge_relative * big).astype(np.uint8)
         edges = cv2.dilate(edges, np.ones((3, 3), np.uint8)).astype(bool)
-        holes |= edges & (u_edge < self.edge_hole_prob)
-        holes |= (albedo_lum < self.dark_albedo) & (u_dark < self.dark_hole_prob)
-        holes |= (np.abs(cos_incidence) < self.grazing_cos) & (u_graze < self.grazing_hole_prob)
-        holes |= u_drop < self.dropout_prob
+        holes |= edges & (noise["edge"] < self.edge_hole_prob)
+        holes |= (albedo_lum < self.dark_albedo) & (noise["dark"] < self.dark_hole_prob)
+        holes |= (np.abs(cos_incidence) < self.grazing_cos) & (
+            noise["graze"] < self.grazing_hole_prob)
         return np.where(valid & ~holes, out, 0.0).astype(np.float32)
 
 
@@ -131,11 +144,16 @@ class ColourModel:
         return float(1.0 + self.exposure_amplitude * (0.7 * np.sin(w * t + self.exposure_phase)
                                                       + 0.3 * np.sin(2.3 * w * t)))
 
-    def apply(self, rgb: np.ndarray, t: float, rng: np.random.Generator) -> np.ndarray:
-        """uint8 RGB from linear-ish colour in [0, 1]."""
-        noise = rng.standard_normal(rgb.shape).astype(np.float32)
-        out = rgb.astype(np.float32) * (255.0 * self.gain(t)) + self.noise_sigma * noise
-        return np.clip(np.round(out), 0, 255).astype(np.uint8)
+    def apply(self, rgb: np.ndarray, t: float, rng, noise: Optional[np.ndarray] = None
+              ) -> np.ndarray:
+        """uint8 RGB from colour in [0, 1]; ``noise`` (from ``draw``) replaces drawing from rng."""
+        noise = noise if noise is not None else self.draw(rgb.shape, rng)
+        out = rgb.astype(np.float32) * np.float32(255.0 * self.gain(t))
+        out += np.float32(self.noise_sigma) * noise
+        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+    def draw(self, shape, rng: np.random.Generator) -> np.ndarray:
+        return rng.standard_normal(shape, dtype=np.float32)
 
 
 def motion_blur(rgb: np.ndarray, du: np.ndarray, dv: np.ndarray, taps: int) -> np.ndarray:
