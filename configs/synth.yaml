@@ -19,7 +19,7 @@ camera_height: 1.35      # proposed: mean camera height above the floor (hand-he
 people: 2              # proposed: articulated walkers (TUM fr3 walking has two people)
 sitting: true          # proposed: walkers sit on the desk's chairs now and then
 walk_speed: 1.0        # proposed: m/s at full gait (indoor walking 0.8-1.3 m/s)
-person_tracking: false # preset person_tracking: one person kept 1.3 m ahead of the camera
+person_tracking: false # preset person_tracking: one person kept 1.15 m ahead of the camera
 balloon: false         # preset balloon: a drifting balloon, COCO class -1 (BONN balloon-like)
 carried_box: false     # preset moving_box: a walker carries a box, class -1 (BONN moving_box)
 cutouts: false         # preset people_photo: real RGBA person photos on cards

@@ -221,3 +221,42 @@ def test_dynamic_bit_implies_an_instance_moving_faster_than_1cm_per_s(walking_xy
                 still_instances += 1
                 assert not moving
     assert dynamic_frames > 10
+
+
+def test_static_cloud_is_a_dense_sample_of_the_visible_static_surfaces(walking_xyz):
+    from scipy.spatial import cKDTree
+
+    cloud = read_point_cloud(walking_xyz / "static_cloud.ply")
+    tree = cKDTree(cloud)
+    # <= 1 cm spacing: every point has a neighbour within 1 cm (grid step on each surface).
+    sample = cloud[:: max(1, len(cloud) // 20000)]
+    dist, _ = tree.query(sample, k=2)
+    assert dist[:, 1].max() <= 0.01 + 1e-6
+    # Complete: what frame 0 sees of the static scene (noise-free) lies on the cloud.
+    seq = prepare("walking_xyz", frames=FRAMES, size=SIZE, seed=0)
+    fr = seq.render(0, with_actors=False)
+    pose, cam = seq.poses[0], seq.camera
+    v, u = np.nonzero(np.isfinite(fr.static_depth) & (fr.static_depth < 5.0))
+    z = fr.static_depth[v, u]
+    pc = np.stack([(u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z], axis=1)
+    world = pc @ pose[:3, :3].T + pose[:3, 3]
+    near, _ = tree.query(world)
+    assert np.mean(near < 0.0075) > 0.99  # half the grid diagonal ~ 0.71 cm
+    assert np.isfinite(cloud).all()
+
+
+def test_motion_blur_smears_fast_rotations_and_is_off_by_default():
+    sharp = prepare("walking_rpy", frames=240, size=(160, 120), seed=0, motion_blur=False,
+                    rgb_noise_sigma=0.0)
+    blurred = prepare("walking_rpy", frames=240, size=(160, 120), seed=0, rgb_noise_sigma=0.0)
+    assert prepare("walking_xyz", frames=2, size=(32, 24)).cfg.motion_blur is False
+    assert blurred.cfg.motion_blur is True
+    # The frame where the camera turns fastest.
+    rot = sharp.poses[:, :3, :3]
+    cos = (np.einsum("nij,nij->n", rot[1:], rot[:-1]) - 1) / 2
+    i = int(np.argmin(cos)) + 1
+    a = sharp.sensor(i).rgb.astype(np.float32)
+    b = blurred.sensor(i).rgb.astype(np.float32)
+    lap_a = cv2.Laplacian(cv2.cvtColor(a, cv2.COLOR_RGB2GRAY), cv2.CV_32F).var()
+    lap_b = cv2.Laplacian(cv2.cvtColor(b, cv2.COLOR_RGB2GRAY), cv2.CV_32F).var()
+    assert lap_b < 0.8 * lap_a

@@ -126,7 +126,7 @@ PRESET_HELP = {
     "walking_rpy": "two people; camera mostly rotating (TUM fr3 walking_rpy), motion blur",
     "walking_halfsphere": "two people; camera on a half-sphere, motion blur, exposure drift",
     "crowd": "five people walking through the view, exposure drift",
-    "person_tracking": "one person kept ~1.3 m ahead of the camera (fills up to ~50% of view)",
+    "person_tracking": "one person kept ~1.15 m ahead of the camera (fills up to ~50% of view)",
     "balloon": "a drifting balloon (class -1) and one person (BONN balloon-like)",
     "moving_box": "a person carrying a box (box class -1) (BONN moving_box-like)",
     "people_photo": "real person photos on cards (needs --people-dir), detectable by COCO models",

@@ -40,7 +40,7 @@ def mask_colour(instance: np.ndarray, dynamic: np.ndarray) -> np.ndarray:
     return img
 
 
-def sheet(presets: Sequence[str], times: Sequence[float], size=(200, 150), seed=0,
+def sheet(presets: Sequence[str], times: Sequence[float], size=(192, 144), seed=0,
           people_dir: Optional[Path] = None) -> np.ndarray:
     w, h = size
     rows = []
@@ -67,7 +67,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("docs/synth_contact_sheet.png"))
     parser.add_argument("--presets", nargs="*", default=list(PRESETS))
     parser.add_argument("--times", nargs="*", type=float, default=[3.0, 9.0])
-    parser.add_argument("--size", default="200x150")
+    parser.add_argument("--size", default="192x144")
     parser.add_argument("--people-dir", type=Path, default=None)
     args = parser.parse_args(argv)
     w, h = (int(v) for v in args.size.lower().split("x"))

@@ -374,7 +374,7 @@ def build_actors(cfg: SynthConfig, layout: Layout, rng: np.random.Generator, t_b
         return person
 
     if cfg.person_tracking:
-        table = follower_table(camera_position, camera_forward, t_begin, t_end + 1.0, 1.3,
+        table = follower_table(camera_position, camera_forward, t_begin, t_end + 1.0, 1.15,
                                cfg.walk_speed)
         actors.append(Person(rng, table, height=1.78))
     for _ in range(cfg.people):
