@@ -205,3 +205,13 @@ def test_procedural_trajectories_have_their_sequence_character():
     assert static[0] < 0.05 and static[0] < xyz[0] / 5
     assert rpy[1] > 3 * xyz[1] and rpy[0] < xyz[0]
     assert half[0] > 0.1 and half[1] > 5
+
+
+def test_intrinsics_scale_with_the_width_and_keep_square_pixels():
+    cfg = SynthConfig()
+    cam = gen.scaled_intrinsics(cfg, 320, 240)
+    assert (cam.fx, cam.fy) == (cfg.fx / 2, cfg.fy / 2)
+    assert (cam.cx, cam.cy) == ((cfg.cx + 0.5) / 2 - 0.5, (cfg.cy + 0.5) / 2 - 0.5)
+    wide = gen.scaled_intrinsics(cfg, 640, 360)
+    assert (wide.fx, wide.fy) == (cfg.fx, cfg.fy)
+    assert wide.cy == pytest.approx((cfg.cy + 0.5) * 0.75 - 0.5)

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
+import cv2
 import numpy as np
 
 from dags_slam.synth import textures as tex
@@ -190,7 +191,7 @@ class Person(Actor):
             int(rng.integers(4))
         ]
         self.shirt = tex.fabric(rng, size_m=0.8)
-        self.pants = tex.fabric(rng, colour=tex._colour(rng, 20, 140), pattern="plain")
+        self.pants = tex.fabric(rng, colour=tex.random_colour(rng, 20, 140), pattern="plain")
         self.skin = tex.plain(skin, rng, strength=0.08)
         self.shoes = tex.plain((25, 22, 20), rng, strength=0.3)
         self.head = self._head_texture(rng, skin, self.scale)
@@ -198,13 +199,11 @@ class Person(Actor):
     @staticmethod
     def _head_texture(rng, skin, scale: float) -> Texture:
         """Skin with hair on the crown, back and sides, and a face looking along +x."""
-        import cv2
-
         radius_xy, radius_z = 0.1 * scale, 0.12 * scale
         width = int(np.ceil(2 * np.pi * radius_xy / tex.TEXEL_M))
         height = int(np.ceil(np.pi * radius_z / tex.TEXEL_M))
         img = tex.plain(skin, rng, size_m=0.7, strength=0.06).image[:height, :width].copy()
-        hair = tex._colour(rng, 10, 90)
+        hair = tex.random_colour(rng, 10, 90)
         img[: int(height * 0.32)] = hair  # the crown (small r = near the top of the head)
         face = width // 2  # lon = 0 -> s = pi * radius_xy
         half = width // 6
@@ -234,7 +233,7 @@ class Person(Actor):
         k = self.scale
 
         def world(p):
-            return origin + rot @ (np.asarray(p) * 1.0)
+            return origin + rot @ np.asarray(p)
 
         lateral = rot[:, 1]
         pelvis_h = (0.93 - 0.025 * amp * abs(np.cos(phase))) * (1 - sit) + 0.56 * sit
@@ -315,7 +314,7 @@ class Balloon(Actor):
         self.freqs = rng.uniform(0.15, 0.45, size=(3, 2)) * 2 * np.pi
         self.phases = rng.uniform(0, 2 * np.pi, size=(3, 2))
         self.spin = rng.uniform(0.4, 0.9)
-        colour = tex._colour(rng, 150, 255)
+        colour = tex.random_colour(rng, 150, 255)
         self.texture = tex.fabric(rng, colour=colour, pattern="logo", size_m=1.0)
 
     def centre(self, t):

@@ -73,13 +73,18 @@ def find_tum_trajectory(name: str) -> Optional[Path]:
 
 
 def scaled_intrinsics(cfg: SynthConfig, width: int, height: int) -> Camera:
-    """TUM fr3 intrinsics rescaled to ``width`` x ``height`` (pixel centres at integers)."""
-    sx, sy = width / 640.0, height / 480.0
+    """TUM fr3 intrinsics for a ``width`` x ``height`` image (pixel centres at integers).
+
+    The focal lengths scale with the width (pixels stay as square as TUM's); the principal
+    point keeps its relative position, so another aspect ratio crops or extends the view
+    vertically instead of stretching it.
+    """
+    s = width / 640.0
     return Camera(
-        cfg.fx * sx,
-        cfg.fy * sy,
-        (cfg.cx + 0.5) * sx - 0.5,
-        (cfg.cy + 0.5) * sy - 0.5,
+        cfg.fx * s,
+        cfg.fy * s,
+        (cfg.cx + 0.5) * s - 0.5,
+        (cfg.cy + 0.5) * height / 480.0 - 0.5,
         width,
         height,
     )

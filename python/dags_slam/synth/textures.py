@@ -56,7 +56,7 @@ def value_noise(rng: np.random.Generator, shape, octaves=5, base=4) -> np.ndarra
     return out / max(float(out.max()), 1e-6)
 
 
-def _colour(rng: np.random.Generator, lo=30, hi=230) -> tuple[int, int, int]:
+def random_colour(rng: np.random.Generator, lo=30, hi=230) -> tuple[int, int, int]:
     return tuple(int(c) for c in rng.integers(lo, hi, size=3))
 
 
@@ -76,10 +76,10 @@ def _text(img, rng, x, y, scale, colour, thickness=None):
 def poster(rng: np.random.Generator, w: int, h: int) -> np.ndarray:
     """A poster: coloured background, shapes, a headline and lines of small text."""
     img = np.empty((h, w, 3), np.uint8)
-    img[:] = _colour(rng, 120, 250)
+    img[:] = random_colour(rng, 120, 250)
     for _ in range(int(rng.integers(4, 10))):
         kind = int(rng.integers(3))
-        c = _colour(rng)
+        c = random_colour(rng)
         if kind == 0:
             x0, y0 = int(rng.integers(0, w)), int(rng.integers(0, h))
             cv2.rectangle(img, (x0, y0), (x0 + int(rng.integers(10, w // 2)),
@@ -102,12 +102,12 @@ def wall(rng: np.random.Generator, width_m: float, height_m: float, posters=4) -
     w = int(np.ceil(width_m / TEXEL_M))
     h = int(np.ceil(height_m / TEXEL_M))
     noise = value_noise(rng, (h, w), octaves=6, base=3)
-    img = _tint(noise, _colour(rng, 150, 235), 0.18)
+    img = _tint(noise, random_colour(rng, 150, 235), 0.18)
     # A faint plaster speckle (fine texture for close-up ORB corners).
     speck = rng.random((h, w)) < 0.01
     img[speck] = (img[speck] * 0.7).astype(np.uint8)
     skirting = int(0.1 / TEXEL_M)
-    img[h - skirting :] = _colour(rng, 40, 120)
+    img[h - skirting :] = random_colour(rng, 40, 120)
     for _ in range(posters):
         pw = int(rng.uniform(0.45, 1.1) / TEXEL_M)
         ph = int(rng.uniform(0.45, 0.9) / TEXEL_M)
@@ -126,7 +126,7 @@ def floor(rng: np.random.Generator, size_m: float) -> Texture:
     """Wooden planks with grain, seams and knots."""
     n = int(np.ceil(size_m / TEXEL_M))
     plank = int(0.18 / TEXEL_M)
-    base = np.asarray(_colour(rng, 90, 170), np.float32)
+    base = np.asarray(random_colour(rng, 90, 170), np.float32)
     grain = value_noise(rng, (n, n // 8 + 1), octaves=4, base=6)
     grain = cv2.resize(grain, (n, n), interpolation=cv2.INTER_LINEAR)
     fine = value_noise(rng, (n, n), octaves=6, base=8)
@@ -164,7 +164,7 @@ def wood(rng: np.random.Generator, size_m=1.0) -> Texture:
     g = value_noise(rng, (n, n // 16 + 1), octaves=4, base=5)
     g = cv2.resize(g, (n, n), interpolation=cv2.INTER_LINEAR)
     fine = value_noise(rng, (n, n), octaves=5, base=12)
-    colour = np.asarray(_colour(rng, 80, 190), np.float32)
+    colour = np.asarray(random_colour(rng, 80, 190), np.float32)
     img = colour * (0.6 + 0.5 * g[..., None] + 0.2 * fine[..., None])
     return Texture(np.clip(img, 0, 255).astype(np.uint8), TEXEL_M)
 
@@ -178,7 +178,7 @@ def books(rng: np.random.Generator, width_m: float, height_m: float) -> Texture:
     while x < w:
         bw = int(rng.integers(5, 14))
         bh = int(h * rng.uniform(0.7, 1.0))
-        c = _colour(rng, 20, 240)
+        c = random_colour(rng, 20, 240)
         img[h - bh :, x : x + bw] = c
         img[h - bh + 4 : h - bh + 6, x : x + bw] = (230, 210, 80)
         x += bw + int(rng.integers(0, 2))
@@ -208,11 +208,11 @@ def fabric(rng: np.random.Generator, colour=None, pattern: str | None = None, si
            texel_m=TEXEL_M) -> Texture:
     """Cloth: plain, striped, checked or with a printed logo (for shirts, trousers, chairs)."""
     n = int(np.ceil(size_m / texel_m))
-    colour = colour if colour is not None else _colour(rng, 30, 220)
+    colour = colour if colour is not None else random_colour(rng, 30, 220)
     noise = value_noise(rng, (n, n), octaves=5, base=8)
     img = _tint(noise, colour, 0.25)
     pattern = pattern or ("plain", "stripes", "checks", "logo")[int(rng.integers(4))]
-    second = _colour(rng, 20, 240)
+    second = random_colour(rng, 20, 240)
     if pattern == "stripes":
         period = int(rng.integers(8, 20))
         for y in range(0, n, period):
@@ -244,6 +244,6 @@ def screen(rng: np.random.Generator, w_m=0.55, h_m=0.35) -> Texture:
     for _ in range(4):
         x0, y0 = int(rng.integers(0, w - 30)), int(rng.integers(0, h - 20))
         x1, y1 = min(w - 1, x0 + int(rng.integers(30, w // 2))), min(h - 1, y0 + 40)
-        cv2.rectangle(img, (x0, y0), (x1, y1), _colour(rng, 100, 250), -1)
+        cv2.rectangle(img, (x0, y0), (x1, y1), random_colour(rng, 100, 250), -1)
         _text(img, rng, x0 + 2, y0 + 14, 0.4, (0, 0, 0), 1)
     return Texture(img, TEXEL_M)
