@@ -215,3 +215,17 @@ def test_intrinsics_scale_with_the_width_and_keep_square_pixels():
     wide = gen.scaled_intrinsics(cfg, 640, 360)
     assert (wide.fx, wide.fy) == (cfg.fx, cfg.fy)
     assert wide.cy == pytest.approx((cfg.cy + 0.5) * 0.75 - 0.5)
+
+
+@pytest.mark.parametrize("preset", ["walking_xyz", "walking_halfsphere"])
+def test_frames_carry_orb_features_everywhere(preset):
+    import cv2
+
+    seq = prepare(preset, frames=300, size=(320, 240), seed=0)
+    orb = cv2.ORB_create(nfeatures=1200)
+    for i in (0, 150, 299):
+        grey = cv2.cvtColor(seq.sensor(i).rgb, cv2.COLOR_RGB2GRAY)
+        points = np.array([k.pt for k in orb.detect(grey, None)])
+        assert len(points) > 500
+        cells = {(int(x // 80), int(y // 60)) for x, y in points}  # a 4x4 grid
+        assert len(cells) >= 12
