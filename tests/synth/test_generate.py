@@ -229,3 +229,20 @@ def test_frames_carry_orb_features_everywhere(preset):
         assert len(points) > 500
         cells = {(int(x // 80), int(y // 60)) for x, y in points}  # a 4x4 grid
         assert len(cells) >= 12
+
+
+@pytest.mark.parametrize("name", ["walking_xyz", "walking_static", "walking_rpy",
+                                  "walking_halfsphere"])
+def test_the_room_keeps_textured_structure_in_range_along_the_trajectories(name, tum_gt,
+                                                                            monkeypatch):
+    path = tum_gt / f"rgbd_dataset_freiburg3_{name}-groundtruth.txt"
+    real = prepare("static", size=(64, 48), trajectory=path)
+    monkeypatch.setattr(gen, "tum_gt_dirs", lambda: [])
+    procedural = prepare(name, size=(64, 48), people=0)
+    assert procedural.source["source"] == "procedural"
+    for seq in (real, procedural):
+        for i in range(0, len(seq), 45):
+            fr = seq.render(i, with_actors=False)
+            in_range = (fr.static_depth >= 0.5) & (fr.static_depth <= 4.5)
+            assert in_range.mean() > 0.6, (name, i, in_range.mean())
+            assert fr.static_rgb.std() > 0.05  # textured, not a blank wall

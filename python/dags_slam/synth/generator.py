@@ -57,8 +57,11 @@ def tum_gt_dirs() -> list[Path]:
 
 
 def default_people_dir() -> Optional[Path]:
-    for base in (Path.cwd().parent, Path(__file__).resolve().parents[4]):
-        candidate = base / "shared" / "data" / "images" / "people"
+    """``$DAGS_SHARED/data/images/people`` or ``../shared/data/images/people`` where present."""
+    bases = [Path(os.environ["DAGS_SHARED"])] if os.environ.get("DAGS_SHARED") else []
+    bases += [Path.cwd().parent / "shared", Path(__file__).resolve().parents[4] / "shared"]
+    for base in bases:
+        candidate = base / "data" / "images" / "people"
         if candidate.is_dir():
             return candidate
     return None
