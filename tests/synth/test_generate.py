@@ -246,3 +246,17 @@ def test_the_room_keeps_textured_structure_in_range_along_the_trajectories(name,
             in_range = (fr.static_depth >= 0.5) & (fr.static_depth <= 4.5)
             assert in_range.mean() > 0.6, (name, i, in_range.mean())
             assert fr.static_rgb.std() > 0.05  # textured, not a blank wall
+
+
+def test_output_folder_rules(tmp_path):
+    out = generate("static", tmp_path / "s", frames=3, size=TINY, cloud_views=1)
+    stale = out / "rgb" / "stale.png"
+    stale.write_bytes(b"x")
+    generate("static", out, frames=2, size=TINY, cloud_views=1)  # replaces an earlier output
+    assert not stale.exists() and len(open_sequence(out)) == 2
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    with pytest.raises(DatasetError, match="not empty"):
+        generate("static", foreign, frames=2, size=TINY)
+    assert (foreign / "notes.txt").read_text() == "keep me"

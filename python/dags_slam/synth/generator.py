@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -282,7 +283,7 @@ class SensorFrame:
     dynamic: np.ndarray  # (H, W) uint8, 255 = moving surface
 
 
-class Sequence:
+class SynthSequence:
     """A prepared synthetic sequence: camera, scene-frame poses, scene and sensor models.
 
     ``render(i)`` is the noise-free ray-cast of frame i (``FrameRender``); ``sensor(i)`` applies
@@ -422,7 +423,7 @@ def prepare(
     start: float = 0.0,
     people_dir: Optional[Path] = None,
     **overrides,
-) -> Sequence:
+) -> SynthSequence:
     """Set a sequence up without writing anything (``generate`` renders and writes it)."""
     cfg = preset_config(preset, overrides)
     width, height = int(size[0]), int(size[1])
@@ -432,7 +433,7 @@ def prepare(
     ts = _window(stamps, float(start), frames, cfg.fps, source.get("path", "trajectory"))
     source.update(start_s=float(start), first_timestamp=float(ts[0]))
     camera = scaled_intrinsics(cfg, width, height)
-    return Sequence(preset, cfg, seed, camera, stamps, poses_in, ts, source, people_dir)
+    return SynthSequence(preset, cfg, seed, camera, stamps, poses_in, ts, source, people_dir)
 
 
 def generate(
@@ -456,9 +457,7 @@ def generate(
     seq = prepare(preset, frames, size, seed, trajectory, start, people_dir, **overrides)
     cfg, camera, ts, poses = seq.cfg, seq.camera, seq.timestamps, seq.poses
     width, height = camera.width, camera.height
-    out = Path(out)
-    for sub in ("rgb", "depth", "masks", "dynamic", "static/rgb", "static/depth"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
+    out = _prepare_output(Path(out))
     png = [cv2.IMWRITE_PNG_COMPRESSION, int(cfg.png_compression)]
     view_every = max(1, int(np.ceil(len(ts) / max(cfg.cloud_views, 1))))
     cloud_poses, cloud_depths = [], []
@@ -564,6 +563,31 @@ def _json_default(obj):
     if isinstance(obj, (np.floating, np.integer)):
         return obj.item()
     raise TypeError(type(obj))
+
+
+_OUTPUT_DIRS = ("rgb", "depth", "masks", "dynamic", "static")
+_OUTPUT_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt", "intrinsics.yaml", "static_cloud.ply",
+                 "synth.json")
+
+
+def _prepare_output(out: Path) -> Path:
+    """Create ``out``; an earlier synth output there is replaced, any other content refused."""
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / "synth.json").is_file():
+            raise DatasetError(
+                f"{out}: folder is not empty and holds no synth.json; refusing to write a "
+                "sequence into it (choose a new or empty folder)"
+            )
+        for name in _OUTPUT_DIRS:
+            if (out / name).is_dir():
+                shutil.rmtree(out / name)
+        for name in _OUTPUT_FILES:
+            (out / name).unlink(missing_ok=True)
+    for sub in ("rgb", "depth", "masks", "dynamic", "static/rgb", "static/depth"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    return out
 
 
 def _write_png(path: Path, image: np.ndarray, params) -> None:
