@@ -260,3 +260,16 @@ def test_output_folder_rules(tmp_path):
     with pytest.raises(DatasetError, match="not empty"):
         generate("static", foreign, frames=2, size=TINY)
     assert (foreign / "notes.txt").read_text() == "keep me"
+
+
+def test_synth_never_needs_the_compiled_core():
+    import subprocess
+    import sys
+
+    code = ("import sys; from dags_slam.synth import prepare; "
+            "prepare('walking_xyz', frames=2, size=(32, 24)).sensor(0); "
+            "print('dags_slam._core' in sys.modules)")
+    env = {"PYTHONPATH": str(REPO / "python"), "PATH": "/usr/bin:/bin"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         cwd=REPO, check=True)
+    assert out.stdout.strip() == "False"

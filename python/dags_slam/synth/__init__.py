@@ -7,11 +7,20 @@ ground-truth instance masks, dynamic masks, actor-free renders and the static ge
 
     from dags_slam.synth import generate, PRESETS
     generate("walking_xyz", Path("out/wxyz"), frames=60, size=(320, 240), seed=0)
+    seq = prepare("walking_xyz", frames=60)   # in memory: seq.render(i), seq.sensor(i)
 
 The renderer is independent of the project's Gaussian rasteriser and is deterministic for a seed.
 """
 
 from dags_slam.synth.config import PRESET_HELP, PRESETS, SynthConfig, preset_config
-from dags_slam.synth.generator import generate
+from dags_slam.synth.generator import SynthSequence, generate, prepare
 
-__all__ = ["PRESETS", "PRESET_HELP", "SynthConfig", "generate", "preset_config"]
+__all__ = [
+    "PRESETS",
+    "PRESET_HELP",
+    "SynthConfig",
+    "SynthSequence",
+    "generate",
+    "prepare",
+    "preset_config",
+]
