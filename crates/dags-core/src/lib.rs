@@ -6,5 +6,6 @@
 
 pub mod error;
 pub mod geometry;
+pub mod mp;
 
 pub use error::{CoreError, CoreResult};

@@ -1,0 +1,290 @@
+//! Gaussian–feature association over the pyramid (paper §A, Eq. N^s(G); SPEC: r_s = r_0·1.2^s,
+//! weight exp(−d²/2σ_s²), σ_s = r_s/2), through a spatial hash.
+//!
+//! The image is cut into square cells; every feature is copied into each cell its association
+//! disk (radius r_s of its level) overlaps. A Gaussian then reads only the one cell holding its
+//! projected mean, and tests the few candidates there. Copies (not indices) keep a cell's
+//! candidates contiguous in memory: with 1500 features the whole table stays in L2 cache, which
+//! is what lets one update scale to a million Gaussians.
+
+use super::config::MpConfig;
+use super::equations::association_weight;
+use super::observation::FeatureMp;
+use super::types::FeatureObservation;
+
+/// What the Gaussian side needs of a feature.
+#[derive(Debug, Clone, Copy)]
+pub struct AssociatedFeature {
+    pub u: f32,
+    pub v: f32,
+    /// r_s².
+    pub radius_sq: f32,
+    /// σ_s of the weight kernel.
+    pub sigma: f32,
+    /// Fused M_p.
+    pub m: f32,
+    /// e(p) or NaN.
+    pub e: f32,
+}
+
+/// Spatial hash of features over the image.
+#[derive(Debug, Clone)]
+pub struct FeatureGrid {
+    cell: f32,
+    nx: usize,
+    ny: usize,
+    /// Cell c's features are `items[starts[c]..starts[c + 1]]`.
+    starts: Vec<u32>,
+    items: Vec<AssociatedFeature>,
+}
+
+/// Per-Gaussian sums over N(G).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Association {
+    pub count: u32,
+    pub weight_sum: f32,
+    pub weighted_m_sum: f32,
+    pub m_sum: f32,
+    pub m_sq_sum: f32,
+    pub e_count: u32,
+    pub e_sum: f32,
+    pub e_sq_sum: f32,
+}
+
+impl Association {
+    /// M̂_G = Σ w M_p / Σ w (None when N(G) is empty).
+    pub fn observation(&self) -> Option<f32> {
+        (self.count > 0 && self.weight_sum > 0.0)
+            .then(|| (self.weighted_m_sum / self.weight_sum).clamp(0.0, 1.0))
+    }
+
+    /// Population Var({M_p}) over N(G).
+    pub fn mp_variance(&self) -> f32 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let n = self.count as f32;
+        let mean = self.m_sum / n;
+        (self.m_sq_sum / n - mean * mean).max(0.0)
+    }
+
+    /// σ_e,G = population Std({e(p)}) over N(G) (0 without errors).
+    pub fn error_std(&self) -> f32 {
+        if self.e_count == 0 {
+            return 0.0;
+        }
+        let n = self.e_count as f32;
+        let mean = self.e_sum / n;
+        (self.e_sq_sum / n - mean * mean).max(0.0).sqrt()
+    }
+}
+
+impl FeatureGrid {
+    /// Builds the hash for a `width × height` image from the features that are `used`.
+    pub fn build(
+        cfg: &MpConfig,
+        width: usize,
+        height: usize,
+        features: &[FeatureObservation],
+        mps: &[FeatureMp],
+    ) -> Self {
+        let cell = cfg.association.grid_cell_px;
+        let nx = ((width as f32 / cell).ceil() as usize).max(1);
+        let ny = ((height as f32 / cell).ceil() as usize).max(1);
+        let ncells = nx * ny;
+        let mut entries: Vec<(AssociatedFeature, [usize; 4])> = Vec::new();
+        for (f, mp) in features.iter().zip(mps) {
+            if !mp.used {
+                continue;
+            }
+            let (r, sigma) = cfg.level_radius(f.level);
+            let span = |c: f32, n: usize| {
+                let lo = ((c - r) / cell).floor().max(0.0) as usize;
+                let hi = ((c + r) / cell).floor();
+                if hi < 0.0 || lo >= n {
+                    None
+                } else {
+                    Some((lo, (hi as usize).min(n - 1)))
+                }
+            };
+            if let (Some((x0, x1)), Some((y0, y1))) = (span(f.uv[0], nx), span(f.uv[1], ny)) {
+                let item = AssociatedFeature {
+                    u: f.uv[0],
+                    v: f.uv[1],
+                    radius_sq: r * r,
+                    sigma,
+                    m: mp.m,
+                    e: f.reprojection_error.unwrap_or(f32::NAN),
+                };
+                entries.push((item, [x0, x1, y0, y1]));
+            }
+        }
+        let mut counts = vec![0u32; ncells + 1];
+        for (_, [x0, x1, y0, y1]) in &entries {
+            for y in *y0..=*y1 {
+                for x in *x0..=*x1 {
+                    counts[y * nx + x + 1] += 1;
+                }
+            }
+        }
+        for c in 1..=ncells {
+            counts[c] += counts[c - 1];
+        }
+        let starts = counts;
+        let mut fill = starts.clone();
+        let placeholder = AssociatedFeature {
+            u: 0.0,
+            v: 0.0,
+            radius_sq: -1.0,
+            sigma: 1.0,
+            m: 0.0,
+            e: f32::NAN,
+        };
+        let mut items = vec![placeholder; starts[ncells] as usize];
+        for (item, [x0, x1, y0, y1]) in &entries {
+            for y in *y0..=*y1 {
+                for x in *x0..=*x1 {
+                    let c = y * nx + x;
+                    items[fill[c] as usize] = *item;
+                    fill[c] += 1;
+                }
+            }
+        }
+        Self {
+            cell,
+            nx,
+            ny,
+            starts,
+            items,
+        }
+    }
+
+    /// Number of feature copies stored (for diagnostics).
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// The sums over N(G) for a Gaussian projecting to `uv`.
+    #[inline]
+    pub fn associate(&self, uv: [f32; 2]) -> Association {
+        let mut acc = Association::default();
+        let (x, y) = (uv[0] / self.cell, uv[1] / self.cell);
+        if !(x >= 0.0 && y >= 0.0) {
+            return acc;
+        }
+        let (cx, cy) = (x as usize, y as usize);
+        if cx >= self.nx || cy >= self.ny {
+            return acc;
+        }
+        let c = cy * self.nx + cx;
+        let range = self.starts[c] as usize..self.starts[c + 1] as usize;
+        for f in &self.items[range] {
+            let du = f.u - uv[0];
+            let dv = f.v - uv[1];
+            let d2 = du * du + dv * dv;
+            if d2 <= f.radius_sq {
+                let w = association_weight(d2, f.sigma);
+                acc.count += 1;
+                acc.weight_sum += w;
+                acc.weighted_m_sum += w * f.m;
+                acc.m_sum += f.m;
+                acc.m_sq_sum += f.m * f.m;
+                if f.e == f.e {
+                    acc.e_count += 1;
+                    acc.e_sum += f.e;
+                    acc.e_sq_sum += f.e * f.e;
+                }
+            }
+        }
+        acc
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mp::observation::feature_motion;
+    use approx::assert_abs_diff_eq;
+
+    fn feat(u: f32, v: f32, level: u8, e: Option<f32>) -> FeatureObservation {
+        FeatureObservation {
+            uv: [u, v],
+            level,
+            reprojection_error: e,
+        }
+    }
+
+    #[test]
+    fn association_radius_per_level_and_kernel_weights() {
+        let cfg = MpConfig::default();
+        // Level 0 feature 2 px away (inside r_0 = 3), level 0 feature 3.5 px away (outside),
+        // level 2 feature 4 px away (inside r_2 = 4.32, σ_2 = 2.16).
+        let f = [
+            feat(12.0, 10.0, 0, Some(1.0)),
+            feat(10.0, 13.5, 0, Some(1.0)),
+            feat(6.0, 10.0, 2, Some(3.0)),
+        ];
+        let mps = feature_motion(&cfg, &f, None);
+        let grid = FeatureGrid::build(&cfg, 64, 48, &f, &mps);
+        let a = grid.associate([10.0, 10.0]);
+        assert_eq!(a.count, 2);
+        let w0 = (-4.0f32 / (2.0 * 1.5 * 1.5)).exp();
+        let w2 = (-16.0f32 / (2.0 * 2.16 * 2.16)).exp();
+        assert_abs_diff_eq!(a.weight_sum, w0 + w2, epsilon = 1e-5);
+        let expected = (w0 * mps[0].m + w2 * mps[2].m) / (w0 + w2);
+        assert_abs_diff_eq!(a.observation().unwrap(), expected, epsilon = 1e-6);
+        // σ_e,G over {1, 3} = 1.
+        assert_abs_diff_eq!(a.error_std(), 1.0, epsilon = 1e-5);
+        let mean = (mps[0].m + mps[2].m) / 2.0;
+        let var = ((mps[0].m - mean).powi(2) + (mps[2].m - mean).powi(2)) / 2.0;
+        assert_abs_diff_eq!(a.mp_variance(), var, epsilon = 1e-5);
+    }
+
+    #[test]
+    fn grid_matches_brute_force() {
+        use rand::{Rng, SeedableRng};
+        let cfg = MpConfig::default();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let f: Vec<_> = (0..300)
+            .map(|_| {
+                feat(
+                    rng.random_range(-5.0..165.0),
+                    rng.random_range(-5.0..125.0),
+                    rng.random_range(0..8),
+                    Some(rng.random_range(0.0..5.0)),
+                )
+            })
+            .collect();
+        let mps = feature_motion(&cfg, &f, None);
+        let grid = FeatureGrid::build(&cfg, 160, 120, &f, &mps);
+        for _ in 0..2000 {
+            let uv = [rng.random_range(0.0..160.0), rng.random_range(0.0..120.0)];
+            let a = grid.associate(uv);
+            let (mut n, mut sw) = (0, 0.0f32);
+            for (p, mp) in f.iter().zip(&mps) {
+                let (r, s) = cfg.level_radius(p.level);
+                let d2 = (p.uv[0] - uv[0]).powi(2) + (p.uv[1] - uv[1]).powi(2);
+                if d2 <= r * r && mp.used {
+                    n += 1;
+                    sw += association_weight(d2, s);
+                }
+            }
+            assert_eq!(a.count, n);
+            assert_abs_diff_eq!(a.weight_sum, sw, epsilon = 1e-4);
+        }
+        assert_eq!(grid.associate([-1.0, 5.0]), Association::default());
+        assert_eq!(grid.associate([f32::NAN, 5.0]), Association::default());
+    }
+
+    #[test]
+    fn empty_association_has_no_observation() {
+        let a = Association::default();
+        assert_eq!(a.observation(), None);
+        assert_eq!(a.mp_variance(), 0.0);
+        assert_eq!(a.error_std(), 0.0);
+    }
+}

@@ -1,0 +1,183 @@
+//! Uncertainty-aware semantic-on-demand scheduler (paper §B, Eqs. U_bar, R_def,
+//! trigger_score, trigger_rule; SPEC, Motion probability: scheduler row). Decides per keyframe
+//! whether the semantic thread refreshes the instance prior; every decision is recorded.
+//!
+//! Timing: the decision for keyframe t is taken before its MP update, so it uses Ū of the most
+//! recent MP update (keyframe t−1) and R_t of the tracker at t. The first keyframe always
+//! segments (there is no prior to reuse). Δt counts keyframes since the last refresh. Without MP
+//! (`u_bar = None`, the paper's "w/o MP" ablation) S = R_t.
+
+use serde::Serialize;
+
+use super::config::{SchedulerConfig, SchedulerPolicy};
+use super::equations::trigger_score;
+
+/// Why a keyframe did or did not segment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecisionReason {
+    /// First keyframe: no prior yet.
+    Initial,
+    /// Always policy.
+    Always,
+    /// Fixed-N policy, Δt = N.
+    FixedInterval,
+    /// On-Demand: S > θ.
+    Score,
+    /// On-Demand: Δt ≥ N_max.
+    MaxInterval,
+    /// Prior reused.
+    Skip,
+}
+
+/// One recorded decision (for logs and plots).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Decision {
+    /// Keyframe index.
+    pub keyframe: u32,
+    /// S (R_t alone without MP).
+    pub score: f32,
+    pub u_bar: Option<f32>,
+    pub r_t: f32,
+    /// Keyframes since the last refresh, before this decision.
+    pub keyframes_since_refresh: Option<u32>,
+    pub segment: bool,
+    pub reason: DecisionReason,
+}
+
+/// Scheduler state: counters and the decision log.
+#[derive(Debug, Clone)]
+pub struct Scheduler {
+    cfg: SchedulerConfig,
+    since_refresh: Option<u32>,
+    calls: u32,
+    decisions: Vec<Decision>,
+}
+
+impl Scheduler {
+    pub fn new(cfg: SchedulerConfig) -> Self {
+        Self {
+            cfg,
+            since_refresh: None,
+            calls: 0,
+            decisions: Vec::new(),
+        }
+    }
+
+    pub fn config(&self) -> &SchedulerConfig {
+        &self.cfg
+    }
+
+    /// Decides for keyframe `keyframe`; `u_bar` is Ū of the last MP update (None without MP),
+    /// `r_t` the tracker's inconsistency in [0, 1] (non-finite values count as 1).
+    pub fn decide(&mut self, keyframe: u32, u_bar: Option<f32>, r_t: f32) -> Decision {
+        let r_t = if r_t.is_finite() {
+            r_t.clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let u_bar = u_bar.map(|u| if u.is_finite() { u.clamp(0.0, 1.0) } else { 1.0 });
+        let score = match u_bar {
+            Some(u) => trigger_score(u, r_t, self.cfg.w_u, self.cfg.w_r),
+            None => r_t,
+        };
+        // Δt at this keyframe: keyframes elapsed since the refresh.
+        let dt = self.since_refresh.map(|d| d + 1);
+        let reason = match (dt, self.cfg.policy) {
+            (None, _) => DecisionReason::Initial,
+            (Some(_), SchedulerPolicy::Always) => DecisionReason::Always,
+            (Some(d), SchedulerPolicy::FixedN) if d >= self.cfg.fixed_interval => {
+                DecisionReason::FixedInterval
+            }
+            (Some(_), SchedulerPolicy::OnDemand) if score > self.cfg.theta => {
+                DecisionReason::Score
+            }
+            (Some(d), SchedulerPolicy::OnDemand) if d >= self.cfg.n_max => {
+                DecisionReason::MaxInterval
+            }
+            _ => DecisionReason::Skip,
+        };
+        let segment = reason != DecisionReason::Skip;
+        let decision = Decision {
+            keyframe,
+            score,
+            u_bar,
+            r_t,
+            keyframes_since_refresh: dt,
+            segment,
+            reason,
+        };
+        if segment {
+            self.calls += 1;
+            self.since_refresh = Some(0);
+        } else {
+            self.since_refresh = dt;
+        }
+        self.decisions.push(decision);
+        decision
+    }
+
+    /// Segmentation calls so far.
+    pub fn calls(&self) -> u32 {
+        self.calls
+    }
+
+    pub fn decisions(&self) -> &[Decision] {
+        &self.decisions
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(policy: SchedulerPolicy) -> SchedulerConfig {
+        SchedulerConfig {
+            policy,
+            ..SchedulerConfig::default()
+        }
+    }
+
+    #[test]
+    fn s_threshold_and_n_max_rule() {
+        let mut s = Scheduler::new(cfg(SchedulerPolicy::OnDemand));
+        assert_eq!(s.decide(0, None, 0.0).reason, DecisionReason::Initial);
+        // S = 0.5·0.2 + 0.5·0.3 = 0.25 ≤ 0.35: skip.
+        let d = s.decide(1, Some(0.2), 0.3);
+        assert!((d.score - 0.25).abs() < 1e-6 && !d.segment);
+        // S = 0.5·0.4 + 0.5·0.4 = 0.4 > 0.35: segment.
+        assert_eq!(s.decide(2, Some(0.4), 0.4).reason, DecisionReason::Score);
+        // Then 9 skips (Δt = 1..9) and the 10th keyframe forced by N_max = 10.
+        for k in 3..12 {
+            assert!(!s.decide(k, Some(0.0), 0.0).segment, "keyframe {k}");
+        }
+        let d = s.decide(12, Some(0.0), 0.0);
+        assert_eq!((d.reason, d.keyframes_since_refresh), (DecisionReason::MaxInterval, Some(10)));
+        assert_eq!(s.calls(), 3);
+        assert_eq!(s.decisions().len(), 13);
+    }
+
+    #[test]
+    fn always_and_fixed_n_counts() {
+        let mut a = Scheduler::new(cfg(SchedulerPolicy::Always));
+        let mut f = Scheduler::new(cfg(SchedulerPolicy::FixedN));
+        for k in 0..31 {
+            a.decide(k, Some(1.0), 1.0);
+            f.decide(k, Some(1.0), 1.0);
+        }
+        assert_eq!(a.calls(), 31);
+        // Keyframes 0, 10, 20, 30.
+        assert_eq!(f.calls(), 4);
+        assert!(f.decisions()[10].segment && !f.decisions()[9].segment);
+    }
+
+    #[test]
+    fn without_mp_the_score_is_r_t() {
+        let mut s = Scheduler::new(cfg(SchedulerPolicy::OnDemand));
+        s.decide(0, None, 0.0);
+        let d = s.decide(1, None, 0.36);
+        assert!(d.segment && (d.score - 0.36).abs() < 1e-7);
+        let d = s.decide(2, Some(f32::NAN), f32::NAN);
+        assert_eq!(d.score, 1.0);
+    }
+}
