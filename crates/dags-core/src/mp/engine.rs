@@ -451,9 +451,9 @@ mod tests {
         let cfg = MpConfig::default();
         let prior = person_prior();
         // G0, G1 in the person mask start at M = 0.3; G2, G3 outside keep M = 0.1. Update 1:
-        // Ũ = H(0.3)/U_max = 0.647917, α = 0.05 + 0.55·0.352083 = 0.243646, M = 0.470552 (static,
-        // τ = 0.5). Update 2: Ũ = H(0.470552)/U_max = 0.733044, α = 0.196826,
-        // M = 0.574774 > τ = 0.5 → G0, G1 flip: ratio 2/4.
+        // Ũ = H(0.3)/U_max = 0.647685, α = 0.05 + 0.55·0.352315 = 0.243773, M = 0.470641 (static,
+        // τ = 0.5). Update 2: Ũ = H(0.470641)/U_max = 0.733099, α = 0.196796,
+        // M = 0.574817 > τ = 0.5 → G0, G1 flip: ratio 2/4.
         let mut state = MpState::new(4, 0.0);
         state.motion_prob = vec![0.3, 0.3, 0.1, 0.1];
         let uv = [[2.0, 2.0], [3.0, 3.0], [30.0, 3.0], [31.0, 3.0]];
@@ -470,10 +470,10 @@ mod tests {
         };
         let r1 = update(&cfg, &mut state, &input).unwrap();
         assert_eq!(r1.flip_ratio, None);
-        assert_abs_diff_eq!(state.motion_prob[0], 0.470_552, epsilon = 1e-4);
+        assert_abs_diff_eq!(state.motion_prob[0], 0.470_641, epsilon = 1e-4);
         assert_eq!(state.dynamic, vec![false; 4]);
         let r2 = update(&cfg, &mut state, &input).unwrap();
-        assert_abs_diff_eq!(state.motion_prob[0], 0.574_774, epsilon = 1e-4);
+        assert_abs_diff_eq!(state.motion_prob[0], 0.574_817, epsilon = 1e-4);
         assert_eq!(state.dynamic, vec![true, true, false, false]);
         assert_eq!(r2.flip_ratio, Some(0.5));
     }
