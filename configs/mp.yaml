@@ -29,6 +29,8 @@ geometric:
   sigma_g_px: 1.0            # Gamma_geo = exp(-sigma_e,k / sigma_g) (SPEC, proposed)
 
 fusion: fusion               # fusion | ins_only (K = 0) | geo_only (K = 1) (paper Ablation II)
+featureless: instance_fused  # visible Gaussian without features inside a mask: mp_ins (SPEC, K = 0) |
+                             # instance_fused (proposed: instance-level fusion; scenario test, docs/mp.md)
 
 temporal:
   mode: adaptive             # instant | fixed | adaptive (paper Ablation I)

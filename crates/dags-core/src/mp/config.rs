@@ -22,6 +22,8 @@ pub struct MpConfig {
     pub geometric: GeometricConfig,
     /// Which cue the instantaneous observation uses (paper Ablation II).
     pub fusion: FusionMode,
+    /// Observation of a visible Gaussian with no associated feature inside an instance.
+    pub featureless: FeaturelessRule,
     pub temporal: TemporalConfig,
     pub labels: LabelConfig,
     pub scheduler: SchedulerConfig,
@@ -88,6 +90,17 @@ pub enum FusionMode {
     InsOnly,
     /// K = 1.
     GeoOnly,
+}
+
+/// What a visible Gaussian without associated features observes inside an instance mask
+/// (see [`super::observation::instance_motion`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeaturelessRule {
+    /// SPEC: MP_ins at the projected pixel (K = 0).
+    MpIns,
+    /// Proposed: the instance-level fusion of MP_ins with the instance's mean MP_geo.
+    InstanceFused,
 }
 
 /// Temporal update rule (paper Ablation I).
@@ -255,6 +268,7 @@ impl Default for MpConfig {
             semantic: SemanticConfig::default(),
             geometric: GeometricConfig::default(),
             fusion: FusionMode::Fusion,
+            featureless: FeaturelessRule::InstanceFused,
             temporal: TemporalConfig::default(),
             labels: LabelConfig::default(),
             scheduler: SchedulerConfig::default(),

@@ -5,9 +5,9 @@
 //! temporal update (Eq. mp_temporal) → τ and labels (Eq. tau) → flip ratio.
 //!
 //! SPEC rules applied here:
-//! - A visible Gaussian with no associated feature observes MP_ins at its projected pixel
-//!   (K = 0) when an instance covers that pixel, and keeps its state otherwise (and in the
-//!   MP_geo-only ablation, which has no semantic cue).
+//! - A visible Gaussian with no associated feature observes the covering instance's value
+//!   ([`super::observation::instance_motion`]: SPEC's MP_ins with K = 0, or the proposed
+//!   instance-level fusion) and keeps its state when no instance covers its pixel.
 //! - Var({M_p}) and σ_e,G are population statistics of N(G); both are 0 for an empty N(G).
 //! - Ũ is computed for every visible Gaussian (from M_{t−1}), also when it is not observed, so
 //!   that Ū is a median over all of V^t.
@@ -16,13 +16,13 @@
 use rayon::prelude::*;
 
 use super::association::FeatureGrid;
-use super::config::{FusionMode, MpConfig, TemporalMode, UncertaintyNorm};
+use super::config::{MpConfig, TemporalMode, UncertaintyNorm};
 use super::equations::{
     adaptive_alpha, geometric_consistency, label_threshold, minmax_uncertainty, modulated_alpha,
     normalised_uncertainty, temporal_update, uncertainty,
 };
 use super::median::masked_median;
-use super::observation::{feature_motion, validate_features, FeatureMp};
+use super::observation::{feature_motion, instance_motion, validate_features, FeatureMp};
 use super::types::{FeatureObservation, GaussianViews, InstancePrior, MpState};
 use crate::error::{CoreError, CoreResult};
 
@@ -159,19 +159,10 @@ pub fn update(
         input.features,
         &features,
     );
-    let sem = &cfg.semantic;
+    let per_instance = instance_motion(cfg, input.features, &features, input.prior);
     let semantic_at = |uv: [f32; 2]| -> Option<f32> {
-        if cfg.fusion == FusionMode::GeoOnly {
-            return None;
-        }
-        let p = input.prior?;
-        let k = p.instance_at(uv)?;
-        let info = p.instances()[k].1;
-        Some(if info.class_id < 0 {
-            sem.unknown_class
-        } else {
-            sem.class_prior(info.class_id)
-        })
+        let k = input.prior?.instance_at(uv)?;
+        per_instance[k]
     };
     let refreshed = input.prior_refreshed;
     let u_max = cfg.uncertainty_max();

@@ -28,7 +28,8 @@ mod proptests;
 mod scenario;
 
 pub use config::{
-    FusionMode, MpConfig, SchedulerConfig, SchedulerPolicy, TemporalMode, UncertaintyNorm,
+    FeaturelessRule, FusionMode, MpConfig, SchedulerConfig, SchedulerPolicy, TemporalMode,
+    UncertaintyNorm,
 };
 pub use engine::{update, KeyframeInput, UpdateReport};
 pub use median::masked_median;

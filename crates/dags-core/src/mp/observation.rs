@@ -15,7 +15,7 @@
 //! - A feature without e has no geometric cue: K = 0 (fusion, MP_ins only); in the MP_geo-only
 //!   ablation it is not used at all.
 
-use super::config::{FusionMode, MpConfig};
+use super::config::{FeaturelessRule, FusionMode, MpConfig};
 use super::equations::{error_upper_bound, fused_mp, fusion_gain, geo_reliability, mp_geo};
 use super::types::{FeatureObservation, InstancePrior};
 use crate::error::{CoreError, CoreResult};
@@ -222,6 +222,62 @@ pub fn feature_motion(
         .collect()
 }
 
+/// The observation M̂ a visible Gaussian without associated features takes inside each
+/// instance of the prior (index = instance), or `None` for no observation.
+///
+/// - [`FeaturelessRule::MpIns`] (SPEC): MP_ins of the instance (K = 0); none in the MP_geo-only
+///   ablation.
+/// - [`FeaturelessRule::InstanceFused`] (proposed deviation): the instance-level fusion
+///   (1 − K_k) μ(cls_k) + K_k clip(μ_e / e_ub), K_k = Γ_geo,k / (Γ_ins,k + Γ_geo,k), from the
+///   instance's feature statistics; it reduces to the SPEC rule when no feature of the instance
+///   has an error. Without it an untextured mover that only geometry sees (a class −1 balloon)
+///   is pulled to μ(−1) = 0.05 wherever no feature lies within r_s.
+pub fn instance_motion(
+    cfg: &MpConfig,
+    features: &[FeatureObservation],
+    mps: &[FeatureMp],
+    prior: Option<&InstancePrior>,
+) -> Vec<Option<f32>> {
+    let Some(prior) = prior else {
+        return Vec::new();
+    };
+    let sem = &cfg.semantic;
+    let geo = &cfg.geometric;
+    let mut moments = vec![Moments::default(); prior.instances().len()];
+    for (f, mp) in features.iter().zip(mps) {
+        if let (Some(k), Some(e)) = (mp.instance, f.reprojection_error) {
+            moments[k].push(e);
+        }
+    }
+    prior
+        .instances()
+        .iter()
+        .zip(&moments)
+        .map(|((_, info), m)| {
+            let (mp_ins, gamma_ins) = if info.class_id < 0 {
+                (sem.unknown_class, sem.background_confidence)
+            } else {
+                (sem.class_prior(info.class_id), info.confidence)
+            };
+            let geo_cue = match cfg.featureless {
+                FeaturelessRule::MpIns => None,
+                FeaturelessRule::InstanceFused => m.mean_std().map(|(mean, std)| {
+                    let e_ub = error_upper_bound(mean, std, geo.lambda, geo.e_min_px);
+                    (mp_geo(mean, e_ub), geo_reliability(std, geo.sigma_g_px))
+                }),
+            };
+            match (cfg.fusion, geo_cue) {
+                (FusionMode::GeoOnly, Some((g, _))) => Some(g),
+                (FusionMode::GeoOnly, None) => None,
+                (FusionMode::InsOnly, _) | (FusionMode::Fusion, None) => Some(mp_ins),
+                (FusionMode::Fusion, Some((g, gamma_geo))) => {
+                    Some(fused_mp(mp_ins, g, fusion_gain(gamma_ins, gamma_geo)))
+                }
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -343,6 +399,27 @@ mod tests {
         assert_eq!(out[0].gain, 1.0);
         assert_eq!(out[0].m, out[0].mp_geo.unwrap());
         assert!(!out[1].used);
+    }
+
+    #[test]
+    fn featureless_instance_observation() {
+        let mut cfg = MpConfig::default();
+        // Balloon (class −1) features with e = 4 and 5: μ = 4.5, σ = 0.5 → e_ub = 5.5,
+        // MP_geo,k = 4.5 / 5.5, Γ_geo = e^−0.5, Γ_ins = c_bg = 0.1. Person has no error → μ = 1.
+        let f = [feat(11.0, 1.0, Some(4.0)), feat(13.0, 8.0, Some(5.0)), feat(2.0, 2.0, None)];
+        let p = prior();
+        let mps = feature_motion(&cfg, &f, Some(&p));
+        let inst = instance_motion(&cfg, &f, &mps, Some(&p));
+        let g = (-0.5f32).exp();
+        let k = g / (0.1 + g);
+        assert_abs_diff_eq!(inst[1].unwrap(), (1.0 - k) * 0.05 + k * 4.5 / 5.5, epsilon = 1e-6);
+        assert_eq!(inst[0], Some(1.0));
+        cfg.featureless = FeaturelessRule::MpIns;
+        let inst = instance_motion(&cfg, &f, &mps, Some(&p));
+        assert_eq!(inst, vec![Some(1.0), Some(0.05)]);
+        cfg.fusion = FusionMode::GeoOnly;
+        assert_eq!(instance_motion(&cfg, &f, &mps, Some(&p)), vec![None, None]);
+        assert!(instance_motion(&cfg, &f, &mps, None).is_empty());
     }
 
     #[test]
