@@ -19,9 +19,9 @@ use super::association::FeatureGrid;
 use super::config::{MpConfig, TemporalMode, UncertaintyNorm};
 use super::equations::{
     adaptive_alpha, geometric_consistency, label_threshold, minmax_uncertainty, modulated_alpha,
-    normalised_uncertainty, temporal_update, uncertainty,
+    normalised_uncertainty, temporal_update, EntropyTable,
 };
-use super::median::masked_median;
+use super::median::masked_median_of_count;
 use super::observation::{feature_motion, instance_motion, validate_features, FeatureMp};
 use super::types::{FeatureObservation, GaussianViews, InstancePrior, MpState};
 use crate::error::{CoreError, CoreResult};
@@ -66,6 +66,7 @@ pub struct UpdateReport {
 #[inline]
 fn observe(
     cfg: &MpConfig,
+    entropy: &EntropyTable,
     grid: &FeatureGrid,
     prior_mp_ins: &dyn Fn([f32; 2]) -> Option<f32>,
     uv: [f32; 2],
@@ -75,12 +76,12 @@ fn observe(
     let a = grid.associate(uv);
     match a.observation() {
         Some(m_hat) => {
-            let u = uncertainty(m_prev, a.mp_variance(), t.lambda_u, t.epsilon);
+            let u = entropy.eval(m_prev) + t.lambda_u * a.mp_variance();
             let c = geometric_consistency(a.error_std(), t.sigma_c_px);
             (u, Some((m_hat, c)))
         }
         None => {
-            let u = uncertainty(m_prev, 0.0, t.lambda_u, t.epsilon);
+            let u = entropy.eval(m_prev);
             (u, prior_mp_ins(uv).map(|m| (m, 1.0)))
         }
     }
@@ -131,9 +132,16 @@ fn check_inputs(cfg: &MpConfig, state: &MpState, input: &KeyframeInput<'_>) -> C
     let bad = input
         .gaussians
         .uv
-        .par_iter()
-        .zip(input.gaussians.visible.par_iter())
-        .position_first(|(uv, &vis)| vis && !(uv[0].is_finite() && uv[1].is_finite()));
+        .par_chunks(CHUNK)
+        .zip(input.gaussians.visible.par_chunks(CHUNK))
+        .enumerate()
+        .filter_map(|(c, (uv, vis))| {
+            uv.iter()
+                .zip(vis)
+                .position(|(uv, &v)| v && !(uv[0].is_finite() && uv[1].is_finite()))
+                .map(|i| c * CHUNK + i)
+        })
+        .min();
     if let Some(index) = bad {
         return Err(CoreError::NonFinite {
             what: format!("uv of visible gaussian {index}"),
@@ -172,7 +180,9 @@ pub fn update(
     // Pass 1: observe (M̂ → last_observation, C → alpha scratch, raw U → uncertainty). With
     // SPEC's fixed normalisation the update is applied in the same pass.
     let fused = cfg.temporal.uncertainty_norm == UncertaintyNorm::SpecMax;
-    let observed: usize = (
+    let entropy = EntropyTable::new(cfg.temporal.epsilon);
+    let floor = cfg.labels.tau_floor;
+    let (observed, visible_count, mut at_most_floor) = (
         state.motion_prob.par_chunks_mut(CHUNK),
         state.last_observation.par_chunks_mut(CHUNK),
         state.last_observed_keyframe.par_chunks_mut(CHUNK),
@@ -183,12 +193,13 @@ pub fn update(
     )
         .into_par_iter()
         .map(|(m, obs, kf, unc, alpha, uv, vis)| {
-            let mut count = 0;
+            let (mut count, mut nv, mut low) = (0usize, 0usize, 0usize);
             for i in 0..m.len() {
                 if !vis[i] {
                     continue;
                 }
-                let (u, o) = observe(cfg, &grid, &semantic_at, uv[i], m[i]);
+                nv += 1;
+                let (u, o) = observe(cfg, &entropy, &grid, &semantic_at, uv[i], m[i]);
                 if fused {
                     let u_tilde = normalised_uncertainty(u, u_max);
                     unc[i] = u_tilde;
@@ -200,6 +211,7 @@ pub fn update(
                         kf[i] = keyframe;
                         count += 1;
                     }
+                    low += usize::from(m[i] <= floor);
                 } else {
                     unc[i] = u;
                     if let Some((m_hat, c)) = o {
@@ -210,9 +222,9 @@ pub fn update(
                     }
                 }
             }
-            count
+            (count, nv, low)
         })
-        .sum();
+        .reduce(|| (0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
 
     if !fused {
         // The paper's per-frame min–max normalisation over the visible Gaussians.
@@ -226,7 +238,7 @@ pub fn update(
                 || (f32::INFINITY, f32::NEG_INFINITY),
                 |a, b| (a.0.min(b.0), a.1.max(b.1)),
             );
-        (
+        at_most_floor = (
             state.motion_prob.par_chunks_mut(CHUNK),
             state.last_observation.par_chunks(CHUNK),
             state.last_observed_keyframe.par_chunks(CHUNK),
@@ -235,7 +247,8 @@ pub fn update(
             visible.par_chunks(CHUNK),
         )
             .into_par_iter()
-            .for_each(|(m, obs, kf, unc, alpha, vis)| {
+            .map(|(m, obs, kf, unc, alpha, vis)| {
+                let mut low = 0usize;
                 for i in 0..m.len() {
                     if !vis[i] {
                         continue;
@@ -246,16 +259,26 @@ pub fn update(
                         m[i] = temporal_update(m[i], obs[i], a);
                         alpha[i] = a;
                     }
+                    low += usize::from(m[i] <= floor);
                 }
-            });
+                low
+            })
+            .sum();
     }
 
-    let median_m = masked_median(&state.motion_prob, visible);
-    let tau = label_threshold(median_m.unwrap_or(f32::NAN), cfg.labels.tau_floor);
-    let median_uncertainty = masked_median(&state.uncertainty, visible).unwrap_or(0.0);
+    // τ = max(median, floor) is the floor whenever the upper middle value is ≤ floor, which
+    // the counts decide without a selection.
+    let tau = if visible_count == 0 || at_most_floor > visible_count / 2 {
+        floor
+    } else {
+        let median_m = masked_median_of_count(&state.motion_prob, visible, visible_count);
+        label_threshold(median_m.unwrap_or(f32::NAN), floor)
+    };
+    let median_uncertainty =
+        masked_median_of_count(&state.uncertainty, visible, visible_count).unwrap_or(0.0);
 
     // Labels for every Gaussian, flips over those visible now and at the previous keyframe.
-    let (visible_count, visible_dynamic, both, flips) = (
+    let (_, visible_dynamic, both, flips) = (
         state.dynamic.par_chunks_mut(CHUNK),
         state.visible_prev.par_chunks_mut(CHUNK),
         state.motion_prob.par_chunks(CHUNK),

@@ -57,6 +57,33 @@ pub fn binary_entropy(m: f32, eps: f32) -> f32 {
     (-m * (m + eps).ln() - (1.0 - m) * (1.0 - m + eps).ln()).max(0.0)
 }
 
+/// [`binary_entropy`] tabulated on 16384 intervals of [0, 1] with linear interpolation (max
+/// error ≈ 4e-5 nats next to 0 and 1, < 1e-7 inside [0.01, 0.99]): the per-Gaussian loop over a
+/// million Gaussians would otherwise spend most of its time in two logarithms.
+#[derive(Debug, Clone)]
+pub struct EntropyTable {
+    values: Vec<f32>,
+}
+
+impl EntropyTable {
+    const INTERVALS: usize = 16384;
+
+    pub fn new(eps: f32) -> Self {
+        let values = (0..=Self::INTERVALS)
+            .map(|i| binary_entropy(i as f32 / Self::INTERVALS as f32, eps))
+            .collect();
+        Self { values }
+    }
+
+    #[inline]
+    pub fn eval(&self, m: f32) -> f32 {
+        let x = m.clamp(0.0, 1.0) * Self::INTERVALS as f32;
+        let i = (x as usize).min(Self::INTERVALS - 1);
+        let f = x - i as f32;
+        self.values[i] + f * (self.values[i + 1] - self.values[i])
+    }
+}
+
 /// Uncertainty U = H(M_{t−1}) + λ_u Var({M_p}).
 #[inline]
 pub fn uncertainty(m_prev: f32, var_mp: f32, lambda_u: f32, eps: f32) -> f32 {
@@ -192,6 +219,23 @@ mod tests {
         // M = 0.2: −0.2 ln 0.2 − 0.8 ln 0.8 = 0.321888 + 0.178515 = 0.500402.
         assert_abs_diff_eq!(binary_entropy(0.2, 0.0), 0.500_402_4, epsilon = 1e-6);
         assert_abs_diff_eq!(binary_entropy(0.0, 1e-6), 0.0, epsilon = 1e-5);
+    }
+
+    #[test]
+    fn entropy_table_matches_binary_entropy() {
+        let table = EntropyTable::new(1e-6);
+        let mut worst_inside = 0.0f32;
+        let mut worst = 0.0f32;
+        for i in 0..=200_000 {
+            let m = i as f32 / 200_000.0;
+            let err = (table.eval(m) - binary_entropy(m, 1e-6)).abs();
+            worst = worst.max(err);
+            if (0.01..=0.99).contains(&m) {
+                worst_inside = worst_inside.max(err);
+            }
+        }
+        assert!(worst < 5e-5, "{worst}");
+        assert!(worst_inside < 1e-6, "{worst_inside}");
     }
 
     #[test]

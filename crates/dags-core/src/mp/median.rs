@@ -9,7 +9,7 @@
 
 use rayon::prelude::*;
 
-const CHUNK: usize = 1 << 15;
+const CHUNK: usize = 1 << 16;
 const ROUNDS: [(u32, u32); 3] = [(21, 11), (10, 11), (0, 10)];
 
 /// Median (mean of the two middle values for an even count) of `values[i]` over `mask[i]`;
@@ -20,58 +20,70 @@ pub fn masked_median(values: &[f32], mask: &[bool]) -> Option<f32> {
         .zip(mask.par_chunks(CHUNK))
         .map(|(v, m)| v.iter().zip(m).filter(|(x, &k)| k && **x >= 0.0).count())
         .sum();
+    masked_median_of_count(values, mask, n)
+}
+
+/// [`masked_median`] when the number `n` of selected non-negative values is already known.
+pub fn masked_median_of_count(values: &[f32], mask: &[bool], n: usize) -> Option<f32> {
     if n == 0 {
         return None;
     }
-    let lo = kth_smallest(values, mask, (n - 1) / 2);
-    let hi = if n % 2 == 0 {
-        kth_smallest(values, mask, n / 2)
-    } else {
-        lo
-    };
+    let [lo, hi] = kth_smallest_pair(values, mask, [(n - 1) / 2, n / 2]);
     Some(0.5 * (lo + hi))
 }
 
-fn kth_smallest(values: &[f32], mask: &[bool], mut rank: usize) -> f32 {
-    let mut prefix: u32 = 0;
+/// The k-th smallest selected values for two ranks at once (one pass per radix round).
+fn kth_smallest_pair(values: &[f32], mask: &[bool], ranks: [usize; 2]) -> [f32; 2] {
+    let mut rank = ranks;
+    let mut prefix = [0u32; 2];
     let mut prefix_mask: u32 = 0;
     for (shift, bits) in ROUNDS {
         let bins = 1usize << bits;
         let digit_mask = (bins as u32 - 1) << shift;
+        let same = prefix[0] == prefix[1];
         let hist = values
             .par_chunks(CHUNK)
             .zip(mask.par_chunks(CHUNK))
             .map(|(v, m)| {
-                let mut h = vec![0usize; bins];
+                let mut h = vec![0u32; 2 * bins];
                 for (x, &k) in v.iter().zip(m) {
                     if k && *x >= 0.0 {
                         let key = x.to_bits();
-                        if key & prefix_mask == prefix {
-                            h[((key & digit_mask) >> shift) as usize] += 1;
+                        let digit = ((key & digit_mask) >> shift) as usize;
+                        let masked = key & prefix_mask;
+                        if masked == prefix[0] {
+                            h[digit] += 1;
+                        }
+                        if !same && masked == prefix[1] {
+                            h[bins + digit] += 1;
                         }
                     }
                 }
                 h
             })
             .reduce(
-                || vec![0usize; bins],
+                || vec![0u32; 2 * bins],
                 |mut a, b| {
                     a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
                     a
                 },
             );
-        let mut digit = 0;
-        for (d, &c) in hist.iter().enumerate() {
-            if rank < c {
-                digit = d;
-                break;
+        for r in 0..2 {
+            let h = if same { &hist[..bins] } else { &hist[r * bins..(r + 1) * bins] };
+            let mut digit = 0;
+            for (d, &c) in h.iter().enumerate() {
+                let c = c as usize;
+                if rank[r] < c {
+                    digit = d;
+                    break;
+                }
+                rank[r] -= c;
             }
-            rank -= c;
+            prefix[r] |= (digit as u32) << shift;
         }
-        prefix |= (digit as u32) << shift;
         prefix_mask |= digit_mask;
     }
-    f32::from_bits(prefix)
+    [f32::from_bits(prefix[0]), f32::from_bits(prefix[1])]
 }
 
 #[cfg(test)]

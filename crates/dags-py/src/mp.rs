@@ -1,0 +1,447 @@
+//! Motion-probability bindings: `MpConfig` (YAML in and out, dotted-path get/set), `MpEngine`
+//! (per-Gaussian MP state and the per-keyframe update on numpy arrays, GIL released) and
+//! `MpScheduler` (semantic-on-demand decisions with their log).
+
+use dags_core::mp::{
+    self, FeatureObservation, GaussianViews, InstanceInfo, InstancePrior, KeyframeInput, MpConfig,
+    MpState, Scheduler,
+};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::{PyKeyError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use serde_norway::Value;
+
+use crate::errors::{shape_error, to_py};
+
+/// Configuration of the MP engine and scheduler (SPEC defaults; `configs/mp.yaml`).
+#[pyclass(name = "MpConfig", module = "dags_slam._core", from_py_object)]
+#[derive(Clone)]
+pub struct PyMpConfig {
+    pub inner: MpConfig,
+}
+
+fn value_to_py(py: Python<'_>, v: &Value) -> PyResult<Py<PyAny>> {
+    Ok(match v {
+        Value::Null => py.None(),
+        Value::Bool(b) => b.into_pyobject(py)?.to_owned().into_any().unbind(),
+        Value::Number(n) => {
+            if let Some(i) = n.as_i64() {
+                i.into_pyobject(py)?.into_any().unbind()
+            } else {
+                n.as_f64().unwrap_or(f64::NAN).into_pyobject(py)?.into_any().unbind()
+            }
+        }
+        Value::String(s) => s.into_pyobject(py)?.into_any().unbind(),
+        Value::Sequence(seq) => {
+            let list = PyList::empty(py);
+            for x in seq {
+                list.append(value_to_py(py, x)?)?;
+            }
+            list.into_any().unbind()
+        }
+        Value::Mapping(m) => {
+            let d = PyDict::new(py);
+            for (k, x) in m {
+                d.set_item(value_to_py(py, k)?, value_to_py(py, x)?)?;
+            }
+            d.into_any().unbind()
+        }
+        Value::Tagged(t) => value_to_py(py, &t.value)?,
+    })
+}
+
+fn py_to_value(obj: &Bound<'_, PyAny>) -> PyResult<Value> {
+    if obj.is_none() {
+        return Ok(Value::Null);
+    }
+    if let Ok(b) = obj.cast::<pyo3::types::PyBool>() {
+        return Ok(Value::Bool(b.is_true()));
+    }
+    if let Ok(i) = obj.extract::<i64>() {
+        return Ok(Value::Number(i.into()));
+    }
+    if let Ok(f) = obj.extract::<f64>() {
+        return Ok(Value::Number(f.into()));
+    }
+    if let Ok(s) = obj.extract::<String>() {
+        return Ok(Value::String(s));
+    }
+    if let Ok(d) = obj.cast::<PyDict>() {
+        let mut m = serde_norway::Mapping::new();
+        for (k, v) in d.iter() {
+            m.insert(py_to_value(&k)?, py_to_value(&v)?);
+        }
+        return Ok(Value::Mapping(m));
+    }
+    Err(PyValueError::new_err(format!(
+        "unsupported config value {obj}: use bool, int, float, str, dict or None"
+    )))
+}
+
+impl PyMpConfig {
+    fn tree(&self) -> PyResult<Value> {
+        serde_norway::to_value(&self.inner).map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+}
+
+#[pymethods]
+impl PyMpConfig {
+    /// The SPEC defaults (identical to `configs/mp.yaml`).
+    #[new]
+    fn new() -> Self {
+        Self {
+            inner: MpConfig::default(),
+        }
+    }
+
+    /// Reads and validates a YAML file; missing fields keep the defaults, unknown fields and
+    /// out-of-range values raise ValueError naming the field.
+    #[staticmethod]
+    fn from_yaml(path: std::path::PathBuf) -> PyResult<Self> {
+        Ok(Self {
+            inner: MpConfig::from_yaml_file(&path).map_err(to_py)?,
+        })
+    }
+
+    /// Parses and validates YAML text.
+    #[staticmethod]
+    fn from_yaml_str(text: &str) -> PyResult<Self> {
+        Ok(Self {
+            inner: MpConfig::from_yaml_str(text, "<string>").map_err(to_py)?,
+        })
+    }
+
+    /// The whole configuration as YAML text.
+    fn to_yaml(&self) -> PyResult<String> {
+        self.inner.to_yaml_string().map_err(to_py)
+    }
+
+    /// The value at a dotted path, e.g. `"temporal.alpha_min"` or `"scheduler"` (a dict).
+    fn get(&self, py: Python<'_>, key: &str) -> PyResult<Py<PyAny>> {
+        let tree = self.tree()?;
+        let mut node = &tree;
+        for part in key.split('.') {
+            node = node
+                .get(part)
+                .ok_or_else(|| PyKeyError::new_err(format!("no config field `{key}`")))?;
+        }
+        value_to_py(py, node)
+    }
+
+    /// Sets the value at a dotted path; the result is validated (ValueError naming the field
+    /// on a wrong type or range, KeyError on an unknown field).
+    fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut tree = self.tree()?;
+        let parts: Vec<&str> = key.split('.').collect();
+        let mut node = &mut tree;
+        for (i, part) in parts.iter().enumerate() {
+            let is_map_entry = i + 1 == parts.len()
+                && node.as_mapping().is_some()
+                && key.starts_with("semantic.class_overrides.");
+            if is_map_entry {
+                node.as_mapping_mut()
+                    .map(|m| m.insert(Value::String((*part).to_string()), Value::Null));
+            }
+            node = node
+                .get_mut(*part)
+                .ok_or_else(|| PyKeyError::new_err(format!("no config field `{key}`")))?;
+        }
+        *node = py_to_value(value)?;
+        let inner: MpConfig = serde_norway::from_value(tree)
+            .map_err(|e| PyValueError::new_err(format!("mp config field `{key}`: {e}")))?;
+        inner.validate().map_err(to_py)?;
+        self.inner = inner;
+        Ok(())
+    }
+
+    fn __eq__(&self, other: &Self) -> bool {
+        self.inner == other.inner
+    }
+
+    fn __repr__(&self) -> String {
+        format!("MpConfig({:?})", self.inner)
+    }
+}
+
+/// Per-Gaussian MP state and the per-keyframe update.
+#[pyclass(name = "MpEngine", module = "dags_slam._core")]
+pub struct PyMpEngine {
+    config: MpConfig,
+    state: MpState,
+}
+
+fn f32_pairs(name: &str, a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<[f32; 2]>> {
+    let v = a.as_array();
+    if v.ncols() != 2 {
+        return Err(shape_error(name, "(N, 2)", v.shape()));
+    }
+    Ok(v.rows().into_iter().map(|r| [r[0], r[1]]).collect())
+}
+
+#[pymethods]
+impl PyMpEngine {
+    /// State for `num_gaussians` Gaussians at M = `temporal.initial_motion_prob`.
+    #[new]
+    fn new(config: PyMpConfig, num_gaussians: usize) -> Self {
+        let state = MpState::new(num_gaussians, config.inner.temporal.initial_motion_prob);
+        Self {
+            config: config.inner,
+            state,
+        }
+    }
+
+    /// One keyframe's MP update. `gaussian_uv` (N, 2) float32 level-0 pixels, `visible` (N,)
+    /// bool; `feature_uv` (F, 2) float32, `feature_level` (F,) uint8, `feature_error` (F,)
+    /// float32 e(p) in pixels (NaN = no match in t*); `instance_ids` (H, W) uint16 (0 =
+    /// background) with `instances` {id: (coco_class_id, confidence)}, or None for no prior.
+    /// Returns a dict: keyframe, tau, median_uncertainty, visible, observed, visible_dynamic,
+    /// flip_ratio (None when undefined), feature_mp (F,) float32.
+    #[pyo3(signature = (gaussian_uv, visible, feature_uv, feature_level, feature_error,
+        image_width, image_height, instance_ids=None, instances=None, prior_refreshed=true))]
+    #[allow(clippy::too_many_arguments)]
+    fn update<'py>(
+        &mut self,
+        py: Python<'py>,
+        gaussian_uv: PyReadonlyArray2<'py, f32>,
+        visible: PyReadonlyArray1<'py, bool>,
+        feature_uv: PyReadonlyArray2<'py, f32>,
+        feature_level: PyReadonlyArray1<'py, u8>,
+        feature_error: PyReadonlyArray1<'py, f32>,
+        image_width: usize,
+        image_height: usize,
+        instance_ids: Option<PyReadonlyArray2<'py, u16>>,
+        instances: Option<std::collections::BTreeMap<u16, (i32, f32)>>,
+        prior_refreshed: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let uv = f32_pairs("gaussian_uv", &gaussian_uv)?;
+        let visible: Vec<bool> = visible.as_array().iter().copied().collect();
+        let fuv = f32_pairs("feature_uv", &feature_uv)?;
+        let levels = feature_level.as_array();
+        let errors = feature_error.as_array();
+        if levels.len() != fuv.len() || errors.len() != fuv.len() {
+            return Err(PyValueError::new_err(format!(
+                "feature_level ({}) and feature_error ({}) must have one entry per feature_uv \
+                 row ({})",
+                levels.len(),
+                errors.len(),
+                fuv.len()
+            )));
+        }
+        let features: Vec<FeatureObservation> = fuv
+            .iter()
+            .zip(levels.iter().zip(errors.iter()))
+            .map(|(uv, (&level, &e))| FeatureObservation {
+                uv: *uv,
+                level,
+                reprojection_error: (!e.is_nan()).then_some(e),
+            })
+            .collect();
+        let prior = match (instance_ids, instances) {
+            (None, None) => None,
+            (Some(ids), table) => {
+                let a = ids.as_array();
+                if a.shape() != [image_height, image_width] {
+                    return Err(shape_error(
+                        "instance_ids",
+                        &format!("({image_height}, {image_width})"),
+                        a.shape(),
+                    ));
+                }
+                let flat: Vec<u16> = a.iter().copied().collect();
+                let table: Vec<(u16, InstanceInfo)> = table
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(|(id, (class_id, confidence))| {
+                        (
+                            id,
+                            InstanceInfo {
+                                class_id,
+                                confidence,
+                            },
+                        )
+                    })
+                    .collect();
+                Some(InstancePrior::new(image_width, image_height, &flat, &table).map_err(to_py)?)
+            }
+            (None, Some(_)) => {
+                return Err(PyValueError::new_err(
+                    "instances given without instance_ids",
+                ))
+            }
+        };
+        let config = &self.config;
+        let state = &mut self.state;
+        let report = py
+            .detach(|| {
+                mp::update(
+                    config,
+                    state,
+                    &KeyframeInput {
+                        image_width,
+                        image_height,
+                        features: &features,
+                        prior: prior.as_ref(),
+                        prior_refreshed,
+                        gaussians: GaussianViews {
+                            uv: &uv,
+                            visible: &visible,
+                        },
+                    },
+                )
+            })
+            .map_err(to_py)?;
+        let d = PyDict::new(py);
+        d.set_item("keyframe", report.keyframe)?;
+        d.set_item("tau", report.tau)?;
+        d.set_item("median_uncertainty", report.median_uncertainty)?;
+        d.set_item("visible", report.visible)?;
+        d.set_item("observed", report.observed)?;
+        d.set_item("visible_dynamic", report.visible_dynamic)?;
+        d.set_item("flip_ratio", report.flip_ratio)?;
+        let fm: Vec<f32> = report.features.iter().map(|f| f.m).collect();
+        d.set_item("feature_mp", fm.into_pyarray(py))?;
+        Ok(d)
+    }
+
+    /// Number of Gaussians.
+    fn __len__(&self) -> usize {
+        self.state.len()
+    }
+
+    /// Appends `n` Gaussians with M = `motion_prob` (mapping densified).
+    fn extend(&mut self, n: usize, motion_prob: f32) {
+        self.state.extend(n, motion_prob);
+    }
+
+    /// Keeps the Gaussians where `keep` (N,) bool is true (mapping pruned).
+    fn retain(&mut self, keep: PyReadonlyArray1<'_, bool>) -> PyResult<()> {
+        let keep: Vec<bool> = keep.as_array().iter().copied().collect();
+        self.state.retain(&keep).map_err(to_py)
+    }
+
+    /// M (N,) float32 (a copy).
+    #[getter]
+    fn motion_prob<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        self.state.motion_prob.clone().into_pyarray(py)
+    }
+
+    /// Replaces M; values must lie in [0, 1].
+    #[setter]
+    fn set_motion_prob(&mut self, values: PyReadonlyArray1<'_, f32>) -> PyResult<()> {
+        let v = values.as_array();
+        if v.len() != self.state.len() {
+            return Err(shape_error(
+                "motion_prob",
+                &format!("({},)", self.state.len()),
+                v.shape(),
+            ));
+        }
+        if let Some(i) = v.iter().position(|m| !(0.0..=1.0).contains(m)) {
+            return Err(PyValueError::new_err(format!(
+                "motion_prob[{i}] = {} is outside [0, 1]",
+                v[i]
+            )));
+        }
+        self.state.motion_prob = v.iter().copied().collect();
+        Ok(())
+    }
+
+    /// Ũ (N,) float32 at each Gaussian's last visible keyframe.
+    #[getter]
+    fn uncertainty<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        self.state.uncertainty.clone().into_pyarray(py)
+    }
+
+    /// α' (N,) float32 of each Gaussian's last observation.
+    #[getter]
+    fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        self.state.alpha.clone().into_pyarray(py)
+    }
+
+    /// Last observation M̂ (N,) float32 (NaN before the first).
+    #[getter]
+    fn last_observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        self.state.last_observation.clone().into_pyarray(py)
+    }
+
+    /// Dynamic labels M > τ (N,) bool.
+    #[getter]
+    fn dynamic<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        self.state.dynamic.clone().into_pyarray(py)
+    }
+
+    /// The engine's configuration (a copy).
+    #[getter]
+    fn config(&self) -> PyMpConfig {
+        PyMpConfig {
+            inner: self.config.clone(),
+        }
+    }
+}
+
+/// Semantic-on-demand scheduler (policy and thresholds from the config's `scheduler`).
+#[pyclass(name = "MpScheduler", module = "dags_slam._core")]
+pub struct PyMpScheduler {
+    inner: Scheduler,
+}
+
+fn decision_dict<'py>(py: Python<'py>, d: &mp::Decision) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    out.set_item("keyframe", d.keyframe)?;
+    out.set_item("score", d.score)?;
+    out.set_item("u_bar", d.u_bar)?;
+    out.set_item("r_t", d.r_t)?;
+    out.set_item("keyframes_since_refresh", d.keyframes_since_refresh)?;
+    out.set_item("segment", d.segment)?;
+    let reason = serde_norway::to_string(&d.reason)
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default();
+    out.set_item("reason", reason)?;
+    Ok(out)
+}
+
+#[pymethods]
+impl PyMpScheduler {
+    #[new]
+    fn new(config: PyMpConfig) -> Self {
+        Self {
+            inner: Scheduler::new(config.inner.scheduler),
+        }
+    }
+
+    /// Decision for a keyframe from Ū of the last MP update (None without MP) and R_t.
+    #[pyo3(signature = (keyframe, u_bar, r_t))]
+    fn decide<'py>(
+        &mut self,
+        py: Python<'py>,
+        keyframe: u32,
+        u_bar: Option<f32>,
+        r_t: f32,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let d = self.inner.decide(keyframe, u_bar, r_t);
+        decision_dict(py, &d)
+    }
+
+    /// Segmentation calls so far.
+    #[getter]
+    fn calls(&self) -> u32 {
+        self.inner.calls()
+    }
+
+    /// Every decision so far, as dicts.
+    fn decisions<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        self.inner
+            .decisions()
+            .iter()
+            .map(|d| decision_dict(py, d))
+            .collect()
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyMpConfig>()?;
+    m.add_class::<PyMpEngine>()?;
+    m.add_class::<PyMpScheduler>()?;
+    Ok(())
+}
