@@ -40,3 +40,73 @@ def backproject_depth(
     max_depth: float = ...,
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]]:
     """Camera-frame points (N, 3) and flat pixel indices (N,) of valid depths (H, W) in metres."""
+
+# --- mp (motion-probability engine and scheduler) ---
+
+import os  # noqa: E402
+from typing import Any  # noqa: E402
+
+class MpConfig:
+    """MP engine and scheduler configuration with SPEC's defaults (``configs/mp.yaml``)."""
+
+    def __init__(self) -> None: ...
+    @staticmethod
+    def from_yaml(path: str | os.PathLike[str]) -> MpConfig:
+        """Reads a YAML file; ValueError names bad fields, missing ones keep defaults."""
+    @staticmethod
+    def from_yaml_str(text: str) -> MpConfig:
+        """Parses YAML text (same rules as ``from_yaml``)."""
+    def to_yaml(self) -> str:
+        """The whole configuration as YAML text."""
+    def get(self, key: str) -> Any:
+        """Value at a dotted path (``"temporal.alpha_min"``); a section gives a dict."""
+    def set(self, key: str, value: Any) -> None:
+        """Sets and validates the value at a dotted path (KeyError unknown, ValueError invalid)."""
+    def __eq__(self, other: object) -> bool: ...
+
+class MpEngine:
+    """Per-Gaussian MP state and the per-keyframe update (association, fusion, temporal, labels)."""
+
+    def __init__(self, config: MpConfig, num_gaussians: int) -> None: ...
+    def update(
+        self,
+        gaussian_uv: npt.NDArray[np.float32],
+        visible: npt.NDArray[np.bool_],
+        feature_uv: npt.NDArray[np.float32],
+        feature_level: npt.NDArray[np.uint8],
+        feature_error: npt.NDArray[np.float32],
+        image_width: int,
+        image_height: int,
+        instance_ids: npt.NDArray[np.uint16] | None = None,
+        instances: dict[int, tuple[int, float]] | None = None,
+        prior_refreshed: bool = True,
+    ) -> dict[str, Any]:
+        """One keyframe's update; feature_error NaN = no match in t*; instances maps id ->
+        (0-based COCO class id or -1, confidence). Returns keyframe, tau, median_uncertainty,
+        visible, observed, visible_dynamic, flip_ratio, feature_mp."""
+    def __len__(self) -> int: ...
+    def extend(self, n: int, motion_prob: float) -> None:
+        """Appends n Gaussians with the given M."""
+    def retain(self, keep: npt.NDArray[np.bool_]) -> None:
+        """Keeps the Gaussians where keep is True."""
+    motion_prob: npt.NDArray[np.float32]
+    @property
+    def uncertainty(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def alpha(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def last_observation(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def dynamic(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def config(self) -> MpConfig: ...
+
+class MpScheduler:
+    """Semantic-on-demand scheduler (Always / Fixed-N / On-Demand from ``scheduler.policy``)."""
+
+    def __init__(self, config: MpConfig) -> None: ...
+    def decide(self, keyframe: int, u_bar: float | None, r_t: float) -> dict[str, Any]:
+        """Decision dict: keyframe, score, u_bar, r_t, keyframes_since_refresh, segment, reason."""
+    @property
+    def calls(self) -> int: ...
+    def decisions(self) -> list[dict[str, Any]]: ...

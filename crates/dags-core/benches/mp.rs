@@ -23,7 +23,10 @@ fn bench_update(c: &mut Criterion) {
                 level += 1;
             }
             FeatureObservation {
-                uv: [rng.random_range(0.0..W as f32), rng.random_range(0.0..H as f32)],
+                uv: [
+                    rng.random_range(0.0..W as f32),
+                    rng.random_range(0.0..H as f32),
+                ],
                 level,
                 reprojection_error: rng.random_bool(0.9).then(|| rng.random_range(0.0..3.0)),
             }
@@ -52,7 +55,12 @@ fn bench_update(c: &mut Criterion) {
     group.sample_size(20);
     for n in [100_000usize, 1_000_000] {
         let uv: Vec<[f32; 2]> = (0..n)
-            .map(|_| [rng.random_range(0.0..W as f32), rng.random_range(0.0..H as f32)])
+            .map(|_| {
+                [
+                    rng.random_range(0.0..W as f32),
+                    rng.random_range(0.0..H as f32),
+                ]
+            })
             .collect();
         let visible = vec![true; n];
         let mut state = MpState::new(n, cfg.temporal.initial_motion_prob);

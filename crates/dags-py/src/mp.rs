@@ -29,7 +29,11 @@ fn value_to_py(py: Python<'_>, v: &Value) -> PyResult<Py<PyAny>> {
             if let Some(i) = n.as_i64() {
                 i.into_pyobject(py)?.into_any().unbind()
             } else {
-                n.as_f64().unwrap_or(f64::NAN).into_pyobject(py)?.into_any().unbind()
+                n.as_f64()
+                    .unwrap_or(f64::NAN)
+                    .into_pyobject(py)?
+                    .into_any()
+                    .unbind()
             }
         }
         Value::String(s) => s.into_pyobject(py)?.into_any().unbind(),
@@ -80,8 +84,11 @@ fn py_to_value(obj: &Bound<'_, PyAny>) -> PyResult<Value> {
 }
 
 impl PyMpConfig {
+    /// The config as a YAML value tree; going through the text keeps f32 fields at their
+    /// shortest decimal form (0.05, not 0.05000000074505806).
     fn tree(&self) -> PyResult<Value> {
-        serde_norway::to_value(&self.inner).map_err(|e| PyValueError::new_err(e.to_string()))
+        let text = self.inner.to_yaml_string().map_err(to_py)?;
+        serde_norway::from_str(&text).map_err(|e| PyValueError::new_err(e.to_string()))
     }
 }
 

@@ -193,7 +193,7 @@ impl FeatureGrid {
                 acc.weighted_m_sum += w * f.m;
                 acc.m_sum += f.m;
                 acc.m_sq_sum += f.m * f.m;
-                if f.e == f.e {
+                if !f.e.is_nan() {
                     acc.e_count += 1;
                     acc.e_sum += f.e;
                     acc.e_sq_sum += f.e * f.e;

@@ -160,10 +160,25 @@ mod tests {
         assert_eq!(coco_group(-1), None);
         assert_eq!(coco_group(80), None);
         assert_eq!(coco_group(0), Some(MotionGroup::Person));
-        assert_eq!(coco_group(coco_id("dog").unwrap()), Some(MotionGroup::Animal));
-        assert_eq!(coco_group(coco_id("car").unwrap()), Some(MotionGroup::Vehicle));
-        assert_eq!(coco_group(coco_id("cup").unwrap()), Some(MotionGroup::HandHeld));
-        assert_eq!(coco_group(coco_id("chair").unwrap()), Some(MotionGroup::Chair));
-        assert_eq!(coco_group(coco_id("couch").unwrap()), Some(MotionGroup::Furniture));
+        assert_eq!(
+            coco_group(coco_id("dog").unwrap()),
+            Some(MotionGroup::Animal)
+        );
+        assert_eq!(
+            coco_group(coco_id("car").unwrap()),
+            Some(MotionGroup::Vehicle)
+        );
+        assert_eq!(
+            coco_group(coco_id("cup").unwrap()),
+            Some(MotionGroup::HandHeld)
+        );
+        assert_eq!(
+            coco_group(coco_id("chair").unwrap()),
+            Some(MotionGroup::Chair)
+        );
+        assert_eq!(
+            coco_group(coco_id("couch").unwrap()),
+            Some(MotionGroup::Furniture)
+        );
     }
 }

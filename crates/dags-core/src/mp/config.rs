@@ -327,10 +327,11 @@ impl MpConfig {
     /// Parses YAML text (a partial document keeps the defaults for missing fields) and
     /// validates it. `origin` names the source in error messages.
     pub fn from_yaml_str(text: &str, origin: &str) -> CoreResult<Self> {
-        let cfg: MpConfig = serde_norway::from_str(text).map_err(|e| CoreError::InvalidParameter {
-            what: format!("mp config {origin}"),
-            reason: e.to_string(),
-        })?;
+        let cfg: MpConfig =
+            serde_norway::from_str(text).map_err(|e| CoreError::InvalidParameter {
+                what: format!("mp config {origin}"),
+                reason: e.to_string(),
+            })?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -380,7 +381,12 @@ impl MpConfig {
             check_range(field, v, 0.0, 1.0)?;
         }
         check_positive("semantic.background_confidence", s.background_confidence)?;
-        check_range("semantic.background_confidence", s.background_confidence, 0.0, 1.0)?;
+        check_range(
+            "semantic.background_confidence",
+            s.background_confidence,
+            0.0,
+            1.0,
+        )?;
         for (name, v) in &s.class_overrides {
             if coco_id(name).is_none() {
                 return Err(invalid(
@@ -393,7 +399,12 @@ impl MpConfig {
         let g = &self.geometric;
         check_range("geometric.lambda", g.lambda, 0.0, 100.0)?;
         check_positive("geometric.e_min_px", g.e_min_px)?;
-        check_range("geometric.mean_rule_sigma_px", g.mean_rule_sigma_px, 0.0, 1e6)?;
+        check_range(
+            "geometric.mean_rule_sigma_px",
+            g.mean_rule_sigma_px,
+            0.0,
+            1e6,
+        )?;
         check_positive("geometric.sigma_g_px", g.sigma_g_px)?;
         let t = &self.temporal;
         check_range("temporal.alpha_min", t.alpha_min, 0.0, 1.0)?;
@@ -402,7 +413,12 @@ impl MpConfig {
         check_range("temporal.lambda_u", t.lambda_u, 0.0, 1e6)?;
         check_positive("temporal.sigma_c_px", t.sigma_c_px)?;
         check_range("temporal.epsilon", t.epsilon, 0.0, 0.1)?;
-        check_range("temporal.initial_motion_prob", t.initial_motion_prob, 0.0, 1.0)?;
+        check_range(
+            "temporal.initial_motion_prob",
+            t.initial_motion_prob,
+            0.0,
+            1.0,
+        )?;
         check_range("labels.tau_floor", self.labels.tau_floor, 0.0, 1.0)?;
         let c = &self.scheduler;
         check_range("scheduler.w_u", c.w_u, 0.0, 1.0)?;
@@ -449,8 +465,7 @@ mod tests {
         // silently filled in).
         let text = std::fs::read_to_string(&path).unwrap();
         let file: serde_norway::Value = serde_norway::from_str(&text).unwrap();
-        let full: serde_norway::Value =
-            serde_norway::to_value(MpConfig::default()).unwrap();
+        let full: serde_norway::Value = serde_norway::to_value(MpConfig::default()).unwrap();
         fn keys(v: &serde_norway::Value, prefix: &str, out: &mut Vec<String>) {
             if let serde_norway::Value::Mapping(m) = v {
                 for (k, v) in m {
@@ -476,8 +491,8 @@ mod tests {
         assert!(err.to_string().contains("alpha_min"), "{err}");
         let err = MpConfig::from_yaml_str("temporal:\n  alpha_min: 0.9\n", "test").unwrap_err();
         assert!(err.to_string().contains("temporal.alpha_max"), "{err}");
-        let err =
-            MpConfig::from_yaml_str("semantic:\n  class_overrides: {persn: 1.0}\n", "t").unwrap_err();
+        let err = MpConfig::from_yaml_str("semantic:\n  class_overrides: {persn: 1.0}\n", "t")
+            .unwrap_err();
         assert!(err.to_string().contains("persn"), "{err}");
         let err = MpConfig::from_yaml_str("fusion: both\n", "test").unwrap_err();
         assert!(err.to_string().contains("fusion"), "{err}");
@@ -517,6 +532,6 @@ mod tests {
         let cfg = MpConfig::default();
         let (r, s) = cfg.level_radius(2);
         assert!((r - 3.0 * 1.44).abs() < 1e-6 && (s - 1.5 * 1.44).abs() < 1e-6);
-        assert!((cfg.uncertainty_max() - (0.693_147_2 + 0.25)).abs() < 1e-6);
+        assert!((cfg.uncertainty_max() - (std::f32::consts::LN_2 + 0.25)).abs() < 1e-6);
     }
 }

@@ -335,7 +335,9 @@ mod tests {
 
     /// 40×20 image; person (class 0, c 0.9) covers x < 10.
     fn person_prior() -> InstancePrior {
-        let ids: Vec<u16> = (0..40 * 20).map(|i| if i % 40 < 10 { 1 } else { 0 }).collect();
+        let ids: Vec<u16> = (0..40 * 20)
+            .map(|i| if i % 40 < 10 { 1 } else { 0 })
+            .collect();
         let info = InstanceInfo {
             class_id: 0,
             confidence: 0.9,
@@ -378,7 +380,11 @@ mod tests {
         let alpha = 0.05 + 0.55 * (1.0 - u_tilde);
         assert_abs_diff_eq!(state.uncertainty[0], u_tilde, epsilon = 1e-5);
         assert_abs_diff_eq!(state.alpha[0], alpha, epsilon = 1e-5);
-        assert_abs_diff_eq!(state.motion_prob[0], 0.2 + alpha * (m_p - 0.2), epsilon = 1e-5);
+        assert_abs_diff_eq!(
+            state.motion_prob[0],
+            0.2 + alpha * (m_p - 0.2),
+            epsilon = 1e-5
+        );
         // G1: no feature, inside the person mask → M̂ = MP_ins = 1 with C = 1.
         assert_abs_diff_eq!(state.last_observation[1], 1.0);
         assert_abs_diff_eq!(state.motion_prob[1], 0.2 + alpha * 0.8, epsilon = 1e-5);
@@ -427,7 +433,11 @@ mod tests {
         cfg.temporal.mode = TemporalMode::Instant;
         assert_abs_diff_eq!(run(&cfg, false).motion_prob[0], m_p, epsilon = 1e-6);
         cfg.temporal.mode = TemporalMode::Fixed;
-        assert_abs_diff_eq!(run(&cfg, true).motion_prob[0], 0.7 * 0.2 + 0.3 * m_p, epsilon = 1e-6);
+        assert_abs_diff_eq!(
+            run(&cfg, true).motion_prob[0],
+            0.7 * 0.2 + 0.3 * m_p,
+            epsilon = 1e-6
+        );
         assert_abs_diff_eq!(run(&cfg, false).alpha[0], 0.15, epsilon = 1e-6);
     }
 

@@ -215,7 +215,11 @@ mod tests {
 
     #[test]
     fn binary_entropy_h() {
-        assert_abs_diff_eq!(binary_entropy(0.5, 0.0), std::f32::consts::LN_2, epsilon = 1e-7);
+        assert_abs_diff_eq!(
+            binary_entropy(0.5, 0.0),
+            std::f32::consts::LN_2,
+            epsilon = 1e-7
+        );
         // M = 0.2: −0.2 ln 0.2 − 0.8 ln 0.8 = 0.321888 + 0.178515 = 0.500402.
         assert_abs_diff_eq!(binary_entropy(0.2, 0.0), 0.500_402_4, epsilon = 1e-6);
         assert_abs_diff_eq!(binary_entropy(0.0, 1e-6), 0.0, epsilon = 1e-5);
@@ -241,14 +245,22 @@ mod tests {
     #[test]
     fn uncertainty_u() {
         // H(0.2) + 1·0.04 = 0.540402.
-        assert_abs_diff_eq!(uncertainty(0.2, 0.04, 1.0, 0.0), 0.540_402_4, epsilon = 1e-6);
+        assert_abs_diff_eq!(
+            uncertainty(0.2, 0.04, 1.0, 0.0),
+            0.540_402_4,
+            epsilon = 1e-6
+        );
     }
 
     #[test]
     fn u_tilde_normalised_uncertainty() {
         // U_max = ln 2 + 1/4 = 0.943147; 0.540402 / 0.943147 = 0.572978.
         let u_max = std::f32::consts::LN_2 + 0.25;
-        assert_abs_diff_eq!(normalised_uncertainty(0.540_402_4, u_max), 0.572_978, epsilon = 1e-5);
+        assert_abs_diff_eq!(
+            normalised_uncertainty(0.540_402_4, u_max),
+            0.572_978,
+            epsilon = 1e-5
+        );
         assert_eq!(normalised_uncertainty(2.0, u_max), 1.0);
         assert_abs_diff_eq!(minmax_uncertainty(0.3, 0.1, 0.5), 0.5, epsilon = 1e-7);
         assert_eq!(minmax_uncertainty(0.3, 0.3, 0.3), 0.0);
@@ -256,7 +268,11 @@ mod tests {
 
     #[test]
     fn consistency_c() {
-        assert_abs_diff_eq!(geometric_consistency(1.0, 1.0), 0.367_879_44, epsilon = 1e-7);
+        assert_abs_diff_eq!(
+            geometric_consistency(1.0, 1.0),
+            0.367_879_44,
+            epsilon = 1e-7
+        );
     }
 
     #[test]

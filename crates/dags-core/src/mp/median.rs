@@ -69,7 +69,11 @@ fn kth_smallest_pair(values: &[f32], mask: &[bool], ranks: [usize; 2]) -> [f32; 
                 },
             );
         for r in 0..2 {
-            let h = if same { &hist[..bins] } else { &hist[r * bins..(r + 1) * bins] };
+            let h = if same {
+                &hist[..bins]
+            } else {
+                &hist[r * bins..(r + 1) * bins]
+            };
             let mut digit = 0;
             for (d, &c) in h.iter().enumerate() {
                 let c = c as usize;
@@ -109,7 +113,12 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let v: Vec<f32> = (0..100_001).map(|_| rng.random::<f32>().powi(3)).collect();
         let m: Vec<bool> = (0..v.len()).map(|_| rng.random_bool(0.6)).collect();
-        let mut sel: Vec<f32> = v.iter().zip(&m).filter(|(_, &k)| k).map(|(x, _)| *x).collect();
+        let mut sel: Vec<f32> = v
+            .iter()
+            .zip(&m)
+            .filter(|(_, &k)| k)
+            .map(|(x, _)| *x)
+            .collect();
         sel.sort_by(f32::total_cmp);
         let n = sel.len();
         let expected = if n % 2 == 1 {

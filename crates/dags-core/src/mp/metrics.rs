@@ -10,7 +10,12 @@ pub fn flip_ratio(
     visible_b: &[bool],
 ) -> Option<f32> {
     let (mut both, mut flips) = (0usize, 0usize);
-    for i in 0..labels_a.len().min(labels_b.len()).min(visible_a.len()).min(visible_b.len()) {
+    for i in 0..labels_a
+        .len()
+        .min(labels_b.len())
+        .min(visible_a.len())
+        .min(visible_b.len())
+    {
         if visible_a[i] && visible_b[i] {
             both += 1;
             flips += usize::from(labels_a[i] != labels_b[i]);
@@ -50,7 +55,11 @@ mod tests {
 
     #[test]
     fn label_accuracy_hand_values() {
-        let a = label_accuracy(&[true, false, true], &[true, true, true], &[true, true, false]);
+        let a = label_accuracy(
+            &[true, false, true],
+            &[true, true, true],
+            &[true, true, false],
+        );
         assert_eq!(a, Some(0.5));
         assert_eq!(label_accuracy(&[], &[], &[]), None);
     }

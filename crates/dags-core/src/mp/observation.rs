@@ -195,7 +195,11 @@ pub fn feature_motion(
             };
             let geo_cue = f.reprojection_error.zip(stats).map(|(e, (mean, std))| {
                 let e_ub = error_upper_bound(mean, std, geo.lambda, geo.e_min_px);
-                let e_used = if std < geo.mean_rule_sigma_px { mean } else { e };
+                let e_used = if std < geo.mean_rule_sigma_px {
+                    mean
+                } else {
+                    e
+                };
                 (mp_geo(e_used, e_ub), geo_reliability(std, geo.sigma_g_px))
             });
             let (mp_geo_v, gamma_geo) = match geo_cue {
@@ -330,12 +334,16 @@ mod tests {
     #[test]
     fn mp_ins_and_gamma_ins() {
         let cfg = MpConfig::default();
-        let f = [feat(2.0, 2.0, None), feat(12.0, 2.0, None), feat(18.0, 2.0, None)];
+        let f = [
+            feat(2.0, 2.0, None),
+            feat(12.0, 2.0, None),
+            feat(18.0, 2.0, None),
+        ];
         let out = feature_motion(&cfg, &f, Some(&prior()));
         assert_eq!((out[0].mp_ins, out[0].gamma_ins), (1.0, 0.9));
         assert_eq!((out[1].mp_ins, out[1].gamma_ins), (0.05, 0.1)); // class −1
         assert_eq!((out[2].mp_ins, out[2].gamma_ins), (0.05, 0.1)); // background
-        // No geometric cue: K = 0, M_p = MP_ins.
+                                                                    // No geometric cue: K = 0, M_p = MP_ins.
         assert!(out.iter().all(|o| o.gain == 0.0 && o.m == o.mp_ins));
         let none = feature_motion(&cfg, &f, None);
         assert!(none.iter().all(|o| o.mp_ins == 0.05 && o.gamma_ins == 0.1));
@@ -345,7 +353,11 @@ mod tests {
     fn mp_geo_instance_statistics_and_fusion() {
         let cfg = MpConfig::default();
         // Person errors 2, 4, 6: μ = 4, σ = sqrt(8/3) = 1.632993, e_ub = 4 + 2σ = 7.265986.
-        let f = [feat(1.0, 1.0, Some(2.0)), feat(3.0, 5.0, Some(4.0)), feat(8.0, 8.0, Some(6.0))];
+        let f = [
+            feat(1.0, 1.0, Some(2.0)),
+            feat(3.0, 5.0, Some(4.0)),
+            feat(8.0, 8.0, Some(6.0)),
+        ];
         let out = feature_motion(&cfg, &f, Some(&prior()));
         let e_ub = 4.0 + 2.0 * (8.0f32 / 3.0).sqrt();
         assert_abs_diff_eq!(out[0].mp_geo.unwrap(), 2.0 / e_ub, epsilon = 1e-6);
@@ -406,13 +418,21 @@ mod tests {
         let mut cfg = MpConfig::default();
         // Balloon (class −1) features with e = 4 and 5: μ = 4.5, σ = 0.5 → e_ub = 5.5,
         // MP_geo,k = 4.5 / 5.5, Γ_geo = e^−0.5, Γ_ins = c_bg = 0.1. Person has no error → μ = 1.
-        let f = [feat(11.0, 1.0, Some(4.0)), feat(13.0, 8.0, Some(5.0)), feat(2.0, 2.0, None)];
+        let f = [
+            feat(11.0, 1.0, Some(4.0)),
+            feat(13.0, 8.0, Some(5.0)),
+            feat(2.0, 2.0, None),
+        ];
         let p = prior();
         let mps = feature_motion(&cfg, &f, Some(&p));
         let inst = instance_motion(&cfg, &f, &mps, Some(&p));
         let g = (-0.5f32).exp();
         let k = g / (0.1 + g);
-        assert_abs_diff_eq!(inst[1].unwrap(), (1.0 - k) * 0.05 + k * 4.5 / 5.5, epsilon = 1e-6);
+        assert_abs_diff_eq!(
+            inst[1].unwrap(),
+            (1.0 - k) * 0.05 + k * 4.5 / 5.5,
+            epsilon = 1e-6
+        );
         assert_eq!(inst[0], Some(1.0));
         cfg.featureless = FeaturelessRule::MpIns;
         let inst = instance_motion(&cfg, &f, &mps, Some(&p));

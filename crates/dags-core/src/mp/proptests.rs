@@ -17,7 +17,11 @@ fn feature() -> impl Strategy<Value = FeatureObservation> {
         -4.0f32..36.0,
         -4.0f32..28.0,
         0u8..8,
-        prop_oneof![Just(None), Just(Some(0.0f32)), (0.0f32..50.0).prop_map(Some)],
+        prop_oneof![
+            Just(None),
+            Just(Some(0.0f32)),
+            (0.0f32..50.0).prop_map(Some)
+        ],
     )
         .prop_map(|(u, v, level, e)| FeatureObservation {
             uv: [u, v],
@@ -38,7 +42,13 @@ fn prior() -> impl Strategy<Value = Option<InstancePrior>> {
                     .into_iter()
                     .enumerate()
                     .map(|(i, (class_id, confidence))| {
-                        (i as u16 + 1, InstanceInfo { class_id, confidence })
+                        (
+                            i as u16 + 1,
+                            InstanceInfo {
+                                class_id,
+                                confidence,
+                            },
+                        )
                     })
                     .collect();
                 InstancePrior::new(W, H, &ids, &table).ok()
@@ -56,10 +66,15 @@ fn config() -> impl Strategy<Value = MpConfig> {
         0.01f32..1.0,
     )
         .prop_map(|(fusion, mode, minmax, a_lo, a_hi, rho)| {
-            let mut cfg = MpConfig::default();
-            cfg.fusion = [FusionMode::Fusion, FusionMode::InsOnly, FusionMode::GeoOnly][fusion];
-            cfg.temporal.mode =
-                [TemporalMode::Adaptive, TemporalMode::Fixed, TemporalMode::Instant][mode];
+            let mut cfg = MpConfig {
+                fusion: [FusionMode::Fusion, FusionMode::InsOnly, FusionMode::GeoOnly][fusion],
+                ..MpConfig::default()
+            };
+            cfg.temporal.mode = [
+                TemporalMode::Adaptive,
+                TemporalMode::Fixed,
+                TemporalMode::Instant,
+            ][mode];
             if minmax {
                 cfg.temporal.uncertainty_norm = UncertaintyNorm::FrameMinmax;
             }

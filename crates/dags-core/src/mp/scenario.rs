@@ -69,13 +69,11 @@ impl World {
         let (bx, by) = (x - self.balloon[0], y - self.balloon[1]);
         if bx * bx + by * by <= BALLOON_R * BALLOON_R {
             Surface::Balloon
-        } else if x >= self.person_x
-            && x < self.person_x + PERSON_W
-            && y >= PERSON_Y
-            && y < PERSON_Y + PERSON_H
+        } else if (self.person_x..self.person_x + PERSON_W).contains(&x)
+            && (PERSON_Y..PERSON_Y + PERSON_H).contains(&y)
         {
             Surface::Person
-        } else if x >= POSTER[0] && x < POSTER[2] && y >= POSTER[1] && y < POSTER[3] {
+        } else if (POSTER[0]..POSTER[2]).contains(&x) && (POSTER[1]..POSTER[3]).contains(&y) {
             Surface::Poster
         } else {
             Surface::Background
@@ -104,7 +102,12 @@ fn make_gaussians() -> Gaussians {
     }
     for (s, w, h, step) in [
         (Surface::Person, PERSON_W, PERSON_H, 1.5),
-        (Surface::Poster, POSTER[2] - POSTER[0], POSTER[3] - POSTER[1], 1.5),
+        (
+            Surface::Poster,
+            POSTER[2] - POSTER[0],
+            POSTER[3] - POSTER[1],
+            1.5,
+        ),
     ] {
         let mut y = 0.5;
         while y < h {
@@ -182,10 +185,7 @@ fn simulate(cfg: &MpConfig, seed: u64) -> RunResult {
         if world.balloon[1] < 25.0 || world.balloon[1] > 75.0 {
             world.balloon_v[1] = -world.balloon_v[1];
         }
-        world.camera = [
-            6.0 * (t as f32 * 0.4).sin(),
-            3.0 * (t as f32 * 0.3).cos(),
-        ];
+        world.camera = [6.0 * (t as f32 * 0.4).sin(), 3.0 * (t as f32 * 0.3).cos()];
         let balloon_speed = world.balloon_v[0].hypot(world.balloon_v[1]);
 
         // Gaussian projections, visibility, ground truth.
@@ -198,10 +198,8 @@ fn simulate(cfg: &MpConfig, seed: u64) -> RunResult {
                 Surface::Balloon => (world.balloon[0] + o[0], world.balloon[1] + o[1]),
             };
             uv[i] = [x + world.camera[0], y + world.camera[1]];
-            let inside = uv[i][0] >= 0.0
-                && uv[i][1] >= 0.0
-                && uv[i][0] < W as f32
-                && uv[i][1] < H as f32;
+            let inside =
+                uv[i][0] >= 0.0 && uv[i][1] >= 0.0 && uv[i][0] < W as f32 && uv[i][1] < H as f32;
             visible[i] = inside && world.surface_at(x, y) == g.surface[i];
             truth[i] = match g.surface[i] {
                 Surface::Person => vp != 0.0,
@@ -214,7 +212,10 @@ fn simulate(cfg: &MpConfig, seed: u64) -> RunResult {
         let mut features = Vec::new();
         let (mut err_sum, mut err_n) = (0.0f32, 0);
         for _ in 0..500 {
-            let (u, v) = (rng.random_range(0.0..W as f32), rng.random_range(0.0..H as f32));
+            let (u, v) = (
+                rng.random_range(0.0..W as f32),
+                rng.random_range(0.0..H as f32),
+            );
             let s = world.surface_at(u - world.camera[0], v - world.camera[1]);
             let mut level = 0u8;
             while level < 7 && rng.random_bool(0.3) {
@@ -271,13 +272,15 @@ fn simulate(cfg: &MpConfig, seed: u64) -> RunResult {
         last_u_bar = Some(report.median_uncertainty);
         if std::env::var_os("MP_SCENARIO_TRACE").is_some() {
             let share = |s: Surface| {
-                let idx: Vec<usize> =
-                    (0..n).filter(|&i| g.surface[i] == s && visible[i]).collect();
+                let idx: Vec<usize> = (0..n)
+                    .filter(|&i| g.surface[i] == s && visible[i])
+                    .collect();
                 idx.iter().filter(|&&i| state.dynamic[i]).count() as f32 / idx.len().max(1) as f32
             };
             let mean_m = |s: Surface| {
-                let idx: Vec<usize> =
-                    (0..n).filter(|&i| g.surface[i] == s && visible[i]).collect();
+                let idx: Vec<usize> = (0..n)
+                    .filter(|&i| g.surface[i] == s && visible[i])
+                    .collect();
                 idx.iter().map(|&i| state.motion_prob[i]).sum::<f32>() / idx.len().max(1) as f32
             };
             eprintln!(
@@ -324,7 +327,10 @@ fn segment(world: &World, rng: &mut StdRng) -> InstancePrior {
     let mut ids = vec![0u16; W * H];
     let mut table = Vec::new();
     if rng.random_bool(0.85) {
-        let (sx, sy) = (rng.random_range(-3.0..=3.0f32), rng.random_range(-3.0..=3.0f32));
+        let (sx, sy) = (
+            rng.random_range(-3.0..=3.0f32),
+            rng.random_range(-3.0..=3.0f32),
+        );
         let grow = rng.random_range(-2.0..=2.0f32);
         let x0 = world.person_x + world.camera[0] + sx - grow;
         let x1 = world.person_x + world.camera[0] + sx + PERSON_W + grow;
@@ -346,7 +352,9 @@ fn segment(world: &World, rng: &mut StdRng) -> InstancePrior {
             world.balloon[1] + world.camera[1] + rng.random_range(-2.0..=2.0f32),
         );
         let r = BALLOON_R + rng.random_range(-2.0..=2.0f32);
-        fill(&mut ids, 2, |x, y| (x - cx).powi(2) + (y - cy).powi(2) <= r * r);
+        fill(&mut ids, 2, |x, y| {
+            (x - cx).powi(2) + (y - cy).powi(2) <= r * r
+        });
         table.push((
             2,
             InstanceInfo {
@@ -434,8 +442,14 @@ fn scenario_scheduler_calls_onsets_and_equal_budget_accuracy() {
             let s = (on_demand.calls - fewer.calls) as f32 / (more.calls - fewer.calls) as f32;
             fewer.accuracy + s * (more.accuracy - fewer.accuracy)
         };
-        eprintln!(" fixed-N {n_hi}: {more:?}\n fixed-N {}: {fewer:?}", n_hi + 1);
-        eprintln!(" fixed-N accuracy at {} calls: {fixed_accuracy}", on_demand.calls);
+        eprintln!(
+            " fixed-N {n_hi}: {more:?}\n fixed-N {}: {fewer:?}",
+            n_hi + 1
+        );
+        eprintln!(
+            " fixed-N accuracy at {} calls: {fixed_accuracy}",
+            on_demand.calls
+        );
         assert!(on_demand.accuracy > fixed_accuracy, "seed {seed}");
     }
 }

@@ -76,7 +76,13 @@ impl Scheduler {
         } else {
             1.0
         };
-        let u_bar = u_bar.map(|u| if u.is_finite() { u.clamp(0.0, 1.0) } else { 1.0 });
+        let u_bar = u_bar.map(|u| {
+            if u.is_finite() {
+                u.clamp(0.0, 1.0)
+            } else {
+                1.0
+            }
+        });
         let score = match u_bar {
             Some(u) => trigger_score(u, r_t, self.cfg.w_u, self.cfg.w_r),
             None => r_t,
@@ -89,9 +95,7 @@ impl Scheduler {
             (Some(d), SchedulerPolicy::FixedN) if d >= self.cfg.fixed_interval => {
                 DecisionReason::FixedInterval
             }
-            (Some(_), SchedulerPolicy::OnDemand) if score > self.cfg.theta => {
-                DecisionReason::Score
-            }
+            (Some(_), SchedulerPolicy::OnDemand) if score > self.cfg.theta => DecisionReason::Score,
             (Some(d), SchedulerPolicy::OnDemand) if d >= self.cfg.n_max => {
                 DecisionReason::MaxInterval
             }
@@ -152,7 +156,10 @@ mod tests {
             assert!(!s.decide(k, Some(0.0), 0.0).segment, "keyframe {k}");
         }
         let d = s.decide(12, Some(0.0), 0.0);
-        assert_eq!((d.reason, d.keyframes_since_refresh), (DecisionReason::MaxInterval, Some(10)));
+        assert_eq!(
+            (d.reason, d.keyframes_since_refresh),
+            (DecisionReason::MaxInterval, Some(10))
+        );
         assert_eq!(s.calls(), 3);
         assert_eq!(s.decisions().len(), 13);
     }
