@@ -1,7 +1,11 @@
 //! One MP update (feature MP + association + fusion + temporal update + labels + medians) for
 //! 100k and 1M Gaussians with 1500 features on a 640×480 keyframe (SPEC targets on 2 cores:
-//! ≤ 3 ms and ≤ 20 ms). Gaussians are spread over the image (all visible, 3 per pixel at 1M);
-//! a person-sized instance covers a quarter of the image; 1500 features with ORB's level mix.
+//! ≤ 3 ms and ≤ 20 ms). All Gaussians visible; a person instance covers a fifth of the image;
+//! 1500 features with ORB's level mix, 10 % unmatched.
+//!
+//! Layouts: `raster` stores Gaussians in the order mapping creates them (back-projected pixels
+//! in raster order, SPEC's "SLAM-like" scenes, sub-pixel jitter); `shuffled` is the same set in
+//! random order, the cache worst case.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use dags_core::mp::{
@@ -53,15 +57,27 @@ fn bench_update(c: &mut Criterion) {
     .unwrap();
     let mut group = c.benchmark_group("mp_update");
     group.sample_size(20);
-    for n in [100_000usize, 1_000_000] {
-        let uv: Vec<[f32; 2]> = (0..n)
-            .map(|_| {
+    for (n, layout) in [
+        (100_000usize, "raster"),
+        (1_000_000, "raster"),
+        (100_000, "shuffled"),
+        (1_000_000, "shuffled"),
+    ] {
+        let step = ((W * H) as f64 / n as f64).sqrt() as f32;
+        let per_row = (W as f32 / step) as usize;
+        let mut uv: Vec<[f32; 2]> = (0..n)
+            .map(|i| {
+                let (x, y) = ((i % per_row) as f32 * step, (i / per_row) as f32 * step);
                 [
-                    rng.random_range(0.0..W as f32),
-                    rng.random_range(0.0..H as f32),
+                    (x + rng.random_range(0.0..step)).min(W as f32 - 1.0),
+                    (y + rng.random_range(0.0..step)).min(H as f32 - 1.0),
                 ]
             })
             .collect();
+        if layout == "shuffled" {
+            use rand::seq::SliceRandom;
+            uv.shuffle(&mut rng);
+        }
         let visible = vec![true; n];
         let mut state = MpState::new(n, cfg.temporal.initial_motion_prob);
         for m in state.motion_prob.iter_mut() {
@@ -78,7 +94,7 @@ fn bench_update(c: &mut Criterion) {
                 visible: &visible,
             },
         };
-        group.bench_function(format!("{n}_gaussians_1500_features"), |b| {
+        group.bench_function(format!("{n}_gaussians_1500_features_{layout}"), |b| {
             b.iter(|| update(&cfg, &mut state, &input).unwrap())
         });
     }

@@ -20,7 +20,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
-use super::config::{MpConfig, SchedulerPolicy, TemporalMode};
+use super::config::{FeaturelessRule, MpConfig, SchedulerPolicy, TemporalMode};
 use super::engine::{update, KeyframeInput};
 use super::equations::inconsistency_score;
 use super::metrics::label_accuracy;
@@ -141,11 +141,17 @@ struct RunResult {
     flips: f32,
     calls: u32,
     poster_dynamic_share: f32,
+    poster_mean_m: f32,
     balloon_dynamic_share: f32,
     triggered_after_onsets: bool,
 }
 
 fn simulate(cfg: &MpConfig, seed: u64) -> RunResult {
+    simulate_scene(cfg, seed, false)
+}
+
+/// `poster_detected`: the segmenter also reports the poster as a person (class 0).
+fn simulate_scene(cfg: &MpConfig, seed: u64, poster_detected: bool) -> RunResult {
     let mut rng = StdRng::seed_from_u64(seed);
     let noise = Normal::new(0.0f32, 0.4).unwrap();
     let g = make_gaussians();
@@ -243,7 +249,7 @@ fn simulate(cfg: &MpConfig, seed: u64) -> RunResult {
         // Scheduler → simulated segmenter.
         let decision = scheduler.decide(t, last_u_bar, r_t);
         if decision.segment {
-            prior = Some(segment(&world, &mut rng));
+            prior = Some(segment(&world, &mut rng, poster_detected));
         }
         if ONSETS.contains(&t.saturating_sub(2)) {
             let window = t - 2..=t;
@@ -316,6 +322,12 @@ fn simulate(cfg: &MpConfig, seed: u64) -> RunResult {
         flips: flip_sum / flip_n.max(1) as f32,
         calls: scheduler.calls(),
         poster_dynamic_share: share(Surface::Poster),
+        poster_mean_m: {
+            let idx: Vec<usize> = (0..n)
+                .filter(|&i| g.surface[i] == Surface::Poster && visible[i])
+                .collect();
+            idx.iter().map(|&i| state.motion_prob[i]).sum::<f32>() / idx.len().max(1) as f32
+        },
         balloon_dynamic_share: share(Surface::Balloon),
         triggered_after_onsets,
     }
@@ -323,7 +335,7 @@ fn simulate(cfg: &MpConfig, seed: u64) -> RunResult {
 
 /// The simulated segmenter: noisy, shifted, sometimes missing masks of the person (class 0)
 /// and the balloon (class −1).
-fn segment(world: &World, rng: &mut StdRng) -> InstancePrior {
+fn segment(world: &World, rng: &mut StdRng, poster_detected: bool) -> InstancePrior {
     let mut ids = vec![0u16; W * H];
     let mut table = Vec::new();
     if rng.random_bool(0.85) {
@@ -360,6 +372,20 @@ fn segment(world: &World, rng: &mut StdRng) -> InstancePrior {
             InstanceInfo {
                 class_id: -1,
                 confidence: 0.8,
+            },
+        ));
+    }
+    if poster_detected && rng.random_bool(0.85) {
+        let [x0, y0, x1, y1] = POSTER;
+        let (cx, cy) = (world.camera[0], world.camera[1]);
+        fill(&mut ids, 3, |x, y| {
+            x >= x0 + cx && x < x1 + cx && y >= y0 + cy && y < y1 + cy
+        });
+        table.push((
+            3,
+            InstanceInfo {
+                class_id: 0,
+                confidence: 0.85,
             },
         ));
     }
@@ -409,7 +435,36 @@ fn scenario_balloon_dynamic_poster_static() {
         eprintln!("seed {seed}: {r:?}");
         // "Ends up dynamic": most of its visible Gaussians are labelled dynamic at the end.
         assert!(r.balloon_dynamic_share > 0.5, "seed {seed}: {r:?}");
+        // The measurement behind the proposed `featureless: instance_fused` default: with
+        // SPEC's rule (MP_ins, K = 0) the balloon's featureless Gaussians are pulled to
+        // μ(−1) = 0.05 and the balloon ends mostly static.
+        let spec_rule = MpConfig {
+            featureless: FeaturelessRule::MpIns,
+            ..MpConfig::default()
+        };
+        let s = simulate(&spec_rule, seed);
+        eprintln!("seed {seed}: SPEC featureless rule {s:?}");
+        assert!(s.balloon_dynamic_share < 0.5, "seed {seed}: {s:?}");
         assert!(r.poster_dynamic_share < 0.05, "seed {seed}: {r:?}");
+    }
+}
+
+/// When the segmenter does report the static poster as a person, SPEC's fusion cannot make it
+/// static: K = Γ_geo / (c + Γ_geo) ≤ 1 / (1 + c) because Γ_geo ≤ 1, so M_p ≥ c / (1 + c) ≈ 0.46
+/// for c = 0.85, and its near-zero MP_geo only adds to that. Recorded here (and in docs/mp.md)
+/// so that a change of the rule shows up; the paper relies on epipolar verification (tracking)
+/// to recover such regions.
+#[test]
+fn scenario_detected_poster_is_held_by_the_fusion_bound() {
+    let c: f32 = 0.85;
+    for seed in SEEDS {
+        let r = simulate_scene(&MpConfig::default(), seed, true);
+        eprintln!("seed {seed}: detected poster {r:?}");
+        assert!(r.poster_dynamic_share > 0.5, "seed {seed}: {r:?}");
+        assert!(
+            r.poster_mean_m >= c / (1.0 + c) - 0.05,
+            "seed {seed}: {r:?}"
+        );
     }
 }
 

@@ -1,0 +1,115 @@
+//! CPU time (not wall time) of one MP update, from /proc/self/stat: on a shared machine the wall
+//! time of `benches/mp.rs` mostly measures the other builders' load, while the CPU time of the
+//! same work is close to what an idle machine needs. Same scene as `benches/mp.rs` (raster and
+//! shuffled layouts). Run with `RAYON_NUM_THREADS=1` for the single-core cost; the 2-core
+//! wall-time estimate is that cost / 2 (the update is data-parallel over Gaussians except for
+//! the per-feature step, < 0.5 ms).
+
+use dags_core::mp::{
+    update, FeatureObservation, GaussianViews, InstanceInfo, InstancePrior, KeyframeInput,
+    MpConfig, MpState,
+};
+use rand::{Rng, SeedableRng};
+
+const W: usize = 640;
+const H: usize = 480;
+
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    // Fields 14 and 15 of stat (utime, stime) are at 11 and 12 after the command name.
+    let ticks: f64 = fields
+        .get(11..13)
+        .map(|f| f.iter().filter_map(|x| x.parse::<f64>().ok()).sum())
+        .unwrap_or(0.0);
+    ticks / 100.0
+}
+
+fn main() {
+    let cfg = MpConfig::default();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    let features: Vec<FeatureObservation> = (0..1500)
+        .map(|_| {
+            let mut level = 0u8;
+            while level < 7 && rng.random_bool(0.3) {
+                level += 1;
+            }
+            FeatureObservation {
+                uv: [
+                    rng.random_range(0.0..W as f32),
+                    rng.random_range(0.0..H as f32),
+                ],
+                level,
+                reprojection_error: rng.random_bool(0.9).then(|| rng.random_range(0.0..3.0)),
+            }
+        })
+        .collect();
+    let ids: Vec<u16> = (0..W * H)
+        .map(|i| {
+            let (x, y) = (i % W, i / W);
+            u16::from((200..360).contains(&x) && (100..460).contains(&y))
+        })
+        .collect();
+    let info = InstanceInfo {
+        class_id: 0,
+        confidence: 0.9,
+    };
+    let prior = InstancePrior::new(W, H, &ids, &[(1, info)]).expect("prior");
+    for (n, layout, reps) in [
+        (100_000usize, "raster", 200),
+        (1_000_000, "raster", 30),
+        (100_000, "shuffled", 200),
+        (1_000_000, "shuffled", 30),
+    ] {
+        let step = ((W * H) as f64 / n as f64).sqrt() as f32;
+        let per_row = (W as f32 / step) as usize;
+        let mut uv: Vec<[f32; 2]> = (0..n)
+            .map(|i| {
+                let (x, y) = ((i % per_row) as f32 * step, (i / per_row) as f32 * step);
+                [
+                    (x + rng.random_range(0.0..step)).min(W as f32 - 1.0),
+                    (y + rng.random_range(0.0..step)).min(H as f32 - 1.0),
+                ]
+            })
+            .collect();
+        if layout == "shuffled" {
+            use rand::seq::SliceRandom;
+            uv.shuffle(&mut rng);
+        }
+        let visible = vec![true; n];
+        let mut state = MpState::new(n, cfg.temporal.initial_motion_prob);
+        for m in state.motion_prob.iter_mut() {
+            *m = rng.random_range(0.0..1.0);
+        }
+        let input = KeyframeInput {
+            image_width: W,
+            image_height: H,
+            features: &features,
+            prior: Some(&prior),
+            prior_refreshed: false,
+            gaussians: GaussianViews {
+                uv: &uv,
+                visible: &visible,
+            },
+        };
+        update(&cfg, &mut state, &input).expect("warm-up");
+        let (c0, t0) = (cpu_seconds(), std::time::Instant::now());
+        for _ in 0..reps {
+            update(&cfg, &mut state, &input).expect("update");
+        }
+        let cpu_ms = (cpu_seconds() - c0) * 1e3 / reps as f64;
+        let wall_ms = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
+        let c1 = cpu_seconds();
+        for _ in 0..reps {
+            std::hint::black_box(dags_core::mp::masked_median(&state.uncertainty, &visible));
+        }
+        let median_ms = (cpu_seconds() - c1) * 1e3 / reps as f64;
+        println!("  of which one Ū median ≈ {median_ms:.2} ms cpu");
+        println!(
+            "{n:>8} gaussians {layout:>8}: cpu {cpu_ms:7.2} ms/update, wall {wall_ms:7.2} ms \
+             ({} threads)",
+            rayon::current_num_threads()
+        );
+    }
+}
