@@ -30,7 +30,7 @@ pub struct AssociatedFeature {
 /// Spatial hash of features over the image.
 #[derive(Debug, Clone)]
 pub struct FeatureGrid {
-    cell: f32,
+    inv_cell: f32,
     nx: usize,
     ny: usize,
     /// Cell c's features are `items[starts[c]..starts[c + 1]]`.
@@ -151,7 +151,7 @@ impl FeatureGrid {
             }
         }
         Self {
-            cell,
+            inv_cell: 1.0 / cell,
             nx,
             ny,
             starts,
@@ -172,7 +172,7 @@ impl FeatureGrid {
     #[inline]
     pub fn associate(&self, uv: [f32; 2]) -> Association {
         let mut acc = Association::default();
-        let (x, y) = (uv[0] / self.cell, uv[1] / self.cell);
+        let (x, y) = (uv[0] * self.inv_cell, uv[1] * self.inv_cell);
         if !(x >= 0.0 && y >= 0.0) {
             return acc;
         }

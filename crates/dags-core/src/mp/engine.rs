@@ -68,7 +68,7 @@ fn observe(
     cfg: &MpConfig,
     entropy: &EntropyTable,
     grid: &FeatureGrid,
-    prior_mp_ins: &dyn Fn([f32; 2]) -> Option<f32>,
+    prior_mp_ins: &impl Fn([f32; 2]) -> Option<f32>,
     uv: [f32; 2],
     m_prev: f32,
 ) -> (f32, Option<(f32, f32)>) {
@@ -194,30 +194,37 @@ pub fn update(
         .into_par_iter()
         .map(|(m, obs, kf, unc, alpha, uv, vis)| {
             let (mut count, mut nv, mut low) = (0usize, 0usize, 0usize);
-            for i in 0..m.len() {
-                if !vis[i] {
+            let rows = m
+                .iter_mut()
+                .zip(obs.iter_mut())
+                .zip(kf.iter_mut())
+                .zip(unc.iter_mut())
+                .zip(alpha.iter_mut())
+                .zip(uv.iter().zip(vis));
+            for (((((m, obs), kf), unc), alpha), (uv, &vis)) in rows {
+                if !vis {
                     continue;
                 }
                 nv += 1;
-                let (u, o) = observe(cfg, &entropy, &grid, &semantic_at, uv[i], m[i]);
+                let (u, o) = observe(cfg, &entropy, &grid, &semantic_at, *uv, *m);
                 if fused {
                     let u_tilde = normalised_uncertainty(u, u_max);
-                    unc[i] = u_tilde;
+                    *unc = u_tilde;
                     if let Some((m_hat, c)) = o {
                         let a = rate(cfg, u_tilde, c, refreshed);
-                        m[i] = temporal_update(m[i], m_hat, a);
-                        alpha[i] = a;
-                        obs[i] = m_hat;
-                        kf[i] = keyframe;
+                        *m = temporal_update(*m, m_hat, a);
+                        *alpha = a;
+                        *obs = m_hat;
+                        *kf = keyframe;
                         count += 1;
                     }
-                    low += usize::from(m[i] <= floor);
+                    low += usize::from(*m <= floor);
                 } else {
-                    unc[i] = u;
+                    *unc = u;
                     if let Some((m_hat, c)) = o {
-                        alpha[i] = c;
-                        obs[i] = m_hat;
-                        kf[i] = keyframe;
+                        *alpha = c;
+                        *obs = m_hat;
+                        *kf = keyframe;
                         count += 1;
                     }
                 }

@@ -122,12 +122,18 @@ impl InstancePrior {
     /// Index of the instance whose mask covers the pixel nearest to `uv`, if any.
     #[inline]
     pub fn instance_at(&self, uv: [f32; 2]) -> Option<usize> {
-        let x = (uv[0] + 0.5).floor();
-        let y = (uv[1] + 0.5).floor();
-        if !(x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height) {
+        // Truncation equals floor for the non-negative values that pass the check (and, unlike
+        // `f32::floor` on baseline x86-64, is not a libm call: this runs per Gaussian).
+        let x = uv[0] + 0.5;
+        let y = uv[1] + 0.5;
+        if !(x >= 0.0 && y >= 0.0) {
             return None;
         }
-        let d = self.dense[y as usize * self.width + x as usize];
+        let (x, y) = (x as usize, y as usize);
+        if x >= self.width || y >= self.height {
+            return None;
+        }
+        let d = self.dense[y * self.width + x];
         (d != 0).then(|| d as usize - 1)
     }
 }
