@@ -29,6 +29,9 @@ pub enum CoreError {
     /// An invalid parameter value (camera intrinsics, config field...).
     #[error("invalid {what}: {reason}")]
     InvalidParameter { what: String, reason: String },
+    /// A requested compute backend cannot be used (not built in, no adapter...).
+    #[error("{backend} backend unavailable: {reason}")]
+    BackendUnavailable { backend: String, reason: String },
 }
 
 /// Result alias for `dags-core`.
