@@ -11,12 +11,17 @@
 //! [`project::project_gaussians`] → [`tiles::bin_gaussians`] → [`rasterize::rasterize_forward`]
 //! / [`rasterize::rasterize_backward`] → [`project::project_backward_one`].
 
+// Index loops over small fixed arrays mirror the maths (and the WGSL kernels) more plainly
+// than iterator chains; negated comparisons are deliberate: `!(x >= 0)` is also true for NaN.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod backend;
 pub mod cpu;
 pub mod project;
 pub mod rasterize;
 pub mod real;
 pub mod sh;
+pub mod synthetic;
 pub mod tiles;
 pub mod types;
 

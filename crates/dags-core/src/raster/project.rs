@@ -7,6 +7,11 @@
 //! Gaussians far off-screen). A Gaussian is culled when its depth is below the near plane,
 //! Σ' is not positive definite or not finite, its opacity is below `alpha_min`, or the bounding
 //! box of its `extent_sigma` ellipse (±k·√Σ'ₓₓ, ±k·√Σ'ᵧᵧ) contains no pixel centre.
+//!
+//! The pixel box kept per Gaussian is that of the smaller of two ellipses: the k-σ one and
+//! the one outside which α = o·exp(power) < α_min (power ≥ ln(α_min / o)); outside either the
+//! Gaussian cannot contribute, so this only saves work (low-opacity Gaussians touch fewer
+//! tiles) and changes no output.
 
 use rayon::prelude::*;
 
@@ -80,14 +85,16 @@ impl<T: Real> CameraParams<T> {
 }
 
 /// One Gaussian after projection. Culled Gaussians have an empty tile rectangle.
+/// (Fields read by the blending loop come first, to share cache lines.)
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ProjectedGaussian<T: Real> {
     /// Projected mean (u, v) in pixels.
     pub mean2d: [T; 2],
-    /// Screen covariance Σ' (xx, xy, yy), low-pass included.
-    pub cov2d: [T; 3],
     /// Inverse of Σ' (a, b, c): Mahalanobis² = a dx² + 2 b dx dy + c dy².
     pub conic: [T; 3],
+    /// Lowest power = −½ dᵀΣ'⁻¹d at which the Gaussian can contribute:
+    /// max(−½ k², ln(α_min / o)) less 1e-4 of slack (a filter before the exact tests).
+    pub power_floor: T,
     /// Camera-frame depth z of the mean (the sort key and the value D_acc accumulates).
     pub depth: T,
     /// sigmoid(opacity logit).
@@ -95,6 +102,8 @@ pub struct ProjectedGaussian<T: Real> {
     pub color: [T; 3],
     /// 1 − motion probability.
     pub static_prob: T,
+    /// Screen covariance Σ' (xx, xy, yy), low-pass included.
+    pub cov2d: [T; 3],
     /// Inclusive pixel bounds [x_min, y_min, x_max, y_max] of the extent ellipse's box, clipped
     /// to the image.
     pub pixel_rect: [u32; 4],
@@ -267,6 +276,17 @@ fn geometry<T: Real>(
     })
 }
 
+/// max(−½ k², ln(α_min / o)) − 1e-4: below it no pixel passes the extent and α tests.
+pub fn power_floor<T: Real>(opacity: T, options: &RenderOptions) -> T {
+    let extent = T::from_f64(-0.5 * options.extent_sigma * options.extent_sigma);
+    if options.alpha_min > 0.0 {
+        let lo = (T::from_f64(options.alpha_min) / opacity).ln() - T::from_f64(1e-4);
+        lo.max(extent)
+    } else {
+        extent
+    }
+}
+
 /// Projects Gaussian `i`; a culled Gaussian comes back with an empty tile rectangle.
 pub fn project_one<T: Real>(
     g: &Gaussians<T>,
@@ -290,8 +310,11 @@ pub fn project_one<T: Real>(
     }
     let t = geo.t;
     let mean2d = [cam.fx * t[0] / t[2] + cam.cx, cam.fy * t[1] / t[2] + cam.cy];
-    let k = T::from_f64(options.extent_sigma);
-    let (rx, ry) = (k * a.sqrt(), k * c.sqrt());
+    let floor = power_floor(opacity, options);
+    // Half-extents of the ellipse power ≥ floor: √(−2·floor·Σ'ₓₓ), √(−2·floor·Σ'ᵧᵧ).
+    let r2 = T::from_f64(-2.0) * floor;
+    let slack = T::from_f64(1e-3);
+    let (rx, ry) = ((r2 * a).sqrt() + slack, (r2 * c).sqrt() + slack);
     // Pixel centres (integers) inside [mean − r, mean + r], clipped to the image (in float
     // first: huge Gaussians must not overflow the integer conversion).
     let (w, h) = (
@@ -326,6 +349,7 @@ pub fn project_one<T: Real>(
         mean2d,
         cov2d: geo.cov2d,
         conic: [c * inv_det, -b * inv_det, a * inv_det],
+        power_floor: floor,
         depth: t[2],
         opacity,
         color,

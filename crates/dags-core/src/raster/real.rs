@@ -43,10 +43,18 @@ pub trait Real:
     fn min(self, other: Self) -> Self;
     /// `self` rounded to f32: the depth sort key shared by every backend.
     fn to_f32(self) -> f32;
+    /// exp for the blending loops: branch-free and vectorisable for f32 (relative error
+    /// below 1e-6 on [−12, 0], below 1e-5 down to x = −87 where it is clamped); `exp` for f64,
+    /// so f64 renders are exact for finite-difference checks.
+    fn fast_exp(self) -> Self;
+    /// ⌊self⌋ as i32, saturating (NaN gives 0); inline, unlike `floor` on baseline x86-64.
+    fn floor_i32(self) -> i32;
+    /// ⌈self⌉ as i32, saturating (NaN gives 0).
+    fn ceil_i32(self) -> i32;
 }
 
 macro_rules! impl_real {
-    ($t:ty) => {
+    ($t:ty, $fast_exp:expr) => {
         impl Real for $t {
             const ZERO: Self = 0.0;
             const ONE: Self = 1.0;
@@ -98,9 +106,91 @@ macro_rules! impl_real {
             fn to_f32(self) -> f32 {
                 self as f32
             }
+            #[inline(always)]
+            fn fast_exp(self) -> Self {
+                $fast_exp(self)
+            }
+            #[inline(always)]
+            fn floor_i32(self) -> i32 {
+                let i = self as i32;
+                if (i as $t) > self {
+                    i - 1
+                } else {
+                    i
+                }
+            }
+            #[inline(always)]
+            fn ceil_i32(self) -> i32 {
+                let i = self as i32;
+                if (i as $t) < self {
+                    i + 1
+                } else {
+                    i
+                }
+            }
         }
     };
 }
 
-impl_real!(f32);
-impl_real!(f64);
+impl_real!(f32, fast_exp_f32);
+impl_real!(f64, f64::exp);
+
+/// exp(x) = 2ⁿ·2ᶠ with n = round(x·log₂e) and f ∈ [−½, ½], 2ᶠ by its degree-7 Taylor series
+/// (truncation error < 6e-9). Rounding uses the 1.5·2²³ trick, so the integer n is read off
+/// the float's bits and every step is plain arithmetic the compiler can vectorise.
+#[inline(always)]
+fn fast_exp_f32(x: f32) -> f32 {
+    const MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23
+    let x = x.clamp(-87.0, 88.0);
+    let t = x * std::f32::consts::LOG2_E;
+    let shifted = t + MAGIC;
+    let n = shifted - MAGIC;
+    let f = t - n;
+    let ni = (shifted.to_bits() as i32).wrapping_sub(0x4B40_0000);
+    let scale = f32::from_bits(((ni + 127) << 23) as u32);
+    const C: [f32; 8] = [
+        1.0,
+        std::f32::consts::LN_2,
+        0.240_226_5,
+        0.055_504_11,
+        0.009_618_129,
+        0.001_333_355_8,
+        0.000_154_035_3,
+        0.000_015_252_73,
+    ];
+    let p = C[7];
+    let p = p * f + C[6];
+    let p = p * f + C[5];
+    let p = p * f + C[4];
+    let p = p * f + C[3];
+    let p = p * f + C[2];
+    let p = p * f + C[1];
+    let p = p * f + C[0];
+    p * scale
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_exp_matches_exp() {
+        // Relative error grows with |x| (x·log₂e is rounded to f32): < 1e-5 on the whole
+        // range, < 1e-6 on [−12, 0] where blending powers live (f32 ε is 6e-8).
+        let worst = |lo: f32, hi: f32| {
+            let mut w = 0.0f64;
+            let mut x = lo;
+            while x <= hi {
+                let exact = (x as f64).exp();
+                w = w.max((fast_exp_f32(x) as f64 - exact).abs() / exact);
+                x += 0.000_37;
+            }
+            w
+        };
+        let all = worst(-87.0, 10.0);
+        assert!(all < 1e-5, "worst relative error {all}");
+        let blend = worst(-12.0, 0.0);
+        assert!(blend < 1e-6, "worst relative error on [-12, 0]: {blend}");
+        assert_eq!(1.0f64.fast_exp(), 1.0f64.exp());
+    }
+}
