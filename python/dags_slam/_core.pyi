@@ -40,3 +40,25 @@ def backproject_depth(
     max_depth: float = ...,
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]]:
     """Camera-frame points (N, 3) and flat pixel indices (N,) of valid depths (H, W) in metres."""
+
+# --- raster -------------------------------------------------------------------------------
+
+def raster_render(
+    gaussians: dict[str, npt.NDArray[np.float32]],
+    camera: dict[str, object],
+    backend: str = "auto",
+) -> dict[str, npt.NDArray[np.float32]]:
+    """Render float32 Gaussians; keys color (H,W,3), depth, alpha, static_weight (H,W),
+    gaussian_weight (N,). Use dags_slam.raster.render, which converts dtypes."""
+
+def raster_render_backward(
+    gaussians: dict[str, npt.NDArray[np.float32]],
+    camera: dict[str, object],
+    grads: dict[str, npt.NDArray[np.float32]],
+    backend: str = "auto",
+) -> dict[str, npt.NDArray[np.float32]]:
+    """Parameter gradients (keyed like gaussians, plus means2d (N,2) and pose (6,)) given
+    output gradients color/depth/alpha (missing = zero)."""
+
+def raster_backend_name(backend: str = "auto") -> str:
+    """The backend a choice resolves to: "cpu" or "wgpu"."""
