@@ -37,17 +37,11 @@ fn with_rasterizer<R>(
     let mut map = cache()
         .lock()
         .unwrap_or_else(|poisoned| poisoned.into_inner());
-    if !map.contains_key(&choice) {
-        let r = create_rasterizer(choice)?;
-        map.insert(choice, r);
-    }
-    match map.get_mut(&choice) {
-        Some(r) => f(r.as_mut()),
-        None => Err(CoreError::BackendUnavailable {
-            backend: format!("{choice:?}"),
-            reason: "rasteriser cache lost its entry".into(),
-        }),
-    }
+    let r = match map.entry(choice) {
+        std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+        std::collections::hash_map::Entry::Vacant(e) => e.insert(create_rasterizer(choice)?),
+    };
+    f(r.as_mut())
 }
 
 fn value_error(msg: String) -> PyErr {
@@ -229,7 +223,7 @@ fn camera_from_dict(d: &Bound<'_, PyDict>) -> PyResult<RenderCamera> {
             "camera['world_from_camera']: non-finite value".into(),
         ));
     }
-    let r = Matrix3::from_fn(|i, j| get(i, j));
+    let r = Matrix3::from_fn(get);
     let t = Vector3::new(get(0, 3), get(1, 3), get(2, 3));
     let orth = (r.transpose() * r - Matrix3::identity()).abs().max();
     let bottom = [get(3, 0), get(3, 1), get(3, 2), get(3, 3)];
