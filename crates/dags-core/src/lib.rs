@@ -7,5 +7,6 @@
 pub mod error;
 pub mod geometry;
 pub mod mp;
+pub mod raster;
 
 pub use error::{CoreError, CoreResult};
