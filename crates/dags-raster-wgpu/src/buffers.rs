@@ -31,7 +31,12 @@ impl GrowBuffer {
     }
 
     /// A buffer with explicit usage.
-    pub fn new(ctx: &GpuContext, label: &'static str, usage: wgpu::BufferUsages, bytes: u64) -> Self {
+    pub fn new(
+        ctx: &GpuContext,
+        label: &'static str,
+        usage: wgpu::BufferUsages,
+        bytes: u64,
+    ) -> Self {
         let capacity = round_up(bytes.max(16), 256);
         let buffer = allocate(ctx, label, usage, capacity);
         Self {
@@ -48,13 +53,14 @@ impl GrowBuffer {
         if bytes <= self.capacity {
             return Ok(false);
         }
-        let limit = ctx.limits.max_buffer_size.min(
-            if self.usage.contains(wgpu::BufferUsages::STORAGE) {
-                u64::from(ctx.limits.max_storage_buffer_binding_size)
-            } else {
-                u64::MAX
-            },
-        );
+        let limit =
+            ctx.limits
+                .max_buffer_size
+                .min(if self.usage.contains(wgpu::BufferUsages::STORAGE) {
+                    ctx.limits.max_storage_buffer_binding_size
+                } else {
+                    u64::MAX
+                });
         if bytes > limit {
             return Err(WgpuError::Limit {
                 what: format!("buffer {}", self.label),

@@ -23,7 +23,11 @@ pub enum WgpuError {
     Readback { label: String, reason: String },
     /// A request exceeds what the adapter can hold (buffer binding size, dispatch size).
     #[error("{what} needs {needed} but the adapter allows at most {limit}")]
-    Limit { what: String, needed: u64, limit: u64 },
+    Limit {
+        what: String,
+        needed: u64,
+        limit: u64,
+    },
     /// Invalid input (sizes, non-finite values) detected before anything reached the GPU.
     #[error(transparent)]
     Input(#[from] dags_core::CoreError),

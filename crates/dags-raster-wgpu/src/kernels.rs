@@ -181,12 +181,13 @@ impl UniformPool {
     /// Writes `data` (at most 256 bytes) into the next free slot and returns that slot.
     pub fn push<T: bytemuck::Pod>(&mut self, ctx: &GpuContext, data: &T) -> &wgpu::Buffer {
         if self.cursor == self.slots.len() {
-            self.slots.push(ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("kernel params"),
-                size: UNIFORM_SLOT_BYTES,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            }));
+            self.slots
+                .push(ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("kernel params"),
+                    size: UNIFORM_SLOT_BYTES,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                }));
         }
         let slot = &self.slots[self.cursor];
         self.cursor += 1;

@@ -17,14 +17,23 @@ fn gpu_scan(ctx: &GpuContext, values: &[u32]) -> (Vec<u32>, u32) {
     data.upload(ctx, values).unwrap();
     let mut encoder = ctx.device.create_command_encoder(&Default::default());
     scanner
-        .record(ctx, &mut encoder, &mut uniforms, data.buffer(), values.len() as u32)
+        .record(
+            ctx,
+            &mut encoder,
+            &mut uniforms,
+            data.buffer(),
+            values.len() as u32,
+        )
         .unwrap();
     ctx.queue.submit([encoder.finish()]);
     let mut readback = Readback::new(ctx);
     let out = readback
         .read::<u32>(
             ctx,
-            &[(data.buffer(), values.len()), (scanner.total_buffer().unwrap(), 1)],
+            &[
+                (data.buffer(), values.len()),
+                (scanner.total_buffer().unwrap(), 1),
+            ],
         )
         .unwrap();
     (out[0].clone(), out[1][0])
@@ -80,7 +89,10 @@ fn gpu_sort(ctx: &GpuContext, keys: &[u32], values: &[u32], key_bits: u32) -> (V
     let out = readback
         .read::<u32>(
             ctx,
-            &[(key_buffer.buffer(), keys.len()), (value_buffer.buffer(), keys.len())],
+            &[
+                (key_buffer.buffer(), keys.len()),
+                (value_buffer.buffer(), keys.len()),
+            ],
         )
         .unwrap();
     (out[0].clone(), out[1].clone())
@@ -102,7 +114,11 @@ fn radix_sort_matches_stable_cpu_sort() {
         (50_000, 32),
         (200_000, 12),
     ] {
-        let mask = if bits == 32 { u32::MAX } else { (1u32 << bits) - 1 };
+        let mask = if bits == 32 {
+            u32::MAX
+        } else {
+            (1u32 << bits) - 1
+        };
         // Few distinct keys for small bit counts: many ties test stability.
         let keys: Vec<u32> = (0..n).map(|_| rng.random::<u32>() & mask).collect();
         let values: Vec<u32> = (0..n as u32).collect();
@@ -111,7 +127,10 @@ fn radix_sort_matches_stable_cpu_sort() {
         expected.sort_by_key(|&(key, _)| key);
         let (expected_keys, expected_values): (Vec<u32>, Vec<u32>) = expected.into_iter().unzip();
         assert_eq!(sorted_keys, expected_keys, "keys, n = {n}, bits = {bits}");
-        assert_eq!(sorted_values, expected_values, "values (stability), n = {n}, bits = {bits}");
+        assert_eq!(
+            sorted_values, expected_values,
+            "values (stability), n = {n}, bits = {bits}"
+        );
     }
 }
 
@@ -121,7 +140,9 @@ fn radix_sort_orders_positive_float_depth_bits() {
         return;
     };
     let mut rng = rand::rngs::StdRng::seed_from_u64(3);
-    let depths: Vec<f32> = (0..10_000).map(|_| rng.random_range(0.01f32..20.0)).collect();
+    let depths: Vec<f32> = (0..10_000)
+        .map(|_| rng.random_range(0.01f32..20.0))
+        .collect();
     let keys: Vec<u32> = depths.iter().map(|d| d.to_bits()).collect();
     let values: Vec<u32> = (0..depths.len() as u32).collect();
     let (_, order) = gpu_sort(&ctx, &keys, &values, 32);
@@ -131,7 +152,11 @@ fn radix_sort_orders_positive_float_depth_bits() {
 }
 
 fn atomic_sums(ctx: &GpuContext, values: &[f32], bin_count: u32) -> Vec<f32> {
-    let source = compose(ctx, &[include_str!("shaders/atomic_sum_test.wgsl")], &["bins"]);
+    let source = compose(
+        ctx,
+        &[include_str!("shaders/atomic_sum_test.wgsl")],
+        &["bins"],
+    );
     let kernel = Kernel::new(ctx, "atomic sum test", &source, "main").unwrap();
     let mut uniforms = UniformPool::default();
     let mut value_buffer = GrowBuffer::storage(ctx, "values", 16);
@@ -165,16 +190,22 @@ fn float_atomic_adds_are_exact_on_both_variants() {
         let Some(ctx) = context_for_test(ContextOptions { force_cas_atomics }) else {
             return;
         };
-        assert_eq!(ctx.native_float_atomics && force_cas_atomics, false);
+        assert!(!(ctx.native_float_atomics && force_cas_atomics));
         // Small integers and halves: every partial sum is exact in f32, so any order agrees.
-        let values: Vec<f32> = (0..65_536).map(|i| ((i * 7919) % 17) as f32 * 0.5 - 4.0).collect();
+        let values: Vec<f32> = (0..65_536)
+            .map(|i| ((i * 7919) % 17) as f32 * 0.5 - 4.0)
+            .collect();
         let bin_count = 5;
         let sums = atomic_sums(&ctx, &values, bin_count);
         let mut expected = vec![0f32; bin_count as usize];
         for (i, v) in values.iter().enumerate() {
             expected[i % bin_count as usize] += v;
         }
-        assert_eq!(sums, expected, "native atomics: {}", ctx.native_float_atomics);
+        assert_eq!(
+            sums, expected,
+            "native atomics: {}",
+            ctx.native_float_atomics
+        );
     }
 }
 

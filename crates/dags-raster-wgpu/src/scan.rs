@@ -73,8 +73,7 @@ impl Scanner {
             return Ok(());
         }
         let mut bind_groups = Vec::with_capacity(levels);
-        for level in 0..levels {
-            let size = sizes[level];
+        for (level, &size) in sizes.iter().enumerate().take(levels) {
             let params = uniforms.push(
                 ctx,
                 &ScanParams {

@@ -68,9 +68,19 @@ impl RadixSorter {
         let passes = key_bits.min(32).div_ceil(4);
         for pass in 0..passes {
             let (keys_in, values_in, keys_out, values_out) = if pass % 2 == 0 {
-                (keys, values, self.scratch_keys.buffer(), self.scratch_values.buffer())
+                (
+                    keys,
+                    values,
+                    self.scratch_keys.buffer(),
+                    self.scratch_values.buffer(),
+                )
             } else {
-                (self.scratch_keys.buffer(), self.scratch_values.buffer(), keys, values)
+                (
+                    self.scratch_keys.buffer(),
+                    self.scratch_values.buffer(),
+                    keys,
+                    values,
+                )
             };
             let params = SortParams {
                 n,

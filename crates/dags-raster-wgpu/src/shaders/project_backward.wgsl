@@ -63,7 +63,7 @@ fn project_backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_
     let qc = projected[pbase + 4u];
     let gq = mat2x2<f32>(vec2<f32>(dl_conic.x, 0.5 * dl_conic.y), vec2<f32>(0.5 * dl_conic.y, dl_conic.z));
     let q = mat2x2<f32>(vec2<f32>(qa, qb), vec2<f32>(qb, qc));
-    let g2 = -(q * gq * q);
+    let g2 = (q * gq * q) * -1.0;
     // g2 is symmetric; rows equal columns. g2j = G2 J (2 x 3), rows r.
     let g2j0 = g2[0][0] * geo.j0 + g2[0][1] * geo.j1;
     let g2j1 = g2[1][0] * geo.j0 + g2[1][1] * geo.j1;
