@@ -106,6 +106,10 @@ def make_segmenter(
         from dags_slam.semantics.mask_folder import GroundTruthSegmenter
 
         segmenter = GroundTruthSegmenter(sequence_dir)
+    if corruption is not None and corruption.delay and frames is None and sequence_dir:
+        from dags_slam.datasets import open_sequence
+
+        frames = open_sequence(sequence_dir)
     return corrupt(segmenter, corruption, frames)
 
 

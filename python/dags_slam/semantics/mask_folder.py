@@ -63,15 +63,9 @@ def read_classes(mask_dir) -> dict[int, int]:
 
 def read_id_image(path: Path) -> np.ndarray:
     """A single-channel 8/16-bit instance-id PNG as uint16; :class:`DatasetError` otherwise."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise DatasetError(f"cannot read mask image {path}")
-    if image.ndim != 2 or image.dtype not in (np.uint8, np.uint16):
-        raise DatasetError(
-            f"{path}: instance masks must be single-channel uint16 PNGs, got shape "
-            f"{image.shape} {image.dtype}"
-        )
-    return image.astype(np.uint16, copy=False)
+    from dags_slam.datasets import load_instance_mask
+
+    return load_instance_mask(path)
 
 
 class MaskFolderSegmenter(Segmenter):
