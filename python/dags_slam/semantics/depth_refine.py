@@ -31,7 +31,7 @@ class DepthRefineConfig:
     centre_fraction: float = 0.4
     bin_m: float = 0.02
     gap_m: float = 0.10
-    max_extent_m: float = 0.6
+    max_extent_m: float = 0.4
     min_bin_fraction: float = 0.002
     close_px: int = 5
     min_valid: float = 0.1
