@@ -148,3 +148,38 @@ def test_prior_flags(tmp_path):
 
     with pytest.raises(ModelError, match="model file not found"):
         make_segmenter(seg_model=tmp_path / "none.onnx")
+
+
+def test_matching_and_frame_scores():
+    from dags_slam.semantics.evaluation import match_instances, score_frame
+
+    a = np.zeros((H, W), bool)
+    a[0:10, 0:10] = True
+    b = np.zeros((H, W), bool)
+    b[0:10, 5:15] = True  # IoU with a: 50 / 150
+    c = np.zeros((H, W), bool)
+    c[12:20, 20:30] = True
+    assert sorted(match_instances([a, c], [c, a])) == [(0, 1, 1.0), (1, 0, 1.0)]
+    assert match_instances([b], [a]) == []  # 1/3 < 0.5
+    assert match_instances([b], [a], min_iou=0.3) == [(0, 0, pytest.approx(1 / 3))]
+    ids = id_image()
+    person = ids == 1
+    score = score_frame(
+        [Instance(person, 0, 0.9, (0, 0, 1, 1)), Instance(person, 56, 0.9, (0, 0, 1, 1))],
+        ids,
+        {1: 0, 2: -1, 300: 56},
+    )
+    assert (score.ground_truth, score.predicted, score.matched) == (1, 1, 1)
+    assert score.recall == 1.0 and score.mean_iou == 1.0
+    assert score_frame([], ids, {1: 0}).recall == 0.0
+    assert score_frame([], ids, {1: 0}, min_area=1000).recall is None
+
+
+def test_provider_choice():
+    from dags_slam.errors import ModelError
+    from dags_slam.semantics.onnx_runtime import choose_providers
+
+    assert choose_providers("cpu") == ["CPUExecutionProvider"]
+    assert choose_providers("auto")[-1] == "CPUExecutionProvider"
+    with pytest.raises(ModelError, match="not installed"):
+        choose_providers(["NoSuchExecutionProvider"])
