@@ -183,3 +183,42 @@ def test_provider_choice():
     assert choose_providers("auto")[-1] == "CPUExecutionProvider"
     with pytest.raises(ModelError, match="not installed"):
         choose_providers(["NoSuchExecutionProvider"])
+
+
+def test_dense_arrays_resolve_overlaps_by_confidence():
+    low = np.zeros((H, W), bool)
+    low[0:10, 0:10] = True
+    high = np.zeros((H, W), bool)
+    high[5:15, 5:15] = True
+    result = SegmentationResult(
+        [Instance(low, 56, 0.4, (0, 0, 10, 10)), Instance(high, 0, 0.8, (5, 5, 15, 15))], H, W
+    )
+    index_map, classes, scores = result.to_arrays()
+    assert classes.tolist() == [56, 0] and scores.tolist() == pytest.approx([0.4, 0.8])
+    assert index_map[7, 7] == 2 and index_map[2, 2] == 1 and index_map[20, 20] == 0
+    assert (index_map == 1).sum() == 100 - 25 and (index_map == 2).sum() == 100
+
+
+def test_gt_masks_delay_reads_frame_t_minus_d_of_the_sequence(shared, tmp_path):
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from dags_slam.datasets import open_sequence
+    from test_segment_cli import tum_sequence
+
+    seq_dir = tum_sequence(shared, tmp_path / "rgbd_dataset_freiburg3_gt")
+    (seq_dir / "masks").mkdir()
+    sequence = open_sequence(seq_dir)
+    for k, frame in enumerate(sequence):
+        ids = np.zeros((480, 640), np.uint16)
+        ids[10 + 100 * k : 60 + 100 * k, 20:90] = k + 1  # instance k+1 only in frame k
+        cv2.imwrite(str(seq_dir / "masks" / f"{frame.stem}.png"), ids)
+    (seq_dir / "masks" / "classes.json").write_text(json.dumps({"1": 0, "2": 0}))
+    direct = make_segmenter(gt_masks=True, sequence_dir=seq_dir)
+    assert [i.instance_id for i in direct.segment_frame(sequence[1], index=1)] == [2]
+    delayed = make_segmenter(
+        gt_masks=True, sequence_dir=seq_dir, corruption=CorruptionConfig(delay=1)
+    )
+    assert len(delayed.segment_frame(sequence[0], index=0)) == 0
+    (inst,) = delayed.segment_frame(sequence[1], index=1).instances
+    assert inst.instance_id == 1 and inst.box == (20.0, 10.0, 90.0, 60.0)

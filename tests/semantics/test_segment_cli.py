@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
-
 import cv2
 import numpy as np
 import pytest
@@ -44,26 +42,10 @@ def test_segment_images_prints_instances_and_writes_overlays(shared, tmp_path, c
     assert np.abs(overlay.astype(int) - original).max() > 50  # something was drawn
 
 
-def tum_sequence(shared, root):
-    frame = shared / "data" / "tum_frame"
-    (root / "rgb").mkdir(parents=True)
-    (root / "depth").mkdir()
-    lines_rgb, lines_depth = ["# rgb"], ["# depth"]
-    for k, stamp in enumerate((100.0, 100.033)):
-        name = f"{stamp:.6f}.png"
-        shutil.copy(frame / "TUM_color.png", root / "rgb" / name)
-        shutil.copy(frame / "TUM_depth.png", root / "depth" / name)
-        lines_rgb.append(f"{stamp:.6f} rgb/{name}")
-        lines_depth.append(f"{stamp + 0.001 * k:.6f} depth/{name}")
-    (root / "rgb.txt").write_text("\n".join(lines_rgb) + "\n")
-    (root / "depth.txt").write_text("\n".join(lines_depth) + "\n")
-    return root
-
-
-def test_segment_sequence_writes_reusable_masks(shared, tmp_path, capsys):
+def test_segment_sequence_writes_reusable_masks(shared, tmp_path, capsys, tum_sequence):
     from dags_slam.semantics.mask_folder import MaskFolderSegmenter
 
-    seq = tum_sequence(shared, tmp_path / "rgbd_dataset_freiburg3_cli")
+    seq = tum_sequence(tmp_path / "rgbd_dataset_freiburg3_cli")
     out = tmp_path / "masks"
     detector = str(model(shared, "yolox_nano.onnx"))
     assert main(["segment", str(seq), "--seg-model", detector, "--out", str(out)]) == 0

@@ -69,6 +69,13 @@ class SegmentationResult:
             out[self.instances[k].mask] = labels[k]
         return out
 
+    def to_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Dense form for the engine: (H, W) uint16 map of instance index + 1 (0 = none),
+        (K,) int32 class ids and (K,) float32 confidences, indexed by that map minus one."""
+        classes = np.array([i.class_id for i in self.instances], np.int32)
+        scores = np.array([i.confidence for i in self.instances], np.float32)
+        return self.id_map(), classes, scores
+
     def union_mask(self) -> np.ndarray:
         """(H, W) bool: pixels covered by any instance."""
         out = np.zeros((self.height, self.width), bool)
