@@ -199,14 +199,10 @@ def test_dense_arrays_resolve_overlaps_by_confidence():
     assert (index_map == 1).sum() == 100 - 25 and (index_map == 2).sum() == 100
 
 
-def test_gt_masks_delay_reads_frame_t_minus_d_of_the_sequence(shared, tmp_path):
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).parent))
+def test_gt_masks_delay_reads_frame_t_minus_d_of_the_sequence(tmp_path, tum_sequence):
     from dags_slam.datasets import open_sequence
-    from test_segment_cli import tum_sequence
 
-    seq_dir = tum_sequence(shared, tmp_path / "rgbd_dataset_freiburg3_gt")
+    seq_dir = tum_sequence(tmp_path / "rgbd_dataset_freiburg3_gt")
     (seq_dir / "masks").mkdir()
     sequence = open_sequence(seq_dir)
     for k, frame in enumerate(sequence):
