@@ -174,3 +174,21 @@ def test_missing_and_corrupt_model_files(tmp_path):
     junk.write_bytes(b"not an onnx model")
     with pytest.raises(ModelError, match="not a loadable ONNX model"):
         YoloSegSegmenter(junk)
+
+
+def test_transposed_prediction_and_channels_last_prototypes(tmp_path):
+    """TFLite-style exports: (1, N, 116) predictions and (1, 80, 80, 32) prototypes."""
+    pred, proto = constant_outputs(False)
+    path = tmp_path / "nhwc.onnx"
+    build_model(
+        path,
+        {"output0": pred.transpose(0, 2, 1).copy(), "output1": proto.transpose(0, 2, 3, 1).copy()},
+    )
+    seg = YoloSegSegmenter(path, providers="cpu")
+    assert (seg.layout.num_classes, seg.layout.num_coeffs) == (80, 32)
+    frame = np.zeros((160, 320, 3), np.uint8)
+    result = seg.segment(frame)
+    assert [i.class_id for i in result] == [0, 2, 7]
+    np.testing.assert_array_equal(
+        result.instances[2].mask, expected_mask(2, (160, 320), (200.0, 40.0, 280.0, 140.0))
+    )
