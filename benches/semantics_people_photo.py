@@ -8,6 +8,7 @@ at mask IoU >= 0.5), overall recall, and the mean mask IoU of matched pairs. Gro
 under ``--min-area`` visible pixels (an actor leaving the frame) are not counted.
 
     PYTHONPATH=python python benches/semantics_people_photo.py [--frames 40] [--size 640x480]
+        [--preset people_photo] [--sequence DIR (an already generated one)] [--json FILE]
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ def main() -> int:
     parser.add_argument(
         "--shared", default=os.environ.get("DAGS_SHARED", str(ROOT.parent / "shared"))
     )
+    parser.add_argument("--preset", default="people_photo", help="any synth preset with persons")
     parser.add_argument("--frames", type=int, default=40)
     parser.add_argument("--size", default="640x480")
     parser.add_argument("--seed", type=int, default=0)
@@ -99,8 +101,15 @@ def main() -> int:
         else:
             from dags_slam.synth import generate
 
-            path = Path(tmp) / "people_photo"
-            generate("people_photo", path, frames=args.frames, size=(width, height), seed=args.seed)
+            path = Path(tmp) / args.preset
+            generate(
+                args.preset,
+                path,
+                frames=args.frames,
+                size=(width, height),
+                seed=args.seed,
+                people_dir=Path(args.shared) / "data" / "images" / "people",
+            )
         sequence = open_sequence(path)
         summary = evaluate(sequence, segmenters, args.min_area)
     print(

@@ -7,6 +7,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import yaml
+
 from dags_slam.semantics.corruption import PRESETS
 from dags_slam.semantics.depth_refine import DepthRefineConfig
 

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+
 from dags_slam.semantics.base import Instance, SegmentationResult, Segmenter, mask_box
 from dags_slam.semantics.corruption import (
     PRESETS,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from dags_slam.semantics.base import box_crop_mask, mask_box, mask_iou
 from dags_slam.semantics.depth_refine import refine_box_mask
 

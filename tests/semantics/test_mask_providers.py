@@ -8,6 +8,7 @@ import json
 import cv2
 import numpy as np
 import pytest
+
 from dags_slam.errors import DagsError, DatasetError
 from dags_slam.semantics.base import Instance, SegmentationResult
 from dags_slam.semantics.corruption import CorruptionConfig, preset

@@ -9,6 +9,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+
 from dags_slam.semantics.base import box_crop_mask, box_iou
 from dags_slam.semantics.coco import class_id
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+
 from dags_slam.cli import main
 from dags_slam.semantics.base import box_iou
 

@@ -11,10 +11,11 @@ from __future__ import annotations
 import numpy as np
 import onnx
 import pytest
+from onnx import TensorProto, helper, numpy_helper
+
 from dags_slam.errors import ModelError
 from dags_slam.semantics.base import box_crop_mask
 from dags_slam.semantics.yolo_seg import YoloSegSegmenter
-from onnx import TensorProto, helper, numpy_helper
 
 N_ANCHORS, N_CLASSES, N_COEFFS = 2100, 80, 32
 

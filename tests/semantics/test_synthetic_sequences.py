@@ -1,0 +1,107 @@
+"""Both backends against the synthetic benchmark's ground-truth instance masks.
+
+- ``walking_xyz``: the YOLOX detector's depth-refined box masks against the ground-truth person
+  masks, on frames where the person stands in front of static structure (the actor-free depth
+  behind at least half of the person's pixels lies within 1 m of the person: furniture, shelves
+  or the near wall, where a plain box mask is a poor prior);
+- ``people_photo`` (actors textured with the real person photos): per-frame recall and mask IoU
+  of both backends, a short version of ``benches/semantics_people_photo.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dags_slam.semantics.base import box_crop_mask, box_iou, mask_box, mask_iou
+from dags_slam.semantics.evaluation import score_frame
+
+synth = pytest.importorskip("dags_slam.synth", reason="needs the synth generator")
+
+
+def model(shared, name):
+    path = shared / "models" / name
+    if not path.is_file():
+        pytest.skip(f"model fixture {path} is absent")
+    return path
+
+
+@pytest.fixture(scope="module")
+def walking_xyz(tmp_path_factory):
+    from dags_slam.datasets import open_sequence
+
+    out = tmp_path_factory.mktemp("synth") / "walking_xyz"
+    synth.generate("walking_xyz", out, frames=7, size=(640, 480), seed=0)
+    return open_sequence(out)
+
+
+@pytest.fixture(scope="module")
+def people_photo(tmp_path_factory, shared):
+    from dags_slam.datasets import open_sequence
+
+    out = tmp_path_factory.mktemp("synth") / "people_photo"
+    people = shared / "data" / "images" / "people"
+    synth.generate("people_photo", out, frames=4, size=(640, 480), seed=0, people_dir=people)
+    return open_sequence(out)
+
+
+def in_front_of_structure(frame, person: np.ndarray) -> bool:
+    depth, static_depth = frame.depth, frame.static_depth
+    person_depth = float(np.median(depth[person & (depth > 0)]))
+    behind = person & (static_depth > 0) & (static_depth < person_depth + 1.0)
+    return behind.sum() >= 0.5 * person.sum()
+
+
+def test_depth_refined_box_masks_on_walking_xyz(shared, walking_xyz):
+    from dags_slam.semantics.detector import DetectorSegmenter
+
+    detector = DetectorSegmenter(model(shared, "yolox_nano.onnx"), providers="cpu", threads=2)
+    classes = walking_xyz.classes
+    refined_ious, box_ious, qualifying = [], [], 0
+    for frame in walking_xyz:
+        truth = frame.instance_mask
+        result = detector.segment(frame.rgb, frame.depth)
+        for ident in np.unique(truth):
+            person = truth == ident
+            if ident == 0 or classes.get(int(ident)) != 0 or person.sum() < 2000:
+                continue
+            if not in_front_of_structure(frame, person):
+                continue
+            qualifying += 1
+            found = [i for i in result if i.class_id == 0]
+            if not found:
+                continue
+            best = max(found, key=lambda i: box_iou(i.box, mask_box(person)))
+            if box_iou(best.box, mask_box(person)) < 0.5:
+                continue
+            refined_ious.append(mask_iou(best.mask, person))
+            box_ious.append(mask_iou(box_crop_mask(person.shape, best.box), person))
+    assert qualifying >= 5
+    assert len(refined_ious) >= 3, "the detector should find the person in most frames"
+    assert min(refined_ious) >= 0.7, refined_ious
+    assert np.mean(refined_ious) > np.mean(box_ious) + 0.2, (refined_ious, box_ious)
+
+
+def test_both_backends_recognise_people_photo_actors(shared, people_photo):
+    from dags_slam.semantics.detector import DetectorSegmenter
+    from dags_slam.semantics.yolo_seg import YoloSegSegmenter
+
+    backends = {
+        "yolo-seg": YoloSegSegmenter(model(shared, "yolov8n_seg_320.onnx"), providers="cpu"),
+        "detector": DetectorSegmenter(model(shared, "yolox_nano.onnx"), providers="cpu"),
+    }
+    minimum = {"yolo-seg": (0.75, 0.75), "detector": (0.5, 0.75)}  # (recall, mask IoU)
+    classes = people_photo.classes
+    for name, seg in backends.items():
+        matched = truth_count = 0
+        ious = []
+        for frame in people_photo:
+            result = seg.segment(frame.rgb, frame.depth)
+            score = score_frame(result.instances, frame.instance_mask, classes, 0, min_area=400)
+            assert score.ground_truth >= 1
+            matched += score.matched
+            truth_count += score.ground_truth
+            ious += score.ious
+        recall, iou = matched / truth_count, float(np.mean(ious))
+        assert recall >= minimum[name][0], (name, recall)
+        assert iou >= minimum[name][1], (name, iou)
