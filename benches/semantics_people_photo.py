@@ -34,7 +34,8 @@ from dags_slam.semantics.yolo_seg import YoloSegSegmenter  # noqa: E402
 def evaluate(sequence, segmenters: dict, min_area: int, min_iou: float = 0.5) -> dict:
     classes = sequence.classes or {}
     totals = {
-        name: {"gt": 0, "matched": 0, "ious": [], "recalls": [], "ms": []} for name in segmenters
+        name: {"gt": 0, "matched": 0, "detected": 0, "ious": [], "recalls": [], "ms": []}
+        for name in segmenters
     }
     for index, frame in enumerate(sequence):
         truth = frame.instance_mask
@@ -49,6 +50,7 @@ def evaluate(sequence, segmenters: dict, min_area: int, min_iou: float = 0.5) ->
             if score.ground_truth:
                 row["gt"] += score.ground_truth
                 row["matched"] += score.matched
+                row["detected"] += score.detected
                 row["ious"] += score.ious
                 row["recalls"].append(score.recall)
     summary = {}
@@ -58,6 +60,7 @@ def evaluate(sequence, segmenters: dict, min_area: int, min_iou: float = 0.5) ->
             "gt_persons": row["gt"],
             "matched": row["matched"],
             "recall_overall": round(row["matched"] / row["gt"], 4) if row["gt"] else None,
+            "detection_recall": round(row["detected"] / row["gt"], 4) if row["gt"] else None,
             "recall_per_frame_mean": round(float(np.mean(row["recalls"])), 4)
             if row["recalls"]
             else None,
@@ -83,6 +86,7 @@ def main() -> int:
     parser.add_argument("--min-area", type=int, default=400)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--sequence", default=None, help="use this generated sequence instead")
+    parser.add_argument("--keep", default=None, help="generate into this folder and keep it")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.lower().split("x"))
@@ -101,7 +105,7 @@ def main() -> int:
         else:
             from dags_slam.synth import generate
 
-            path = Path(tmp) / args.preset
+            path = Path(args.keep) if args.keep else Path(tmp) / args.preset
             generate(
                 args.preset,
                 path,

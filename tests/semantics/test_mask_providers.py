@@ -166,12 +166,14 @@ def test_matching_and_frame_scores():
     ids = id_image()
     person = ids == 1
     score = score_frame(
-        [Instance(person, 0, 0.9, (0, 0, 1, 1)), Instance(person, 56, 0.9, (0, 0, 1, 1))],
+        [Instance(person, 0, 0.9, (3, 2, 9, 10)), Instance(person, 56, 0.9, (3, 2, 9, 10))],
         ids,
         {1: 0, 2: -1, 300: 56},
     )
     assert (score.ground_truth, score.predicted, score.matched) == (1, 1, 1)
-    assert score.recall == 1.0 and score.mean_iou == 1.0
+    assert score.recall == 1.0 and score.mean_iou == 1.0 and score.detection_recall == 1.0
+    loose = score_frame([Instance(ids == 300, 0, 0.9, (3, 2, 9, 10))], ids, {1: 0, 300: 56})
+    assert (loose.matched, loose.detected) == (0, 1)  # right box, wrong mask
     assert score_frame([], ids, {1: 0}).recall == 0.0
     assert score_frame([], ids, {1: 0}, min_area=1000).recall is None
 

@@ -3,7 +3,8 @@
 Used by the ``people_photo`` benchmark and the synthetic-sequence tests: predicted instances of a
 class are matched one-to-one to ground-truth instances of that class greedily by mask IoU
 (highest first, pairs below ``min_iou`` left unmatched); a frame's recall is matched / ground
-truth, its mask IoU the mean over matched pairs.
+truth, its mask IoU the mean over matched pairs. Detection recall matches boxes instead (box IoU
+>= 0.5 against the ground-truth mask's box), separating missed detections from poor masks.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-from dags_slam.semantics.base import Instance, mask_iou
+from dags_slam.semantics.base import Instance, box_iou, mask_box, mask_iou
 
 
 @dataclass
@@ -22,14 +23,43 @@ class FrameScore:
     predicted: int
     matched: int
     ious: list[float]
+    detected: int = 0
+    """Ground-truth instances matched by box IoU >= 0.5 (detection recall, mask quality aside)."""
 
     @property
     def recall(self) -> Optional[float]:
         return self.matched / self.ground_truth if self.ground_truth else None
 
     @property
+    def detection_recall(self) -> Optional[float]:
+        return self.detected / self.ground_truth if self.ground_truth else None
+
+    @property
     def mean_iou(self) -> Optional[float]:
         return float(np.mean(self.ious)) if self.ious else None
+
+
+def _greedy(scores: list[tuple[float, int, int]]) -> list[tuple[int, int, float]]:
+    scores.sort(reverse=True)
+    used_p, used_t, pairs = set(), set(), []
+    for iou, i, j in scores:
+        if i in used_p or j in used_t:
+            continue
+        used_p.add(i)
+        used_t.add(j)
+        pairs.append((i, j, iou))
+    return pairs
+
+
+def match_boxes(predicted: list, truth: list, min_iou: float = 0.5) -> list[tuple[int, int, float]]:
+    """One-to-one (pred index, truth index, IoU) pairs of boxes, greedy by IoU."""
+    candidates = []
+    for i, p in enumerate(predicted):
+        for j, t in enumerate(truth):
+            iou = box_iou(p, t)
+            if iou >= min_iou:
+                candidates.append((iou, i, j))
+    return _greedy(candidates)
 
 
 def match_instances(
@@ -42,15 +72,7 @@ def match_instances(
             iou = mask_iou(p, t)
             if iou >= min_iou:
                 candidates.append((iou, i, j))
-    candidates.sort(reverse=True)
-    used_p, used_t, pairs = set(), set(), []
-    for iou, i, j in candidates:
-        if i in used_p or j in used_t:
-            continue
-        used_p.add(i)
-        used_t.add(j)
-        pairs.append((i, j, iou))
-    return pairs
+    return _greedy(candidates)
 
 
 def score_frame(
@@ -72,6 +94,8 @@ def score_frame(
         mask = truth_ids == ident
         if mask.sum() >= max(1, min_area):
             truth.append(mask)
-    preds = [p.mask for p in predicted if p.class_id == class_id]
-    pairs = match_instances(preds, truth, min_iou)
-    return FrameScore(len(truth), len(preds), len(pairs), [iou for _, _, iou in pairs])
+    preds = [p for p in predicted if p.class_id == class_id]
+    pairs = match_instances([p.mask for p in preds], truth, min_iou)
+    boxes = match_boxes([p.box for p in preds], [mask_box(t) for t in truth], 0.5)
+    ious = [iou for _, _, iou in pairs]
+    return FrameScore(len(truth), len(preds), len(pairs), ious, len(boxes))
