@@ -132,10 +132,12 @@ class DetectorSegmenter(Segmenter):
         h, w = rgb.shape[:2]
         boxes, class_ids, confidence = self.detect(rgb)
         instances, refined = [], 0
-        for box, cls, score in zip(boxes, class_ids, confidence):
+        claimed = np.zeros((h, w), bool)
+        for box, cls, score in zip(boxes, class_ids, confidence):  # most confident first
             box = tuple(float(v) for v in box)
             if depth is not None and self.refine is not None:
-                mask, used = refine_box_mask(depth, box, self.refine)
+                mask, used = refine_box_mask(depth, box, self.refine, claimed)
+                claimed |= mask
                 refined += int(used)
             else:
                 mask = box_crop_mask((h, w), box)
