@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dags_slam.semantics.base import box_crop_mask, mask_box, mask_iou
-from dags_slam.semantics.depth_refine import refine_box_mask
+from dags_slam.semantics.depth_refine import DepthRefineConfig, refine_box_mask
 
 H, W = 120, 160
 
@@ -58,3 +58,33 @@ def test_box_outside_the_image_gives_an_empty_mask():
     depth, _ = scene()
     mask, used = refine_box_mask(depth, (W + 5.0, 0.0, W + 20.0, 10.0))
     assert not used and not mask.any()
+
+
+def occluded_scene():
+    """A figure at 2.1 m whose middle is hidden by a monitor at 1.7 m; wall at 3 m."""
+    depth = np.full((H, W), 3.0, np.float32)
+    figure = np.zeros((H, W), bool)
+    figure[20:100, 60:100] = True
+    depth[figure] = 2.1
+    monitor = np.zeros((H, W), bool)
+    monitor[50:80, 55:105] = True  # in front of the figure's middle, a little wider
+    depth[monitor] = 1.7
+    return depth, figure & ~monitor, monitor
+
+
+def test_fit_prefers_the_cluster_that_fills_the_box_over_an_occluder():
+    depth, visible, monitor = occluded_scene()
+    box = mask_box(visible)  # the detector boxes the (visible) figure
+    mask, _ = refine_box_mask(depth, box)
+    assert mask_iou(mask, visible) >= 0.95
+    centre, _ = refine_box_mask(depth, box, DepthRefineConfig(method="centre"))
+    assert mask_iou(centre, monitor & box_crop_mask((H, W), box)) >= 0.95  # the old rule's miss
+
+
+def test_claimed_pixels_are_left_to_their_instance():
+    depth, visible, monitor = occluded_scene()
+    claimed = monitor.copy()
+    mask, _ = refine_box_mask(depth, mask_box(visible), claimed=claimed)
+    assert not (mask & claimed).any() and mask_iou(mask, visible) >= 0.95
+    with pytest.raises(ValueError, match="method"):
+        refine_box_mask(depth, (0, 0, 10, 10), DepthRefineConfig(method="nearest"))
