@@ -117,8 +117,9 @@ def main() -> int:
         sequence = open_sequence(path)
         summary = evaluate(sequence, segmenters, args.min_area)
     print(
-        f"people_photo: {len(sequence)} frames {width}x{height}, seed {args.seed}, "
-        f"persons >= {args.min_area} px, match at mask IoU >= 0.5"
+        f"{args.sequence or args.preset}: {len(sequence)} frames "
+        f"{sequence.intrinsics.width}x{sequence.intrinsics.height}, "
+        f"persons >= {args.min_area} px, match at mask IoU >= 0.5 (detection: box IoU >= 0.5)"
     )
     for name, row in summary.items():
         print(f"{name:32s} " + " ".join(f"{k}={v}" for k, v in row.items()))
