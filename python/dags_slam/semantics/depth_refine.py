@@ -4,8 +4,8 @@ A detect-only model gives boxes; a box mask would label the wall and furniture b
 the person. With RGB-D input the object is the depth cluster inside the box that fits the box:
 
 1. candidate reference depths: the median valid depth of the box's central window
-   (``centre_fraction`` of its width and height), then the nearest peaks of a 5 cm histogram of
-   the box's valid depths holding at least ``min_peak_fraction`` of them;
+   (``centre_fraction`` of its width and height), then the mean depths of the nearest peaks of
+   a 5 cm histogram of the box's valid depths holding at least ``min_peak_fraction`` of them;
 2. per candidate, the depth range grows from it over a 2 cm histogram, both ways, while bins are
    populated (a run of empty bins wider than ``gap_m`` ends it), at most ``max_extent_m`` either
    side (a person is well under a metre deep; the cap stops the range running along a floor or
@@ -119,8 +119,8 @@ def refine_box_mask(
 def _candidate_depths(values: np.ndarray, centre_ref: float, config: DepthRefineConfig):
     """The centre median first, then the nearest histogram peaks holding enough of the box."""
     lo, hi = float(values.min()), float(values.max())
-    edges = np.arange(lo, hi + 2 * config.peak_bin_m, config.peak_bin_m)
-    counts, edges = np.histogram(values, bins=edges)
+    bins = max(1, int(np.ceil((hi - lo) / config.peak_bin_m)) + 1)
+    counts, edges = np.histogram(values, bins=bins, range=(lo, lo + bins * config.peak_bin_m))
     padded = np.concatenate([[0], counts, [0]])
     peaks = [
         k
@@ -132,7 +132,7 @@ def _candidate_depths(values: np.ndarray, centre_ref: float, config: DepthRefine
     out = [centre_ref]
     for k in peaks[: config.max_candidates]:  # nearest first
         in_bin = values[(values >= edges[k]) & (values < edges[k + 1])]
-        out.append(float(np.median(in_bin)))
+        out.append(float(in_bin.mean()) if in_bin.size else float(edges[k] + edges[k + 1]) / 2)
     return out
 
 
@@ -175,9 +175,9 @@ def _drop_specks(inside: np.ndarray, min_size: float) -> np.ndarray:
 
 
 def _grow_range(values: np.ndarray, d_ref: float, config: DepthRefineConfig) -> tuple[float, float]:
-    lo_edge = d_ref - config.max_extent_m
-    edges = np.arange(lo_edge, d_ref + config.max_extent_m + config.bin_m, config.bin_m)
-    counts, edges = np.histogram(values, bins=edges)
+    bins = int(np.ceil(2 * config.max_extent_m / config.bin_m))
+    lo_edge = d_ref - bins * config.bin_m / 2
+    counts, edges = np.histogram(values, bins=bins, range=(lo_edge, lo_edge + bins * config.bin_m))
     populated = counts >= max(1.0, config.min_bin_fraction * values.size)
     start = int(np.clip(np.searchsorted(edges, d_ref, side="right") - 1, 0, len(counts) - 1))
     max_gap = max(1, int(round(config.gap_m / config.bin_m)))
