@@ -221,3 +221,21 @@ def test_gt_masks_delay_reads_frame_t_minus_d_of_the_sequence(tmp_path, tum_sequ
     assert len(delayed.segment_frame(sequence[0], index=0)) == 0
     (inst,) = delayed.segment_frame(sequence[1], index=1).instances
     assert inst.instance_id == 1 and inst.box == (20.0, 10.0, 90.0, 60.0)
+
+
+def test_segment_validates_frames(tmp_path):
+    seg = MaskFolderSegmenter(write_folder(tmp_path / "m"))
+    with pytest.raises(ValueError, match="rgb must be"):
+        seg.segment(np.zeros((H, W), np.uint8), stem="000")
+    with pytest.raises(ValueError, match="uint8"):
+        seg.segment(np.zeros((H, W, 3), np.float32), stem="000")
+    with pytest.raises(ValueError, match="empty"):
+        seg.segment(np.zeros((0, W, 3), np.uint8), stem="000")
+    with pytest.raises(ValueError, match="does not match"):
+        seg.segment(FRAME, np.zeros((H, W + 1), np.float32), stem="000")
+    from dags_slam.semantics.base import check_depth
+
+    depth = np.array([[1.0, np.nan], [-2.0, np.inf]], np.float32)
+    assert check_depth(depth, (2, 2)).tolist() == [[1.0, 0.0], [0.0, 0.0]]
+    result = seg.segment(FRAME, stem="000")
+    assert result.elapsed_ms > 0 and len(result) == 3
