@@ -33,24 +33,23 @@ from dags_slam.semantics.mask_folder import MaskFolderSegmenter, MaskFolderWrite
 from dags_slam.semantics.yolo_seg import YoloSegSegmenter  # noqa: E402
 
 
-def timed(fn, calls: int, warmup: int = 3) -> list[float]:
+def measure(fn, calls: int, warmup: int = 3) -> dict:
+    """Wall-clock ms per call (median, mean, p10, p90) and process CPU ms (all threads)."""
     for _ in range(warmup):
         fn()
-    out = []
+    wall, cpu = [], []
     for _ in range(calls):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         fn()
-        out.append((time.perf_counter() - start) * 1000.0)
-    return out
-
-
-def summary(samples: list[float]) -> dict:
-    ordered = sorted(samples)
+        wall.append((time.perf_counter() - start) * 1000.0)
+        cpu.append((time.process_time() - start_cpu) * 1000.0)
+    wall.sort()
     return {
-        "median_ms": round(statistics.median(ordered), 2),
-        "mean_ms": round(statistics.fmean(ordered), 2),
-        "p10_ms": round(ordered[len(ordered) // 10], 2),
-        "p90_ms": round(ordered[(9 * len(ordered)) // 10], 2),
+        "median_ms": round(statistics.median(wall), 2),
+        "mean_ms": round(statistics.fmean(wall), 2),
+        "p10_ms": round(wall[len(wall) // 10], 2),
+        "p90_ms": round(wall[(9 * len(wall)) // 10], 2),
+        "cpu_median_ms": round(statistics.median(cpu), 2),
     }
 
 
@@ -78,10 +77,8 @@ def main() -> int:
     image, _ = rt.letterbox(rgb, 320, 320, centred=True, area_downscale=True)
     tensor = rt.to_tensor(image, seg.input, scale01=True)
     rows["yolo-seg (yolov8n_seg_320)"] = {
-        "call": summary(timed(lambda: seg.segment(rgb, depth), args.calls)),
-        "inference": summary(
-            timed(lambda: seg.session.run(None, {seg.input.name: tensor}), args.calls)
-        ),
+        "call": measure(lambda: seg.segment(rgb, depth), args.calls),
+        "inference": measure(lambda: seg.session.run(None, {seg.input.name: tensor}), args.calls),
         "instances": len(seg.segment(rgb, depth)),
     }
     det = DetectorSegmenter(
@@ -89,14 +86,14 @@ def main() -> int:
     )
     image, _ = rt.letterbox(np.ascontiguousarray(rgb[:, :, ::-1]), 416, 416, centred=False)
     tensor = rt.to_tensor(image, det.input, scale01=False)
-    inference = summary(timed(lambda: det.session.run(None, {det.input.name: tensor}), args.calls))
+    inference = measure(lambda: det.session.run(None, {det.input.name: tensor}), args.calls)
     rows["detector (yolox_nano) + depth refinement"] = {
-        "call": summary(timed(lambda: det.segment(rgb, depth), args.calls)),
+        "call": measure(lambda: det.segment(rgb, depth), args.calls),
         "inference": inference,
         "instances": len(det.segment(rgb, depth)),
     }
     rows["detector (yolox_nano), box masks (no depth)"] = {
-        "call": summary(timed(lambda: det.segment(rgb), args.calls)),
+        "call": measure(lambda: det.segment(rgb), args.calls),
         "inference": inference,
         "instances": len(det.segment(rgb)),
     }
@@ -105,7 +102,7 @@ def main() -> int:
             writer.add("frame", seg.segment(rgb))
         folder = MaskFolderSegmenter(tmp)
         rows["mask folder (stored yolo-seg masks)"] = {
-            "call": summary(timed(lambda: folder.segment(rgb, stem="frame"), args.calls)),
+            "call": measure(lambda: folder.segment(rgb, stem="frame"), args.calls),
             "instances": len(folder.segment(rgb, stem="frame")),
         }
     load = os.getloadavg()[0]
@@ -113,12 +110,16 @@ def main() -> int:
         f"640x480 real TUM frame, onnxruntime {args.providers} x{args.threads} threads, "
         f"{args.calls} calls, load average {load:.1f} on {os.cpu_count()} cores"
     )
-    print(f"{'backend':48s} {'call median':>12s} {'p10-p90':>16s} {'inference':>10s} {'inst':>5s}")
+    print(
+        f"{'backend':48s} {'call median':>12s} {'p10-p90':>16s} {'call CPU':>9s} "
+        f"{'inference':>10s} {'inst':>5s}"
+    )
     for name, row in rows.items():
         inf = row.get("inference", {}).get("median_ms")
         print(
             f"{name:48s} {row['call']['median_ms']:10.1f}ms "
             f"{row['call']['p10_ms']:7.1f}-{row['call']['p90_ms']:<7.1f} "
+            f"{row['call']['cpu_median_ms']:7.1f}ms "
             f"{(f'{inf:.1f}ms' if inf is not None else '-'):>10s} {row['instances']:5d}"
         )
     if args.json:
