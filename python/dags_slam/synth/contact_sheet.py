@@ -40,7 +40,7 @@ def mask_colour(instance: np.ndarray, dynamic: np.ndarray) -> np.ndarray:
     return img
 
 
-def sheet(presets: Sequence[str], times: Sequence[float], size=(200, 150), seed=0,
+def sheet(presets: Sequence[str], times: Sequence[float], size=(192, 144), seed=0,
           people_dir: Optional[Path] = None) -> np.ndarray:
     w, h = size
     rows = []
@@ -67,14 +67,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("docs/synth_contact_sheet.png"))
     parser.add_argument("--presets", nargs="*", default=list(PRESETS))
     parser.add_argument("--times", nargs="*", type=float, default=[3.0, 9.0])
-    parser.add_argument("--size", default="200x150")
+    parser.add_argument("--size", default="192x144")
     parser.add_argument("--people-dir", type=Path, default=None)
     args = parser.parse_args(argv)
     w, h = (int(v) for v in args.size.lower().split("x"))
     img = sheet(args.presets, args.times, (w, h), people_dir=args.people_dir)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(args.out), img[..., ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 9])
-    print(f"wrote {args.out} ({args.out.stat().st_size / 1e6:.2f} MB, {img.shape[1]}x{img.shape[0]})")
+    mb = args.out.stat().st_size / 1e6
+    print(f"wrote {args.out} ({mb:.2f} MB, {img.shape[1]}x{img.shape[0]})")
     return 0
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -23,8 +24,8 @@ from typing import Optional
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from dags_slam.datasets import write_trajectory
 from dags_slam.errors import DatasetError
 from dags_slam.synth.config import TUM_SEQUENCES, SynthConfig, preset_config
 from dags_slam.synth.raycast import Box, Camera, Ellipsoid, RoomBox, world_dirs
@@ -57,8 +58,11 @@ def tum_gt_dirs() -> list[Path]:
 
 
 def default_people_dir() -> Optional[Path]:
-    for base in (Path.cwd().parent, Path(__file__).resolve().parents[4]):
-        candidate = base / "shared" / "data" / "images" / "people"
+    """``$DAGS_SHARED/data/images/people`` or ``../shared/data/images/people`` where present."""
+    bases = [Path(os.environ["DAGS_SHARED"])] if os.environ.get("DAGS_SHARED") else []
+    bases += [Path.cwd().parent / "shared", Path(__file__).resolve().parents[4] / "shared"]
+    for base in bases:
+        candidate = base / "data" / "images" / "people"
         if candidate.is_dir():
             return candidate
     return None
@@ -73,10 +77,21 @@ def find_tum_trajectory(name: str) -> Optional[Path]:
 
 
 def scaled_intrinsics(cfg: SynthConfig, width: int, height: int) -> Camera:
-    """TUM fr3 intrinsics rescaled to ``width`` x ``height`` (pixel centres at integers)."""
-    sx, sy = width / 640.0, height / 480.0
-    return Camera(cfg.fx * sx, cfg.fy * sy, (cfg.cx + 0.5) * sx - 0.5, (cfg.cy + 0.5) * sy - 0.5,
-                  width, height)
+    """TUM fr3 intrinsics for a ``width`` x ``height`` image (pixel centres at integers).
+
+    The focal lengths scale with the width (pixels stay as square as TUM's); the principal
+    point keeps its relative position, so another aspect ratio crops or extends the view
+    vertically instead of stretching it.
+    """
+    s = width / 640.0
+    return Camera(
+        cfg.fx * s,
+        cfg.fy * s,
+        (cfg.cx + 0.5) * s - 0.5,
+        (cfg.cy + 0.5) * height / 480.0 - 0.5,
+        width,
+        height,
+    )
 
 
 def load_trajectory(cfg: SynthConfig, trajectory: Optional[Path], seed: int):
@@ -88,14 +103,25 @@ def load_trajectory(cfg: SynthConfig, trajectory: Optional[Path], seed: int):
         found = find_tum_trajectory(cfg.trajectory)
         if found is not None:
             stamps, poses = read_tum_trajectory(found)
-            return stamps, poses, {"source": "file", "path": str(found.resolve()),
-                                   "tum_sequence": f"freiburg3_{cfg.trajectory}"}
+            return (
+                stamps,
+                poses,
+                {
+                    "source": "file",
+                    "path": str(found.resolve()),
+                    "tum_sequence": f"freiburg3_{cfg.trajectory}",
+                },
+            )
         stamps, poses = procedural_trajectory(cfg.trajectory, seed)
-        return stamps, poses, {
-            "source": "procedural",
-            "mimics": f"freiburg3_{cfg.trajectory}",
-            "note": "real TUM file not found (set DAGS_TUM_GT or pass --trajectory)",
-        }
+        return (
+            stamps,
+            poses,
+            {
+                "source": "procedural",
+                "mimics": f"freiburg3_{cfg.trajectory}",
+                "note": "real TUM file not found (set DAGS_TUM_GT or pass --trajectory)",
+            },
+        )
     raise DatasetError(f"no trajectory named {cfg.trajectory!r}; pass trajectory=FILE")
 
 
@@ -121,12 +147,6 @@ def _window(stamps: np.ndarray, start: float, frames: Optional[int], fps: float,
         )
     ts = np.round(t0 + np.arange(frames) / fps, 6)
     return np.minimum(ts, stamps[-1])
-
-
-def _pose_line(t: float, pose: np.ndarray) -> str:
-    q = Rotation.from_matrix(pose[:3, :3]).as_quat()
-    x, y, z = pose[:3, 3]
-    return f"{t:.6f} {x:.9f} {y:.9f} {z:.9f} {q[0]:.9f} {q[1]:.9f} {q[2]:.9f} {q[3]:.9f}\n"
 
 
 def write_ply_points(path: Path, points: np.ndarray) -> None:
@@ -183,8 +203,14 @@ def sample_static_surfaces(primitives, spacing: float) -> np.ndarray:
             for la in lat:
                 n_lon = max(int(np.ceil(2 * np.pi * r * np.cos(la) / spacing)), 1)
                 lon = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
-                unit = np.stack([np.cos(la) * np.cos(lon), np.cos(la) * np.sin(lon),
-                                 np.full_like(lon, np.sin(la))], axis=1)
+                unit = np.stack(
+                    [
+                        np.cos(la) * np.cos(lon),
+                        np.cos(la) * np.sin(lon),
+                        np.full_like(lon, np.sin(la)),
+                    ],
+                    axis=1,
+                )
                 chunks.append(prim.world_from_local(unit))
     return np.concatenate(chunks) if chunks else np.zeros((0, 3))
 
@@ -212,8 +238,9 @@ def seen_voxels(camera: Camera, poses, depths, depth_min, depth_max, voxel) -> n
     return np.unique(np.concatenate(keys)) if keys else np.zeros(0, np.int64)
 
 
-def visible_points(points, camera: Camera, poses, depths, depth_min, depth_max,
-                   voxel: float = 0.02) -> np.ndarray:
+def visible_points(
+    points, camera: Camera, poses, depths, depth_min, depth_max, voxel: float = 0.02
+) -> np.ndarray:
     """Mask of surface ``points`` inside a ``voxel`` cell that some view sees (noise-free depth).
 
     Back-projecting each view's depth costs one pass over its pixels instead of projecting every
@@ -225,8 +252,13 @@ def visible_points(points, camera: Camera, poses, depths, depth_min, depth_max,
     return np.isin(voxel_keys(points, voxel), seen, assume_unique=False)
 
 
-def camera_motion_flow(camera: Camera, points: np.ndarray, velocity: np.ndarray,
-                       pose_before: np.ndarray, exposure: float):
+def camera_motion_flow(
+    camera: Camera,
+    points: np.ndarray,
+    velocity: np.ndarray,
+    pose_before: np.ndarray,
+    exposure: float,
+):
     """Pixel offsets to where each seen surface point was at the start of the exposure."""
     h, w = camera.height, camera.width
     moved = points.reshape(-1, 3) - velocity.reshape(-1, 3) * exposure
@@ -251,15 +283,25 @@ class SensorFrame:
     dynamic: np.ndarray  # (H, W) uint8, 255 = moving surface
 
 
-class Sequence:
+class SynthSequence:
     """A prepared synthetic sequence: camera, scene-frame poses, scene and sensor models.
 
     ``render(i)`` is the noise-free ray-cast of frame i (``FrameRender``); ``sensor(i)`` applies
     the depth and colour models (deterministic for the seed and i).
     """
 
-    def __init__(self, preset: str, cfg: SynthConfig, seed: int, camera: Camera,
-                 stamps_in, poses_in, ts, source: dict, people_dir: Optional[Path]):
+    def __init__(
+        self,
+        preset: str,
+        cfg: SynthConfig,
+        seed: int,
+        camera: Camera,
+        stamps_in,
+        poses_in,
+        ts,
+        source: dict,
+        people_dir: Optional[Path],
+    ):
         self.preset, self.cfg, self.seed, self.camera = preset, cfg, int(seed), camera
         self.timestamps = ts
         self.source = source
@@ -278,22 +320,49 @@ class Sequence:
 
         if cfg.cutouts and people_dir is None:
             people_dir = default_people_dir()
-        self.actors = build_actors(cfg, self.layout, np.random.default_rng([seed, 2]), 0.0,
-                                   float(tau[-1]), cam_position, cam_forward, people_dir)
-        self.scene = SyntheticScene(camera, self.layout.primitives, self.actors,
-                                    self.layout.light, cfg.ambient, cfg.diffuse, cfg.velocity_dt)
+        self.actors = build_actors(
+            cfg,
+            self.layout,
+            np.random.default_rng([seed, 2]),
+            0.0,
+            float(tau[-1]),
+            cam_position,
+            cam_forward,
+            people_dir,
+        )
+        self.scene = SyntheticScene(
+            camera,
+            self.layout.primitives,
+            self.actors,
+            self.layout.light,
+            cfg.ambient,
+            cfg.diffuse,
+            cfg.velocity_dt,
+        )
         self.depth_model = DepthModel(
-            fx=camera.fx, depth_min=cfg.depth_min, depth_max=cfg.depth_max, sigma0=cfg.sigma0,
-            sigma2=cfg.sigma2, baseline_m=cfg.baseline_m, subpixel=cfg.subpixel,
-            projector_shadow=cfg.projector_shadow, edge_relative=cfg.edge_relative,
-            edge_hole_prob=cfg.edge_hole_prob, dark_albedo=cfg.dark_albedo,
-            dark_hole_prob=cfg.dark_hole_prob, grazing_cos=cfg.grazing_cos,
-            grazing_hole_prob=cfg.grazing_hole_prob, dropout_prob=cfg.dropout_prob,
+            fx=camera.fx,
+            native_fx=cfg.fx,
+            depth_min=cfg.depth_min,
+            depth_max=cfg.depth_max,
+            sigma0=cfg.sigma0,
+            sigma2=cfg.sigma2,
+            baseline_m=cfg.baseline_m,
+            subpixel=cfg.subpixel,
+            projector_shadow=cfg.projector_shadow,
+            edge_relative=cfg.edge_relative,
+            edge_hole_prob=cfg.edge_hole_prob,
+            dark_albedo=cfg.dark_albedo,
+            dark_hole_prob=cfg.dark_hole_prob,
+            grazing_cos=cfg.grazing_cos,
+            grazing_hole_prob=cfg.grazing_hole_prob,
+            dropout_prob=cfg.dropout_prob,
             enabled=cfg.depth_noise,
         )
         self.colour_model = ColourModel(
-            noise_sigma=cfg.rgb_noise_sigma, exposure_changes=cfg.exposure_changes,
-            exposure_amplitude=cfg.exposure_amplitude, exposure_period_s=cfg.exposure_period_s,
+            noise_sigma=cfg.rgb_noise_sigma,
+            exposure_changes=cfg.exposure_changes,
+            exposure_amplitude=cfg.exposure_amplitude,
+            exposure_period_s=cfg.exposure_period_s,
             exposure_phase=float(np.random.default_rng([seed, 3]).uniform(0, 2 * np.pi)),
         )
         self.poses_before = None
@@ -310,28 +379,39 @@ class Sequence:
     def sensor(self, i: int, fr: Optional[FrameRender] = None) -> SensorFrame:
         cfg, seed = self.cfg, self.seed
         fr = fr if fr is not None else self.render(i)
-        depth = self.depth_model.apply(fr.depth, fr.cos_incidence, fr.albedo_lum,
-                                       np.random.default_rng([seed, i, 99]))
-        static_depth = self.depth_model.apply(fr.static_depth, fr.static_cos,
-                                              fr.static_albedo_lum,
-                                              np.random.default_rng([seed, i, 99]))
+        # One noise draw per frame, shared by the normal and the actor-free frame.
+        depth_noise = self.depth_model.draw(fr.depth.shape, np.random.default_rng([seed, i, 99]))
+        depth = self.depth_model.apply(
+            fr.depth, fr.cos_incidence, fr.albedo_lum, None, depth_noise
+        )
+        static_depth = self.depth_model.apply(
+            fr.static_depth, fr.static_cos, fr.static_albedo_lum, None, depth_noise
+        )
         rgb_lin, static_lin = fr.rgb, fr.static_rgb
         if self.poses_before is not None:
-            du, dv = camera_motion_flow(self.camera, fr.points, fr.velocity,
-                                        self.poses_before[i], cfg.exposure_time_s)
+            du, dv = camera_motion_flow(
+                self.camera, fr.points, fr.velocity, self.poses_before[i], cfg.exposure_time_s
+            )
             rgb_lin = motion_blur(rgb_lin, du, dv, cfg.blur_taps)
             d = world_dirs(self.camera, self.poses[i])
             z = np.where(np.isfinite(fr.static_depth), fr.static_depth, 0.0)
             points_s = np.stack([self.poses[i][k, 3] + d[k] * z for k in range(3)], axis=-1)
-            du, dv = camera_motion_flow(self.camera, points_s, np.zeros_like(points_s),
-                                        self.poses_before[i], cfg.exposure_time_s)
+            du, dv = camera_motion_flow(
+                self.camera,
+                points_s,
+                np.zeros_like(points_s),
+                self.poses_before[i],
+                cfg.exposure_time_s,
+            )
             static_lin = motion_blur(static_lin, du, dv, cfg.blur_taps)
         t = float(self.times[i])
-        rgb = self.colour_model.apply(rgb_lin, t, np.random.default_rng([seed, i, 98]))
-        static_rgb = self.colour_model.apply(static_lin, t, np.random.default_rng([seed, i, 98]))
+        colour_noise = self.colour_model.draw(fr.rgb.shape, np.random.default_rng([seed, i, 98]))
+        rgb = self.colour_model.apply(rgb_lin, t, None, colour_noise)
+        static_rgb = self.colour_model.apply(static_lin, t, None, colour_noise)
         dynamic = ((fr.instance > 0) & (fr.speed > cfg.dynamic_speed)).astype(np.uint8) * 255
-        return SensorFrame(rgb, depth, static_rgb, static_depth, fr.instance.astype(np.uint16),
-                           dynamic)
+        return SensorFrame(
+            rgb, depth, static_rgb, static_depth, fr.instance.astype(np.uint16), dynamic
+        )
 
 
 def prepare(
@@ -343,7 +423,7 @@ def prepare(
     start: float = 0.0,
     people_dir: Optional[Path] = None,
     **overrides,
-) -> Sequence:
+) -> SynthSequence:
     """Set a sequence up without writing anything (``generate`` renders and writes it)."""
     cfg = preset_config(preset, overrides)
     width, height = int(size[0]), int(size[1])
@@ -353,7 +433,7 @@ def prepare(
     ts = _window(stamps, float(start), frames, cfg.fps, source.get("path", "trajectory"))
     source.update(start_s=float(start), first_timestamp=float(ts[0]))
     camera = scaled_intrinsics(cfg, width, height)
-    return Sequence(preset, cfg, seed, camera, stamps, poses_in, ts, source, people_dir)
+    return SynthSequence(preset, cfg, seed, camera, stamps, poses_in, ts, source, people_dir)
 
 
 def generate(
@@ -377,9 +457,7 @@ def generate(
     seq = prepare(preset, frames, size, seed, trajectory, start, people_dir, **overrides)
     cfg, camera, ts, poses = seq.cfg, seq.camera, seq.timestamps, seq.poses
     width, height = camera.width, camera.height
-    out = Path(out)
-    for sub in ("rgb", "depth", "masks", "dynamic", "static/rgb", "static/depth"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
+    out = _prepare_output(Path(out))
     png = [cv2.IMWRITE_PNG_COMPRESSION, int(cfg.png_compression)]
     view_every = max(1, int(np.ceil(len(ts) / max(cfg.cloud_views, 1))))
     cloud_poses, cloud_depths = [], []
@@ -425,11 +503,7 @@ def generate(
         writer.shutdown()
     _write_index(out / "rgb.txt", "color images", ts, stems, "rgb")
     _write_index(out / "depth.txt", "depth maps", ts, stems, "depth")
-    with (out / "groundtruth.txt").open("w") as fh:
-        fh.write("# ground truth trajectory (dags-slam synth, scene frame)\n")
-        fh.write("# timestamp tx ty tz qx qy qz qw\n")
-        for t, pose in zip(ts, poses):
-            fh.write(_pose_line(t, pose))
+    write_trajectory(out / "groundtruth.txt", ts, poses)
     with (out / "intrinsics.yaml").open("w") as fh:
         fh.write(
             f"fx: {camera.fx:.6f}\nfy: {camera.fy:.6f}\ncx: {camera.cx:.6f}\n"
@@ -442,8 +516,7 @@ def generate(
 
     t_cloud = time.perf_counter()
     surface = sample_static_surfaces(layout.primitives, cfg.cloud_spacing)
-    keep = visible_points(surface, camera, cloud_poses, cloud_depths, cfg.depth_min,
-                          cfg.depth_max)
+    keep = visible_points(surface, camera, cloud_poses, cloud_depths, cfg.depth_min, cfg.depth_max)
     write_ply_points(out / "static_cloud.ply", surface[keep])
     t_cloud = time.perf_counter() - t_cloud
 
@@ -458,12 +531,17 @@ def generate(
         "fps": cfg.fps,
         "trajectory": seq.source,
         "scene_from_input": seq.scene_from_input.tolist(),
-        "intrinsics": {"fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
-                       "width": width, "height": height, "depth_scale": cfg.depth_scale},
+        "intrinsics": {
+            "fx": camera.fx,
+            "fy": camera.fy,
+            "cx": camera.cx,
+            "cy": camera.cy,
+            "width": width,
+            "height": height,
+            "depth_scale": cfg.depth_scale,
+        },
         "layout": layout.describe(),
-        "actors": [
-            {"instance_id": k + 1, **a.describe()} for k, a in enumerate(actors.actors)
-        ],
+        "actors": [{"instance_id": k + 1, **a.describe()} for k, a in enumerate(actors.actors)],
         "visible_instances": sorted(seen_instances),
         "config": {k: v for k, v in dataclasses.asdict(cfg).items() if k != "extra"},
         "stats": {
@@ -485,6 +563,31 @@ def _json_default(obj):
     if isinstance(obj, (np.floating, np.integer)):
         return obj.item()
     raise TypeError(type(obj))
+
+
+_OUTPUT_DIRS = ("rgb", "depth", "masks", "dynamic", "static")
+_OUTPUT_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt", "intrinsics.yaml", "static_cloud.ply",
+                 "synth.json")
+
+
+def _prepare_output(out: Path) -> Path:
+    """Create ``out``; an earlier synth output there is replaced, any other content refused."""
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / "synth.json").is_file():
+            raise DatasetError(
+                f"{out}: folder is not empty and holds no synth.json; refusing to write a "
+                "sequence into it (choose a new or empty folder)"
+            )
+        for name in _OUTPUT_DIRS:
+            if (out / name).is_dir():
+                shutil.rmtree(out / name)
+        for name in _OUTPUT_FILES:
+            (out / name).unlink(missing_ok=True)
+    for sub in ("rgb", "depth", "masks", "dynamic", "static/rgb", "static/depth"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    return out
 
 
 def _write_png(path: Path, image: np.ndarray, params) -> None:
