@@ -27,6 +27,7 @@ depth_refine:          # the object's depth cluster inside a detector box (propo
   max_candidates: 5    # proposed: nearest peaks tried besides the centre median
   ring_fraction: 0.08  # proposed: width of the band outside the box (share of box size) where a cluster must not spill
   min_component_fraction: 0.02  # proposed: components under this share of the box area are dropped
+  accept_score: 0.5    # proposed: the nearest cluster scoring this (box fit - spill) wins (a shelf around a person also fits the box)
 
 corruption:            # paper's corrupted-prior protocol; strengths are ours (paper gives none)
   mild:   {dilation_px: 5,  dropout: 0.10, delay: 1}   # proposed

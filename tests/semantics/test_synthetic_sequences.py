@@ -31,7 +31,7 @@ def walking_xyz(tmp_path_factory):
     from dags_slam.datasets import open_sequence
 
     out = tmp_path_factory.mktemp("synth") / "walking_xyz"
-    synth.generate("walking_xyz", out, frames=7, size=(640, 480), seed=0)
+    synth.generate("walking_xyz", out, frames=24, size=(640, 480), seed=0)
     return open_sequence(out)
 
 
@@ -58,7 +58,8 @@ def test_depth_refined_box_masks_on_walking_xyz(shared, walking_xyz):
     detector = DetectorSegmenter(model(shared, "yolox_nano.onnx"), providers="cpu", threads=2)
     classes = walking_xyz.classes
     refined_ious, box_ious, qualifying = [], [], 0
-    for frame in walking_xyz:
+    for index in range(0, len(walking_xyz), 3):
+        frame = walking_xyz[index]
         truth = frame.instance_mask
         result = detector.segment(frame.rgb, frame.depth)
         for ident in np.unique(truth):

@@ -11,10 +11,11 @@ the person. With RGB-D input the object is the depth cluster inside the box that
    side (a person is well under a metre deep; the cap stops the range running along a floor or
    a wall that touches the object in depth); in-range pixels, with missing-depth holes bridged
    by a ``close_px`` closing and specks dropped, form the candidate mask;
-3. the chosen candidate maximises (IoU of the mask's tight box with the detection box) minus
-   (share of the valid depths in a band just outside the box that fall in its range): the
-   object fills its box and stops at it, an occluder in front fills only part of it, the wall
-   behind spills past it.
+3. each candidate scores (IoU of the mask's tight box with the detection box) minus (share of
+   the valid depths in a band just outside the box that fall in its range): the object fills
+   its box and stops at it, an occluder in front fills only part of it, the wall behind spills
+   past it. The nearest candidate scoring at least ``accept_score`` wins (a shelf seen around a
+   person also spans the box, but lies behind the person); failing that, the best score.
 
 ``method="centre"`` keeps only the central-window candidate and the components touching that
 window (the first version; people_photo mask recall 0.62 against 0.83 for ``"fit"``).
@@ -50,6 +51,7 @@ class DepthRefineConfig:
     max_candidates: int = 5
     ring_fraction: float = 0.08
     min_component_fraction: float = 0.02
+    accept_score: float = 0.5
 
 
 def refine_box_mask(
@@ -98,21 +100,26 @@ def refine_box_mask(
         mask[v0:v1, u0:u1] = _components_touching(inside, centre)
         return mask, True
     ring = _ring(depth, (u0, v0, u1, v1), config.ring_fraction)
-    best, best_score = None, -np.inf
-    for d_ref in _candidate_depths(values, centre_ref, config):
+    scored = []  # (reference depth, score, mask)
+    seen = set()
+    for d_ref in sorted(_candidate_depths(values, centre_ref, config)):
         low, high = _grow_range(values, d_ref, config)
+        if (low, high) in seen:
+            continue
+        seen.add((low, high))
         inside = _close(valid & (crop >= low) & (crop <= high), valid, config)
         inside = _drop_specks(inside, config.min_component_fraction * bh * bw)
         if not inside.any():
             continue
         fit = box_iou(mask_box(inside), (0, 0, bw, bh))
         spill = float(np.mean((ring >= low) & (ring <= high))) if ring.size else 0.0
-        score = fit - spill
-        if score > best_score + 1e-9:
-            best, best_score = inside, score
-    if best is None:
+        scored.append((d_ref, fit - spill, inside))
+    if not scored:
         return mask, True
-    mask[v0:v1, u0:u1] = best
+    # nearest acceptable cluster: what is seen around an object lies behind it
+    accepted = [c for c in scored if c[1] >= config.accept_score]
+    chosen = accepted[0] if accepted else max(scored, key=lambda c: c[1])
+    mask[v0:v1, u0:u1] = chosen[2]
     return mask, True
 
 
