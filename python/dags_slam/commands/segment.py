@@ -101,6 +101,13 @@ def _write(path: Path, image: np.ndarray) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except BrokenPipeError:  # output piped into `head` and the like
+        return 0
+
+
+def _run(args: argparse.Namespace) -> int:
     from dags_slam.semantics.factory import make_model_segmenter
 
     source = Path(args.input)
