@@ -19,7 +19,7 @@ depth_refine:          # the object's depth cluster inside a detector box (propo
   bin_m: 0.02          # proposed: depth histogram bin (m)
   gap_m: 0.10          # proposed: an empty depth run wider than this ends the cluster (m)
   max_extent_m: 0.4    # proposed: cluster reaches at most this far from the reference depth (m)
-  min_bin_fraction: 0.002  # proposed: a bin counts as populated above this share of the box's valid pixels
+  min_bin_fraction: 0.005  # proposed: a bin counts as populated above this share of the box's valid pixels (0.002: people_photo mask recall 0.66 vs 0.75; 0.01 costs walking_xyz mask IoU 0.889 -> 0.864)
   close_px: 5          # proposed: closing kernel bridging missing-depth holes (px)
   min_valid: 0.1       # proposed: below this share of valid depth in the box, the box is the mask
   peak_bin_m: 0.05     # proposed: histogram bin for candidate cluster depths (m)

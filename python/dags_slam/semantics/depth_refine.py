@@ -43,7 +43,7 @@ class DepthRefineConfig:
     bin_m: float = 0.02
     gap_m: float = 0.10
     max_extent_m: float = 0.4
-    min_bin_fraction: float = 0.002
+    min_bin_fraction: float = 0.005
     close_px: int = 5
     min_valid: float = 0.1
     peak_bin_m: float = 0.05
