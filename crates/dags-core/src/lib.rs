@@ -6,5 +6,6 @@
 
 pub mod error;
 pub mod geometry;
+pub mod tracking;
 
 pub use error::{CoreError, CoreResult};

@@ -1,0 +1,12 @@
+//! Tracking front-end (SPEC, Tracking; paper §System Overview tracking thread, §C epipolar
+//! verification, §Experiments c Levenberg–Marquardt).
+//!
+//! * [`features`]: ORB on an 8-level pyramid (kornia-imgproc).
+//! * [`matching`]: Hamming matching with ratio + mutual checks; guided matching by projection.
+//! * [`pose`]: RANSAC initialisation and LM refinement with MP weighting, R_t.
+//! * [`epipolar`]: fundamental matrix from pose or 8-point RANSAC, point-to-line distance,
+//!   per-Gaussian verification with the depth-transfer fallback.
+
+pub mod features;
+pub mod matching;
+pub mod pose;
