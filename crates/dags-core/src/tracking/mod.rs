@@ -7,6 +7,7 @@
 //! * [`epipolar`]: fundamental matrix from pose or 8-point RANSAC, point-to-line distance,
 //!   per-Gaussian verification with the depth-transfer fallback.
 
+pub mod epipolar;
 pub mod features;
 pub mod matching;
 pub mod pose;
