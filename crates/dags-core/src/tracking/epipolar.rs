@@ -50,15 +50,24 @@ pub fn fundamental_from_pose(
     camera2: &PinholeCamera,
     camera2_from_camera1: &Pose,
 ) -> CoreResult<Matrix3<f64>> {
-    let k1_inv = camera1.k().try_inverse().ok_or_else(|| CoreError::Degenerate {
-        what: "camera1 intrinsics".into(),
-        reason: "K is singular".into(),
-    })?;
-    let k2_inv = camera2.k().try_inverse().ok_or_else(|| CoreError::Degenerate {
-        what: "camera2 intrinsics".into(),
-        reason: "K is singular".into(),
-    })?;
-    let r = camera2_from_camera1.rotation.to_rotation_matrix().into_inner();
+    let k1_inv = camera1
+        .k()
+        .try_inverse()
+        .ok_or_else(|| CoreError::Degenerate {
+            what: "camera1 intrinsics".into(),
+            reason: "K is singular".into(),
+        })?;
+    let k2_inv = camera2
+        .k()
+        .try_inverse()
+        .ok_or_else(|| CoreError::Degenerate {
+            what: "camera2 intrinsics".into(),
+            reason: "K is singular".into(),
+        })?;
+    let r = camera2_from_camera1
+        .rotation
+        .to_rotation_matrix()
+        .into_inner();
     let t = camera2_from_camera1.translation.vector;
     let essential = hat(&t) * r;
     Ok(k2_inv.transpose() * essential * k1_inv)
@@ -406,7 +415,10 @@ mod tests {
         let cam = PinholeCamera::new(500.0, 500.0, 320.0, 240.0, 640, 480).unwrap();
         let rel = se3::from_rt(&Matrix3::identity(), &Vector3::new(-0.2, 0.0, 0.0));
         let f = fundamental_from_pose(&cam, &cam, &rel).unwrap();
-        for (p1, p2) in [((100.0f64, 50.0f64), (180.0f64, 53.5f64)), ((400.0, 300.0), (10.0, 290.0))] {
+        for (p1, p2) in [
+            ((100.0f64, 50.0f64), (180.0f64, 53.5f64)),
+            ((400.0, 300.0), (10.0, 290.0)),
+        ] {
             let d = epipolar_distance(&f, &Vector2::new(p1.0, p1.1), &Vector2::new(p2.0, p2.1));
             assert!((d - (p2.1 - p1.1).abs()).abs() < 1e-9, "{d}");
         }
@@ -481,7 +493,11 @@ mod tests {
             // Gaussian 7: static (exact); Gaussian 9: matches pushed 3 px off their lines.
             let line = f * Vector3::new(a.x, a.y, 1.0);
             let normal = Vector2::new(line.x, line.y).normalize();
-            let (id, uv2) = if k % 2 == 0 { (7, *b) } else { (9, b + normal * 3.0) };
+            let (id, uv2) = if k % 2 == 0 {
+                (7, *b)
+            } else {
+                (9, b + normal * 3.0)
+            };
             obs.push(GaussianObservation {
                 gaussian_id: id,
                 uv1: *a,
@@ -544,6 +560,8 @@ mod tests {
         assert!(eight_point(&p, &p).is_err());
         let q = vec![Vector2::new(f64::NAN, 2.0); 9];
         assert!(eight_point(&q, &q).is_err());
-        assert!(ransac_fundamental(&p, &p, &EpipolarConfig::default(), 0).unwrap().is_none());
+        assert!(ransac_fundamental(&p, &p, &EpipolarConfig::default(), 0)
+            .unwrap()
+            .is_none());
     }
 }

@@ -61,9 +61,11 @@ impl OrbConfig {
         if !(self.scale_factor > 1.0 && self.scale_factor < 4.0) {
             return bad("scale_factor", "must be in (1, 4)");
         }
-        if !(self.min_fast_threshold > 0.0 && self.ini_fast_threshold >= self.min_fast_threshold)
-        {
-            return bad("fast thresholds", "need 0 < min_fast_threshold <= ini_fast_threshold");
+        if !(self.min_fast_threshold > 0.0 && self.ini_fast_threshold >= self.min_fast_threshold) {
+            return bad(
+                "fast thresholds",
+                "need 0 < min_fast_threshold <= ini_fast_threshold",
+            );
         }
         Ok(())
     }
@@ -113,7 +115,10 @@ pub fn rgb_to_gray(rgb: &[u8], width: usize, height: usize) -> CoreResult<Vec<u8
             got: format!("{} bytes", rgb.len()),
         });
     }
-    Ok(rgb.chunks_exact(3).map(|p| luma(p[0], p[1], p[2])).collect())
+    Ok(rgb
+        .chunks_exact(3)
+        .map(|p| luma(p[0], p[1], p[2]))
+        .collect())
 }
 
 /// ORB extractor bound to a configuration.
@@ -159,19 +164,20 @@ impl OrbExtractor {
                 got: format!("{width}x{height}"),
             });
         }
-        let image = Image::<u8, 1>::new(ImageSize { width, height }, gray.to_vec()).map_err(
-            |e| CoreError::InvalidParameter {
-                what: "grey image".into(),
-                reason: e.to_string(),
-            },
-        )?;
-        let orb = self
-            .detector
-            .detect_and_extract_u8(&image)
-            .map_err(|e| CoreError::Degenerate {
-                what: "ORB extraction".into(),
-                reason: e.to_string(),
+        let image =
+            Image::<u8, 1>::new(ImageSize { width, height }, gray.to_vec()).map_err(|e| {
+                CoreError::InvalidParameter {
+                    what: "grey image".into(),
+                    reason: e.to_string(),
+                }
             })?;
+        let orb =
+            self.detector
+                .detect_and_extract_u8(&image)
+                .map_err(|e| CoreError::Degenerate {
+                    what: "ORB extraction".into(),
+                    reason: e.to_string(),
+                })?;
         let n = orb
             .keypoints_xy
             .len()

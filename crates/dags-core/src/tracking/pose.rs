@@ -178,7 +178,8 @@ fn residual(
             let sz = (config.depth_sigma_coeff * d * d).max(config.depth_sigma_min);
             r.z = p.z - d;
             let jt = se3::transformed_point_jacobian(&p);
-            j.fixed_view_mut::<1, 6>(2, 0).copy_from(&jt.fixed_view::<1, 6>(2, 0));
+            j.fixed_view_mut::<1, 6>(2, 0)
+                .copy_from(&jt.fixed_view::<1, 6>(2, 0));
             info.z = 1.0 / (sz * sz);
             dof3 = true;
         }
@@ -350,7 +351,10 @@ pub fn refine_pose(
     check_inputs(corrs)?;
     let tau = tau.unwrap_or_else(|| dynamic_threshold(corrs, config.tau_min));
     let (weights, dynamic) = mp_weights(corrs, tau, config);
-    let usable = dynamic.iter().zip(&weights).filter(|(d, w)| !**d && **w > 0.0);
+    let usable = dynamic
+        .iter()
+        .zip(&weights)
+        .filter(|(d, w)| !**d && **w > 0.0);
     if usable.count() < 3 {
         return Err(CoreError::TooFewSamples {
             what: "pose refinement (static correspondences)".into(),
@@ -385,7 +389,9 @@ pub fn refine_pose(
             active = next;
         }
     }
-    Ok(summarise(camera, pose, corrs, &weights, active, &dynamic, tau, config))
+    Ok(summarise(
+        camera, pose, corrs, &weights, active, &dynamic, tau, config,
+    ))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -606,8 +612,14 @@ mod tests {
             c.uv = cam.project(&p).unwrap();
             c.depth = Some(p.z);
         }
-        let est = refine_pose(&cam, &perturbed(&s.truth), &s.corrs, None, &PoseConfig::default())
-            .unwrap();
+        let est = refine_pose(
+            &cam,
+            &perturbed(&s.truth),
+            &s.corrs,
+            None,
+            &PoseConfig::default(),
+        )
+        .unwrap();
         let (rot, trans) = pose_error(&est.camera_from_world, &s.truth);
         assert!(rot < 1e-6 && trans < 1e-8, "rot {rot} deg, trans {trans} m");
         // Every correspondence not rejected as dynamic by its (swapped) MP is an inlier.
@@ -630,7 +642,10 @@ mod tests {
             let without = refine_pose(&cam, &init, &s.corrs, None, &no_mp).unwrap();
             let (rw, tw) = pose_error(&with.camera_from_world, &s.truth);
             let (ro, to) = pose_error(&without.camera_from_world, &s.truth);
-            assert!(rw < 0.1 && tw < 0.005, "seed {seed}: with MP {rw} deg / {tw} m");
+            assert!(
+                rw < 0.1 && tw < 0.005,
+                "seed {seed}: with MP {rw} deg / {tw} m"
+            );
             assert!(
                 ro >= 2.0 * rw && to >= 2.0 * tw,
                 "seed {seed}: without MP {ro} deg / {to} m vs with {rw} / {tw}"
@@ -646,7 +661,9 @@ mod tests {
         for seed in 0..3 {
             let s = scene(200 + seed, 300, 0.5);
             let cfg = PoseConfig::default();
-            let (init, count) = ransac_pose(&cam, &s.corrs, None, &cfg, seed).unwrap().unwrap();
+            let (init, count) = ransac_pose(&cam, &s.corrs, None, &cfg, seed)
+                .unwrap()
+                .unwrap();
             assert!(count > 100, "seed {seed}: {count} RANSAC inliers");
             let est = refine_pose(&cam, &init, &s.corrs, None, &cfg).unwrap();
             let (r, t) = pose_error(&est.camera_from_world, &s.truth);
@@ -667,7 +684,11 @@ mod tests {
             let p = cam.unproject(uv.x, uv.y, z);
             corrs.push(Correspondence {
                 point_world: p,
-                uv: if dynamic { uv + Vector2::new(3.0, 0.0) } else { uv },
+                uv: if dynamic {
+                    uv + Vector2::new(3.0, 0.0)
+                } else {
+                    uv
+                },
                 depth: Some(z),
                 octave: 0,
                 motion_prob: if dynamic { 0.9 } else { 0.1 },
@@ -676,7 +697,11 @@ mod tests {
         let est = refine_pose(&cam, &truth, &corrs, Some(0.5), &PoseConfig::default()).unwrap();
         assert_eq!(est.n_rejected_dynamic, 20);
         // ē = (20·0 + 20·3) / 40 = 1.5 px → R_t = 1.5 / 4.
-        assert!((est.mean_verified_error_px - 1.5).abs() < 1e-6, "{}", est.mean_verified_error_px);
+        assert!(
+            (est.mean_verified_error_px - 1.5).abs() < 1e-6,
+            "{}",
+            est.mean_verified_error_px
+        );
         assert!((est.inconsistency - 0.375).abs() < 1e-6);
     }
 
@@ -685,10 +710,18 @@ mod tests {
         let cam = camera();
         let mut corrs = scene(5, 20, 0.0).corrs;
         corrs[3].uv.x = f64::NAN;
-        let err = refine_pose(&cam, &Pose::identity(), &corrs, None, &PoseConfig::default());
+        let err = refine_pose(
+            &cam,
+            &Pose::identity(),
+            &corrs,
+            None,
+            &PoseConfig::default(),
+        );
         assert!(matches!(err, Err(CoreError::NonFinite { index: 3, .. })));
         let few = &scene(5, 2, 0.0).corrs;
         assert!(refine_pose(&cam, &Pose::identity(), few, None, &PoseConfig::default()).is_err());
-        assert!(ransac_pose(&cam, few, None, &PoseConfig::default(), 0).unwrap().is_none());
+        assert!(ransac_pose(&cam, few, None, &PoseConfig::default(), 0)
+            .unwrap()
+            .is_none());
     }
 }

@@ -1,0 +1,276 @@
+//! Tracking configuration: every default of `configs/tracking.yaml` (SPEC, Tracking; values
+//! marked there as paper / SPEC / proposed), settable by dotted name so the Python side can
+//! pass a flattened YAML file without a YAML parser in the engine.
+
+use super::epipolar::EpipolarConfig;
+use super::features::OrbConfig;
+use super::matching::MatchConfig;
+use super::pose::PoseConfig;
+use crate::error::{CoreError, CoreResult};
+
+/// Keyframe policy and map window (proposed; ORB-SLAM-like).
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeyframeConfig {
+    /// New keyframe when the camera moved this far from the last keyframe (m).
+    pub max_translation_m: f64,
+    /// ... or turned this much (degrees).
+    pub max_rotation_deg: f64,
+    /// ... or when the share of tracked local-map points falls below this (covisibility).
+    pub min_tracked_ratio: f64,
+    /// ... or after this many frames.
+    pub max_frames: usize,
+    /// Map points whose last keyframe is within this many keyframes form the local map.
+    pub local_window: usize,
+    /// Keyframes kept for relocalisation.
+    pub max_keyframes: usize,
+}
+
+impl Default for KeyframeConfig {
+    fn default() -> Self {
+        Self {
+            max_translation_m: 0.05,
+            max_rotation_deg: 5.0,
+            min_tracked_ratio: 0.5,
+            max_frames: 20,
+            local_window: 6,
+            max_keyframes: 200,
+        }
+    }
+}
+
+/// Everything the tracker needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackingConfig {
+    pub orb: OrbConfig,
+    pub matching: MatchConfig,
+    pub pose: PoseConfig,
+    pub epipolar: EpipolarConfig,
+    pub keyframe: KeyframeConfig,
+    /// Fewer pose inliers than this means the frame is lost (proposed 20).
+    pub min_inliers: usize,
+    /// Inliers a relocalisation needs (proposed 40).
+    pub min_relocalisation_inliers: usize,
+    /// Sensor depth accepted for map points and depth residuals (m).
+    pub depth_min_m: f64,
+    pub depth_max_m: f64,
+}
+
+impl Default for TrackingConfig {
+    fn default() -> Self {
+        Self {
+            orb: OrbConfig::default(),
+            matching: MatchConfig::default(),
+            pose: PoseConfig::default(),
+            epipolar: EpipolarConfig::default(),
+            keyframe: KeyframeConfig::default(),
+            min_inliers: 20,
+            min_relocalisation_inliers: 40,
+            depth_min_m: 0.1,
+            depth_max_m: 8.0,
+        }
+    }
+}
+
+fn invalid(name: &str, reason: &str) -> CoreError {
+    CoreError::InvalidParameter {
+        what: format!("tracking config `{name}`"),
+        reason: reason.to_string(),
+    }
+}
+
+fn as_count(name: &str, v: f64) -> CoreResult<usize> {
+    if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < 1e9 {
+        Ok(v as usize)
+    } else {
+        Err(invalid(
+            name,
+            &format!("expected a non-negative integer, got {v}"),
+        ))
+    }
+}
+
+fn as_bool(name: &str, v: f64) -> CoreResult<bool> {
+    match v {
+        0.0 => Ok(false),
+        1.0 => Ok(true),
+        _ => Err(invalid(name, &format!("expected true/false, got {v}"))),
+    }
+}
+
+fn as_real(name: &str, v: f64) -> CoreResult<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(invalid(name, "not a finite number"))
+    }
+}
+
+impl TrackingConfig {
+    /// Dotted names accepted by [`set`](Self::set), as in `configs/tracking.yaml`.
+    pub const FIELDS: &'static [&'static str] = &[
+        "orb.n_features",
+        "orb.n_levels",
+        "orb.scale_factor",
+        "orb.ini_fast_threshold",
+        "orb.min_fast_threshold",
+        "matching.max_distance",
+        "matching.ratio",
+        "matching.guided_radius",
+        "matching.max_octave_diff",
+        "pose.sigma_px",
+        "pose.depth_sigma_coeff",
+        "pose.depth_sigma_min",
+        "pose.use_depth",
+        "pose.use_motion_prob",
+        "pose.tau_min",
+        "pose.rounds",
+        "pose.iterations",
+        "pose.ransac_iterations",
+        "pose.ransac_threshold_px",
+        "pose.e_ref_px",
+        "epipolar.threshold_px",
+        "epipolar.min_baseline_m",
+        "epipolar.ransac_iterations",
+        "epipolar.ransac_threshold_px",
+        "keyframe.max_translation_m",
+        "keyframe.max_rotation_deg",
+        "keyframe.min_tracked_ratio",
+        "keyframe.max_frames",
+        "keyframe.local_window",
+        "keyframe.max_keyframes",
+        "min_inliers",
+        "min_relocalisation_inliers",
+        "depth_min_m",
+        "depth_max_m",
+    ];
+
+    /// Sets one field by dotted name (booleans as 0/1); unknown names are an error.
+    pub fn set(&mut self, name: &str, v: f64) -> CoreResult<()> {
+        match name {
+            "orb.n_features" => self.orb.n_features = as_count(name, v)?,
+            "orb.n_levels" => self.orb.n_levels = as_count(name, v)?,
+            "orb.scale_factor" => self.orb.scale_factor = as_real(name, v)? as f32,
+            "orb.ini_fast_threshold" => self.orb.ini_fast_threshold = as_real(name, v)? as f32,
+            "orb.min_fast_threshold" => self.orb.min_fast_threshold = as_real(name, v)? as f32,
+            "matching.max_distance" => self.matching.max_distance = as_count(name, v)? as u32,
+            "matching.ratio" => self.matching.ratio = as_real(name, v)? as f32,
+            "matching.guided_radius" => self.matching.guided_radius = as_real(name, v)? as f32,
+            "matching.max_octave_diff" => {
+                self.matching.max_octave_diff = as_count(name, v)?.min(255) as u8
+            }
+            "pose.sigma_px" => self.pose.sigma_px = as_real(name, v)?,
+            "pose.depth_sigma_coeff" => self.pose.depth_sigma_coeff = as_real(name, v)?,
+            "pose.depth_sigma_min" => self.pose.depth_sigma_min = as_real(name, v)?,
+            "pose.use_depth" => self.pose.use_depth = as_bool(name, v)?,
+            "pose.use_motion_prob" => self.pose.use_motion_prob = as_bool(name, v)?,
+            "pose.tau_min" => self.pose.tau_min = as_real(name, v)?,
+            "pose.rounds" => self.pose.rounds = as_count(name, v)?,
+            "pose.iterations" => self.pose.iterations = as_count(name, v)?,
+            "pose.ransac_iterations" => self.pose.ransac_iterations = as_count(name, v)?,
+            "pose.ransac_threshold_px" => self.pose.ransac_threshold_px = as_real(name, v)?,
+            "pose.e_ref_px" => self.pose.e_ref_px = as_real(name, v)?,
+            "epipolar.threshold_px" => self.epipolar.threshold_px = as_real(name, v)?,
+            "epipolar.min_baseline_m" => self.epipolar.min_baseline_m = as_real(name, v)?,
+            "epipolar.ransac_iterations" => self.epipolar.ransac_iterations = as_count(name, v)?,
+            "epipolar.ransac_threshold_px" => self.epipolar.ransac_threshold_px = as_real(name, v)?,
+            "keyframe.max_translation_m" => self.keyframe.max_translation_m = as_real(name, v)?,
+            "keyframe.max_rotation_deg" => self.keyframe.max_rotation_deg = as_real(name, v)?,
+            "keyframe.min_tracked_ratio" => self.keyframe.min_tracked_ratio = as_real(name, v)?,
+            "keyframe.max_frames" => self.keyframe.max_frames = as_count(name, v)?,
+            "keyframe.local_window" => self.keyframe.local_window = as_count(name, v)?,
+            "keyframe.max_keyframes" => self.keyframe.max_keyframes = as_count(name, v)?,
+            "min_inliers" => self.min_inliers = as_count(name, v)?,
+            "min_relocalisation_inliers" => self.min_relocalisation_inliers = as_count(name, v)?,
+            "depth_min_m" => self.depth_min_m = as_real(name, v)?,
+            "depth_max_m" => self.depth_max_m = as_real(name, v)?,
+            _ => return Err(invalid(name, "unknown field")),
+        }
+        Ok(())
+    }
+
+    /// Checks value ranges; the error names the field.
+    pub fn validate(&self) -> CoreResult<()> {
+        self.orb.validate()?;
+        let positive = [
+            ("matching.ratio", self.matching.ratio as f64),
+            ("matching.guided_radius", self.matching.guided_radius as f64),
+            ("pose.sigma_px", self.pose.sigma_px),
+            ("pose.depth_sigma_min", self.pose.depth_sigma_min),
+            ("pose.ransac_threshold_px", self.pose.ransac_threshold_px),
+            ("pose.e_ref_px", self.pose.e_ref_px),
+            ("epipolar.threshold_px", self.epipolar.threshold_px),
+            (
+                "epipolar.ransac_threshold_px",
+                self.epipolar.ransac_threshold_px,
+            ),
+            (
+                "keyframe.max_translation_m",
+                self.keyframe.max_translation_m,
+            ),
+            ("keyframe.max_rotation_deg", self.keyframe.max_rotation_deg),
+            ("depth_max_m", self.depth_max_m),
+        ];
+        for (name, v) in positive {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(invalid(name, &format!("must be > 0, got {v}")));
+            }
+        }
+        if self.matching.ratio > 1.0 {
+            return Err(invalid("matching.ratio", "must be ≤ 1"));
+        }
+        if !(0.0..=1.0).contains(&self.pose.tau_min) {
+            return Err(invalid("pose.tau_min", "must be in [0, 1]"));
+        }
+        if !(0.0..=1.0).contains(&self.keyframe.min_tracked_ratio) {
+            return Err(invalid("keyframe.min_tracked_ratio", "must be in [0, 1]"));
+        }
+        if self.depth_min_m < 0.0 || self.depth_min_m >= self.depth_max_m {
+            return Err(invalid("depth_min_m", "need 0 ≤ depth_min_m < depth_max_m"));
+        }
+        if self.pose.rounds == 0 || self.pose.iterations == 0 {
+            return Err(invalid("pose.rounds / pose.iterations", "must be ≥ 1"));
+        }
+        if self.keyframe.local_window == 0 || self.keyframe.max_keyframes == 0 {
+            return Err(invalid(
+                "keyframe.local_window / max_keyframes",
+                "must be ≥ 1",
+            ));
+        }
+        if self.min_inliers < 3 {
+            return Err(invalid("min_inliers", "must be ≥ 3"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_listed_field_is_settable_and_defaults_validate() {
+        let c = TrackingConfig::default();
+        c.validate().unwrap();
+        for name in TrackingConfig::FIELDS {
+            let mut probe = c.clone();
+            // 2 is a valid count and real and differs from every default; booleans take 0
+            // (all default to true).
+            if probe.set(name, 2.0).is_err() {
+                probe.set(name, 0.0).unwrap();
+            }
+            assert_ne!(probe, c, "{name} did not change anything");
+        }
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let mut c = TrackingConfig::default();
+        let e = c.set("orb.n_features", 2.5).unwrap_err().to_string();
+        assert!(e.contains("orb.n_features"), "{e}");
+        assert!(c.set("pose.use_depth", 0.5).is_err());
+        assert!(c.set("no.such.field", 1.0).is_err());
+        c.set("matching.ratio", 0.0).unwrap();
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("matching.ratio"), "{e}");
+    }
+}

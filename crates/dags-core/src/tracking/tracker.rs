@@ -1,0 +1,816 @@
+//! Frame-to-map RGB-D tracker (paper §System Overview, tracking thread; SPEC, Tracking).
+//!
+//! Per frame: ORB features → constant-velocity prediction → guided matching of the local map
+//! (map points of the recent keyframes) → LM pose with MP weighting → keyframe decision. When
+//! guided matching finds too little, the frame is matched by descriptor against the last
+//! keyframe and the pose comes from RANSAC + LM; when that fails too, the frame is lost and
+//! every later frame first tries to relocalise against the stored keyframes. Nothing here
+//! panics on bad input: errors come back as [`CoreError`].
+//!
+//! Motion probability: every map point carries an MP. It starts from the per-pixel MP prior
+//! image of the keyframe that created it (e.g. instance masks: movable class → high MP) and the
+//! MP engine overwrites it through [`Tracker::set_motion_probabilities`]. A correspondence's MP
+//! is the larger of its map point's MP and the current frame's prior at the keypoint.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use nalgebra::{Point3, Vector2, Vector3};
+
+use super::config::TrackingConfig;
+use super::features::{rgb_to_gray, Descriptor, Features, OrbExtractor};
+use super::matching::{match_brute_force, match_guided, Projection};
+use super::pose::{ransac_pose, refine_pose, Correspondence, PoseEstimate};
+use crate::error::{CoreError, CoreResult};
+use crate::geometry::camera::PinholeCamera;
+use crate::geometry::se3::Pose;
+
+/// Tracking state reported with every frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrackingState {
+    /// First frame: the map was initialised from it.
+    Initialised,
+    /// Tracked against the local map.
+    Tracking,
+    /// Tracked only after falling back to descriptor matching + RANSAC.
+    Recovered,
+    /// Relocalised against a stored keyframe after being lost.
+    Relocalised,
+    /// Not tracked: the pose is the constant-velocity guess.
+    Lost,
+}
+
+impl TrackingState {
+    /// Lower-case name (as Python sees it).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Initialised => "initialised",
+            Self::Tracking => "tracking",
+            Self::Recovered => "recovered",
+            Self::Relocalised => "relocalised",
+            Self::Lost => "lost",
+        }
+    }
+}
+
+/// A 3D point of the map with its descriptor and motion probability.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapPoint {
+    pub id: u64,
+    pub position_world: Vector3<f64>,
+    pub descriptor: Descriptor,
+    pub octave: u8,
+    /// Motion probability in [0, 1].
+    pub motion_prob: f64,
+    /// Index (in creation order) of the last keyframe that observed it.
+    pub last_keyframe: usize,
+}
+
+/// A keyframe kept for relocalisation: its pose and the map points it observed.
+#[derive(Debug, Clone)]
+struct Keyframe {
+    camera_from_world: Pose,
+    descriptors: Vec<Descriptor>,
+    point_ids: Vec<u64>,
+}
+
+/// Input of one frame (row-major buffers).
+pub struct FrameInput<'a> {
+    pub timestamp: f64,
+    /// H×W×3 RGB.
+    pub rgb: &'a [u8],
+    /// H×W depth, metres, 0 = missing.
+    pub depth: &'a [f32],
+    /// H×W per-pixel MP prior in [0, 1], if any.
+    pub motion_prior: Option<&'a [f32]>,
+}
+
+/// Per-frame output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameResult {
+    pub timestamp: f64,
+    pub camera_from_world: Pose,
+    pub state: TrackingState,
+    pub is_keyframe: bool,
+    pub n_features: usize,
+    pub n_projected: usize,
+    pub n_matches: usize,
+    pub n_inliers: usize,
+    pub n_rejected_dynamic: usize,
+    /// τ used for MP rejection.
+    pub tau: f64,
+    /// ē (px) and R_t = clip(ē / e_ref, 0, 1).
+    pub mean_verified_error_px: f64,
+    pub inconsistency: f64,
+    pub features_ms: f64,
+    pub matching_ms: f64,
+    pub pose_ms: f64,
+    pub total_ms: f64,
+}
+
+/// The tracker: camera, configuration, map and motion state.
+pub struct Tracker {
+    camera: PinholeCamera,
+    config: TrackingConfig,
+    extractor: OrbExtractor,
+    points: HashMap<u64, MapPoint>,
+    next_point_id: u64,
+    keyframes: Vec<Keyframe>,
+    keyframe_count: usize,
+    last_keyframe_pose: Pose,
+    frames_since_keyframe: usize,
+    last_pose: Option<Pose>,
+    velocity: Pose,
+    lost: bool,
+    frame_index: usize,
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+impl Tracker {
+    /// Builds a tracker; validates the configuration.
+    pub fn new(camera: PinholeCamera, config: TrackingConfig) -> CoreResult<Self> {
+        config.validate()?;
+        let extractor = OrbExtractor::new(config.orb.clone())?;
+        Ok(Self {
+            camera,
+            config,
+            extractor,
+            points: HashMap::new(),
+            next_point_id: 0,
+            keyframes: Vec::new(),
+            keyframe_count: 0,
+            last_keyframe_pose: Pose::identity(),
+            frames_since_keyframe: 0,
+            last_pose: None,
+            velocity: Pose::identity(),
+            lost: false,
+            frame_index: 0,
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &TrackingConfig {
+        &self.config
+    }
+
+    /// Current map points (the local map and older ones not yet retired).
+    pub fn map_points(&self) -> impl Iterator<Item = &MapPoint> {
+        self.points.values()
+    }
+
+    /// Number of keyframes created so far.
+    pub fn keyframe_count(&self) -> usize {
+        self.keyframe_count
+    }
+
+    /// MP engine interface: overwrites the MP of map points by id; returns how many ids were
+    /// found. Values outside [0, 1] or non-finite are an error (nothing is changed then).
+    pub fn set_motion_probabilities(&mut self, updates: &[(u64, f64)]) -> CoreResult<usize> {
+        if let Some(i) = updates
+            .iter()
+            .position(|(_, m)| !(m.is_finite() && (0.0..=1.0).contains(m)))
+        {
+            return Err(CoreError::InvalidParameter {
+                what: format!("motion probability #{i}"),
+                reason: format!("{} is not in [0, 1]", updates[i].1),
+            });
+        }
+        let mut found = 0;
+        for (id, m) in updates {
+            if let Some(p) = self.points.get_mut(id) {
+                p.motion_prob = *m;
+                found += 1;
+            }
+        }
+        Ok(found)
+    }
+
+    fn check_input(&self, frame: &FrameInput<'_>) -> CoreResult<()> {
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let check = |what: &str, len: usize, per: usize| {
+            if len != w * h * per {
+                Err(CoreError::Shape {
+                    what: what.into(),
+                    expected: format!("{h}x{w}{}", if per == 3 { "x3" } else { "" }),
+                    got: format!("{len} values"),
+                })
+            } else {
+                Ok(())
+            }
+        };
+        check("rgb", frame.rgb.len(), 3)?;
+        check("depth", frame.depth.len(), 1)?;
+        if let Some(i) = frame.depth.iter().position(|d| !d.is_finite() || *d < 0.0) {
+            return Err(CoreError::NonFinite {
+                what: "depth (negative or non-finite)".into(),
+                index: i,
+            });
+        }
+        if let Some(prior) = frame.motion_prior {
+            check("motion prior", prior.len(), 1)?;
+            if let Some(i) = prior
+                .iter()
+                .position(|m| !(m.is_finite() && (0.0..=1.0).contains(m)))
+            {
+                return Err(CoreError::NonFinite {
+                    what: "motion prior (outside [0, 1])".into(),
+                    index: i,
+                });
+            }
+        }
+        if !frame.timestamp.is_finite() {
+            return Err(CoreError::NonFinite {
+                what: "timestamp".into(),
+                index: 0,
+            });
+        }
+        Ok(())
+    }
+
+    fn pixel_index(&self, uv: [f32; 2]) -> Option<usize> {
+        let (u, v) = (uv[0].round(), uv[1].round());
+        let (w, h) = (self.camera.width as f32, self.camera.height as f32);
+        if u >= 0.0 && v >= 0.0 && u < w && v < h {
+            Some(v as usize * self.camera.width as usize + u as usize)
+        } else {
+            None
+        }
+    }
+
+    fn depth_at(&self, depth: &[f32], uv: [f32; 2]) -> Option<f64> {
+        let d = depth[self.pixel_index(uv)?] as f64;
+        (d >= self.config.depth_min_m && d <= self.config.depth_max_m).then_some(d)
+    }
+
+    fn prior_at(&self, prior: Option<&[f32]>, uv: [f32; 2]) -> f64 {
+        match (prior, self.pixel_index(uv)) {
+            (Some(p), Some(i)) => p[i] as f64,
+            _ => 0.0,
+        }
+    }
+
+    /// Tracks one frame.
+    pub fn track(&mut self, frame: &FrameInput<'_>) -> CoreResult<FrameResult> {
+        let t_start = Instant::now();
+        self.check_input(frame)?;
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let gray = rgb_to_gray(frame.rgb, w, h)?;
+        let features = self.extractor.extract(&gray, w, h)?;
+        let features_ms = ms(t_start);
+        self.frame_index += 1;
+
+        let mut result = FrameResult {
+            timestamp: frame.timestamp,
+            camera_from_world: Pose::identity(),
+            state: TrackingState::Initialised,
+            is_keyframe: false,
+            n_features: features.len(),
+            n_projected: 0,
+            n_matches: 0,
+            n_inliers: 0,
+            n_rejected_dynamic: 0,
+            tau: self.config.pose.tau_min,
+            mean_verified_error_px: 0.0,
+            inconsistency: 0.0,
+            features_ms,
+            matching_ms: 0.0,
+            pose_ms: 0.0,
+            total_ms: 0.0,
+        };
+
+        let Some(last_pose) = self.last_pose else {
+            // First frame: it defines the world frame.
+            let pose = Pose::identity();
+            self.insert_keyframe(&pose, &features, frame, &HashMap::new());
+            self.last_pose = Some(pose);
+            result.is_keyframe = true;
+            result.total_ms = ms(t_start);
+            return Ok(result);
+        };
+
+        let predicted = self.velocity * last_pose;
+        let mut matched: HashMap<usize, u64> = HashMap::new();
+        let mut estimate: Option<PoseEstimate> = None;
+        let mut state = TrackingState::Tracking;
+
+        if !self.lost {
+            // Guided matching at the normal window, then at a 3× wider one (fast turns).
+            for radius_scale in [1.0, 3.0] {
+                let t_match = Instant::now();
+                let (corrs, owners, n_projected) =
+                    self.guided_correspondences(&predicted, &features, frame, radius_scale);
+                result.n_projected = n_projected;
+                result.matching_ms += ms(t_match);
+                let t_pose = Instant::now();
+                if corrs.len() >= self.config.min_inliers {
+                    if let Ok(est) =
+                        refine_pose(&self.camera, &predicted, &corrs, None, &self.config.pose)
+                    {
+                        if est.n_inliers >= self.config.min_inliers {
+                            result.n_matches = corrs.len();
+                            matched = inlier_map(&owners, &est);
+                            estimate = Some(est);
+                        }
+                    }
+                }
+                result.pose_ms += ms(t_pose);
+                if estimate.is_some() {
+                    break;
+                }
+            }
+            if estimate.is_none() {
+                // Fall back: descriptor matching against the last keyframe, RANSAC + LM.
+                if let Some((est, m, n)) = self.relocalise(&features, frame, 1, &mut result)? {
+                    result.n_matches = n;
+                    matched = m;
+                    estimate = Some(est);
+                    state = TrackingState::Recovered;
+                }
+            }
+        } else if let Some((est, m, n)) =
+            self.relocalise(&features, frame, self.keyframes.len(), &mut result)?
+        {
+            result.n_matches = n;
+            matched = m;
+            estimate = Some(est);
+            state = TrackingState::Relocalised;
+        }
+
+        match estimate {
+            Some(est) => {
+                let pose = est.camera_from_world;
+                result.camera_from_world = pose;
+                result.state = state;
+                result.n_inliers = est.n_inliers;
+                result.n_rejected_dynamic = est.n_rejected_dynamic;
+                result.tau = est.tau;
+                result.mean_verified_error_px = est.mean_verified_error_px;
+                result.inconsistency = est.inconsistency;
+                self.velocity = if state == TrackingState::Tracking {
+                    pose * last_pose.inverse()
+                } else {
+                    Pose::identity()
+                };
+                self.last_pose = Some(pose);
+                self.lost = false;
+                self.frames_since_keyframe += 1;
+                if self.needs_keyframe(&pose, matched.len(), result.n_projected) {
+                    self.insert_keyframe(&pose, &features, frame, &matched);
+                    result.is_keyframe = true;
+                }
+            }
+            None => {
+                result.state = TrackingState::Lost;
+                result.camera_from_world = predicted;
+                result.inconsistency = 1.0;
+                result.mean_verified_error_px = f64::NAN;
+                self.last_pose = Some(predicted);
+                self.velocity = Pose::identity();
+                self.lost = true;
+            }
+        }
+        result.total_ms = ms(t_start);
+        Ok(result)
+    }
+
+    /// Guided matches of the local map projected at `pose`; returns correspondences, the map
+    /// point id and feature index behind each, and how many points projected into the image.
+    fn guided_correspondences(
+        &self,
+        pose: &Pose,
+        features: &Features,
+        frame: &FrameInput<'_>,
+        radius_scale: f32,
+    ) -> (Vec<Correspondence>, Vec<(u64, usize)>, usize) {
+        let oldest = self
+            .keyframe_count
+            .saturating_sub(self.config.keyframe.local_window);
+        let mut ids = Vec::new();
+        let mut projections = Vec::new();
+        for p in self.points.values() {
+            if p.last_keyframe < oldest {
+                continue;
+            }
+            let pc = (pose * Point3::from(p.position_world)).coords;
+            let Some(uv) = self.camera.project(&pc) else {
+                continue;
+            };
+            if !self.camera.contains(&uv) {
+                continue;
+            }
+            ids.push(p.id);
+            projections.push(Projection {
+                uv: [uv.x as f32, uv.y as f32],
+                octave: p.octave,
+                descriptor: p.descriptor,
+            });
+        }
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let matches = match_guided(
+            &projections,
+            features,
+            w,
+            h,
+            &self.config.matching,
+            radius_scale,
+        );
+        let mut corrs = Vec::with_capacity(matches.len());
+        let mut owners = Vec::with_capacity(matches.len());
+        for (pi, fi, _) in matches {
+            let id = ids[pi];
+            let Some(point) = self.points.get(&id) else {
+                continue;
+            };
+            corrs.push(self.correspondence(
+                point.position_world,
+                point.motion_prob,
+                features,
+                fi,
+                frame,
+            ));
+            owners.push((id, fi));
+        }
+        (corrs, owners, projections.len())
+    }
+
+    fn correspondence(
+        &self,
+        position_world: Vector3<f64>,
+        point_mp: f64,
+        features: &Features,
+        fi: usize,
+        frame: &FrameInput<'_>,
+    ) -> Correspondence {
+        let kp = features.keypoints[fi];
+        Correspondence {
+            point_world: position_world,
+            uv: Vector2::new(kp[0] as f64, kp[1] as f64),
+            depth: self.depth_at(frame.depth, kp),
+            octave: features.octaves[fi],
+            motion_prob: point_mp.max(self.prior_at(frame.motion_prior, kp)),
+        }
+    }
+
+    /// Descriptor matching against up to `max_keyframes` stored keyframes (newest first),
+    /// RANSAC + LM; the first keyframe giving enough inliers wins.
+    #[allow(clippy::type_complexity)]
+    fn relocalise(
+        &self,
+        features: &Features,
+        frame: &FrameInput<'_>,
+        max_keyframes: usize,
+        result: &mut FrameResult,
+    ) -> CoreResult<Option<(PoseEstimate, HashMap<usize, u64>, usize)>> {
+        for kf in self.keyframes.iter().rev().take(max_keyframes) {
+            let t_match = Instant::now();
+            let matches = match_brute_force(
+                &features.descriptors,
+                &kf.descriptors,
+                &self.config.matching,
+            );
+            let mut corrs = Vec::new();
+            let mut owners = Vec::new();
+            for (fi, ki, _) in matches {
+                let id = kf.point_ids[ki];
+                let Some(p) = self.points.get(&id) else {
+                    continue;
+                };
+                corrs.push(self.correspondence(
+                    p.position_world,
+                    p.motion_prob,
+                    features,
+                    fi,
+                    frame,
+                ));
+                owners.push((id, fi));
+            }
+            result.matching_ms += ms(t_match);
+            let t_pose = Instant::now();
+            let attempt = (|| -> CoreResult<Option<PoseEstimate>> {
+                if corrs.len() < self.config.min_relocalisation_inliers {
+                    return Ok(None);
+                }
+                let seed = self.frame_index as u64;
+                let Some((init, count)) =
+                    ransac_pose(&self.camera, &corrs, None, &self.config.pose, seed)?
+                else {
+                    return Ok(None);
+                };
+                if count < self.config.min_relocalisation_inliers {
+                    return Ok(None);
+                }
+                let est = refine_pose(&self.camera, &init, &corrs, None, &self.config.pose)?;
+                Ok((est.n_inliers >= self.config.min_relocalisation_inliers).then_some(est))
+            })();
+            result.pose_ms += ms(t_pose);
+            match attempt {
+                Ok(Some(est)) => {
+                    let m = inlier_map(&owners, &est);
+                    return Ok(Some((est, m, corrs.len())));
+                }
+                Ok(None) | Err(CoreError::TooFewSamples { .. }) => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(None)
+    }
+
+    fn needs_keyframe(&self, pose: &Pose, n_tracked: usize, n_projected: usize) -> bool {
+        let kc = &self.config.keyframe;
+        let rel = pose * self.last_keyframe_pose.inverse();
+        let moved = rel.inverse().translation.vector.norm() > kc.max_translation_m;
+        let turned = rel.rotation.angle().to_degrees() > kc.max_rotation_deg;
+        let thin =
+            n_projected > 0 && (n_tracked as f64) < kc.min_tracked_ratio * n_projected as f64;
+        moved || turned || thin || self.frames_since_keyframe >= kc.max_frames
+    }
+
+    /// Makes the frame a keyframe: refreshes matched points, creates map points for the
+    /// unmatched features with valid depth, retires points that left the window.
+    fn insert_keyframe(
+        &mut self,
+        pose: &Pose,
+        features: &Features,
+        frame: &FrameInput<'_>,
+        matched: &HashMap<usize, u64>,
+    ) {
+        let kf_index = self.keyframe_count;
+        let world_from_camera = pose.inverse();
+        let mut descriptors = Vec::new();
+        let mut point_ids = Vec::new();
+        for fi in 0..features.len() {
+            let kp = features.keypoints[fi];
+            if let Some(id) = matched.get(&fi) {
+                if let Some(p) = self.points.get_mut(id) {
+                    p.last_keyframe = kf_index;
+                    descriptors.push(features.descriptors[fi]);
+                    point_ids.push(*id);
+                }
+                continue;
+            }
+            let Some(z) = self.depth_at(frame.depth, kp) else {
+                continue;
+            };
+            let pc = self.camera.unproject(kp[0] as f64, kp[1] as f64, z);
+            let id = self.next_point_id;
+            self.next_point_id += 1;
+            self.points.insert(
+                id,
+                MapPoint {
+                    id,
+                    position_world: (world_from_camera * Point3::from(pc)).coords,
+                    descriptor: features.descriptors[fi],
+                    octave: features.octaves[fi],
+                    motion_prob: self.prior_at(frame.motion_prior, kp),
+                    last_keyframe: kf_index,
+                },
+            );
+            descriptors.push(features.descriptors[fi]);
+            point_ids.push(id);
+        }
+        self.keyframes.push(Keyframe {
+            camera_from_world: *pose,
+            descriptors,
+            point_ids,
+        });
+        if self.keyframes.len() > self.config.keyframe.max_keyframes {
+            self.keyframes.remove(0);
+        }
+        self.keyframe_count += 1;
+        // Points no stored keyframe refers to are gone for good.
+        if self.keyframe_count % 10 == 0 {
+            let alive: std::collections::HashSet<u64> = self
+                .keyframes
+                .iter()
+                .flat_map(|k| k.point_ids.iter().copied())
+                .collect();
+            self.points.retain(|id, _| alive.contains(id));
+        }
+        self.last_keyframe_pose = *pose;
+        self.frames_since_keyframe = 0;
+    }
+
+    /// Pose of the most recent keyframe (camera_from_world), if any.
+    pub fn last_keyframe_pose(&self) -> Option<Pose> {
+        self.keyframes.last().map(|k| k.camera_from_world)
+    }
+}
+
+fn inlier_map(owners: &[(u64, usize)], est: &PoseEstimate) -> HashMap<usize, u64> {
+    owners
+        .iter()
+        .zip(&est.inliers)
+        .filter(|(_, inl)| **inl)
+        .map(|((id, fi), _)| (*fi, *id))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::se3;
+    use crate::geometry::so3;
+    use crate::tracking::test_scene::{render, Actor};
+
+    fn camera() -> PinholeCamera {
+        PinholeCamera::new(320.0, 320.0, 159.5, 119.5, 320, 240).unwrap()
+    }
+
+    /// camera_from_world of frame i of a smooth hand-held-like path.
+    fn path(i: usize) -> Pose {
+        let t = i as f64;
+        let world_from_camera = se3::from_rt(
+            so3::exp(&Vector3::new(0.004 * t, 0.006 * t, -0.002 * t)).matrix(),
+            &Vector3::new(0.012 * t, -0.005 * t, 0.01 * t),
+        );
+        world_from_camera.inverse()
+    }
+
+    fn small_config() -> TrackingConfig {
+        let mut c = TrackingConfig::default();
+        c.orb.n_features = 600;
+        c
+    }
+
+    fn errors(est: &Pose, truth: &Pose) -> (f64, f64) {
+        let d = est.inverse() * truth;
+        (d.rotation.angle().to_degrees(), d.translation.vector.norm())
+    }
+
+    fn input<'a>(
+        r: &'a crate::tracking::test_scene::Rendered,
+        prior: Option<&'a [f32]>,
+        t: f64,
+    ) -> FrameInput<'a> {
+        FrameInput {
+            timestamp: t,
+            rgb: &r.rgb,
+            depth: &r.depth,
+            motion_prior: prior,
+        }
+    }
+
+    #[test]
+    fn tracks_a_textured_room_sequence() {
+        let cam = camera();
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let world_from_first = path(0).inverse();
+        let mut worst = (0.0f64, 0.0f64);
+        for i in 0..25 {
+            let r = render(&cam, &path(i), None);
+            let res = tracker.track(&input(&r, None, i as f64)).unwrap();
+            if i == 0 {
+                assert_eq!(res.state, TrackingState::Initialised);
+                continue;
+            }
+            assert_eq!(res.state, TrackingState::Tracking, "frame {i}");
+            // The tracker's world is the first camera.
+            let truth = path(i) * world_from_first;
+            let (r_err, t_err) = errors(&res.camera_from_world, &truth);
+            worst = (worst.0.max(r_err), worst.1.max(t_err));
+            assert!(res.n_inliers >= 50, "frame {i}: {} inliers", res.n_inliers);
+            assert!(
+                res.inconsistency < 0.5,
+                "frame {i}: R_t {}",
+                res.inconsistency
+            );
+        }
+        assert!(worst.0 < 0.3 && worst.1 < 0.01, "worst {worst:?} (deg, m)");
+        assert!(tracker.keyframe_count() >= 2);
+    }
+
+    /// Worst pose error (deg, m) over a still camera watching a box slide 4 cm per frame.
+    fn moving_box_run(with_prior: bool) -> (f64, f64, usize) {
+        let cam = camera();
+        let still = path(0);
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut worst = (0.0f64, 0.0f64, usize::MAX);
+        for i in 0..12 {
+            // A box 1.5 m in front of the camera, a third of the view.
+            let x = -0.4 + 0.04 * i as f64;
+            let actor = Actor {
+                min: Vector3::new(x, -0.3, 1.5),
+                max: Vector3::new(x + 0.6, 0.6, 1.9),
+            };
+            let r = render(&cam, &still, Some(&actor));
+            let prior: Vec<f32> = r
+                .actor_mask
+                .iter()
+                .map(|&m| if m { 1.0 } else { 0.05 })
+                .collect();
+            let prior = with_prior.then_some(prior.as_slice());
+            let res = tracker.track(&input(&r, prior, i as f64)).unwrap();
+            if i > 0 {
+                assert_ne!(res.state, TrackingState::Lost, "frame {i}");
+                let (r_err, t_err) = errors(&res.camera_from_world, &Pose::identity());
+                worst = (
+                    worst.0.max(r_err),
+                    worst.1.max(t_err),
+                    worst.2.min(res.n_rejected_dynamic),
+                );
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn motion_prior_keeps_moving_box_out_of_the_pose() {
+        let (r_with, t_with, min_rejected) = moving_box_run(true);
+        assert!(
+            r_with < 0.1 && t_with < 0.005,
+            "with prior: {r_with} deg {t_with} m"
+        );
+        assert!(min_rejected > 0);
+        let (r_without, t_without, _) = moving_box_run(false);
+        eprintln!(
+            "moving box: with prior {r_with} deg {t_with} m, without {r_without} deg {t_without} m"
+        );
+    }
+
+    #[test]
+    fn loses_track_on_a_blank_frame_and_relocalises() {
+        let cam = camera();
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let world_from_first = path(0).inverse();
+        for i in 0..4 {
+            let r = render(&cam, &path(i), None);
+            tracker.track(&input(&r, None, i as f64)).unwrap();
+        }
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let blank_rgb = vec![128u8; w * h * 3];
+        let blank_depth = vec![0f32; w * h];
+        let lost = tracker
+            .track(&FrameInput {
+                timestamp: 4.0,
+                rgb: &blank_rgb,
+                depth: &blank_depth,
+                motion_prior: None,
+            })
+            .unwrap();
+        assert_eq!(lost.state, TrackingState::Lost);
+        assert!(lost.inconsistency == 1.0);
+        let r = render(&cam, &path(3), None);
+        let back = tracker.track(&input(&r, None, 5.0)).unwrap();
+        assert_eq!(back.state, TrackingState::Relocalised);
+        let (r_err, t_err) = errors(&back.camera_from_world, &(path(3) * world_from_first));
+        assert!(r_err < 0.3 && t_err < 0.01, "{r_err} deg {t_err} m");
+    }
+
+    #[test]
+    fn bad_frames_are_errors() {
+        let cam = camera();
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let r = render(&cam, &path(0), None);
+        let short = &r.rgb[..100];
+        let e = tracker
+            .track(&FrameInput {
+                timestamp: 0.0,
+                rgb: short,
+                depth: &r.depth,
+                motion_prior: None,
+            })
+            .unwrap_err();
+        assert!(e.to_string().contains("rgb"), "{e}");
+        let mut nan_depth = r.depth.clone();
+        nan_depth[7] = f32::NAN;
+        assert!(tracker.track(&input(&r, None, f64::NAN)).is_err());
+        let e = tracker
+            .track(&FrameInput {
+                timestamp: 0.0,
+                rgb: &r.rgb,
+                depth: &nan_depth,
+                motion_prior: None,
+            })
+            .unwrap_err();
+        assert!(matches!(e, CoreError::NonFinite { index: 7, .. }), "{e}");
+        let prior = vec![2.0f32; r.depth.len()];
+        assert!(tracker.track(&input(&r, Some(&prior), 0.0)).is_err());
+        assert!(tracker.set_motion_probabilities(&[(0, 1.5)]).is_err());
+    }
+
+    #[test]
+    fn motion_probabilities_from_the_mp_engine_reach_map_points() {
+        let cam = camera();
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let r = render(&cam, &path(0), None);
+        tracker.track(&input(&r, None, 0.0)).unwrap();
+        let ids: Vec<u64> = tracker.map_points().map(|p| p.id).take(10).collect();
+        assert_eq!(ids.len(), 10);
+        let updates: Vec<(u64, f64)> = ids.iter().map(|&id| (id, 0.9)).collect();
+        assert_eq!(tracker.set_motion_probabilities(&updates).unwrap(), 10);
+        let n_high = tracker
+            .map_points()
+            .filter(|p| p.motion_prob == 0.9)
+            .count();
+        assert_eq!(n_high, 10);
+        assert_eq!(
+            tracker
+                .set_motion_probabilities(&[(u64::MAX, 0.5)])
+                .unwrap(),
+            0
+        );
+    }
+}
