@@ -15,7 +15,8 @@ pub struct KeyframeConfig {
     pub max_translation_m: f64,
     /// ... or turned this much (degrees).
     pub max_rotation_deg: f64,
-    /// ... or when the share of tracked local-map points falls below this (covisibility).
+    /// ... or when the frame tracks fewer than this share of the last keyframe's map points
+    /// (covisibility).
     pub min_tracked_ratio: f64,
     /// ... or after this many frames.
     pub max_frames: usize,
@@ -30,7 +31,7 @@ impl Default for KeyframeConfig {
         Self {
             max_translation_m: 0.05,
             max_rotation_deg: 5.0,
-            min_tracked_ratio: 0.5,
+            min_tracked_ratio: 0.3,
             max_frames: 20,
             local_window: 6,
             max_keyframes: 200,

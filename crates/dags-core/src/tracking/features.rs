@@ -184,11 +184,43 @@ impl OrbExtractor {
             .min(orb.descriptors.len())
             .min(orb.orientations.len())
             .min(orb.octaves.len());
+        // ORB-SLAM3's quadtree (reproduced by kornia) overshoots its target on rich texture
+        // (up to ~2x); thin uniformly over the detector's spatially ordered output so the
+        // spread is kept and the count is the configured one.
+        let keep: Vec<usize> = if n > self.config.n_features {
+            let step = n as f64 / self.config.n_features as f64;
+            (0..self.config.n_features)
+                .map(|k| ((k as f64 * step) as usize).min(n - 1))
+                .collect()
+        } else {
+            (0..n).collect()
+        };
+        // kornia reports level-s pixels as x_s·1.2^s; its pyramid resizes with half-pixel
+        // centres (OpenCV convention), so the level-0 position is (x_s + ½)·W₀/W_s − ½. The
+        // difference (up to 1.3 px at level 7) is a bias that would differ between octaves.
+        let level_scales: Vec<(f32, f32)> = (0..self.config.n_levels)
+            .map(|s| {
+                let inv = (self.config.scale_factor as f64).powi(-(s as i32));
+                let ws = ((width as f64 * inv).round_ties_even()).max(1.0);
+                let hs = ((height as f64 * inv).round_ties_even()).max(1.0);
+                ((width as f64 / ws) as f32, (height as f64 / hs) as f32)
+            })
+            .collect();
+        let to_level0 = |i: usize| -> [f32; 2] {
+            let s = orb.octaves[i] as usize;
+            let nominal = self.config.scale_factor.powi(s as i32);
+            let (sx, sy) = level_scales.get(s).copied().unwrap_or((nominal, nominal));
+            let [x, y] = orb.keypoints_xy[i];
+            [
+                (x / nominal + 0.5) * sx - 0.5,
+                (y / nominal + 0.5) * sy - 0.5,
+            ]
+        };
         Ok(Features {
-            keypoints: orb.keypoints_xy[..n].to_vec(),
-            angles: orb.orientations[..n].to_vec(),
-            octaves: orb.octaves[..n].to_vec(),
-            descriptors: orb.descriptors[..n].to_vec(),
+            keypoints: keep.iter().map(|&i| to_level0(i)).collect(),
+            angles: keep.iter().map(|&i| orb.orientations[i]).collect(),
+            octaves: keep.iter().map(|&i| orb.octaves[i]).collect(),
+            descriptors: keep.iter().map(|&i| orb.descriptors[i]).collect(),
         })
     }
 }
@@ -196,4 +228,159 @@ impl OrbExtractor {
 /// Hamming distance of two descriptors.
 pub fn hamming(a: &Descriptor, b: &Descriptor) -> u32 {
     kornia_imgproc::features::hamming_distance(a, b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tracking::matching::{match_brute_force, MatchConfig};
+    use crate::tracking::test_scene::texture;
+
+    const W: usize = 400;
+    const H: usize = 300;
+
+    /// Grey image of the procedural texture, 2×2 supersampled; pixel → texture coords by `map`.
+    fn image(map: impl Fn(f64, f64) -> (f64, f64)) -> Vec<u8> {
+        let mut out = vec![0u8; W * H];
+        for v in 0..H {
+            for u in 0..W {
+                let mut g = 0.0;
+                for (du, dv) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)] {
+                    let (x, y) = map(u as f64 + du, v as f64 + dv);
+                    g += 0.25 * texture(x * 0.004, y * 0.004, 5);
+                }
+                out[v * W + u] = (g * 255.0).round() as u8;
+            }
+        }
+        out
+    }
+
+    /// Similarity about the image centre: (u, v) of image A ↦ (u', v') of image B.
+    fn similarity(angle: f64, scale: f64) -> impl Fn(f64, f64) -> (f64, f64) {
+        let (c, s) = (angle.cos(), angle.sin());
+        let (cx, cy) = (W as f64 / 2.0, H as f64 / 2.0);
+        move |u, v| {
+            let (x, y) = (u - cx, v - cy);
+            (cx + scale * (c * x - s * y), cy + scale * (s * x + c * y))
+        }
+    }
+
+    fn inverse_similarity(angle: f64, scale: f64) -> impl Fn(f64, f64) -> (f64, f64) {
+        similarity(-angle, 1.0 / scale)
+    }
+
+    #[test]
+    fn extracts_grid_spread_features_on_all_levels() {
+        let img = image(|u, v| (u, v));
+        let orb = OrbExtractor::new(OrbConfig::default()).unwrap();
+        let f = orb.extract(&img, W, H).unwrap();
+        assert!(f.len() == 1200, "{} features", f.len());
+        let max_octave = f.octaves.iter().copied().max().unwrap();
+        assert!(max_octave >= 5, "max octave {max_octave}");
+        // Every quarter of the image holds at least 15 % of the features.
+        for (qu, qv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let n = f
+                .keypoints
+                .iter()
+                .filter(|k| {
+                    (k[0] as usize >= qu * W / 2 && (k[0] as usize) < (qu + 1) * W / 2)
+                        && (k[1] as usize >= qv * H / 2 && (k[1] as usize) < (qv + 1) * H / 2)
+                })
+                .count();
+            assert!(
+                n * 100 >= 15 * f.len(),
+                "quarter {qu},{qv}: {n} of {}",
+                f.len()
+            );
+        }
+    }
+
+    #[test]
+    fn features_repeat_and_match_under_rotation_and_scale() {
+        let (angle, scale) = (30f64.to_radians(), 1.2);
+        let a = image(|u, v| (u, v));
+        // B shows A rotated by 30° and magnified 1.2× about the centre.
+        let to_a = inverse_similarity(angle, scale);
+        let b = image(to_a);
+        let orb = OrbExtractor::new(OrbConfig::default()).unwrap();
+        let fa = orb.extract(&a, W, H).unwrap();
+        let fb = orb.extract(&b, W, H).unwrap();
+        let to_b = similarity(angle, scale);
+        // Repeatability: features of A whose mapped position lies well inside B and has a
+        // feature of B within 3 px.
+        let inside = |p: (f64, f64)| {
+            p.0 > 30.0 && p.1 > 30.0 && p.0 < W as f64 - 30.0 && p.1 < H as f64 - 30.0
+        };
+        let mut considered = 0;
+        let mut repeated = 0;
+        for k in &fa.keypoints {
+            let p = to_b(k[0] as f64, k[1] as f64);
+            if !inside(p) {
+                continue;
+            }
+            considered += 1;
+            if fb.keypoints.iter().any(|q| {
+                let (dx, dy) = (q[0] as f64 - p.0, q[1] as f64 - p.1);
+                dx * dx + dy * dy < 9.0
+            }) {
+                repeated += 1;
+            }
+        }
+        let repeatability = repeated as f64 / considered as f64;
+        assert!(
+            repeatability > 0.4,
+            "repeatability {repeatability} of {considered}"
+        );
+        // Descriptor invariance: brute-force matches land where the similarity says.
+        let matches = match_brute_force(&fa.descriptors, &fb.descriptors, &MatchConfig::default());
+        let correct = matches
+            .iter()
+            .filter(|(i, j, _)| {
+                let p = to_b(fa.keypoints[*i][0] as f64, fa.keypoints[*i][1] as f64);
+                let q = fb.keypoints[*j];
+                (q[0] as f64 - p.0).hypot(q[1] as f64 - p.1)
+                    < 3.0 * 1.2f64.powi(fb.octaves[*j] as i32)
+            })
+            .count();
+        assert!(matches.len() > 150, "{} matches", matches.len());
+        let precision = correct as f64 / matches.len() as f64;
+        assert!(
+            precision > 0.85,
+            "precision {precision} of {}",
+            matches.len()
+        );
+        // Orientation follows the rotation for correct matches.
+        let mut angle_errors: Vec<f64> = matches
+            .iter()
+            .map(|(i, j, _)| {
+                let d = (fb.angles[*j] - fa.angles[*i]) as f64 - angle;
+                d.sin().atan2(d.cos()).abs()
+            })
+            .collect();
+        angle_errors.sort_by(f64::total_cmp);
+        let median = angle_errors[angle_errors.len() / 2];
+        assert!(
+            median < 5f64.to_radians(),
+            "median orientation error {median} rad"
+        );
+    }
+
+    #[test]
+    fn bad_images_are_errors() {
+        let orb = OrbExtractor::new(OrbConfig::default()).unwrap();
+        assert!(orb.extract(&[0u8; 100], 20, 10).is_err());
+        assert!(orb.extract(&vec![0u8; 32 * 32], 32, 32).is_err());
+        let flat = orb.extract(&vec![77u8; W * H], W, H).unwrap();
+        assert!(flat.is_empty());
+        assert!(rgb_to_gray(&[0u8; 10], 2, 2).is_err());
+        assert_eq!(
+            rgb_to_gray(&[255, 0, 0, 0, 0, 255], 2, 1).unwrap(),
+            vec![76, 29]
+        );
+        let bad = OrbConfig {
+            scale_factor: 1.0,
+            ..OrbConfig::default()
+        };
+        assert!(OrbExtractor::new(bad).is_err());
+    }
 }
