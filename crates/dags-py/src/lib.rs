@@ -7,10 +7,12 @@ use pyo3::prelude::*;
 
 mod errors;
 mod geometry;
+mod tracking;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     geometry::register(m)?;
+    tracking::register(m)?;
     Ok(())
 }

@@ -1,0 +1,394 @@
+//! Tracking bindings: the frame-to-map RGB-D tracker (`Tracker`) and the epipolar
+//! verification entry points (`fundamental_from_pose`, `fundamental_ransac`,
+//! `epipolar_verify`). Arrays are copied in, the GIL is released while Rust works.
+
+use std::borrow::Cow;
+
+use dags_core::geometry::camera::PinholeCamera;
+use dags_core::geometry::se3::Pose;
+use dags_core::tracking::epipolar::{
+    self, EpipolarConfig, GaussianObservation, VerificationMethod,
+};
+use dags_core::tracking::{FrameInput, Tracker, TrackingConfig};
+use nalgebra::{Matrix3, Matrix4, Vector2};
+use numpy::ndarray::{Array1, Array2};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
+    PyUntypedArrayMethods,
+};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::errors::{shape_error, to_py};
+
+fn pose_to_array(pose: &Pose) -> Array2<f64> {
+    let m = pose.to_homogeneous();
+    Array2::from_shape_fn((4, 4), |(r, c)| m[(r, c)])
+}
+
+fn pose_from_array(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Pose> {
+    let m = a.as_array();
+    if m.shape() != [4, 4] {
+        return Err(shape_error(name, "(4, 4)", m.shape()));
+    }
+    let m = Matrix4::from_fn(|r, c| m[[r, c]]);
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(PyValueError::new_err(format!("{name}: non-finite entries")));
+    }
+    let r = m.fixed_view::<3, 3>(0, 0).into_owned();
+    let rot = nalgebra::Rotation3::from_matrix(&r);
+    if (rot.matrix() - r).norm() > 1e-6 {
+        return Err(PyValueError::new_err(format!(
+            "{name}: the 3x3 block is not a rotation"
+        )));
+    }
+    let t = m.fixed_view::<3, 1>(0, 3).into_owned();
+    Ok(dags_core::geometry::se3::from_rt(rot.matrix(), &t))
+}
+
+fn uv_rows(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector2<f64>>> {
+    let m = a.as_array();
+    if m.ncols() != 2 {
+        return Err(shape_error(name, "(N, 2)", m.shape()));
+    }
+    Ok(m.rows()
+        .into_iter()
+        .map(|r| Vector2::new(r[0], r[1]))
+        .collect())
+}
+
+fn camera(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> PyResult<PinholeCamera> {
+    PinholeCamera::new(fx, fy, cx, cy, width, height).map_err(to_py)
+}
+
+/// Frame-to-map RGB-D tracker (ORB, guided matching, MP-weighted LM pose, keyframes,
+/// relocalisation). `config` maps dotted field names (see `Tracker.config_fields()`) to
+/// numbers or booleans.
+#[pyclass(name = "Tracker", module = "dags_slam._core")]
+pub struct PyTracker {
+    inner: Tracker,
+    width: usize,
+    height: usize,
+}
+
+#[pymethods]
+impl PyTracker {
+    #[new]
+    #[pyo3(signature = (fx, fy, cx, cy, width, height, config = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+        width: u32,
+        height: u32,
+        config: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let cam = camera(fx, fy, cx, cy, width, height)?;
+        let mut cfg = TrackingConfig::default();
+        if let Some(d) = config {
+            for (k, v) in d.iter() {
+                let name: String = k.extract()?;
+                let value: f64 = if let Ok(b) = v.extract::<bool>() {
+                    f64::from(u8::from(b))
+                } else {
+                    v.extract::<f64>().map_err(|_| {
+                        PyValueError::new_err(format!(
+                            "tracking config `{name}`: expected a number or a boolean"
+                        ))
+                    })?
+                };
+                cfg.set(&name, value).map_err(to_py)?;
+            }
+        }
+        let inner = Tracker::new(cam, cfg).map_err(to_py)?;
+        Ok(Self {
+            inner,
+            width: width as usize,
+            height: height as usize,
+        })
+    }
+
+    /// Dotted names accepted in `config`.
+    #[staticmethod]
+    fn config_fields() -> Vec<&'static str> {
+        TrackingConfig::FIELDS.to_vec()
+    }
+
+    /// Tracks one frame: rgb (H, W, 3) uint8, depth (H, W) float32 metres (0 = missing),
+    /// motion_prior (H, W) float32 in [0, 1] or None. Returns a dict of per-frame results.
+    #[pyo3(signature = (timestamp, rgb, depth, motion_prior = None))]
+    fn track<'py>(
+        &mut self,
+        py: Python<'py>,
+        timestamp: f64,
+        rgb: PyReadonlyArray3<'py, u8>,
+        depth: PyReadonlyArray2<'py, f32>,
+        motion_prior: Option<PyReadonlyArray2<'py, f32>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (w, h) = (self.width, self.height);
+        if rgb.shape() != [h, w, 3] {
+            return Err(shape_error("rgb", &format!("({h}, {w}, 3)"), rgb.shape()));
+        }
+        if depth.shape() != [h, w] {
+            return Err(shape_error("depth", &format!("({h}, {w})"), depth.shape()));
+        }
+        if let Some(p) = &motion_prior {
+            if p.shape() != [h, w] {
+                return Err(shape_error(
+                    "motion_prior",
+                    &format!("({h}, {w})"),
+                    p.shape(),
+                ));
+            }
+        }
+        let rgb: Cow<[u8]> = match rgb.as_slice() {
+            Ok(s) => Cow::Borrowed(s),
+            Err(_) => Cow::Owned(rgb.as_array().iter().copied().collect()),
+        };
+        let depth: Cow<[f32]> = match depth.as_slice() {
+            Ok(s) => Cow::Borrowed(s),
+            Err(_) => Cow::Owned(depth.as_array().iter().copied().collect()),
+        };
+        let prior: Option<Cow<[f32]>> = motion_prior.as_ref().map(|p| match p.as_slice() {
+            Ok(s) => Cow::Borrowed(s),
+            Err(_) => Cow::Owned(p.as_array().iter().copied().collect()),
+        });
+        let tracker = &mut self.inner;
+        let result = py
+            .detach(|| {
+                tracker.track(&FrameInput {
+                    timestamp,
+                    rgb: &rgb,
+                    depth: &depth,
+                    motion_prior: prior.as_deref(),
+                })
+            })
+            .map_err(to_py)?;
+        let d = PyDict::new(py);
+        d.set_item("timestamp", result.timestamp)?;
+        d.set_item(
+            "camera_from_world",
+            pose_to_array(&result.camera_from_world).into_pyarray(py),
+        )?;
+        d.set_item(
+            "world_from_camera",
+            pose_to_array(&result.camera_from_world.inverse()).into_pyarray(py),
+        )?;
+        d.set_item("state", result.state.name())?;
+        d.set_item("is_keyframe", result.is_keyframe)?;
+        d.set_item("n_features", result.n_features)?;
+        d.set_item("n_projected", result.n_projected)?;
+        d.set_item("n_matches", result.n_matches)?;
+        d.set_item("n_inliers", result.n_inliers)?;
+        d.set_item("n_rejected_dynamic", result.n_rejected_dynamic)?;
+        d.set_item("tau", result.tau)?;
+        d.set_item("mean_verified_error_px", result.mean_verified_error_px)?;
+        d.set_item("inconsistency", result.inconsistency)?;
+        d.set_item("features_ms", result.features_ms)?;
+        d.set_item("matching_ms", result.matching_ms)?;
+        d.set_item("pose_ms", result.pose_ms)?;
+        d.set_item("total_ms", result.total_ms)?;
+        Ok(d)
+    }
+
+    /// MP engine interface: sets the motion probability of map points by id; returns how many
+    /// ids exist.
+    fn set_motion_probabilities(
+        &mut self,
+        ids: PyReadonlyArray1<'_, u64>,
+        motion_prob: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<usize> {
+        let ids = ids.as_array();
+        let mp = motion_prob.as_array();
+        if ids.len() != mp.len() {
+            return Err(shape_error(
+                "motion_prob",
+                &format!("({},)", ids.len()),
+                mp.shape(),
+            ));
+        }
+        let updates: Vec<(u64, f64)> = ids.iter().copied().zip(mp.iter().copied()).collect();
+        self.inner.set_motion_probabilities(&updates).map_err(to_py)
+    }
+
+    /// Map points as (ids (N,) uint64, positions_world (N, 3) float64, motion_prob (N,)).
+    #[allow(clippy::type_complexity)]
+    fn map_points<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> (
+        Bound<'py, PyArray1<u64>>,
+        Bound<'py, PyArray2<f64>>,
+        Bound<'py, PyArray1<f64>>,
+    ) {
+        let mut pts: Vec<_> = self.inner.map_points().collect();
+        pts.sort_by_key(|p| p.id);
+        let ids = Array1::from_iter(pts.iter().map(|p| p.id));
+        let pos = Array2::from_shape_fn((pts.len(), 3), |(i, c)| pts[i].position_world[c]);
+        let mp = Array1::from_iter(pts.iter().map(|p| p.motion_prob));
+        (
+            ids.into_pyarray(py),
+            pos.into_pyarray(py),
+            mp.into_pyarray(py),
+        )
+    }
+
+    /// Number of keyframes created so far.
+    #[getter]
+    fn keyframe_count(&self) -> usize {
+        self.inner.keyframe_count()
+    }
+}
+
+/// F = K⁻ᵀ [t]ₓ R K⁻¹ for (R, t) = camera2_from_camera1 (4, 4).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn fundamental_from_pose<'py>(
+    py: Python<'py>,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    camera2_from_camera1: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let cam = camera(fx, fy, cx, cy, 1, 1)?;
+    let rel = pose_from_array("camera2_from_camera1", &camera2_from_camera1)?;
+    let f = epipolar::fundamental_from_pose(&cam, &cam, &rel).map_err(to_py)?;
+    Ok(Array2::from_shape_fn((3, 3), |(r, c)| f[(r, c)]).into_pyarray(py))
+}
+
+type RansacF<'py> = Option<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>)>;
+
+/// RANSAC 8-point F from matches uv1, uv2 (N, 2): (F (3, 3), inliers (N,)) or None.
+#[pyfunction]
+#[pyo3(signature = (uv1, uv2, threshold_px = 1.0, iterations = 200, seed = 0))]
+fn fundamental_ransac<'py>(
+    py: Python<'py>,
+    uv1: PyReadonlyArray2<'py, f64>,
+    uv2: PyReadonlyArray2<'py, f64>,
+    threshold_px: f64,
+    iterations: usize,
+    seed: u64,
+) -> PyResult<RansacF<'py>> {
+    let p1 = uv_rows("uv1", &uv1)?;
+    let p2 = uv_rows("uv2", &uv2)?;
+    let cfg = EpipolarConfig {
+        ransac_threshold_px: threshold_px,
+        ransac_iterations: iterations,
+        ..EpipolarConfig::default()
+    };
+    let out = py
+        .detach(|| epipolar::ransac_fundamental(&p1, &p2, &cfg, seed))
+        .map_err(to_py)?;
+    Ok(out.map(|(f, inl)| {
+        (
+            Array2::from_shape_fn((3, 3), |(r, c)| f[(r, c)]).into_pyarray(py),
+            Array1::from_vec(inl).into_pyarray(py),
+        )
+    }))
+}
+
+type Verdicts<'py> = (
+    Bound<'py, PyArray1<u64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<u64>>,
+    Bound<'py, PyArray1<bool>>,
+    &'static str,
+);
+
+/// Per-Gaussian epipolar verification (paper §C): gaussian_ids (N,), uv1/uv2 (N, 2) matches
+/// between frame 1 and frame 2, depth1 (N,) metres at uv1 (NaN or 0 = missing). Returns
+/// (ids, median distance px, match count, is_static, method) per distinct id.
+#[pyfunction]
+#[pyo3(signature = (fx, fy, cx, cy, camera2_from_camera1, gaussian_ids, uv1, uv2, depth1 = None,
+    threshold_px = 1.0, min_baseline_m = 0.01, fundamental = None))]
+#[allow(clippy::too_many_arguments)]
+fn epipolar_verify<'py>(
+    py: Python<'py>,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    camera2_from_camera1: PyReadonlyArray2<'py, f64>,
+    gaussian_ids: PyReadonlyArray1<'py, u64>,
+    uv1: PyReadonlyArray2<'py, f64>,
+    uv2: PyReadonlyArray2<'py, f64>,
+    depth1: Option<PyReadonlyArray1<'py, f64>>,
+    threshold_px: f64,
+    min_baseline_m: f64,
+    fundamental: Option<PyReadonlyArray2<'py, f64>>,
+) -> PyResult<Verdicts<'py>> {
+    let cam = camera(fx, fy, cx, cy, 1, 1)?;
+    let rel = pose_from_array("camera2_from_camera1", &camera2_from_camera1)?;
+    let ids = gaussian_ids.as_array();
+    let p1 = uv_rows("uv1", &uv1)?;
+    let p2 = uv_rows("uv2", &uv2)?;
+    let n = ids.len();
+    if p1.len() != n || p2.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "uv1/uv2: expected {n} rows (as gaussian_ids), got {} and {}",
+            p1.len(),
+            p2.len()
+        )));
+    }
+    let depths: Vec<Option<f64>> = match &depth1 {
+        Some(d) => {
+            let d = d.as_array();
+            if d.len() != n {
+                return Err(shape_error("depth1", &format!("({n},)"), d.shape()));
+            }
+            d.iter()
+                .map(|&z| (z.is_finite() && z > 0.0).then_some(z))
+                .collect()
+        }
+        None => vec![None; n],
+    };
+    let f: Option<Matrix3<f64>> = match &fundamental {
+        Some(a) => {
+            let m = a.as_array();
+            if m.shape() != [3, 3] {
+                return Err(shape_error("fundamental", "(3, 3)", m.shape()));
+            }
+            Some(Matrix3::from_fn(|r, c| m[[r, c]]))
+        }
+        None => None,
+    };
+    let obs: Vec<GaussianObservation> = (0..n)
+        .map(|i| GaussianObservation {
+            gaussian_id: ids[i],
+            uv1: p1[i],
+            uv2: p2[i],
+            depth1: depths[i],
+        })
+        .collect();
+    let cfg = EpipolarConfig {
+        threshold_px,
+        min_baseline_m,
+        ..EpipolarConfig::default()
+    };
+    let v = py
+        .detach(|| epipolar::verify_gaussians(&cam, &rel, &obs, f.as_ref(), &cfg))
+        .map_err(to_py)?;
+    let method = match v.method {
+        VerificationMethod::Epipolar => "epipolar",
+        VerificationMethod::DepthTransfer => "depth_transfer",
+    };
+    Ok((
+        Array1::from_iter(v.verdicts.iter().map(|x| x.gaussian_id)).into_pyarray(py),
+        Array1::from_iter(v.verdicts.iter().map(|x| x.median_distance_px)).into_pyarray(py),
+        Array1::from_iter(v.verdicts.iter().map(|x| x.n_matches as u64)).into_pyarray(py),
+        Array1::from_iter(v.verdicts.iter().map(|x| x.is_static)).into_pyarray(py),
+        method,
+    ))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyTracker>()?;
+    m.add_function(wrap_pyfunction!(fundamental_from_pose, m)?)?;
+    m.add_function(wrap_pyfunction!(fundamental_ransac, m)?)?;
+    m.add_function(wrap_pyfunction!(epipolar_verify, m)?)?;
+    Ok(())
+}
