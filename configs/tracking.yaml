@@ -1,0 +1,52 @@
+# Tracking front-end defaults (SPEC, Tracking). Every value names its source:
+# paper = DAGS-SLAM paper, SPEC = /SPEC.md, proposed = ours (tune only on `dags-slam synth` presets),
+# ORB-SLAM = the value ORB-SLAM2/3 use (SPEC leaves it open).
+orb:
+  n_features: 1200          # SPEC (proposed): ~1200 features
+  n_levels: 8               # SPEC (proposed): 8 pyramid levels
+  scale_factor: 1.2         # SPEC (proposed): factor 1.2
+  ini_fast_threshold: 20    # ORB-SLAM: FAST threshold (out of 255) tried first
+  min_fast_threshold: 7     # ORB-SLAM: fallback FAST threshold
+matching:
+  max_distance: 64          # proposed: max Hamming distance (ORB-SLAM TH_LOW 50 / TH_HIGH 100)
+  ratio: 0.8                # proposed: Lowe ratio best/second (ORB-SLAM 0.6-0.9)
+  guided_radius: 15.0       # ORB-SLAM: guided search radius at level 0 (px, x1.2^octave)
+  max_octave_diff: 1        # ORB-SLAM: octave gate of guided matching
+pose:
+  sigma_px: 1.0             # proposed: reprojection sigma at level 0 (px, x1.2^octave)
+  depth_sigma_coeff: 0.0025 # proposed: depth sigma k*z^2 (1 cm at 2 m, Kinect-like)
+  depth_sigma_min: 0.005    # proposed: lower bound of the depth sigma (m)
+  use_depth: true           # SPEC: reprojection (+ depth) residuals
+  use_motion_prob: true     # SPEC: weight by (1 - MP), reject MP > tau
+  tau_min: 0.5              # paper: tau = max(median MP, 0.5)
+  rounds: 4                 # ORB-SLAM: outlier-classification rounds
+  iterations: 10            # ORB-SLAM: LM iterations per round
+  ransac_iterations: 100    # proposed: RANSAC hypotheses (3-point rigid fits)
+  ransac_threshold_px: 8.0  # proposed: RANSAC inlier / geometric-verification gate (px)
+  e_ref_px: 4.0             # SPEC (proposed): e_ref of R_t = clip(e / e_ref, 0, 1)
+epipolar:
+  threshold_px: 1.0         # paper: epsilon = 1 px
+  min_baseline_m: 0.01      # SPEC: depth-transfer fallback below 1 cm baseline
+  ransac_iterations: 200    # proposed: 8-point RANSAC hypotheses
+  ransac_threshold_px: 1.0  # proposed: 8-point RANSAC inlier distance (px)
+keyframe:
+  max_translation_m: 0.05   # proposed: new keyframe after 5 cm ...
+  max_rotation_deg: 5.0     # proposed: ... or 5 degrees ...
+  min_tracked_ratio: 0.3    # proposed: ... or < 30 % of the last keyframe's points tracked
+  max_frames: 20            # proposed: ... or 20 frames
+  local_window: 6           # proposed: points of the last 6 keyframes form the local map
+  max_keyframes: 200        # proposed: keyframes kept for relocalisation
+min_inliers: 20             # proposed: fewer pose inliers = lost
+min_relocalisation_inliers: 40  # proposed: inliers a relocalisation needs
+depth_min_m: 0.1            # proposed: valid sensor depth range (m)
+depth_max_m: 8.0            # proposed
+# Per-pixel MP prior from instance masks until the MP engine supplies per-point MP
+# (SPEC, Motion probability: MP_ins table).
+prior:
+  person: 1.0               # SPEC (proposed)
+  animal: 0.9               # SPEC (proposed)
+  vehicle: 0.7              # SPEC (proposed)
+  hand_held: 0.5            # SPEC (proposed)
+  chair: 0.3                # SPEC (proposed)
+  furniture: 0.1            # SPEC (proposed)
+  background: 0.05          # SPEC (proposed): background and class -1
