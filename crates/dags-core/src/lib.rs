@@ -8,5 +8,6 @@ pub mod error;
 pub mod geometry;
 pub mod mp;
 pub mod raster;
+pub mod tracking;
 
 pub use error::{CoreError, CoreResult};

@@ -9,6 +9,7 @@ mod errors;
 mod geometry;
 mod mp;
 mod raster;
+mod tracking;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -16,5 +17,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     geometry::register(m)?;
     mp::register(m)?;
     raster::register(m)?;
+    tracking::register(m)?;
     Ok(())
 }
