@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+
 from dags_slam import mp
 
 REPO = Path(__file__).resolve().parents[2]
