@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the wgpu rasteriser (SPEC, Rasteriser benchmark scenes): forward
 //! and forward + backward at 640x480 on SLAM-like scenes of 20k, 100k and 300k Gaussians
-//! (a back-projected synthetic RGB-D frame with pixel-footprint scales, seen from a nearby
-//! pose). Times include uploading the Gaussians and reading every output back, as the
+//! (`dags_core::raster::synthetic::slam_scene`, the scene the CPU benchmarks use: a
+//! back-projected synthetic RGB-D frame with pixel-footprint scales, seen from a nearby pose). Times include uploading the Gaussians and reading every output back, as the
 //! `Rasterizer` trait does.
 //!
 //! `DAGS_BENCH_SIZES=20000,100000` picks the scene sizes; `DAGS_BENCH_SECONDS` the measurement
@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dags_core::raster::{OutputGrads, Rasterizer, RenderOptions};
-use dags_raster_wgpu::testing::{default_context_for_test, slam_like_scene};
+use dags_raster_wgpu::testing::{default_context_for_test, slam_scene};
 use dags_raster_wgpu::WgpuRasterizer;
 
 fn sizes() -> Vec<usize> {
@@ -38,14 +38,16 @@ fn bench(c: &mut Criterion) {
     group.warm_up_time(Duration::from_secs(1));
     group.measurement_time(Duration::from_secs(seconds));
     for n in sizes() {
-        let (gaussians, camera) = slam_like_scene(n, 640, 480, 7).expect("scene");
+        let (gaussians, camera) = slam_scene(n, 640, 480);
         let pixels = camera.pixel_count();
         let grads = OutputGrads {
             color: vec![[0.01, -0.02, 0.015]; pixels],
             depth: vec![0.005; pixels],
             alpha: vec![-0.01; pixels],
         };
-        let out = rasterizer.forward(&gaussians, &camera, &options).expect("forward");
+        let out = rasterizer
+            .forward(&gaussians, &camera, &options)
+            .expect("forward");
         let covered = out.alpha.iter().filter(|&&a| a > 0.5).count();
         eprintln!(
             "scene {n}: {} intersections, {:.1} % of pixels with alpha > 0.5",
@@ -53,11 +55,17 @@ fn bench(c: &mut Criterion) {
             100.0 * covered as f64 / pixels as f64
         );
         group.bench_function(BenchmarkId::new("forward", n), |b| {
-            b.iter(|| rasterizer.forward(&gaussians, &camera, &options).expect("forward"))
+            b.iter(|| {
+                rasterizer
+                    .forward(&gaussians, &camera, &options)
+                    .expect("forward")
+            })
         });
         group.bench_function(BenchmarkId::new("forward_backward", n), |b| {
             b.iter(|| {
-                rasterizer.forward(&gaussians, &camera, &options).expect("forward");
+                rasterizer
+                    .forward(&gaussians, &camera, &options)
+                    .expect("forward");
                 rasterizer
                     .backward(&gaussians, &camera, &options, &grads)
                     .expect("backward")

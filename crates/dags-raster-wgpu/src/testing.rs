@@ -35,6 +35,9 @@ use dags_core::raster::{sh_coeff_count, Gaussians, RenderCamera};
 use dags_core::CoreResult;
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
+/// The SLAM-like benchmark scene shared with the CPU benchmarks (SPEC, Rasteriser).
+pub use dags_core::raster::synthetic::slam_scene;
+
 /// Small deterministic generator (SplitMix64) so that scenes need no `rand` dependency in
 /// the library; tests and benches get identical scenes on every machine.
 #[derive(Debug, Clone)]
@@ -122,88 +125,4 @@ pub fn random_scene(seed: u64, n: usize, sh_degree: u32, camera: &RenderCamera) 
         g.motion_prob.push(rng.uniform(0.0, 1.0) as f32);
     }
     g
-}
-
-/// Depth and colour of a synthetic 640x480-style RGB-D frame at pixel (u, v): a room with a
-/// back wall, a floor, and two boxes, like the frames mapping back-projects.
-fn synthetic_surface(u: f64, v: f64, width: f64, height: f64) -> (f64, [f64; 3]) {
-    let x = u / width;
-    let y = v / height;
-    let mut depth = 4.0 - 0.6 * x;
-    let mut rgb = [0.7, 0.65, 0.6];
-    if y > 0.65 {
-        // Floor: depth grows towards the horizon.
-        depth = (1.2 / (y - 0.45)).min(depth);
-        rgb = [0.45, 0.35, 0.25];
-    }
-    if (0.15..0.4).contains(&x) && (0.35..0.8).contains(&y) {
-        depth = 2.0 + 0.3 * x;
-        rgb = [0.2, 0.4, 0.8];
-    }
-    if (0.55..0.85).contains(&x) && (0.2..0.6).contains(&y) {
-        depth = 1.4 + 0.2 * y;
-        rgb = [0.8, 0.3, 0.2];
-    }
-    let texture = 0.08 * ((u * 0.3).sin() * (v * 0.2).cos());
-    (depth, rgb.map(|c| (c + texture).clamp(0.0, 1.0)))
-}
-
-/// SPEC "SLAM-like" benchmark scene: back-projects a synthetic `width x height` RGB-D frame
-/// with pixel-footprint scales (z / f), subsamples it to `n` Gaussians, and returns them with a
-/// camera at a nearby pose (3 cm, ~1° away). Degree-0 colour, opacity 0.9, thin along the
-/// viewing ray.
-pub fn slam_like_scene(
-    n: usize,
-    width: u32,
-    height: u32,
-    seed: u64,
-) -> CoreResult<(Gaussians, RenderCamera)> {
-    let f = 525.0 * f64::from(width) / 640.0;
-    let intrinsics = PinholeCamera::new(
-        f,
-        f,
-        0.5 * f64::from(width) - 0.5,
-        0.5 * f64::from(height) - 0.5,
-        width,
-        height,
-    )?;
-    let pixels = width as usize * height as usize;
-    let mut rng = SceneRng::new(seed);
-    // Keep each pixel with probability n / pixels (then trim or top up to exactly n).
-    let mut chosen: Vec<usize> = (0..pixels)
-        .filter(|_| rng.uniform(0.0, 1.0) < n as f64 / pixels as f64)
-        .collect();
-    while chosen.len() < n {
-        chosen.push((rng.next_u64() % pixels as u64) as usize);
-    }
-    chosen.truncate(n);
-    let c0 = dags_core::raster::sh::SH_C0;
-    let mut g = Gaussians::default();
-    for &p in &chosen {
-        let u = (p % width as usize) as f64 + rng.uniform(-0.5, 0.5);
-        let v = (p / width as usize) as f64 + rng.uniform(-0.5, 0.5);
-        let (z, rgb) = synthetic_surface(u, v, f64::from(width), f64::from(height));
-        let x = (u - intrinsics.cx) / intrinsics.fx * z;
-        let y = (v - intrinsics.cy) / intrinsics.fy * z;
-        g.means.push([x as f32, y as f32, z as f32]);
-        let footprint = (z / f).ln() as f32;
-        g.log_scales.push([footprint, footprint, footprint - 1.0]);
-        g.quats.push([1.0, 0.0, 0.0, 0.0]);
-        g.opacity_logits.push(2.2);
-        g.sh.push(rgb.map(|c| ((c - 0.5) / c0) as f32));
-        g.motion_prob.push(if rng.uniform(0.0, 1.0) < 0.1 {
-            0.9
-        } else {
-            0.05
-        });
-    }
-    // The reference frame is the world frame; render from a nearby pose.
-    let world_from_camera = Pose::from_parts(
-        Translation3::new(0.03, -0.02, 0.01),
-        UnitQuaternion::from_euler_angles(0.01, -0.015, 0.005),
-    );
-    Ok((
-        g,
-        RenderCamera::from_world_from_camera(intrinsics, &world_from_camera),
-    ))
 }

@@ -26,7 +26,7 @@ struct RenderParams {
 
 // Projected Gaussian record (stride 16 f32):
 // 0-1 mean2d, 2-4 conic (a, b, c), 5 depth, 6 opacity, 7-9 colour, 10 static_prob (1 - M),
-// 11 unused, 12-15 inclusive pixel rect x_lo, y_lo, x_hi, y_hi as u32 bit patterns
+// 11 power floor max(-k²/2, ln(α_min / o) - 1e-4), 12-15 inclusive pixel rect x_lo, y_lo, x_hi, y_hi as u32 bit patterns
 // (x_lo > x_hi for culled Gaussians).
 const PROJ_STRIDE: u32 = 16u;
 

@@ -48,7 +48,7 @@ fn pixel_contributors(@builtin(global_invocation_id) gid: vec3<u32>) {
         let d = vec2<f32>(f32(px) - projected[base], f32(py) - projected[base + 1u]);
         let power = -0.5 * (projected[base + 2u] * d.x * d.x + projected[base + 4u] * d.y * d.y)
             - projected[base + 3u] * d.x * d.y;
-        if power < power_extent {
+        if power < max(projected[base + 11u], power_extent) {
             continue;
         }
         let alpha = min(alpha_max, projected[base + 6u] * exp(power));

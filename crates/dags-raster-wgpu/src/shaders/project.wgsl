@@ -2,7 +2,7 @@
 // to the CPU reference: Σ = R S Sᵀ Rᵀ, Σ_c = W Σ Wᵀ, Σ' = J Σ_c Jᵀ + low_pass·I (J with x/z,
 // y/z clamped 15 % beyond the image), near-plane cull, cull on a non-positive-definite Σ',
 // opacity below alpha_min, or an extent box with no pixel centre. Writes the projected record,
-// the number of tiles touched and the depth sort key (f32 bits; culled: 0xFFFFFFFF).
+// the power floor, the number of tiles touched and the depth sort key (f32 bits; culled: 0xFFFFFFFF).
 
 @group(0) @binding(0) var<uniform> params: RenderParams;
 // Per Gaussian (stride 12): mean xyz, log-scale xyz, quaternion wxyz, opacity logit, M.
@@ -57,9 +57,15 @@ fn project(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let fx = params.intrinsics.x;
     let fy = params.intrinsics.y;
     let mean2d = vec2<f32>(fx * t.x / t.z + params.intrinsics.z, fy * t.y / t.z + params.intrinsics.w);
-    let k = params.extra.x;
-    let rx = k * sqrt(a);
-    let ry = k * sqrt(c);
+    // Pixel box of the smaller of the k-sigma ellipse and the ellipse outside which
+    // α < α_min (power floor, with the CPU reference's slack): work saving only.
+    var power_floor = params.thresholds.w;
+    if params.thresholds.x > 0.0 {
+        power_floor = max(log(params.thresholds.x / opacity) - 1e-4, params.thresholds.w);
+    }
+    let r2 = -2.0 * power_floor;
+    let rx = sqrt(r2 * a) + 1e-3;
+    let ry = sqrt(r2 * c) + 1e-3;
     let w_max = f32(params.dims.x) - 1.0;
     let h_max = f32(params.dims.y) - 1.0;
     let x_lo = max(ceil(mean2d.x - rx), 0.0);
@@ -87,7 +93,7 @@ fn project(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     projected[base + 8u] = color.y;
     projected[base + 9u] = color.z;
     projected[base + 10u] = 1.0 - gaussians[g + 11u];
-    projected[base + 11u] = 0.0;
+    projected[base + 11u] = power_floor;
     projected[base + 12u] = bitcast<f32>(rect.x);
     projected[base + 13u] = bitcast<f32>(rect.y);
     projected[base + 14u] = bitcast<f32>(rect.z);

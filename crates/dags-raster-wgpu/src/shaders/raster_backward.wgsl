@@ -97,7 +97,7 @@ fn rasterize_backward(
             let a = batch_a[j];
             let d = pixel - a.xy;
             let power = gaussian_power(j, d);
-            if power < power_extent {
+            if power < max(batch_c[j].w, power_extent) {
                 continue;
             }
             let b = batch_b[j];

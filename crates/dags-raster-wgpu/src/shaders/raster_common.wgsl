@@ -8,7 +8,7 @@ const BATCH: u32 = 256u;
 var<workgroup> batch_a: array<vec4<f32>, 256>;
 // conic.c, opacity, depth, static_prob
 var<workgroup> batch_b: array<vec4<f32>, 256>;
-// colour rgb, unused
+// colour rgb, power floor
 var<workgroup> batch_c: array<vec4<f32>, 256>;
 // pixel rect packed: x_lo | x_hi << 16, y_lo | y_hi << 16
 var<workgroup> batch_rect: array<vec2<u32>, 256>;
@@ -20,7 +20,7 @@ fn load_batch(slot: u32, id: u32) {
     let base = id * PROJ_STRIDE;
     batch_a[slot] = vec4<f32>(projected[base], projected[base + 1u], projected[base + 2u], projected[base + 3u]);
     batch_b[slot] = vec4<f32>(projected[base + 4u], projected[base + 6u], projected[base + 5u], projected[base + 10u]);
-    batch_c[slot] = vec4<f32>(projected[base + 7u], projected[base + 8u], projected[base + 9u], 0.0);
+    batch_c[slot] = vec4<f32>(projected[base + 7u], projected[base + 8u], projected[base + 9u], projected[base + 11u]);
     let r = vec4<u32>(
         bitcast<u32>(projected[base + 12u]),
         bitcast<u32>(projected[base + 13u]),

@@ -73,7 +73,7 @@ fn rasterize_forward(
             }
             let a = batch_a[j];
             let power = gaussian_power(j, pixel - a.xy);
-            if power < power_extent {
+            if power < max(batch_c[j].w, power_extent) {
                 continue;
             }
             let b = batch_b[j];
