@@ -383,6 +383,8 @@ fn raster_backend_name(py: Python<'_>, backend: &str) -> PyResult<String> {
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // Makes "wgpu" and "auto" find the wgpu compute backend (dags-raster-wgpu).
+    dags_raster_wgpu::register();
     m.add_function(wrap_pyfunction!(raster_render, m)?)?;
     m.add_function(wrap_pyfunction!(raster_render_backward, m)?)?;
     m.add_function(wrap_pyfunction!(raster_backend_name, m)?)?;
