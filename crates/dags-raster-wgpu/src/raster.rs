@@ -575,11 +575,7 @@ impl WgpuRasterizer {
         Ok(frame)
     }
 
-    fn read_contributors(
-        &mut self,
-        frame: &Frame,
-        options: &RenderOptions,
-    ) -> WgpuResult<Vec<PixelContributors>> {
+    fn read_contributors(&mut self, options: &RenderOptions) -> WgpuResult<Vec<PixelContributors>> {
         let requested = options.contributor_pixels.len();
         if requested == 0 {
             return Ok(Vec::new());
@@ -620,7 +616,6 @@ impl WgpuRasterizer {
                 &ctx,
                 &[(b.contributor_records.buffer(), requested * record_len)],
             )?;
-            let _ = frame;
             Ok(records[0]
                 .chunks(record_len)
                 .zip(&options.contributor_pixels)
@@ -673,7 +668,7 @@ impl WgpuRasterizer {
             out.alpha.push(p[4]);
             out.static_weight.push(p[5]);
         }
-        out.contributors = self.read_contributors(&frame, options)?;
+        out.contributors = self.read_contributors(options)?;
         Ok(out)
     }
 
