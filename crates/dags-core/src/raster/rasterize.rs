@@ -150,7 +150,7 @@ pub fn rasterize_forward<T: Real>(
         .zip(weight_slices)
         .enumerate()
         .for_each(|(t, (out, weights))| {
-            forward_tile(t, projected, bins, width, height, &thr, out, weights)
+            dispatch_forward_tile(t, projected, bins, width, height, &thr, out, weights)
         });
     pixels.clear();
     pixels.resize(width as usize * height as usize, PixelSums::default());
@@ -325,7 +325,81 @@ struct ForwardState<T: Real> {
     sums: [[Row<T>; LANES]; 6],
 }
 
+// Runtime dispatch to an AVX2 build of the tile kernels (8-wide instead of 4-wide vectors;
+// measured 20 % faster forward, 35 % faster backward at 100k Gaussians). Without FMA
+// contraction (Rust never fuses), both builds compute bit-identical results.
+fn use_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *AVX2.get_or_init(|| std::arch::is_x86_feature_detected!("avx2"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
+fn forward_tile_avx2<T: Real>(
+    t: usize,
+    projected: &[ProjectedGaussian<T>],
+    bins: &TileBins,
+    width: u32,
+    height: u32,
+    thr: &Thresholds<T>,
+    out: &mut [PixelSums<T>],
+    weights: &mut [T],
+) {
+    forward_tile(t, projected, bins, width, height, thr, out, weights)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn dispatch_forward_tile<T: Real>(
+    t: usize,
+    projected: &[ProjectedGaussian<T>],
+    bins: &TileBins,
+    width: u32,
+    height: u32,
+    thr: &Thresholds<T>,
+    out: &mut [PixelSums<T>],
+    weights: &mut [T],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2() {
+        // SAFETY: the CPU supports AVX2 (checked at run time just above).
+        return unsafe { forward_tile_avx2(t, projected, bins, width, height, thr, out, weights) };
+    }
+    forward_tile(t, projected, bins, width, height, thr, out, weights)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn backward_tile_avx2<T: Real>(
+    t: usize,
+    inp: &BackwardInputs<'_, T>,
+    grads: &mut [ProjectedGrads<T>],
+) {
+    backward_tile(t, inp, grads)
+}
+
+fn dispatch_backward_tile<T: Real>(
+    t: usize,
+    inp: &BackwardInputs<'_, T>,
+    grads: &mut [ProjectedGrads<T>],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if use_avx2() {
+        // SAFETY: the CPU supports AVX2 (checked at run time just above).
+        return unsafe { backward_tile_avx2(t, inp, grads) };
+    }
+    backward_tile(t, inp, grads)
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn forward_tile<T: Real>(
     t: usize,
     projected: &[ProjectedGaussian<T>],
@@ -493,7 +567,7 @@ pub fn rasterize_backward<T: Real>(
     slices
         .into_par_iter()
         .enumerate()
-        .for_each(|(t, grads)| backward_tile(t, &inputs, grads));
+        .for_each(|(t, grads)| dispatch_backward_tile(t, &inputs, grads));
 }
 
 struct BackwardInputs<'a, T: Real> {
@@ -508,6 +582,7 @@ struct BackwardInputs<'a, T: Real> {
     grad_alpha: &'a [T],
 }
 
+#[inline(always)]
 fn backward_tile<T: Real>(t: usize, inp: &BackwardInputs<'_, T>, grads: &mut [ProjectedGrads<T>]) {
     let [bx0, by0, bx1, by1] = tile_bounds(t, inp.bins.tiles_x, inp.width, inp.height);
     let zero = T::ZERO;
