@@ -764,3 +764,56 @@ pub fn pixel_contributors<T: Real>(
         weights: w.iter().map(|e| e.1).collect(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::raster::project::{project_gaussians, CameraParams};
+    use crate::raster::synthetic::slam_scene;
+    use crate::raster::tiles::bin_gaussians;
+
+    /// The AVX2 and baseline builds of the tile kernels agree bit for bit.
+    #[test]
+    fn avx2_and_baseline_kernels_agree_exactly() {
+        let (g, cam) = slam_scene(4000, 96, 80);
+        let opts = RenderOptions::default();
+        let params = CameraParams::<f32>::new(&cam);
+        let mut projected = Vec::new();
+        project_gaussians(&g, &params, &opts, &mut projected);
+        let mut bins = TileBins::default();
+        bin_gaussians(&projected, params.tiles_x(), params.tiles_y(), &mut bins);
+        let thr = Thresholds::<f32>::new(&opts);
+        let mut pixels = Vec::new();
+        let mut weights = Vec::new();
+        rasterize_forward(&projected, &bins, 96, 80, &opts, &mut pixels, &mut weights);
+        assert!(pixels.iter().any(|p| p.alpha > 0.5));
+        let grad_color = vec![[0.3f32, -0.2, 0.1]; 96 * 80];
+        let grad_depth = vec![0.05f32; 96 * 80];
+        let inputs = BackwardInputs {
+            projected: &projected,
+            bins: &bins,
+            width: 96,
+            height: 80,
+            thr,
+            finals: &pixels,
+            grad_color: &grad_color,
+            grad_depth: &grad_depth,
+            grad_alpha: &[],
+        };
+        for t in 0..bins.tile_count() {
+            let n = bins.range(t).len();
+            let mut out_a = vec![PixelSums::default(); TILE_PIXELS];
+            let mut out_b = out_a.clone();
+            let (mut w_a, mut w_b) = (vec![0.0; n], vec![0.0; n]);
+            forward_tile(t, &projected, &bins, 96, 80, &thr, &mut out_a, &mut w_a);
+            dispatch_forward_tile(t, &projected, &bins, 96, 80, &thr, &mut out_b, &mut w_b);
+            assert_eq!(out_a, out_b);
+            assert_eq!(w_a, w_b);
+            let mut g_a = vec![ProjectedGrads::default(); n];
+            let mut g_b = g_a.clone();
+            backward_tile(t, &inputs, &mut g_a);
+            dispatch_backward_tile(t, &inputs, &mut g_b);
+            assert_eq!(g_a, g_b);
+        }
+    }
+}
