@@ -10,13 +10,13 @@ mkdir -p .gl/bin
 (cd .gl && apt-get download libvulkan1 >/dev/null)
 build() {
   # Prints the executable cargo builds for the given target selection.
-  cargo "$@" -p dags-raster-wgpu --release --no-run --message-format=json 2>/dev/null \
+  cargo "$@" -p dags-raster-wgpu --no-run --message-format=json 2>/dev/null \
     | python3 -c 'import json,sys
 for line in sys.stdin:
     m = json.loads(line)
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] in ("dags_raster_wgpu", "wgpu_raster"):
         print(m["executable"])'
 }
-cp "$(build test --lib | tail -1)" .gl/bin/wgpu_tests
+cp "$(build test --release --lib | tail -1)" .gl/bin/wgpu_tests
 cp "$(build bench --bench wgpu_raster | tail -1)" .gl/bin/wgpu_bench
 ls -l .gl .gl/bin
