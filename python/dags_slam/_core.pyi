@@ -40,3 +40,89 @@ def backproject_depth(
     max_depth: float = ...,
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]]:
     """Camera-frame points (N, 3) and flat pixel indices (N,) of valid depths (H, W) in metres."""
+
+# --- tracking ---------------------------------------------------------------------------------
+
+class Tracker:
+    """Frame-to-map RGB-D tracker: ORB (8 levels, 1.2), guided matching under a constant-velocity
+    prediction, MP-weighted Levenberg-Marquardt pose, keyframes, relocalisation. The world frame
+    is the first camera. ``config`` maps dotted names (``Tracker.config_fields()``) to values.
+    """
+
+    def __init__(
+        self,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        config: dict[str, float | int | bool] | None = None,
+    ) -> None: ...
+    @staticmethod
+    def config_fields() -> list[str]:
+        """Dotted field names accepted in ``config`` (as in configs/tracking.yaml)."""
+    def track(
+        self,
+        timestamp: float,
+        rgb: npt.NDArray[np.uint8],
+        depth: npt.NDArray[np.float32],
+        motion_prior: npt.NDArray[np.float32] | None = None,
+    ) -> dict[str, object]:
+        """Track one frame (rgb (H, W, 3), depth (H, W) metres, prior (H, W) in [0, 1]).
+
+        Returns timestamp, camera_from_world / world_from_camera (4, 4), state
+        ('initialised' | 'tracking' | 'recovered' | 'relocalised' | 'lost'), is_keyframe,
+        n_features, n_projected, n_matches, n_inliers, n_rejected_dynamic, tau,
+        mean_verified_error_px, inconsistency (R_t), features_ms, matching_ms, pose_ms, total_ms.
+        Raises ValueError on wrong shapes, NaN depth or a prior outside [0, 1].
+        """
+    def set_motion_probabilities(
+        self, ids: npt.NDArray[np.uint64], motion_prob: npt.NDArray[np.float64]
+    ) -> int:
+        """MP engine interface: set map points' MP by id; returns how many ids exist."""
+    def map_points(
+        self,
+    ) -> tuple[npt.NDArray[np.uint64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """(ids (N,), positions_world (N, 3), motion_prob (N,)) of the current map points."""
+    @property
+    def keyframe_count(self) -> int: ...
+
+def fundamental_from_pose(
+    fx: float, fy: float, cx: float, cy: float, camera2_from_camera1: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]:
+    """F = K^-T [t]x R K^-1 (3, 3) for (R, t) = camera2_from_camera1 (4, 4)."""
+
+def fundamental_ransac(
+    uv1: npt.NDArray[np.float64],
+    uv2: npt.NDArray[np.float64],
+    threshold_px: float = 1.0,
+    iterations: int = 200,
+    seed: int = 0,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]] | None:
+    """RANSAC normalised 8-point F (unit norm) and inlier mask, or None with < 8 matches."""
+
+def epipolar_verify(
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    camera2_from_camera1: npt.NDArray[np.float64],
+    gaussian_ids: npt.NDArray[np.uint64],
+    uv1: npt.NDArray[np.float64],
+    uv2: npt.NDArray[np.float64],
+    depth1: npt.NDArray[np.float64] | None = None,
+    threshold_px: float = 1.0,
+    min_baseline_m: float = 0.01,
+    fundamental: npt.NDArray[np.float64] | None = None,
+) -> tuple[
+    npt.NDArray[np.uint64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.uint64],
+    npt.NDArray[np.bool_],
+    str,
+]:
+    """Per-Gaussian epipolar verification (paper §C): median point-to-epipolar-line distance
+    of each Gaussian's matches, static when below threshold_px; with a baseline under
+    min_baseline_m the depth-transfer error (needs depth1 at uv1; NaN/0 = missing) is used.
+    Returns (ids, median_px, n_matches, is_static, 'epipolar' | 'depth_transfer')."""

@@ -199,6 +199,15 @@ fn gate(res: &Residual) -> f64 {
     }
 }
 
+/// The pose with its rotation quaternion rescaled to unit norm. nalgebra composes unit
+/// quaternions without renormalising and inverts them by conjugation, so in the tracker's
+/// recursion (velocity = T_t·T_{t−1}⁻¹, prediction = velocity·T_t) a norm error ε grows like 3ⁿε:
+/// after ~35 frames the "rotation" visibly scales points. Every composed pose goes through this.
+pub fn renormalised(pose: &Pose) -> Pose {
+    let q = nalgebra::UnitQuaternion::new_normalize(pose.rotation.into_inner());
+    Pose::from_parts(pose.translation, q)
+}
+
 /// Reprojection error (level-0 px) of `c` under `pose`; infinite behind the camera.
 pub fn reprojection_error(camera: &PinholeCamera, pose: &Pose, c: &Correspondence) -> f64 {
     let p = (pose * nalgebra::Point3::from(c.point_world)).coords;
@@ -305,7 +314,7 @@ fn levenberg_marquardt(
                 lambda *= 10.0;
                 continue;
             };
-            let candidate = se3::left_perturb(&pose, &step);
+            let candidate = renormalised(&se3::left_perturb(&pose, &step));
             let new_cost = robust_cost(camera, &candidate, corrs, weights, active, robust, config);
             if new_cost < cost {
                 pose = candidate;
@@ -512,7 +521,7 @@ pub fn ransac_pose(
         let Ok(fit) = umeyama(&src, &dst, false) else {
             continue;
         };
-        let pose = se3::from_rt(fit.rotation.matrix(), &fit.translation);
+        let pose = renormalised(&se3::from_rt(fit.rotation.matrix(), &fit.translation));
         let count = candidates
             .iter()
             .filter(|&&i| reprojection_error(camera, &pose, &corrs[i]) < thr)

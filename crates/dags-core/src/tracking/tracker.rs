@@ -20,7 +20,7 @@ use nalgebra::{Point3, Vector2, Vector3};
 use super::config::TrackingConfig;
 use super::features::{rgb_to_gray, Descriptor, Features, OrbExtractor};
 use super::matching::{match_brute_force, match_guided, Projection};
-use super::pose::{ransac_pose, refine_pose, Correspondence, PoseEstimate};
+use super::pose::{ransac_pose, refine_pose, renormalised, Correspondence, PoseEstimate};
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
@@ -294,7 +294,7 @@ impl Tracker {
             return Ok(result);
         };
 
-        let predicted = self.velocity * last_pose;
+        let predicted = renormalised(&(self.velocity * last_pose));
         let mut matched: HashMap<usize, u64> = HashMap::new();
         let mut estimate: Option<PoseEstimate> = None;
         let mut state = TrackingState::Tracking;
@@ -353,7 +353,7 @@ impl Tracker {
                 result.mean_verified_error_px = est.mean_verified_error_px;
                 result.inconsistency = est.inconsistency;
                 self.velocity = if state == TrackingState::Tracking {
-                    pose * last_pose.inverse()
+                    renormalised(&(pose * last_pose.inverse()))
                 } else {
                     Pose::identity()
                 };
@@ -736,6 +736,23 @@ mod tests {
         eprintln!(
             "moving box: with prior {r_with} deg {t_with} m, without {r_without} deg {t_without} m"
         );
+    }
+
+    #[test]
+    fn rotation_stays_a_rotation_over_long_runs() {
+        // Regression: without renormalisation the quaternion norm error triples per frame.
+        let cam = camera();
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let frames: Vec<_> = (0..3).map(|i| render(&cam, &path(i), None)).collect();
+        for i in 0..80 {
+            let k = [0, 1, 2, 1][i % 4];
+            let res = tracker.track(&input(&frames[k], None, i as f64)).unwrap();
+            let norm = res.camera_from_world.rotation.into_inner().norm();
+            assert!((norm - 1.0).abs() < 1e-12, "frame {i}: |q| = {norm}");
+            if i > 0 {
+                assert_ne!(res.state, TrackingState::Lost, "frame {i}");
+            }
+        }
     }
 
     #[test]
