@@ -1,9 +1,11 @@
-//! Times ORB extraction on a rendered 640×480 frame and its kornia building blocks (set
-//! KORNIA_ORB_TRACE=1 for kornia's per-level breakdown).
+//! Wall and process-CPU time of ORB extraction and of the whole tracker per rendered 640×480
+//! frame (the CPU figure is what one core costs on a loaded machine). Run with
+//! `RAYON_NUM_THREADS=1`; KORNIA_ORB_TRACE=1 prints kornia's per-level breakdown.
 use dags_core::geometry::camera::PinholeCamera;
 use dags_core::geometry::se3::Pose;
 use dags_core::tracking::features::{rgb_to_gray, OrbConfig, OrbExtractor};
 use dags_core::tracking::test_scene::render;
+use dags_core::tracking::{FrameInput, Tracker, TrackingConfig};
 use kornia_image::{Image, ImageSize};
 use kornia_imgproc::filter::gaussian_blur_u8;
 use kornia_imgproc::interpolation::InterpolationMode;
@@ -52,6 +54,46 @@ fn main() {
     println!(
         "ORB x{n}: wall {:.1} ms/frame, process CPU {:.1} ms/frame",
         ms(t0) / n as f64,
+        (cpu_ms() - c0) / n as f64
+    );
+    // Whole tracker on a rendered path, forward and back.
+    let path = |i: usize| {
+        let t = i as f64;
+        dags_core::geometry::se3::from_rt(
+            dags_core::geometry::so3::exp(&nalgebra::Vector3::new(
+                0.004 * t,
+                0.006 * t,
+                -0.002 * t,
+            ))
+            .matrix(),
+            &nalgebra::Vector3::new(0.012 * t, -0.005 * t, 0.01 * t),
+        )
+        .inverse()
+    };
+    let frames: Vec<_> = (0..6).map(|i| render(&cam, &path(i), None)).collect();
+    let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
+    let (c0, t0) = (cpu_ms(), std::time::Instant::now());
+    let mut split = [0.0f64; 3];
+    for i in 0..n {
+        let k = [0, 1, 2, 3, 4, 5, 4, 3, 2, 1][i % 10];
+        let r = tracker
+            .track(&FrameInput {
+                timestamp: i as f64,
+                rgb: &frames[k].rgb,
+                depth: &frames[k].depth,
+                motion_prior: None,
+            })
+            .unwrap();
+        split[0] += r.features_ms;
+        split[1] += r.matching_ms;
+        split[2] += r.pose_ms;
+    }
+    println!(
+        "track x{n}: wall {:.1} ms/frame (features {:.1}, matching {:.1}, pose {:.1}), process CPU {:.1} ms/frame",
+        ms(t0) / n as f64,
+        split[0] / n as f64,
+        split[1] / n as f64,
+        split[2] / n as f64,
         (cpu_ms() - c0) / n as f64
     );
     for _ in 0..3 {

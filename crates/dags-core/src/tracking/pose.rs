@@ -651,6 +651,7 @@ mod tests {
             let without = refine_pose(&cam, &init, &s.corrs, None, &no_mp).unwrap();
             let (rw, tw) = pose_error(&with.camera_from_world, &s.truth);
             let (ro, to) = pose_error(&without.camera_from_world, &s.truth);
+            eprintln!("seed {seed}: with MP {rw:.4} deg {tw:.5} m; without {ro:.3} deg {to:.4} m");
             assert!(
                 rw < 0.1 && tw < 0.005,
                 "seed {seed}: with MP {rw} deg / {tw} m"
