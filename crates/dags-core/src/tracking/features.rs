@@ -359,6 +359,12 @@ mod tests {
             .collect();
         angle_errors.sort_by(f64::total_cmp);
         let median = angle_errors[angle_errors.len() / 2];
+        eprintln!(
+            "repeatability {repeatability:.3} of {considered}; match precision {precision:.3} of {}; \
+             median orientation error {:.2} deg",
+            matches.len(),
+            median.to_degrees()
+        );
         assert!(
             median < 5f64.to_radians(),
             "median orientation error {median} rad"
