@@ -126,3 +126,94 @@ def epipolar_verify(
     of each Gaussian's matches, static when below threshold_px; with a baseline under
     min_baseline_m the depth-transfer error (needs depth1 at uv1; NaN/0 = missing) is used.
     Returns (ids, median_px, n_matches, is_static, 'epipolar' | 'depth_transfer')."""
+
+# --- mp (motion-probability engine and scheduler) ---
+
+import os  # noqa: E402
+from typing import Any  # noqa: E402
+
+class MpConfig:
+    """MP engine and scheduler configuration with SPEC's defaults (``configs/mp.yaml``)."""
+
+    def __init__(self) -> None: ...
+    @staticmethod
+    def from_yaml(path: str | os.PathLike[str]) -> MpConfig:
+        """Reads a YAML file; ValueError names bad fields, missing ones keep defaults."""
+    @staticmethod
+    def from_yaml_str(text: str) -> MpConfig:
+        """Parses YAML text (same rules as ``from_yaml``)."""
+    def to_yaml(self) -> str:
+        """The whole configuration as YAML text."""
+    def get(self, key: str) -> Any:
+        """Value at a dotted path (``"temporal.alpha_min"``); a section gives a dict."""
+    def set(self, key: str, value: Any) -> None:
+        """Sets and validates the value at a dotted path (KeyError unknown, ValueError invalid)."""
+    def __eq__(self, other: object) -> bool: ...
+
+class MpEngine:
+    """Per-Gaussian MP state and the per-keyframe update (association, fusion, temporal, labels)."""
+
+    def __init__(self, config: MpConfig, num_gaussians: int) -> None: ...
+    def update(
+        self,
+        gaussian_uv: npt.NDArray[np.float32],
+        visible: npt.NDArray[np.bool_],
+        feature_uv: npt.NDArray[np.float32],
+        feature_level: npt.NDArray[np.uint8],
+        feature_error: npt.NDArray[np.float32],
+        image_width: int,
+        image_height: int,
+        instance_ids: npt.NDArray[np.uint16] | None = None,
+        instances: dict[int, tuple[int, float]] | None = None,
+        prior_refreshed: bool = True,
+    ) -> dict[str, Any]:
+        """One keyframe's update; feature_error NaN = no match in t*; instances maps id ->
+        (0-based COCO class id or -1, confidence). Returns keyframe, tau, median_uncertainty,
+        visible, observed, visible_dynamic, flip_ratio, feature_mp."""
+    def __len__(self) -> int: ...
+    def extend(self, n: int, motion_prob: float) -> None:
+        """Appends n Gaussians with the given M."""
+    def retain(self, keep: npt.NDArray[np.bool_]) -> None:
+        """Keeps the Gaussians where keep is True."""
+    motion_prob: npt.NDArray[np.float32]
+    @property
+    def uncertainty(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def alpha(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def last_observation(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def dynamic(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def config(self) -> MpConfig: ...
+
+class MpScheduler:
+    """Semantic-on-demand scheduler (Always / Fixed-N / On-Demand from ``scheduler.policy``)."""
+
+    def __init__(self, config: MpConfig) -> None: ...
+    def decide(self, keyframe: int, u_bar: float | None, r_t: float) -> dict[str, Any]:
+        """Decision dict: keyframe, score, u_bar, r_t, keyframes_since_refresh, segment, reason."""
+    @property
+    def calls(self) -> int: ...
+    def decisions(self) -> list[dict[str, Any]]: ...
+# --- raster -------------------------------------------------------------------------------
+
+def raster_render(
+    gaussians: dict[str, npt.NDArray[np.float32]],
+    camera: dict[str, object],
+    backend: str = "auto",
+) -> dict[str, npt.NDArray[np.float32]]:
+    """Render float32 Gaussians; keys color (H,W,3), depth, alpha, static_weight (H,W),
+    gaussian_weight (N,). Use dags_slam.raster.render, which converts dtypes."""
+
+def raster_render_backward(
+    gaussians: dict[str, npt.NDArray[np.float32]],
+    camera: dict[str, object],
+    grads: dict[str, npt.NDArray[np.float32]],
+    backend: str = "auto",
+) -> dict[str, npt.NDArray[np.float32]]:
+    """Parameter gradients (keyed like gaussians, plus means2d (N,2) and pose (6,)) given
+    output gradients color/depth/alpha (missing = zero)."""
+
+def raster_backend_name(backend: str = "auto") -> str:
+    """The backend a choice resolves to: "cpu" or "wgpu"."""

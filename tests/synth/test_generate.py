@@ -205,3 +205,71 @@ def test_procedural_trajectories_have_their_sequence_character():
     assert static[0] < 0.05 and static[0] < xyz[0] / 5
     assert rpy[1] > 3 * xyz[1] and rpy[0] < xyz[0]
     assert half[0] > 0.1 and half[1] > 5
+
+
+def test_intrinsics_scale_with_the_width_and_keep_square_pixels():
+    cfg = SynthConfig()
+    cam = gen.scaled_intrinsics(cfg, 320, 240)
+    assert (cam.fx, cam.fy) == (cfg.fx / 2, cfg.fy / 2)
+    assert (cam.cx, cam.cy) == ((cfg.cx + 0.5) / 2 - 0.5, (cfg.cy + 0.5) / 2 - 0.5)
+    wide = gen.scaled_intrinsics(cfg, 640, 360)
+    assert (wide.fx, wide.fy) == (cfg.fx, cfg.fy)
+    assert wide.cy == pytest.approx((cfg.cy + 0.5) * 0.75 - 0.5)
+
+
+@pytest.mark.parametrize("preset", ["walking_xyz", "walking_halfsphere"])
+def test_frames_carry_orb_features_everywhere(preset):
+    import cv2
+
+    seq = prepare(preset, frames=300, size=(320, 240), seed=0)
+    orb = cv2.ORB_create(nfeatures=1200)
+    for i in (0, 150, 299):
+        grey = cv2.cvtColor(seq.sensor(i).rgb, cv2.COLOR_RGB2GRAY)
+        points = np.array([k.pt for k in orb.detect(grey, None)])
+        assert len(points) > 500
+        cells = {(int(x // 80), int(y // 60)) for x, y in points}  # a 4x4 grid
+        assert len(cells) >= 12
+
+
+@pytest.mark.parametrize("name", ["walking_xyz", "walking_static", "walking_rpy",
+                                  "walking_halfsphere"])
+def test_the_room_keeps_textured_structure_in_range_along_the_trajectories(name, tum_gt,
+                                                                            monkeypatch):
+    path = tum_gt / f"rgbd_dataset_freiburg3_{name}-groundtruth.txt"
+    real = prepare("static", size=(64, 48), trajectory=path)
+    monkeypatch.setattr(gen, "tum_gt_dirs", lambda: [])
+    procedural = prepare(name, size=(64, 48), people=0)
+    assert procedural.source["source"] == "procedural"
+    for seq in (real, procedural):
+        for i in range(0, len(seq), 45):
+            fr = seq.render(i, with_actors=False)
+            in_range = (fr.static_depth >= 0.5) & (fr.static_depth <= 4.5)
+            assert in_range.mean() > 0.6, (name, i, in_range.mean())
+            assert fr.static_rgb.std() > 0.05  # textured, not a blank wall
+
+
+def test_output_folder_rules(tmp_path):
+    out = generate("static", tmp_path / "s", frames=3, size=TINY, cloud_views=1)
+    stale = out / "rgb" / "stale.png"
+    stale.write_bytes(b"x")
+    generate("static", out, frames=2, size=TINY, cloud_views=1)  # replaces an earlier output
+    assert not stale.exists() and len(open_sequence(out)) == 2
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    with pytest.raises(DatasetError, match="not empty"):
+        generate("static", foreign, frames=2, size=TINY)
+    assert (foreign / "notes.txt").read_text() == "keep me"
+
+
+def test_synth_never_needs_the_compiled_core():
+    import subprocess
+    import sys
+
+    code = ("import sys; from dags_slam.synth import prepare; "
+            "prepare('walking_xyz', frames=2, size=(32, 24)).sensor(0); "
+            "print('dags_slam._core' in sys.modules)")
+    env = {"PYTHONPATH": str(REPO / "python"), "PATH": "/usr/bin:/bin"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         cwd=REPO, check=True)
+    assert out.stdout.strip() == "False"

@@ -6,6 +6,8 @@
 
 pub mod error;
 pub mod geometry;
+pub mod mp;
+pub mod raster;
 pub mod tracking;
 
 pub use error::{CoreError, CoreResult};

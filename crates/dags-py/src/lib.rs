@@ -7,12 +7,16 @@ use pyo3::prelude::*;
 
 mod errors;
 mod geometry;
+mod mp;
+mod raster;
 mod tracking;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     geometry::register(m)?;
+    mp::register(m)?;
+    raster::register(m)?;
     tracking::register(m)?;
     Ok(())
 }

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -57,8 +58,11 @@ def tum_gt_dirs() -> list[Path]:
 
 
 def default_people_dir() -> Optional[Path]:
-    for base in (Path.cwd().parent, Path(__file__).resolve().parents[4]):
-        candidate = base / "shared" / "data" / "images" / "people"
+    """``$DAGS_SHARED/data/images/people`` or ``../shared/data/images/people`` where present."""
+    bases = [Path(os.environ["DAGS_SHARED"])] if os.environ.get("DAGS_SHARED") else []
+    bases += [Path.cwd().parent / "shared", Path(__file__).resolve().parents[4] / "shared"]
+    for base in bases:
+        candidate = base / "data" / "images" / "people"
         if candidate.is_dir():
             return candidate
     return None
@@ -73,13 +77,18 @@ def find_tum_trajectory(name: str) -> Optional[Path]:
 
 
 def scaled_intrinsics(cfg: SynthConfig, width: int, height: int) -> Camera:
-    """TUM fr3 intrinsics rescaled to ``width`` x ``height`` (pixel centres at integers)."""
-    sx, sy = width / 640.0, height / 480.0
+    """TUM fr3 intrinsics for a ``width`` x ``height`` image (pixel centres at integers).
+
+    The focal lengths scale with the width (pixels stay as square as TUM's); the principal
+    point keeps its relative position, so another aspect ratio crops or extends the view
+    vertically instead of stretching it.
+    """
+    s = width / 640.0
     return Camera(
-        cfg.fx * sx,
-        cfg.fy * sy,
-        (cfg.cx + 0.5) * sx - 0.5,
-        (cfg.cy + 0.5) * sy - 0.5,
+        cfg.fx * s,
+        cfg.fy * s,
+        (cfg.cx + 0.5) * s - 0.5,
+        (cfg.cy + 0.5) * height / 480.0 - 0.5,
         width,
         height,
     )
@@ -274,7 +283,7 @@ class SensorFrame:
     dynamic: np.ndarray  # (H, W) uint8, 255 = moving surface
 
 
-class Sequence:
+class SynthSequence:
     """A prepared synthetic sequence: camera, scene-frame poses, scene and sensor models.
 
     ``render(i)`` is the noise-free ray-cast of frame i (``FrameRender``); ``sensor(i)`` applies
@@ -370,14 +379,13 @@ class Sequence:
     def sensor(self, i: int, fr: Optional[FrameRender] = None) -> SensorFrame:
         cfg, seed = self.cfg, self.seed
         fr = fr if fr is not None else self.render(i)
+        # One noise draw per frame, shared by the normal and the actor-free frame.
+        depth_noise = self.depth_model.draw(fr.depth.shape, np.random.default_rng([seed, i, 99]))
         depth = self.depth_model.apply(
-            fr.depth, fr.cos_incidence, fr.albedo_lum, np.random.default_rng([seed, i, 99])
+            fr.depth, fr.cos_incidence, fr.albedo_lum, None, depth_noise
         )
         static_depth = self.depth_model.apply(
-            fr.static_depth,
-            fr.static_cos,
-            fr.static_albedo_lum,
-            np.random.default_rng([seed, i, 99]),
+            fr.static_depth, fr.static_cos, fr.static_albedo_lum, None, depth_noise
         )
         rgb_lin, static_lin = fr.rgb, fr.static_rgb
         if self.poses_before is not None:
@@ -397,8 +405,9 @@ class Sequence:
             )
             static_lin = motion_blur(static_lin, du, dv, cfg.blur_taps)
         t = float(self.times[i])
-        rgb = self.colour_model.apply(rgb_lin, t, np.random.default_rng([seed, i, 98]))
-        static_rgb = self.colour_model.apply(static_lin, t, np.random.default_rng([seed, i, 98]))
+        colour_noise = self.colour_model.draw(fr.rgb.shape, np.random.default_rng([seed, i, 98]))
+        rgb = self.colour_model.apply(rgb_lin, t, None, colour_noise)
+        static_rgb = self.colour_model.apply(static_lin, t, None, colour_noise)
         dynamic = ((fr.instance > 0) & (fr.speed > cfg.dynamic_speed)).astype(np.uint8) * 255
         return SensorFrame(
             rgb, depth, static_rgb, static_depth, fr.instance.astype(np.uint16), dynamic
@@ -414,7 +423,7 @@ def prepare(
     start: float = 0.0,
     people_dir: Optional[Path] = None,
     **overrides,
-) -> Sequence:
+) -> SynthSequence:
     """Set a sequence up without writing anything (``generate`` renders and writes it)."""
     cfg = preset_config(preset, overrides)
     width, height = int(size[0]), int(size[1])
@@ -424,7 +433,7 @@ def prepare(
     ts = _window(stamps, float(start), frames, cfg.fps, source.get("path", "trajectory"))
     source.update(start_s=float(start), first_timestamp=float(ts[0]))
     camera = scaled_intrinsics(cfg, width, height)
-    return Sequence(preset, cfg, seed, camera, stamps, poses_in, ts, source, people_dir)
+    return SynthSequence(preset, cfg, seed, camera, stamps, poses_in, ts, source, people_dir)
 
 
 def generate(
@@ -448,9 +457,7 @@ def generate(
     seq = prepare(preset, frames, size, seed, trajectory, start, people_dir, **overrides)
     cfg, camera, ts, poses = seq.cfg, seq.camera, seq.timestamps, seq.poses
     width, height = camera.width, camera.height
-    out = Path(out)
-    for sub in ("rgb", "depth", "masks", "dynamic", "static/rgb", "static/depth"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
+    out = _prepare_output(Path(out))
     png = [cv2.IMWRITE_PNG_COMPRESSION, int(cfg.png_compression)]
     view_every = max(1, int(np.ceil(len(ts) / max(cfg.cloud_views, 1))))
     cloud_poses, cloud_depths = [], []
@@ -556,6 +563,31 @@ def _json_default(obj):
     if isinstance(obj, (np.floating, np.integer)):
         return obj.item()
     raise TypeError(type(obj))
+
+
+_OUTPUT_DIRS = ("rgb", "depth", "masks", "dynamic", "static")
+_OUTPUT_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt", "intrinsics.yaml", "static_cloud.ply",
+                 "synth.json")
+
+
+def _prepare_output(out: Path) -> Path:
+    """Create ``out``; an earlier synth output there is replaced, any other content refused."""
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / "synth.json").is_file():
+            raise DatasetError(
+                f"{out}: folder is not empty and holds no synth.json; refusing to write a "
+                "sequence into it (choose a new or empty folder)"
+            )
+        for name in _OUTPUT_DIRS:
+            if (out / name).is_dir():
+                shutil.rmtree(out / name)
+        for name in _OUTPUT_FILES:
+            (out / name).unlink(missing_ok=True)
+    for sub in ("rgb", "depth", "masks", "dynamic", "static/rgb", "static/depth"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    return out
 
 
 def _write_png(path: Path, image: np.ndarray, params) -> None:
