@@ -12,7 +12,7 @@
 //! MP engine overwrites it through [`Tracker::set_motion_probabilities`]. A correspondence's MP
 //! is the larger of its map point's MP and the current frame's prior at the keypoint.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::time::Instant;
 
 use nalgebra::{Point3, Vector2, Vector3};
@@ -113,7 +113,8 @@ pub struct Tracker {
     camera: PinholeCamera,
     config: TrackingConfig,
     extractor: OrbExtractor,
-    points: HashMap<u64, MapPoint>,
+    /// Ordered by id so that runs are reproducible (projection order breaks matching ties).
+    points: BTreeMap<u64, MapPoint>,
     next_point_id: u64,
     keyframes: Vec<Keyframe>,
     keyframe_count: usize,
@@ -140,7 +141,7 @@ impl Tracker {
             camera,
             config,
             extractor,
-            points: HashMap::new(),
+            points: BTreeMap::new(),
             next_point_id: 0,
             keyframes: Vec::new(),
             keyframe_count: 0,
