@@ -46,15 +46,15 @@ build_and_install_wheel() {
 }
 
 run_pytest() {
-  # pytest exits 5 when it selects no test; nothing selected is not a pass here either way,
-  # but an empty selection must not look like a crash of the runner.
+  # pytest exits 5 when it collects no test: for this suite that means a broken collection, so
+  # it fails the run with a message instead of passing silently.
   set +e
   "$PYTHON" -m pytest -q tests
   local rc=$?
   set -e
   if [ "$rc" -eq 5 ]; then
-    echo "pytest collected no tests"
-    return 0
+    echo "pytest collected no tests: failing (the suite is never empty)"
+    return 1
   fi
   return "$rc"
 }

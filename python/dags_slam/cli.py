@@ -41,6 +41,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except DagsError as err:
         print(f"dags-slam {args.command}: error: {err}", file=sys.stderr)
         return 2
+    except ValueError as err:
+        # The compiled engine reports bad input (NaN, wrong sizes, invalid settings) as
+        # ValueError naming the field; show it like any other input error.
+        print(f"dags-slam {args.command}: error: {err}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import yaml
 
 from dags_slam._core import MpConfig, MpEngine, MpScheduler
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "mp.yaml"
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "mp.yaml"
 
 __all__ = [
     "DEFAULT_CONFIG",

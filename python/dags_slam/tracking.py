@@ -24,7 +24,7 @@ from dags_slam.errors import DagsError
 
 PathLike = Union[str, Path]
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "tracking.yaml"
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "tracking.yaml"
 
 # COCO class id groups (0-based YOLO indices), as in the MP engine's class table.
 _GROUPS = {

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-raster = pytest.importorskip("dags_slam.raster")
-pytest.importorskip("dags_slam._core", reason="compiled core not built")
+import dags_slam._core  # noqa: E402, F401  (a missing compiled core must fail, not skip)
+import dags_slam.raster as raster  # noqa: E402
 
 SH_C0 = 0.28209479177387814
 

@@ -13,10 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import dags_slam.synth as synth  # noqa: E402
 from dags_slam.semantics.base import box_crop_mask, box_iou, mask_box, mask_iou
 from dags_slam.semantics.evaluation import score_frame
-
-synth = pytest.importorskip("dags_slam.synth", reason="needs the synth generator")
 
 
 def model(shared, name):

@@ -108,7 +108,7 @@ def _iou(box, boxes):
 
 
 def test_a_real_coco_detector_finds_the_photo_actors(shared):
-    ort = pytest.importorskip("onnxruntime")
+    import onnxruntime as ort
     model = shared / "models" / "yolov8n_seg_320.onnx"
     if not model.is_file():
         pytest.skip(f"{model} absent")

@@ -1,12 +1,16 @@
-"""`dags-slam demo`: generate a short dynamic sequence, read it back and summarise it.
+"""`dags-slam demo`: generate a short dynamic sequence, track it and evaluate the trajectory.
 
     dags-slam demo [--out DIR] [--preset walking_xyz] [--frames 60] [--size 320x240] [--seed 0]
+                   [--no-track]
 
-Steps (each a function, so the SLAM run and ATE can be added between them later):
+Steps (each a function; the full SLAM run of the System issue slots in beside ``track_and_eval``):
 1. ``make_sequence``: ``dags_slam.synth.generate`` into ``--out`` (default ./dags-slam-demo);
 2. ``summarise_sequence``: open it with the TUM loader and measure what the benchmark holds
    (frames, dynamic-pixel share, depth-hole share, actors and their classes, static cloud size);
-3. ``print_report``.
+3. ``track_and_eval``: the Rust tracking front-end with the sequence's ground-truth instance
+   masks as prior (``--gt-masks``) and without a prior, each scored by ATE (TUM protocol)
+   against ``groundtruth.txt``; trajectories and ``demo.json`` are written into the folder;
+4. ``print_report``.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--frames", type=int, default=60, help="frames (default 60)")
     parser.add_argument("--size", default="320x240", help="image size WxH (default 320x240)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--no-track", action="store_true",
+                        help="only generate and summarise the sequence")
     parser.set_defaults(func=run)
 
 
@@ -99,7 +105,53 @@ def print_report(summary: dict[str, Any]) -> None:
     print(f"  static cloud points   {summary['static_cloud_points']}")
 
 
+def track_and_eval(path: Path) -> dict[str, Any]:
+    """Track the sequence with and without the ground-truth instance prior; ATE of each."""
+    from dags_slam.datasets import open_sequence, write_trajectory
+    from dags_slam.eval import ate
+    from dags_slam.semantics.factory import make_segmenter
+    from dags_slam.tracking import load_config, prior_from_segmenter, track_sequence
+
+    seq = open_sequence(path)
+    gt = seq.groundtruth
+    settings = load_config()
+    results: dict[str, Any] = {}
+    priors = {
+        "gt_masks": make_segmenter(gt_masks=True, sequence_dir=path, frames=seq),
+        "no_prior": None,
+    }
+    for name, segmenter in priors.items():
+        prior = prior_from_segmenter(segmenter, settings) if segmenter is not None else None
+        run_ = track_sequence(seq, prior=prior, settings=settings)
+        traj = path / f"trajectory_{name}.txt"
+        write_trajectory(traj, run_.timestamps, run_.world_from_camera)
+        entry: dict[str, Any] = {
+            "trajectory": str(traj),
+            "lost_frames": run_.states.count("lost"),
+            "ms_per_frame": run_.timing_ms()["total_ms"],
+        }
+        if gt is not None:
+            result = ate(gt[0], gt[1], run_.timestamps, run_.world_from_camera)
+            entry.update(ate_rmse_m=result.rmse, ate_max_m=result.max, ate_pairs=result.pairs)
+        results[name] = entry
+    return results
+
+
+def print_tracking(results: dict[str, Any]) -> None:
+    for name, entry in results.items():
+        label = "tracking, GT-mask prior" if name == "gt_masks" else "tracking, no prior   "
+        ate_text = (f"ATE RMSE {100 * entry['ate_rmse_m']:.2f} cm over {entry['ate_pairs']} poses"
+                    if "ate_rmse_m" in entry else "no ground truth")
+        print(f"  {label} {ate_text}, {entry['lost_frames']} lost, "
+              f"{entry['ms_per_frame']:.1f} ms/frame -> {entry['trajectory']}")
+
+
 def run(args: argparse.Namespace) -> int:
     path = make_sequence(args)
-    print_report(summarise_sequence(path))
+    summary = summarise_sequence(path)
+    print_report(summary)
+    if not args.no_track:
+        summary["tracking"] = track_and_eval(path)
+        print_tracking(summary["tracking"])
+    (path / "demo.json").write_text(json.dumps(summary, indent=2))
     return 0

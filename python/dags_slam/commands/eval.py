@@ -52,7 +52,12 @@ def run(args: argparse.Namespace) -> int:
         raise DatasetError(f"--max-diff must be positive, got {args.max_diff}")
     gt_stamps, gt_poses = read_trajectory(args.gt)
     est_stamps, est_poses = read_trajectory(args.est)
-    ate_result = ate(gt_stamps, gt_poses, est_stamps, est_poses, args.max_diff, args.sim3)
+    try:
+        ate_result = ate(gt_stamps, gt_poses, est_stamps, est_poses, args.max_diff, args.sim3)
+    except DatasetError:
+        raise
+    except ValueError as err:
+        raise DatasetError(f"ATE: {err}") from err
     print(format_ate_table(ate_result))
     rpe_result = None
     try:

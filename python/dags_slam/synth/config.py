@@ -7,6 +7,7 @@ applies on top of the defaults. A test checks that configs/synth.yaml and these 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
@@ -88,8 +89,28 @@ class SynthConfig:
                     value = str(value)
             except (TypeError, ValueError):
                 raise DatasetError(f"synth option {key}: bad value {value!r}") from None
+            _check_range(key, value)
             values[key] = value
         return dataclasses.replace(self, **values)
+
+
+# Options that must be strictly positive; `*_prob` options are probabilities; every other
+# number must be finite and non-negative.
+_POSITIVE = {"fx", "fy", "depth_scale", "fps", "depth_max", "subpixel", "baseline_m",
+             "exposure_period_s", "blur_taps", "cloud_spacing", "cloud_views", "velocity_dt"}
+
+
+def _check_range(key: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return
+    if not math.isfinite(value):
+        raise DatasetError(f"synth option {key}: must be finite, got {value!r}")
+    if key.endswith("_prob") and not 0.0 <= value <= 1.0:
+        raise DatasetError(f"synth option {key}: a probability in [0, 1], got {value!r}")
+    if key in _POSITIVE and not value > 0:
+        raise DatasetError(f"synth option {key}: must be positive, got {value!r}")
+    if key not in ("cx", "cy") and value < 0:
+        raise DatasetError(f"synth option {key}: must not be negative, got {value!r}")
 
 
 def _as_bool(value) -> bool:

@@ -16,6 +16,7 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -113,6 +114,11 @@ def load_trajectory(cfg: SynthConfig, trajectory: Optional[Path], seed: int):
                 },
             )
         stamps, poses = procedural_trajectory(cfg.trajectory, seed)
+        print(
+            f"dags-slam synth: real TUM trajectory for {cfg.trajectory!r} not found "
+            "(set DAGS_TUM_GT or pass --trajectory); using a procedural one that mimics it",
+            file=sys.stderr,
+        )
         return (
             stamps,
             poses,

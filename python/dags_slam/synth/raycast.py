@@ -411,7 +411,8 @@ def zbuffer(
     if depth is None:
         depth = np.full(shape, np.inf)
         prim = np.full(shape, -1, dtype=np.int32)
-    assert prim is not None
+    if prim is None:
+        raise ValueError("zbuffer: `prim` is required when `depth` is given")
     origin = world_from_camera[:3, 3].astype(np.float64)
     d = dirs if dirs is not None else world_dirs(camera, world_from_camera)
     camera_from_world = np.linalg.inv(world_from_camera)

@@ -274,4 +274,45 @@ mod tests {
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("matching.ratio"), "{e}");
     }
+
+    fn flatten(prefix: &str, value: &serde_norway::Value, out: &mut Vec<(String, f64)>) {
+        match value {
+            serde_norway::Value::Mapping(map) => {
+                for (k, v) in map {
+                    let key = k.as_str().unwrap();
+                    let name = if prefix.is_empty() {
+                        key.to_string()
+                    } else {
+                        format!("{prefix}.{key}")
+                    };
+                    flatten(&name, v, out);
+                }
+            }
+            serde_norway::Value::Bool(b) => out.push((prefix.to_string(), f64::from(u8::from(*b)))),
+            other => out.push((prefix.to_string(), other.as_f64().unwrap())),
+        }
+    }
+
+    #[test]
+    fn configs_yaml_equals_the_compiled_defaults() {
+        // The shipped YAML (read by the Python wrapper) and `Default` must not drift apart.
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/tracking.yaml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut root: serde_norway::Value = serde_norway::from_str(&text).unwrap();
+        // `prior` is the Python-side class table, not an engine field.
+        root.as_mapping_mut().unwrap().remove("prior");
+        let mut values = Vec::new();
+        flatten("", &root, &mut values);
+        let mut from_yaml = TrackingConfig::default();
+        for (name, v) in &values {
+            from_yaml.set(name, *v).unwrap();
+        }
+        assert_eq!(from_yaml, TrackingConfig::default());
+        let mut names: Vec<&str> = values.iter().map(|(n, _)| n.as_str()).collect();
+        names.sort_unstable();
+        let mut fields = TrackingConfig::FIELDS.to_vec();
+        fields.sort_unstable();
+        assert_eq!(names, fields, "configs/tracking.yaml must list every field");
+    }
 }
