@@ -41,85 +41,95 @@ fn main() {
         depth: vec![1e-7; cam.pixel_count()],
         alpha: Vec::new(),
     };
+    // Per stage: mean and minimum wall time over the repeats (the minimum is what a shared
+    // machine's load disturbs least), and mean process CPU time (all threads).
     let mut t = [0.0f64; 4];
+    let mut t_min = [f64::INFINITY; 4];
     let mut cpu = [0.0f64; 4];
+    let mut stage = |i: usize, f: &mut dyn FnMut()| {
+        let s = Instant::now();
+        let c = cpu_seconds();
+        f();
+        let e = s.elapsed().as_secs_f64();
+        t[i] += e;
+        t_min[i] = t_min[i].min(e);
+        cpu[i] += cpu_seconds() - c;
+    };
     for _ in 0..repeats {
-        let s = Instant::now();
-        let c = cpu_seconds();
-        project_gaussians(&g, &params, &opts, &mut projected);
-        t[0] += s.elapsed().as_secs_f64();
-        cpu[0] += cpu_seconds() - c;
-        let s = Instant::now();
-        let c = cpu_seconds();
-        bin_gaussians(&projected, params.tiles_x(), params.tiles_y(), &mut bins);
-        t[1] += s.elapsed().as_secs_f64();
-        cpu[1] += cpu_seconds() - c;
-        let s = Instant::now();
-        rasterize_forward(
-            &projected,
-            &bins,
-            640,
-            480,
-            &opts,
-            &mut pixels,
-            &mut weights,
-        );
-        t[2] += s.elapsed().as_secs_f64();
-        cpu[2] += cpu_seconds() - c;
-        let s = Instant::now();
-        let c = cpu_seconds();
-        rasterize_backward(
-            &projected,
-            &bins,
-            640,
-            480,
-            &opts,
-            &pixels,
-            &grads.color,
-            &grads.depth,
-            &grads.alpha,
-            &mut entry_grads,
-        );
-        t[3] += s.elapsed().as_secs_f64();
-        cpu[3] += cpu_seconds() - c;
+        stage(0, &mut || {
+            project_gaussians(&g, &params, &opts, &mut projected)
+        });
+        stage(1, &mut || {
+            bin_gaussians(&projected, params.tiles_x(), params.tiles_y(), &mut bins)
+        });
+        stage(2, &mut || {
+            rasterize_forward(
+                &projected,
+                &bins,
+                640,
+                480,
+                &opts,
+                &mut pixels,
+                &mut weights,
+            )
+        });
+        stage(3, &mut || {
+            rasterize_backward(
+                &projected,
+                &bins,
+                640,
+                480,
+                &opts,
+                &pixels,
+                &grads.color,
+                &grads.depth,
+                &grads.alpha,
+                &mut entry_grads,
+            )
+        });
     }
     let ms = |x: f64| 1e3 * x / repeats as f64;
-    println!(
-        "N={n}: intersections {}, project {:.2} ms, bin+sort {:.2} ms, blend {:.2} ms, blend backward {:.2} ms",
-        bins.intersection_count(),
-        ms(t[0]),
-        ms(t[1]),
-        ms(t[2]),
-        ms(t[3])
-    );
-    println!(
-        "  CPU time: project {:.1} ms, bin+sort {:.1} ms, blend {:.1} ms, blend backward {:.1} ms",
-        ms(cpu[0]),
-        ms(cpu[1]),
-        ms(cpu[2]),
-        ms(cpu[3])
-    );
+    let names = ["project", "bin+sort", "blend", "blend backward"];
+    println!("N={n}: intersections {}", bins.intersection_count());
+    for i in 0..4 {
+        println!(
+            "  {:<15} mean {:7.2} ms  min {:7.2} ms  CPU {:7.1} ms",
+            names[i],
+            ms(t[i]),
+            1e3 * t_min[i],
+            ms(cpu[i])
+        );
+    }
     let mut r = CpuRasterizer::new();
     let (mut f, mut fb) = (0.0, 0.0);
+    let (mut f_min, mut b_min) = (f64::INFINITY, f64::INFINITY);
     let c0 = cpu_seconds();
     for _ in 0..repeats {
         let s = Instant::now();
         let out = r.forward(&g, &cam, &opts).expect("render");
-        f += s.elapsed().as_secs_f64();
+        let e = s.elapsed().as_secs_f64();
+        f += e;
+        f_min = f_min.min(e);
         let mean_alpha: f32 = out.alpha.iter().sum::<f32>() / out.alpha.len() as f32;
         std::hint::black_box(mean_alpha);
         let s = Instant::now();
         r.backward(&g, &cam, &opts, &grads).expect("backward");
-        fb += s.elapsed().as_secs_f64();
+        let e = s.elapsed().as_secs_f64();
+        fb += e;
+        b_min = b_min.min(e);
     }
     let full_cpu = cpu_seconds() - c0;
     let out = r.forward(&g, &cam, &opts).expect("render");
     let mean_alpha: f32 = out.alpha.iter().sum::<f32>() / out.alpha.len() as f32;
     println!(
-        "full forward {:.2} ms, backward {:.2} ms, forward+backward {:.2} ms (mean alpha {mean_alpha:.3})",
+        "  full forward mean {:.2} ms (min {:.2}), backward mean {:.2} ms (min {:.2}), \
+         forward+backward mean {:.2} ms (min {:.2}); mean alpha {mean_alpha:.3}",
         ms(f),
+        1e3 * f_min,
         ms(fb),
-        ms(f + fb)
+        1e3 * b_min,
+        ms(f + fb),
+        1e3 * (f_min + b_min)
     );
     println!("  CPU time forward+backward {:.1} ms", ms(full_cpu));
 }

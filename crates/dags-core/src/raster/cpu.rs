@@ -13,7 +13,9 @@ use super::project::{
     project_backward_one, project_gaussians, CameraParams, GaussianGrads, ProjectedGaussian,
     ProjectedGrads,
 };
-use super::rasterize::{pixel_contributors, rasterize_backward, rasterize_forward, PixelSums};
+use super::rasterize::{
+    pixel_contributors, rasterize_backward, rasterize_forward, tile_major_index, PixelSums,
+};
 use super::real::Real;
 use super::tiles::{bin_gaussians, TileBins};
 use super::types::{Gaussians, OutputGrads, ParamGrads, RenderCamera, RenderOptions, RenderOutput};
@@ -31,7 +33,8 @@ struct ForwardKey {
 pub struct CpuRenderer<T: Real> {
     projected: Vec<ProjectedGaussian<T>>,
     bins: TileBins,
-    pixels: Vec<PixelSums<T>>,
+    /// The forward's per-pixel sums, tile-major (what the backward pass reads).
+    tile_sums: Vec<PixelSums<T>>,
     entry_weight: Vec<T>,
     entry_grads: Vec<ProjectedGrads<T>>,
     last: Option<ForwardKey>,
@@ -45,7 +48,7 @@ impl<T: Real> CpuRenderer<T> {
         Self {
             projected: Vec::new(),
             bins: TileBins::default(),
-            pixels: Vec::new(),
+            tile_sums: Vec::new(),
             entry_weight: Vec::new(),
             entry_grads: Vec::new(),
             last: None,
@@ -107,7 +110,7 @@ impl<T: Real> CpuRenderer<T> {
             cam.width,
             cam.height,
             options,
-            &mut self.pixels,
+            &mut self.tile_sums,
             &mut self.entry_weight,
         );
         self.last = Some(ForwardKey {
@@ -130,27 +133,40 @@ impl<T: Real> CpuRenderer<T> {
         for (&id, &w) in self.bins.ids.iter().zip(self.entry_weight.iter()) {
             gaussian_weight[id as usize] += w;
         }
-        let n_pix = self.pixels.len();
+        let (width, height) = (camera.width() as usize, camera.height() as usize);
+        let n_pix = width * height;
         let mut out = RenderOutput {
             width: camera.width(),
             height: camera.height(),
-            color: Vec::with_capacity(n_pix),
-            depth: Vec::with_capacity(n_pix),
-            alpha: Vec::with_capacity(n_pix),
-            static_weight: Vec::with_capacity(n_pix),
+            color: vec![[T::ZERO; 3]; n_pix],
+            depth: vec![T::ZERO; n_pix],
+            alpha: vec![T::ZERO; n_pix],
+            static_weight: vec![T::ZERO; n_pix],
             gaussian_weight,
             contributors: Vec::new(),
         };
-        for p in &self.pixels {
-            out.color.push(p.color);
-            out.depth.push(p.depth);
-            out.alpha.push(p.alpha);
-            out.static_weight.push(if p.alpha > T::ZERO {
-                p.static_sum / p.alpha
-            } else {
-                T::ONE
+        let tiles_x = self.bins.tiles_x as usize;
+        let sums = &self.tile_sums;
+        out.color
+            .par_chunks_mut(width)
+            .zip(out.depth.par_chunks_mut(width))
+            .zip(out.alpha.par_chunks_mut(width))
+            .zip(out.static_weight.par_chunks_mut(width))
+            .enumerate()
+            .for_each(|(y, (((color, depth), alpha), static_weight))| {
+                for x in 0..width {
+                    let p = &sums[tile_major_index(x, y, tiles_x)];
+                    color[x] = p.color;
+                    depth[x] = p.depth;
+                    alpha[x] = p.alpha;
+                    // A = 1 − T can round just below Σw(1 − M): clamp the ratio to 1.
+                    static_weight[x] = if p.alpha > T::ZERO {
+                        (p.static_sum / p.alpha).min(T::ONE)
+                    } else {
+                        T::ONE
+                    };
+                }
             });
-        }
         out.contributors = options
             .contributor_pixels
             .iter()
@@ -185,7 +201,7 @@ impl<T: Real> CpuRenderer<T> {
             cam.width,
             cam.height,
             options,
-            &self.pixels,
+            &self.tile_sums,
             &grads.color,
             &grads.depth,
             &grads.alpha,

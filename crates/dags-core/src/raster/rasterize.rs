@@ -6,17 +6,22 @@
 //! Gaussian that would bring T below `transmittance_min` is not blended and ends the pixel.
 //! Weights wᵢ = αᵢ Tᵢ give C = Σ wᵢ cᵢ, D_acc = Σ wᵢ zᵢ, A = Σ wᵢ and Σ wᵢ (1 − Mᵢ).
 //!
-//! The backward pass walks each pixel front to back again, recomputing Tᵢ, and takes the
-//! contributions behind Gaussian i as the final output minus the running sum, so
-//! ∂L/∂αᵢ = Tᵢ (g·xᵢ) − g·(X − X≤ᵢ)/(1 − αᵢ) for each output X with gradient g. That repeats
-//! the forward decisions (skips, termination) exactly and needs no per-pixel lists. Per-
-//! intersection gradient records (one slot per tile entry, so tiles never share writes) are
-//! summed per Gaussian afterwards.
+//! The backward pass walks each pixel front to back again, recomputing Tᵢ. With g the loss
+//! gradients of the outputs X = (r, g, b, D_acc, A), G = g·X_final and the running
+//! S = g·X≤ᵢ, ∂L/∂αᵢ = Tᵢ (g·xᵢ) − (G − S)/(1 − αᵢ): one running scalar per pixel instead of a
+//! copy of every output, and the forward decisions (skips, termination) are repeated exactly
+//! with no per-pixel lists. Per-intersection gradient records (one slot per tile entry, so
+//! tiles never share writes) are summed per Gaussian afterwards.
+//!
+//! Kernel layout: each tile keeps its pixels' state in structure-of-arrays rows of 2 × 8 lanes;
+//! a Gaussian visits only the rows its ellipse crosses and, per row, only the 8-lane groups its
+//! chord touches, with exact lane masks and selects instead of branches, so the compiler
+//! vectorises the lane loops. On x86-64 an AVX2 + FMA build is chosen at run time.
 
 use rayon::prelude::*;
 
 use super::project::{ProjectedGaussian, ProjectedGrads, TILE_SIZE};
-use super::real::Real;
+use super::real::{Fused, MulAdd, Real, Unfused};
 use super::tiles::TileBins;
 use super::types::{PixelContributors, RenderOptions};
 
@@ -126,45 +131,41 @@ fn split_by_tiles<'a, X>(bins: &TileBins, mut buf: &'a mut [X]) -> Vec<&'a mut [
     out
 }
 
-const TILE_PIXELS: usize = (TILE_SIZE * TILE_SIZE) as usize;
+pub const TILE_PIXELS: usize = (TILE_SIZE * TILE_SIZE) as usize;
 
-/// Forward over all tiles. Writes the row-major per-pixel sums into `pixels` (resized) and
-/// each intersection's summed blending weight into `entry_weight` (aligned with `bins.ids`).
+/// Forward over all tiles. Writes the per-pixel sums tile-major into `tile_sums` (tile t's
+/// pixel (lx, ly) at `t·256 + ly·16 + lx`, resized and reused) and each intersection's summed
+/// blending weight into `entry_weight` (aligned with `bins.ids`).
 pub fn rasterize_forward<T: Real>(
     projected: &[ProjectedGaussian<T>],
     bins: &TileBins,
     width: u32,
     height: u32,
     options: &RenderOptions,
-    pixels: &mut Vec<PixelSums<T>>,
+    tile_sums: &mut Vec<PixelSums<T>>,
     entry_weight: &mut Vec<T>,
 ) {
     let thr = Thresholds::<T>::new(options);
     let tiles = bins.tile_count();
     entry_weight.clear();
     entry_weight.resize(bins.intersection_count(), T::ZERO);
-    let mut tile_out = vec![PixelSums::<T>::default(); tiles * TILE_PIXELS];
+    // Every pixel of every tile is overwritten below: no clearing needed.
+    tile_sums.resize(tiles * TILE_PIXELS, PixelSums::default());
     let weight_slices = split_by_tiles(bins, entry_weight);
-    tile_out
+    tile_sums
         .par_chunks_mut(TILE_PIXELS)
         .zip(weight_slices)
         .enumerate()
         .for_each(|(t, (out, weights))| {
             dispatch_forward_tile(t, projected, bins, width, height, &thr, out, weights)
         });
-    pixels.clear();
-    pixels.resize(width as usize * height as usize, PixelSums::default());
-    pixels
-        .par_chunks_mut(width as usize)
-        .enumerate()
-        .for_each(|(y, row)| {
-            let ty = y / TILE_SIZE as usize;
-            let ly = y % TILE_SIZE as usize;
-            for (x, p) in row.iter_mut().enumerate() {
-                let t = ty * bins.tiles_x as usize + x / TILE_SIZE as usize;
-                *p = tile_out[t * TILE_PIXELS + ly * TILE_SIZE as usize + x % TILE_SIZE as usize];
-            }
-        });
+}
+
+/// Index of pixel (x, y) in a tile-major buffer with `tiles_x` tiles per row.
+#[inline(always)]
+pub fn tile_major_index(x: usize, y: usize, tiles_x: usize) -> usize {
+    let t = (y / TILE_SIZE as usize) * tiles_x + x / TILE_SIZE as usize;
+    t * TILE_PIXELS + (y % TILE_SIZE as usize) * TILE_SIZE as usize + x % TILE_SIZE as usize
 }
 
 /// Per-tile bookkeeping of finished pixels: bit x of `rows[y]` is set when pixel (x, y) of the
@@ -191,11 +192,13 @@ impl DoneMask {
         }
     }
 
+    /// Marks the pixels of row `ly` whose bits are set in `ended` as finished.
     #[inline(always)]
-    fn finish(&mut self, lx: u32, ly: u32) {
-        let r = &mut self.rows[ly as usize];
-        *r |= 1 << lx;
-        if *r == u16::MAX {
+    fn finish(&mut self, ly: usize, ended: u16) {
+        let r = &mut self.rows[ly];
+        let was_open = *r != u16::MAX;
+        *r |= ended;
+        if was_open && *r == u16::MAX {
             self.open_rows -= 1;
         }
     }
@@ -263,6 +266,8 @@ const LANES: usize = TILE_SIZE as usize;
 const GROUP: usize = 8;
 type Group<T> = [T; GROUP];
 type Row<T> = [Group<T>; LANES / GROUP];
+/// Bit l of a group's slice of the row mask belongs to lane l.
+const LANE_BITS: [u32; GROUP] = [1, 2, 4, 8, 16, 32, 64, 128];
 
 /// Per-Gaussian constants of the lane kernels.
 struct LaneKernel<T: Real> {
@@ -293,46 +298,79 @@ impl<T: Real> LaneKernel<T> {
             mean: pg.mean2d,
         }
     }
+
+    /// The row's constants of the power −½a dx² − b dx dy − ½c dy²: (−b dy, −½c dy²).
+    #[inline(always)]
+    fn row_terms(&self, dy: T) -> (T, T) {
+        (-(self.b * dy), self.neg_half_c * dy * dy)
+    }
+}
+
+/// What blending one Gaussian at one lane decides.
+struct LaneBlend<T> {
+    gauss: T,
+    alpha: T,
+    clamped: bool,
+    blend: bool,
+    stop: bool,
 }
 
 /// Lane decision shared by the forward and backward kernels (the vectorised form of
-/// [`blend_decision`]): returns (power, exp(power), α, whether α was clamped, blend, stop).
+/// [`blend_decision`]).
 #[inline(always)]
-fn lane_eval<T: Real>(
+fn lane_eval<T: Real, M: MulAdd>(
     k: &LaneKernel<T>,
     dx: T,
-    dy: T,
+    (b_dy, c_dy2): (T, T),
     on: bool,
     trans: T,
-) -> (T, T, bool, bool, bool) {
-    let power = k.neg_half_a * dx * dx + k.neg_half_c * dy * dy - k.b * dx * dy;
+) -> LaneBlend<T> {
+    let power = M::madd(k.neg_half_a * dx, dx, M::madd(b_dy, dx, c_dy2));
     let above = power >= k.floor;
     // Lanes below the floor get exp = 0: their far-off powers would otherwise produce
     // subnormal products, which cost ~100 cycles each on x86.
-    let gauss = if above { power.fast_exp() } else { T::ZERO };
+    let gauss = if above {
+        power.fast_exp_with::<M>()
+    } else {
+        T::ZERO
+    };
     let raw = k.opacity * gauss;
     let clamped = raw > k.alpha_max;
     let alpha = if clamped { k.alpha_max } else { raw };
     let inside = on & above & (alpha >= k.alpha_min);
     let low = trans * (T::ONE - alpha) < k.transmittance_min;
-    (gauss, alpha, clamped, inside & !low, inside & low)
+    LaneBlend {
+        gauss,
+        alpha,
+        clamped,
+        blend: inside & !low,
+        stop: inside & low,
+    }
 }
 
-/// Tile-local forward accumulators, structure of arrays. A pixel that has ended keeps T = 0,
-/// which makes every later Gaussian's weight there exactly zero.
+/// The lanes of group `gi` that row mask `todo` selects.
+#[inline(always)]
+fn group_mask(todo: u16, gi: usize) -> u32 {
+    ((todo as u32) >> (gi * GROUP)) & 0xff
+}
+
+/// Tile-local forward accumulators, structure of arrays: transmittance and the sums of
+/// w·(r, g, b, z, 1 − M). A = 1 − T_final needs no sum of its own.
 struct ForwardState<T: Real> {
     trans: [Row<T>; LANES],
-    sums: [[Row<T>; LANES]; 6],
+    sums: [[Row<T>; LANES]; 5],
 }
 
-// Runtime dispatch to an AVX2 build of the tile kernels (8-wide instead of 4-wide vectors;
-// measured 20 % faster forward, 35 % faster backward at 100k Gaussians). Without FMA
-// contraction (Rust never fuses), both builds compute bit-identical results.
-fn use_avx2() -> bool {
+// Runtime dispatch to an AVX2 + FMA build of the tile kernels (8-wide instead of 4-wide
+// vectors, fused multiply-adds). The two builds agree to f32 rounding (tested).
+fn use_avx2_fma() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         static AVX2: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *AVX2.get_or_init(|| std::arch::is_x86_feature_detected!("avx2"))
+        *AVX2.get_or_init(|| {
+            std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+        })
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -341,7 +379,7 @@ fn use_avx2() -> bool {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
 fn forward_tile_avx2<T: Real>(
     t: usize,
@@ -353,7 +391,7 @@ fn forward_tile_avx2<T: Real>(
     out: &mut [PixelSums<T>],
     weights: &mut [T],
 ) {
-    forward_tile(t, projected, bins, width, height, thr, out, weights)
+    forward_tile::<T, Fused>(t, projected, bins, width, height, thr, out, weights)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -368,21 +406,21 @@ fn dispatch_forward_tile<T: Real>(
     weights: &mut [T],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if use_avx2() {
-        // SAFETY: the CPU supports AVX2 (checked at run time just above).
+    if use_avx2_fma() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked at run time just above).
         return unsafe { forward_tile_avx2(t, projected, bins, width, height, thr, out, weights) };
     }
-    forward_tile(t, projected, bins, width, height, thr, out, weights)
+    forward_tile::<T, Unfused>(t, projected, bins, width, height, thr, out, weights)
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn backward_tile_avx2<T: Real>(
     t: usize,
     inp: &BackwardInputs<'_, T>,
     grads: &mut [ProjectedGrads<T>],
 ) {
-    backward_tile(t, inp, grads)
+    backward_tile::<T, Fused>(t, inp, grads)
 }
 
 fn dispatch_backward_tile<T: Real>(
@@ -391,16 +429,26 @@ fn dispatch_backward_tile<T: Real>(
     grads: &mut [ProjectedGrads<T>],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if use_avx2() {
-        // SAFETY: the CPU supports AVX2 (checked at run time just above).
+    if use_avx2_fma() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked at run time just above).
         return unsafe { backward_tile_avx2(t, inp, grads) };
     }
-    backward_tile(t, inp, grads)
+    backward_tile::<T, Unfused>(t, inp, grads)
+}
+
+/// The bits of the lanes where `flags` is set (a compare-and-movemask once vectorised).
+#[inline(always)]
+fn lane_bits(flags: &[bool; GROUP]) -> u32 {
+    let mut bits = 0u32;
+    for l in 0..GROUP {
+        bits |= if flags[l] { LANE_BITS[l] } else { 0 };
+    }
+    bits
 }
 
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn forward_tile<T: Real>(
+fn forward_tile<T: Real, M: MulAdd>(
     t: usize,
     projected: &[ProjectedGaussian<T>],
     bins: &TileBins,
@@ -413,7 +461,7 @@ fn forward_tile<T: Real>(
     let [bx0, by0, bx1, by1] = tile_bounds(t, bins.tiles_x, width, height);
     let mut st = ForwardState {
         trans: [[[T::ONE; GROUP]; 2]; LANES],
-        sums: [[[[T::ZERO; GROUP]; 2]; LANES]; 6],
+        sums: [[[[T::ZERO; GROUP]; 2]; LANES]; 5],
     };
     let mut done = DoneMask::new(bx1 - bx0 + 1, by1 - by0 + 1);
     let lanes: Group<T> = std::array::from_fn(|i| T::from_f64(i as f64));
@@ -429,7 +477,6 @@ fn forward_tile<T: Real>(
                 pg.color[1],
                 pg.color[2],
                 pg.depth,
-                T::ONE,
                 pg.static_prob,
             ];
             let dx0 = T::from_f64(bx0 as f64) - k.mean[0];
@@ -443,53 +490,39 @@ fn forward_tile<T: Real>(
                 if todo == 0 {
                     continue;
                 }
-                let (lo_i, hi_i) = (
-                    todo.trailing_zeros() as usize,
-                    15 - todo.leading_zeros() as usize,
-                );
-                let dy = pyf - k.mean[1];
-                let mut any_stop = false;
-                for gi in lo_i / GROUP..=hi_i / GROUP {
-                    let base = (gi * GROUP) as f64;
-                    let lo = T::from_f64(lo_i as f64 - base);
-                    let hi = T::from_f64(hi_i as f64 - base);
-                    let gx0 = dx0 + T::from_f64(base);
+                let row = k.row_terms(pyf - k.mean[1]);
+                let mut ended = 0u16;
+                for gi in 0..LANES / GROUP {
+                    let mask = group_mask(todo, gi);
+                    if mask == 0 {
+                        continue;
+                    }
+                    let gx0 = dx0 + T::from_f64((gi * GROUP) as f64);
                     let trans = &mut st.trans[ly][gi];
                     let mut w_grp: Group<T> = [zero; GROUP];
+                    let mut stops = [false; GROUP];
                     for l in 0..GROUP {
-                        let on = (lanes[l] >= lo) & (lanes[l] <= hi);
+                        let on = mask & LANE_BITS[l] != 0;
                         let t_old = trans[l];
-                        let (_, alpha, _, blend, stop) =
-                            lane_eval(&k, gx0 + lanes[l], dy, on, t_old);
-                        let w = if blend { alpha * t_old } else { zero };
+                        let e = lane_eval::<T, M>(&k, gx0 + lanes[l], row, on, t_old);
+                        let w = if e.blend { e.alpha * t_old } else { zero };
                         w_grp[l] = w;
-                        trans[l] = if blend {
-                            t_old * (T::ONE - alpha)
-                        } else if stop {
-                            zero
-                        } else {
-                            t_old
-                        };
-                        any_stop |= stop;
+                        trans[l] = t_old - w;
+                        stops[l] = e.stop;
                     }
                     for (c, v) in values.iter().enumerate() {
                         let sums = &mut st.sums[c][ly][gi];
                         for l in 0..GROUP {
-                            sums[l] += w_grp[l] * *v;
+                            sums[l] = M::madd(w_grp[l], *v, sums[l]);
                         }
                     }
                     for l in 0..GROUP {
                         wlanes[l] += w_grp[l];
                     }
+                    ended |= (lane_bits(&stops) << (gi * GROUP)) as u16;
                 }
-                if any_stop {
-                    for l in 0..LANES {
-                        if st.trans[ly][l / GROUP][l % GROUP] == zero
-                            && done.rows[ly] & (1 << l) == 0
-                        {
-                            done.finish(l as u32, ly as u32);
-                        }
-                    }
+                if ended != 0 {
+                    done.finish(ly, ended);
                 }
             }
             weights[ci * GATHER + j] = lane_sum(&wlanes);
@@ -505,8 +538,8 @@ fn forward_tile<T: Real>(
             let (g, l) = (lx / GROUP, lx % GROUP);
             o.color = [s[0][ly][g][l], s[1][ly][g][l], s[2][ly][g][l]];
             o.depth = s[3][ly][g][l];
-            o.alpha = s[4][ly][g][l];
-            o.static_sum = s[5][ly][g][l];
+            o.alpha = T::ONE - st.trans[ly][g][l];
+            o.static_sum = s[4][ly][g][l];
         }
     }
 }
@@ -534,8 +567,9 @@ fn gather<T: Real>(
     }
 }
 
-/// Backward over all tiles. `finals` are the forward's row-major sums; `grad_*` the loss
-/// gradients per pixel (empty = zero). Writes per-intersection gradients into `entry_grads`.
+/// Backward over all tiles. `tile_sums` are the forward's tile-major sums; `grad_*` the loss
+/// gradients per pixel, row-major (empty = zero). Writes per-intersection gradients into
+/// `entry_grads`.
 #[allow(clippy::too_many_arguments)]
 pub fn rasterize_backward<T: Real>(
     projected: &[ProjectedGaussian<T>],
@@ -543,7 +577,7 @@ pub fn rasterize_backward<T: Real>(
     width: u32,
     height: u32,
     options: &RenderOptions,
-    finals: &[PixelSums<T>],
+    tile_sums: &[PixelSums<T>],
     grad_color: &[[T; 3]],
     grad_depth: &[T],
     grad_alpha: &[T],
@@ -559,7 +593,7 @@ pub fn rasterize_backward<T: Real>(
         width,
         height,
         thr,
-        finals,
+        tile_sums,
         grad_color,
         grad_depth,
         grad_alpha,
@@ -567,6 +601,7 @@ pub fn rasterize_backward<T: Real>(
     slices
         .into_par_iter()
         .enumerate()
+        .with_min_len(4)
         .for_each(|(t, grads)| dispatch_backward_tile(t, &inputs, grads));
 }
 
@@ -576,37 +611,55 @@ struct BackwardInputs<'a, T: Real> {
     width: u32,
     height: u32,
     thr: Thresholds<T>,
-    finals: &'a [PixelSums<T>],
+    tile_sums: &'a [PixelSums<T>],
     grad_color: &'a [[T; 3]],
     grad_depth: &'a [T],
     grad_alpha: &'a [T],
 }
 
+/// Per-pixel state of the backward walk: transmittance, the loss gradients of the outputs
+/// (r, g, b, D_acc, A), G = Σ g·X over the final outputs X, and the running S = Σ g·X≤ᵢ, so
+/// the behind-term g·(X − X≤ᵢ) is G − S with one running scalar instead of five sums.
+struct BackwardState<T: Real> {
+    trans: [Row<T>; LANES],
+    grad: [[Row<T>; LANES]; 5],
+    total: [Row<T>; LANES],
+    running: [Row<T>; LANES],
+}
+
 #[inline(always)]
-fn backward_tile<T: Real>(t: usize, inp: &BackwardInputs<'_, T>, grads: &mut [ProjectedGrads<T>]) {
+fn backward_tile<T: Real, M: MulAdd>(
+    t: usize,
+    inp: &BackwardInputs<'_, T>,
+    grads: &mut [ProjectedGrads<T>],
+) {
     let [bx0, by0, bx1, by1] = tile_bounds(t, inp.bins.tiles_x, inp.width, inp.height);
     let zero = T::ZERO;
-    // Per pixel: T, running sums (5), forward finals (5) and loss gradients (5).
-    let mut trans: [Row<T>; LANES] = [[[T::ONE; GROUP]; 2]; LANES];
-    let mut acc: [[Row<T>; LANES]; 5] = [[[[zero; GROUP]; 2]; LANES]; 5];
-    let mut fin: [[Row<T>; LANES]; 5] = [[[[zero; GROUP]; 2]; LANES]; 5];
-    let mut grad: [[Row<T>; LANES]; 5] = [[[[zero; GROUP]; 2]; LANES]; 5];
+    let mut st = BackwardState {
+        trans: [[[T::ONE; GROUP]; 2]; LANES],
+        grad: [[[[zero; GROUP]; 2]; LANES]; 5],
+        total: [[[zero; GROUP]; 2]; LANES],
+        running: [[[zero; GROUP]; 2]; LANES],
+    };
+    let sums = &inp.tile_sums[t * TILE_PIXELS..(t + 1) * TILE_PIXELS];
     let mut any_grad = false;
     for py in by0..=by1 {
         for px in bx0..=bx1 {
             let gi = py as usize * inp.width as usize + px as usize;
             let (ly, lx) = ((py - by0) as usize, (px - bx0) as usize);
             let (g_, l_) = (lx / GROUP, lx % GROUP);
-            let f = &inp.finals[gi];
+            let f = &sums[ly * LANES + lx];
             let gc = inp.grad_color.get(gi).copied().unwrap_or([zero; 3]);
             let gd = inp.grad_depth.get(gi).copied().unwrap_or(zero);
             let ga = inp.grad_alpha.get(gi).copied().unwrap_or(zero);
             let g = [gc[0], gc[1], gc[2], gd, ga];
             let v = [f.color[0], f.color[1], f.color[2], f.depth, f.alpha];
+            let mut total = zero;
             for c in 0..5 {
-                grad[c][ly][g_][l_] = g[c];
-                fin[c][ly][g_][l_] = v[c];
+                st.grad[c][ly][g_][l_] = g[c];
+                total += g[c] * v[c];
             }
+            st.total[ly][g_][l_] = total;
             any_grad |= g.iter().any(|&x| x != zero);
         }
     }
@@ -637,64 +690,56 @@ fn backward_tile<T: Real>(t: usize, inp: &BackwardInputs<'_, T>, grads: &mut [Pr
                 if todo == 0 {
                     continue;
                 }
-                let (lo_i, hi_i) = (
-                    todo.trailing_zeros() as usize,
-                    15 - todo.leading_zeros() as usize,
-                );
                 let dy = pyf - k.mean[1];
-                let mut any_stop = false;
-                for g_ in lo_i / GROUP..=hi_i / GROUP {
-                    let base = (g_ * GROUP) as f64;
-                    let lo = T::from_f64(lo_i as f64 - base);
-                    let hi = T::from_f64(hi_i as f64 - base);
-                    let gx0 = dx0 + T::from_f64(base);
-                    let tr = &mut trans[ly][g_];
+                let row = k.row_terms(dy);
+                let mut ended = 0u16;
+                for g_ in 0..LANES / GROUP {
+                    let mask = group_mask(todo, g_);
+                    if mask == 0 {
+                        continue;
+                    }
+                    let gx0 = dx0 + T::from_f64((g_ * GROUP) as f64);
+                    let mut stops = [false; GROUP];
                     for l in 0..GROUP {
-                        let on = (lanes[l] >= lo) & (lanes[l] <= hi);
+                        let on = mask & LANE_BITS[l] != 0;
                         let dx = gx0 + lanes[l];
-                        let t_old = tr[l];
-                        let (gauss, alpha, clamped, blend, stop) = lane_eval(&k, dx, dy, on, t_old);
-                        let w = if blend { alpha * t_old } else { zero };
-                        // ∂L/∂α = T (g·x) − g·(X − X≤ᵢ)/(1 − α).
-                        let mut front = zero;
-                        let mut behind = zero;
-                        for c in 0..5 {
-                            let a = acc[c][ly][g_][l] + w * values[c];
-                            acc[c][ly][g_][l] = a;
-                            let gr = grad[c][ly][g_][l];
-                            front += gr * values[c];
-                            behind += gr * (fin[c][ly][g_][l] - a);
-                        }
-                        let dl_dalpha = t_old * front - behind / (T::ONE - alpha);
-                        let dl_dalpha = if blend & !clamped { dl_dalpha } else { zero };
+                        let t_old = st.trans[ly][g_][l];
+                        let e = lane_eval::<T, M>(&k, dx, row, on, t_old);
+                        let w = if e.blend { e.alpha * t_old } else { zero };
+                        let g: [T; 5] = std::array::from_fn(|c| st.grad[c][ly][g_][l]);
+                        // g·xᵢ, then S ← S + wᵢ g·xᵢ and ∂L/∂α = T (g·xᵢ) − (G − S)/(1 − α).
+                        let mut front = g[4];
                         for c in 0..4 {
-                            gl[c][l] += w * grad[c][ly][g_][l];
+                            front = M::madd(g[c], values[c], front);
                         }
-                        gl[4][l] += dl_dalpha * gauss;
-                        // α = o exp(power): ∂α/∂power = α.
-                        let dp = dl_dalpha * alpha;
-                        gl[5][l] -= half * dx * dx * dp;
-                        gl[6][l] -= dx * dy * dp;
-                        gl[7][l] -= half * dy * dy * dp;
-                        gl[8][l] += (ca * dx + cb * dy) * dp;
-                        gl[9][l] += (cb * dx + cc * dy) * dp;
-                        tr[l] = if blend {
-                            t_old * (T::ONE - alpha)
-                        } else if stop {
-                            zero
+                        let running = M::madd(w, front, st.running[ly][g_][l]);
+                        st.running[ly][g_][l] = running;
+                        let behind = st.total[ly][g_][l] - running;
+                        let dl_dalpha = t_old * front - behind / (T::ONE - e.alpha);
+                        let dl_dalpha = if e.blend & !e.clamped {
+                            dl_dalpha
                         } else {
-                            t_old
+                            zero
                         };
-                        any_stop |= stop;
-                    }
-                }
-                if any_stop {
-                    for l in 0..LANES {
-                        if trans[ly][l / GROUP][l % GROUP] == zero && done.rows[ly] & (1 << l) == 0
-                        {
-                            done.finish(l as u32, ly as u32);
+                        for c in 0..4 {
+                            gl[c][l] = M::madd(w, g[c], gl[c][l]);
                         }
+                        gl[4][l] = M::madd(dl_dalpha, e.gauss, gl[4][l]);
+                        // α = o exp(power): ∂α/∂power = α.
+                        let dp = dl_dalpha * e.alpha;
+                        let hdp = half * dp;
+                        gl[5][l] -= hdp * dx * dx;
+                        gl[6][l] -= dp * dx * dy;
+                        gl[7][l] -= hdp * dy * dy;
+                        gl[8][l] = M::madd(M::madd(ca, dx, cb * dy), dp, gl[8][l]);
+                        gl[9][l] = M::madd(M::madd(cb, dx, cc * dy), dp, gl[9][l]);
+                        st.trans[ly][g_][l] = t_old - w;
+                        stops[l] = e.stop;
                     }
+                    ended |= (lane_bits(&stops) << (g_ * GROUP)) as u16;
+                }
+                if ended != 0 {
+                    done.finish(ly, ended);
                 }
             }
             let s: [T; 10] = std::array::from_fn(|i| lane_sum(&gl[i]));
@@ -772,9 +817,14 @@ mod tests {
     use crate::raster::synthetic::slam_scene;
     use crate::raster::tiles::bin_gaussians;
 
-    /// The AVX2 and baseline builds of the tile kernels agree bit for bit.
+    fn close(a: f32, b: f32) -> bool {
+        (a - b).abs() <= 2e-5 * (1.0 + a.abs().max(b.abs()))
+    }
+
+    /// The AVX2 + FMA and baseline builds of the tile kernels agree to f32 rounding, and the
+    /// tile-major sums match the naive per-pixel walk.
     #[test]
-    fn avx2_and_baseline_kernels_agree_exactly() {
+    fn avx2_and_baseline_kernels_agree() {
         let (g, cam) = slam_scene(4000, 96, 80);
         let opts = RenderOptions::default();
         let params = CameraParams::<f32>::new(&cam);
@@ -783,37 +833,66 @@ mod tests {
         let mut bins = TileBins::default();
         bin_gaussians(&projected, params.tiles_x(), params.tiles_y(), &mut bins);
         let thr = Thresholds::<f32>::new(&opts);
-        let mut pixels = Vec::new();
+        let mut sums = Vec::new();
         let mut weights = Vec::new();
-        rasterize_forward(&projected, &bins, 96, 80, &opts, &mut pixels, &mut weights);
-        assert!(pixels.iter().any(|p| p.alpha > 0.5));
+        rasterize_forward(&projected, &bins, 96, 80, &opts, &mut sums, &mut weights);
+        assert!(sums.iter().any(|p| p.alpha > 0.5));
+        for (x, y) in [(0u32, 0u32), (17, 5), (50, 40), (95, 79), (33, 63)] {
+            let w = pixel_weights(&projected, &bins, &opts, x, y);
+            let alpha: f32 = w.iter().map(|e| e.1).sum();
+            let p = sums[tile_major_index(x as usize, y as usize, bins.tiles_x as usize)];
+            assert!(close(p.alpha, alpha), "({x}, {y}): {} vs {alpha}", p.alpha);
+        }
         let grad_color = vec![[0.3f32, -0.2, 0.1]; 96 * 80];
         let grad_depth = vec![0.05f32; 96 * 80];
+        let grad_alpha = vec![-0.1f32; 96 * 80];
         let inputs = BackwardInputs {
             projected: &projected,
             bins: &bins,
             width: 96,
             height: 80,
             thr,
-            finals: &pixels,
+            tile_sums: &sums,
             grad_color: &grad_color,
             grad_depth: &grad_depth,
-            grad_alpha: &[],
+            grad_alpha: &grad_alpha,
         };
         for t in 0..bins.tile_count() {
             let n = bins.range(t).len();
             let mut out_a = vec![PixelSums::default(); TILE_PIXELS];
             let mut out_b = out_a.clone();
             let (mut w_a, mut w_b) = (vec![0.0; n], vec![0.0; n]);
-            forward_tile(t, &projected, &bins, 96, 80, &thr, &mut out_a, &mut w_a);
+            forward_tile::<f32, Unfused>(t, &projected, &bins, 96, 80, &thr, &mut out_a, &mut w_a);
             dispatch_forward_tile(t, &projected, &bins, 96, 80, &thr, &mut out_b, &mut w_b);
-            assert_eq!(out_a, out_b);
-            assert_eq!(w_a, w_b);
+            for (a, b) in out_a.iter().zip(&out_b) {
+                let pairs = [
+                    (a.alpha, b.alpha),
+                    (a.depth, b.depth),
+                    (a.static_sum, b.static_sum),
+                    (a.color[0], b.color[0]),
+                    (a.color[1], b.color[1]),
+                    (a.color[2], b.color[2]),
+                ];
+                assert!(
+                    pairs.iter().all(|&(x, y)| close(x, y)),
+                    "tile {t}: {a:?} vs {b:?}"
+                );
+            }
+            assert!(w_a.iter().zip(&w_b).all(|(&x, &y)| close(x, y)));
             let mut g_a = vec![ProjectedGrads::default(); n];
             let mut g_b = g_a.clone();
-            backward_tile(t, &inputs, &mut g_a);
+            backward_tile::<f32, Unfused>(t, &inputs, &mut g_a);
             dispatch_backward_tile(t, &inputs, &mut g_b);
-            assert_eq!(g_a, g_b);
+            for (a, b) in g_a.iter().zip(&g_b) {
+                // Gradients are sums of terms of both signs over a tile's pixels: compare
+                // relative to the gradient scale, not to a (possibly cancelled) total.
+                let near = |x: f32, y: f32| (x - y).abs() <= 2e-5 + 1e-3 * x.abs().max(y.abs());
+                let ok = near(a.opacity, b.opacity)
+                    && near(a.depth, b.depth)
+                    && (0..2).all(|i| near(a.mean2d[i], b.mean2d[i]))
+                    && (0..3).all(|i| near(a.conic[i], b.conic[i]) && near(a.color[i], b.color[i]));
+                assert!(ok, "tile {t}: {a:?} vs {b:?}");
+            }
         }
     }
 }

@@ -46,7 +46,14 @@ pub trait Real:
     /// exp for the blending loops: branch-free and vectorisable for f32 (relative error
     /// below 1e-6 on [−12, 0], below 1e-5 down to x = −87 where it is clamped); `exp` for f64,
     /// so f64 renders are exact for finite-difference checks.
-    fn fast_exp(self) -> Self;
+    fn fast_exp(self) -> Self {
+        self.fast_exp_with::<Unfused>()
+    }
+    /// [`Real::fast_exp`] with the multiply-adds done the `M` way.
+    fn fast_exp_with<M: MulAdd>(self) -> Self;
+    /// self · a + b rounded once (an FMA instruction where the caller is compiled with it,
+    /// a slow software routine otherwise: use it through [`Fused`] only).
+    fn mul_add(self, a: Self, b: Self) -> Self;
     /// ⌊self⌋ as i32, saturating (NaN gives 0); inline, unlike `floor` on baseline x86-64.
     fn floor_i32(self) -> i32;
     /// ⌈self⌉ as i32, saturating (NaN gives 0).
@@ -107,8 +114,12 @@ macro_rules! impl_real {
                 self as f32
             }
             #[inline(always)]
-            fn fast_exp(self) -> Self {
+            fn fast_exp_with<M: MulAdd>(self) -> Self {
                 $fast_exp(self)
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                <$t>::mul_add(self, a, b)
             }
             #[inline(always)]
             fn floor_i32(self) -> i32 {
@@ -132,40 +143,64 @@ macro_rules! impl_real {
     };
 }
 
-impl_real!(f32, fast_exp_f32);
+impl_real!(f32, fast_exp_f32::<M>);
 impl_real!(f64, f64::exp);
 
-/// exp(x) = 2ⁿ·2ᶠ with n = round(x·log₂e) and f ∈ [−½, ½], 2ᶠ by its degree-7 Taylor series
-/// (truncation error < 6e-9). Rounding uses the 1.5·2²³ trick, so the integer n is read off
-/// the float's bits and every step is plain arithmetic the compiler can vectorise.
+/// How the blending kernels evaluate a·b + c: rounded twice ([`Unfused`], the portable build)
+/// or once ([`Fused`], for kernels compiled with the `fma` target feature).
+pub trait MulAdd {
+    fn madd<T: Real>(a: T, b: T, c: T) -> T;
+}
+
+/// a·b + c as a multiply then an add.
+pub struct Unfused;
+
+impl MulAdd for Unfused {
+    #[inline(always)]
+    fn madd<T: Real>(a: T, b: T, c: T) -> T {
+        a * b + c
+    }
+}
+
+/// a·b + c as one fused multiply-add.
+pub struct Fused;
+
+impl MulAdd for Fused {
+    #[inline(always)]
+    fn madd<T: Real>(a: T, b: T, c: T) -> T {
+        a.mul_add(b, c)
+    }
+}
+
+/// exp(x) = 2ⁿ·2ᶠ with n = round(x·log₂e) and f ∈ [−½, ½], 2ᶠ by a degree-5 polynomial fitted
+/// for relative error (iteratively reweighted least squares, constant term fixed to 1 so
+/// exp(0) = 1; error < 2e-7 on [−½, ½] in f32). Rounding uses the 1.5·2²³ trick, so the
+/// integer n is read off the float's bits and every step is plain arithmetic the compiler can
+/// vectorise.
 #[inline(always)]
-fn fast_exp_f32(x: f32) -> f32 {
+fn fast_exp_f32<M: MulAdd>(x: f32) -> f32 {
     const MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23
     let x = x.clamp(-87.0, 88.0);
-    let t = x * std::f32::consts::LOG2_E;
-    let shifted = t + MAGIC;
+    let shifted = M::madd(x, std::f32::consts::LOG2_E, MAGIC);
     let n = shifted - MAGIC;
-    let f = t - n;
+    let f = M::madd(x, std::f32::consts::LOG2_E, -n);
     let ni = (shifted.to_bits() as i32).wrapping_sub(0x4B40_0000);
     let scale = f32::from_bits(((ni + 127) << 23) as u32);
-    const C: [f32; 8] = [
+    // The fitted coefficients as exact f32 bit patterns (≈ 0.693147, 0.2402224, 0.05550731,
+    // 0.009671548, 0.001326577; not ln 2ᵏ/k!, which would be the Taylor series).
+    const C: [f32; 6] = [
         1.0,
-        std::f32::consts::LN_2,
-        0.240_226_5,
-        0.055_504_11,
-        0.009_618_129,
-        0.001_333_355_8,
-        0.000_154_035_3,
-        0.000_015_252_73,
+        f32::from_bits(0x3f31_7215),
+        f32::from_bits(0x3e75_fcdd),
+        f32::from_bits(0x3d63_5ba1),
+        f32::from_bits(0x3c1e_756a),
+        f32::from_bits(0x3aad_e08b),
     ];
-    let p = C[7];
-    let p = p * f + C[6];
-    let p = p * f + C[5];
-    let p = p * f + C[4];
-    let p = p * f + C[3];
-    let p = p * f + C[2];
-    let p = p * f + C[1];
-    let p = p * f + C[0];
+    let p = M::madd(C[5], f, C[4]);
+    let p = M::madd(p, f, C[3]);
+    let p = M::madd(p, f, C[2]);
+    let p = M::madd(p, f, C[1]);
+    let p = M::madd(p, f, C[0]);
     p * scale
 }
 
@@ -182,7 +217,9 @@ mod tests {
             let mut x = lo;
             while x <= hi {
                 let exact = (x as f64).exp();
-                w = w.max((fast_exp_f32(x) as f64 - exact).abs() / exact);
+                w = w.max((fast_exp_f32::<Unfused>(x) as f64 - exact).abs() / exact);
+                // Fused multiply-adds (software fma here) round differently, not worse.
+                w = w.max((fast_exp_f32::<Fused>(x) as f64 - exact).abs() / exact);
                 x += 0.000_37;
             }
             w

@@ -49,7 +49,18 @@ pub fn depth_key<T: Real>(depth: T, id: u32) -> u64 {
     ((depth.to_f32().to_bits() as u64) << 32) | id as u64
 }
 
+/// A visible Gaussian's tile rectangle and sort key, compact for the banded passes.
+#[derive(Clone, Copy)]
+struct Footprint {
+    rect: [u32; 4],
+    key: u64,
+}
+
 /// Builds the sorted tile lists for `projected` on a `tiles_x × tiles_y` grid.
+///
+/// Parallel without shared writes: the tile rows are cut into horizontal bands, whose tiles
+/// are contiguous in the CSR arrays; each band counts and then fills its own tiles from the
+/// compact footprint list, in Gaussian-id order, so the result is the same as a serial pass.
 pub fn bin_gaussians<T: Real>(
     projected: &[ProjectedGaussian<T>],
     tiles_x: u32,
@@ -59,46 +70,89 @@ pub fn bin_gaussians<T: Real>(
     let tiles = tiles_x as usize * tiles_y as usize;
     bins.tiles_x = tiles_x;
     bins.tiles_y = tiles_y;
+    let footprints: Vec<Footprint> = projected
+        .par_iter()
+        .enumerate()
+        .with_min_len(4096)
+        .filter(|(_, p)| p.is_visible())
+        .map(|(id, p)| Footprint {
+            rect: p.tile_rect,
+            key: depth_key(p.depth, id as u32),
+        })
+        .collect();
+    let band_rows = (tiles_y as usize)
+        .div_ceil(4 * rayon::current_num_threads())
+        .max(1);
+    let bands: Vec<(usize, usize)> = (0..tiles_y as usize)
+        .step_by(band_rows)
+        .map(|y0| (y0, (y0 + band_rows).min(tiles_y as usize)))
+        .collect();
+    let tx = tiles_x as usize;
+    // Counts per tile, band by band (each band writes only its own tiles' counters).
     bins.offsets.clear();
     bins.offsets.resize(tiles + 1, 0);
-    let counts = &mut bins.offsets[1..];
-    let mut total = 0usize;
-    for p in projected.iter().filter(|p| p.is_visible()) {
-        let [x0, y0, x1, y1] = p.tile_rect;
-        for ty in y0..y1 {
-            let row = ty as usize * tiles_x as usize;
-            for c in &mut counts[row + x0 as usize..row + x1 as usize] {
-                *c += 1;
-            }
+    {
+        let mut count_slices = Vec::with_capacity(bands.len());
+        let mut rest = &mut bins.offsets[1..];
+        for &(y0, y1) in &bands {
+            let (head, tail) = rest.split_at_mut((y1 - y0) * tx);
+            count_slices.push(head);
+            rest = tail;
         }
-        total += p.tile_count();
+        count_slices
+            .into_par_iter()
+            .zip(&bands)
+            .for_each(|(counts, &(y0, y1))| {
+                for f in &footprints {
+                    let [x0, fy0, x1, fy1] = f.rect.map(|v| v as usize);
+                    for ty in fy0.max(y0)..fy1.min(y1) {
+                        let row = (ty - y0) * tx;
+                        for c in &mut counts[row + x0..row + x1] {
+                            *c += 1;
+                        }
+                    }
+                }
+            });
     }
     let mut acc = 0u32;
     for o in bins.offsets.iter_mut() {
         acc += *o;
         *o = acc;
     }
-    // offsets[t + 1] now holds the inclusive sum; shift to exclusive with a cursor array.
+    let total = acc as usize;
     bins.keys.clear();
     bins.keys.resize(total, 0);
-    let mut cursor: Vec<u32> = Vec::with_capacity(tiles);
-    cursor.push(0);
-    cursor.extend_from_slice(&bins.offsets[1..tiles]);
-    for (id, p) in projected.iter().enumerate() {
-        if !p.is_visible() {
-            continue;
+    {
+        let offsets = &bins.offsets;
+        let mut key_slices = Vec::with_capacity(bands.len());
+        let mut rest: &mut [u64] = &mut bins.keys;
+        for &(y0, y1) in &bands {
+            let len = (offsets[y1 * tx] - offsets[y0 * tx]) as usize;
+            let (head, tail) = rest.split_at_mut(len);
+            key_slices.push(head);
+            rest = tail;
         }
-        let key = depth_key(p.depth, id as u32);
-        let [x0, y0, x1, y1] = p.tile_rect;
-        for ty in y0..y1 {
-            let row = ty as usize * tiles_x as usize;
-            for t in row + x0 as usize..row + x1 as usize {
-                bins.keys[cursor[t] as usize] = key;
-                cursor[t] += 1;
-            }
-        }
+        key_slices
+            .into_par_iter()
+            .zip(&bands)
+            .for_each(|(keys, &(y0, y1))| {
+                let base = offsets[y0 * tx];
+                let mut cursor: Vec<u32> = offsets[y0 * tx..y1 * tx]
+                    .iter()
+                    .map(|&o| o - base)
+                    .collect();
+                for f in &footprints {
+                    let [x0, fy0, x1, fy1] = f.rect.map(|v| v as usize);
+                    for ty in fy0.max(y0)..fy1.min(y1) {
+                        let row = (ty - y0) * tx;
+                        for c in &mut cursor[row + x0..row + x1] {
+                            keys[*c as usize] = f.key;
+                            *c += 1;
+                        }
+                    }
+                }
+            });
     }
-    bins.offsets[0] = 0;
     // Sort each tile's slice in parallel.
     let mut slices: Vec<&mut [u64]> = Vec::with_capacity(tiles);
     let mut rest: &mut [u64] = &mut bins.keys;
@@ -110,7 +164,12 @@ pub fn bin_gaussians<T: Real>(
     }
     slices.par_iter_mut().for_each(|s| s.sort_unstable());
     bins.ids.clear();
-    bins.ids.extend(bins.keys.iter().map(|&k| k as u32));
+    bins.ids.resize(total, 0);
+    bins.ids
+        .par_iter_mut()
+        .zip(bins.keys.par_iter())
+        .with_min_len(8192)
+        .for_each(|(id, &k)| *id = k as u32);
 }
 
 #[cfg(test)]
