@@ -85,8 +85,13 @@ impl<T: Real> CameraParams<T> {
 }
 
 /// One Gaussian after projection. Culled Gaussians have an empty tile rectangle.
-/// (Fields read by the blending loop come first, to share cache lines.)
+///
+/// Laid out (`repr(C)`, 64-byte aligned) so that everything the blending loops read sits in
+/// the first 64 bytes, one cache line for f32: the tile kernels fetch these records in
+/// depth order, i.e. at random, and a second line per record was a measurable share of the
+/// forward pass.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(64))]
 pub struct ProjectedGaussian<T: Real> {
     /// Projected mean (u, v) in pixels.
     pub mean2d: [T; 2],
@@ -102,11 +107,11 @@ pub struct ProjectedGaussian<T: Real> {
     pub color: [T; 3],
     /// 1 − motion probability.
     pub static_prob: T,
-    /// Screen covariance Σ' (xx, xy, yy), low-pass included.
-    pub cov2d: [T; 3],
     /// Inclusive pixel bounds [x_min, y_min, x_max, y_max] of the extent ellipse's box, clipped
     /// to the image.
     pub pixel_rect: [u32; 4],
+    /// Screen covariance Σ' (xx, xy, yy), low-pass included.
+    pub cov2d: [T; 3],
     /// Tile bounds [x0, y0, x1, y1), x1/y1 exclusive; x0 == x1 for culled Gaussians.
     pub tile_rect: [u32; 4],
 }

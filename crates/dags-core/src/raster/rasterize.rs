@@ -235,8 +235,9 @@ impl<T: Real> SpanParams<T> {
 
     /// Tile-local column bits of row `py` where the Gaussian can pass its power floor: the
     /// chord of the ellipse a dx² + 2b dx dy + c dy² ≤ −2·floor, widened by a hair so
-    /// rounding never drops a pixel (each pixel is still tested exactly).
-    #[inline(always)]
+    /// rounding never drops a pixel (each pixel is still tested exactly). The scalar form of
+    /// [`Self::row_masks`], kept as its test reference.
+    #[cfg(test)]
     fn row_bits(&self, py: T) -> u16 {
         let dy = py - self.mean[1];
         let disc = self.a_r2 - self.det * dy * dy;
@@ -258,6 +259,44 @@ impl<T: Real> SpanParams<T> {
         };
         bits << (lo - self.bx0) as u32
     }
+
+    /// [`Self::row_bits`] for the tile rows `y_lo..=y_hi` (tile-local row r is pixel row
+    /// `by0 + r`; other rows get 0), all 16 rows at once: everything stays in float until the
+    /// final small-integer conversion, so the loop vectorises.
+    #[inline(always)]
+    fn row_masks(&self, by0: u32, y_lo: u32, y_hi: u32) -> [u16; LANES] {
+        let f = |v: u32| T::from_f64(v as f64);
+        let (r_lo, r_hi) = (f(y_lo - by0), f(y_hi - by0));
+        let (x_lo, x_hi) = (f(self.x_lo as u32), f(self.x_hi as u32));
+        let bx0 = f(self.bx0 as u32);
+        let dy0 = f(by0) - self.mean[1];
+        let slack = T::from_f64(1e-3);
+        let rows: [T; LANES] = std::array::from_fn(|r| T::from_f64(r as f64));
+        let mut out = [0u16; LANES];
+        for (o, &rf) in out.iter_mut().zip(rows.iter()) {
+            let dy = dy0 + rf;
+            let disc = self.a_r2 - self.det * dy * dy;
+            let half = disc.max(T::ZERO).sqrt() * self.inv_a + slack;
+            let centre = self.mean[0] - self.b_over_a * dy;
+            // Integers in float: lo ∈ [x_lo, x_hi + 1], hi ∈ [x_lo − 1, x_hi].
+            let lo = (centre - half).ceil().max(x_lo).min(x_hi + T::ONE);
+            let hi = (centre + half).floor().min(x_hi).max(x_lo - T::ONE);
+            let width = small_uint((hi - lo + T::ONE).max(T::ZERO));
+            let shift = small_uint(lo - bx0);
+            let inside = (disc >= T::ZERO) & (rf >= r_lo) & (rf <= r_hi);
+            let bits = ((1u32 << width) - 1) << shift;
+            *o = if inside { bits as u16 } else { 0 };
+        }
+        out
+    }
+}
+
+/// A float holding an integer in [0, 2²²) as u32, by the 1.5·2²³ bit trick (vectorises,
+/// unlike the saturating `as` conversion).
+#[inline(always)]
+fn small_uint<T: Real>(x: T) -> u32 {
+    const MAGIC: f32 = 12_582_912.0;
+    (x.to_f32() + MAGIC).to_bits().wrapping_sub(0x4B40_0000)
 }
 
 const LANES: usize = TILE_SIZE as usize;
@@ -355,7 +394,9 @@ fn group_mask(todo: u16, gi: usize) -> u32 {
 }
 
 /// Tile-local forward accumulators, structure of arrays: transmittance and the sums of
-/// w·(r, g, b, z, 1 − M). A = 1 − T_final needs no sum of its own.
+/// w·(r, g, b, z, 1 − M). A = 1 − T_final needs no sum of its own. Aligned so every 8-lane
+/// group is one aligned vector load/store (unaligned 32-byte accesses get split in two).
+#[repr(C, align(64))]
 struct ForwardState<T: Real> {
     trans: [Row<T>; LANES],
     sums: [[Row<T>; LANES]; 5],
@@ -436,14 +477,11 @@ fn dispatch_backward_tile<T: Real>(
     backward_tile::<T, Unfused>(t, inp, grads)
 }
 
-/// The bits of the lanes where `flags` is set (a compare-and-movemask once vectorised).
+/// Lane l's bit as a float (a select of these and a tree sum gives a lane mask exactly, and
+/// stays in vector registers, unlike an array of bools).
 #[inline(always)]
-fn lane_bits(flags: &[bool; GROUP]) -> u32 {
-    let mut bits = 0u32;
-    for l in 0..GROUP {
-        bits |= if flags[l] { LANE_BITS[l] } else { 0 };
-    }
-    bits
+fn lane_bit<T: Real>(l: usize) -> T {
+    T::from_f64(LANE_BITS[l] as f64)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -483,13 +521,14 @@ fn forward_tile<T: Real, M: MulAdd>(
             let y_lo = pg.pixel_rect[1].max(by0);
             let y_hi = pg.pixel_rect[3].min(by1);
             let mut wlanes: Group<T> = [zero; GROUP];
+            let masks = span.row_masks(by0, y_lo, y_hi);
             for py in y_lo..=y_hi {
                 let ly = (py - by0) as usize;
-                let pyf = T::from_f64(py as f64);
-                let todo = span.row_bits(pyf) & !done.rows[ly];
+                let todo = masks[ly] & !done.rows[ly];
                 if todo == 0 {
                     continue;
                 }
+                let pyf = T::from_f64(py as f64);
                 let row = k.row_terms(pyf - k.mean[1]);
                 let mut ended = 0u16;
                 for gi in 0..LANES / GROUP {
@@ -500,7 +539,7 @@ fn forward_tile<T: Real, M: MulAdd>(
                     let gx0 = dx0 + T::from_f64((gi * GROUP) as f64);
                     let trans = &mut st.trans[ly][gi];
                     let mut w_grp: Group<T> = [zero; GROUP];
-                    let mut stops = [false; GROUP];
+                    let mut stops: Group<T> = [zero; GROUP];
                     for l in 0..GROUP {
                         let on = mask & LANE_BITS[l] != 0;
                         let t_old = trans[l];
@@ -508,7 +547,7 @@ fn forward_tile<T: Real, M: MulAdd>(
                         let w = if e.blend { e.alpha * t_old } else { zero };
                         w_grp[l] = w;
                         trans[l] = t_old - w;
-                        stops[l] = e.stop;
+                        stops[l] = if e.stop { lane_bit(l) } else { zero };
                     }
                     for (c, v) in values.iter().enumerate() {
                         let sums = &mut st.sums[c][ly][gi];
@@ -519,7 +558,7 @@ fn forward_tile<T: Real, M: MulAdd>(
                     for l in 0..GROUP {
                         wlanes[l] += w_grp[l];
                     }
-                    ended |= (lane_bits(&stops) << (gi * GROUP)) as u16;
+                    ended |= (small_uint(lane_sum(&stops)) << (gi * GROUP)) as u16;
                 }
                 if ended != 0 {
                     done.finish(ly, ended);
@@ -620,6 +659,7 @@ struct BackwardInputs<'a, T: Real> {
 /// Per-pixel state of the backward walk: transmittance, the loss gradients of the outputs
 /// (r, g, b, D_acc, A), G = Σ g·X over the final outputs X, and the running S = Σ g·X≤ᵢ, so
 /// the behind-term g·(X − X≤ᵢ) is G − S with one running scalar instead of five sums.
+#[repr(C, align(64))]
 struct BackwardState<T: Real> {
     trans: [Row<T>; LANES],
     grad: [[Row<T>; LANES]; 5],
@@ -683,14 +723,14 @@ fn backward_tile<T: Real, M: MulAdd>(
             let y_hi = pg.pixel_rect[3].min(by1);
             // Lane accumulators: colour (3), depth, opacity, conic (3), mean2d (2).
             let mut gl = [[zero; GROUP]; 10];
+            let masks = span.row_masks(by0, y_lo, y_hi);
             for py in y_lo..=y_hi {
                 let ly = (py - by0) as usize;
-                let pyf = T::from_f64(py as f64);
-                let todo = span.row_bits(pyf) & !done.rows[ly];
+                let todo = masks[ly] & !done.rows[ly];
                 if todo == 0 {
                     continue;
                 }
-                let dy = pyf - k.mean[1];
+                let dy = T::from_f64(py as f64) - k.mean[1];
                 let row = k.row_terms(dy);
                 let mut ended = 0u16;
                 for g_ in 0..LANES / GROUP {
@@ -699,7 +739,7 @@ fn backward_tile<T: Real, M: MulAdd>(
                         continue;
                     }
                     let gx0 = dx0 + T::from_f64((g_ * GROUP) as f64);
-                    let mut stops = [false; GROUP];
+                    let mut stops: Group<T> = [zero; GROUP];
                     for l in 0..GROUP {
                         let on = mask & LANE_BITS[l] != 0;
                         let dx = gx0 + lanes[l];
@@ -734,9 +774,9 @@ fn backward_tile<T: Real, M: MulAdd>(
                         gl[8][l] = M::madd(M::madd(ca, dx, cb * dy), dp, gl[8][l]);
                         gl[9][l] = M::madd(M::madd(cb, dx, cc * dy), dp, gl[9][l]);
                         st.trans[ly][g_][l] = t_old - w;
-                        stops[l] = e.stop;
+                        stops[l] = if e.stop { lane_bit(l) } else { zero };
                     }
-                    ended |= (lane_bits(&stops) << (g_ * GROUP)) as u16;
+                    ended |= (small_uint(lane_sum(&stops)) << (g_ * GROUP)) as u16;
                 }
                 if ended != 0 {
                     done.finish(ly, ended);
@@ -816,6 +856,69 @@ mod tests {
     use crate::raster::project::{project_gaussians, CameraParams};
     use crate::raster::synthetic::slam_scene;
     use crate::raster::tiles::bin_gaussians;
+
+    /// The vectorised row masks equal the scalar per-row chord, and every pixel that passes
+    /// the power floor lies inside them.
+    #[test]
+    fn row_masks_match_scalar_chords_and_cover_the_ellipse() {
+        let (g, cam) = slam_scene(3000, 96, 80);
+        let opts = RenderOptions::default();
+        let params = CameraParams::<f32>::new(&cam);
+        let mut projected = Vec::new();
+        project_gaussians(&g, &params, &opts, &mut projected);
+        let mut bins = TileBins::default();
+        bin_gaussians(&projected, params.tiles_x(), params.tiles_y(), &mut bins);
+        let mut checked = 0;
+        for t in 0..bins.tile_count() {
+            let [bx0, by0, bx1, by1] = tile_bounds(t, bins.tiles_x, 96, 80);
+            for &id in bins.tile(t) {
+                let pg = &projected[id as usize];
+                let span = SpanParams::new(pg, bx0, bx1);
+                let (y_lo, y_hi) = (pg.pixel_rect[1].max(by0), pg.pixel_rect[3].min(by1));
+                let masks = span.row_masks(by0, y_lo, y_hi);
+                for r in 0..LANES as u32 {
+                    let py = by0 + r;
+                    let expected = if py >= y_lo && py <= y_hi {
+                        span.row_bits(py as f32)
+                    } else {
+                        0
+                    };
+                    assert_eq!(masks[r as usize], expected, "tile {t} id {id} row {r}");
+                    for lx in 0..=(bx1 - bx0) {
+                        let (px, pyf) = ((bx0 + lx) as f32, py as f32);
+                        let p = gaussian_power(&pg.conic, px - pg.mean2d[0], pyf - pg.mean2d[1]);
+                        let in_rect = (pg.pixel_rect[0]..=pg.pixel_rect[2]).contains(&(bx0 + lx))
+                            && (pg.pixel_rect[1]..=pg.pixel_rect[3]).contains(&py);
+                        if in_rect && p >= pg.power_floor && py <= by1 {
+                            assert!(masks[r as usize] & (1 << lx) != 0, "pixel dropped");
+                            checked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked}");
+    }
+
+    /// The blending fields of an f32 record share one cache line.
+    #[test]
+    fn projected_record_keeps_blending_fields_in_one_cache_line() {
+        use std::mem::{align_of, offset_of, size_of};
+        type P = ProjectedGaussian<f32>;
+        assert_eq!(align_of::<P>(), 64);
+        assert!(offset_of!(P, pixel_rect) + size_of::<[u32; 4]>() <= 64);
+        for field_end in [
+            offset_of!(P, mean2d) + 8,
+            offset_of!(P, conic) + 12,
+            offset_of!(P, power_floor) + 4,
+            offset_of!(P, depth) + 4,
+            offset_of!(P, opacity) + 4,
+            offset_of!(P, color) + 12,
+            offset_of!(P, static_prob) + 4,
+        ] {
+            assert!(field_end <= 64);
+        }
+    }
 
     fn close(a: f32, b: f32) -> bool {
         (a - b).abs() <= 2e-5 * (1.0 + a.abs().max(b.abs()))
