@@ -80,8 +80,9 @@ pub fn bin_gaussians<T: Real>(
             key: depth_key(p.depth, id as u32),
         })
         .collect();
+    // One band per thread: each band scans every footprint, so more bands cost more scans.
     let band_rows = (tiles_y as usize)
-        .div_ceil(4 * rayon::current_num_threads())
+        .div_ceil(rayon::current_num_threads())
         .max(1);
     let bands: Vec<(usize, usize)> = (0..tiles_y as usize)
         .step_by(band_rows)

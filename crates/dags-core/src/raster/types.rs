@@ -5,6 +5,8 @@
 //! one entry per Gaussian in input order. The scalar defaults to `f32` (what every backend
 //! computes in); the CPU backend also runs in `f64` for finite-difference checks.
 
+use rayon::prelude::*;
+
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::{camera::PinholeCamera, Pose};
 
@@ -87,6 +89,26 @@ impl<T: Real> Gaussians<T> {
             }
         }
         let degree = self.sh_degree()?;
+        // Fast path: branch-free parallel scans; the indexed searches below run only to name
+        // the first offending entry.
+        let clean = all_finite(self.means.as_flattened())
+            && all_finite(self.log_scales.as_flattened())
+            && all_finite(self.quats.as_flattened())
+            && all_finite(&self.opacity_logits)
+            && all_finite(self.sh.as_flattened())
+            && self.quats.par_chunks(SCAN_CHUNK).all(|c| {
+                c.iter().fold(true, |ok, q| {
+                    let norm2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+                    ok & (norm2.to_f64() > 1e-24) & norm2.is_finite()
+                })
+            })
+            && self.motion_prob.par_chunks(SCAN_CHUNK).all(|c| {
+                c.iter()
+                    .fold(true, |ok, &m| ok & (m >= T::ZERO) & (m <= T::ONE))
+            });
+        if clean {
+            return Ok(degree);
+        }
         check_finite("gaussians.means", self.means.iter().map(|v| v.as_slice()))?;
         check_finite(
             "gaussians.log_scales",
@@ -140,6 +162,16 @@ impl<T: Real> Gaussians<T> {
                 .collect(),
         }
     }
+}
+
+/// Entries per parallel chunk of the validation scans.
+const SCAN_CHUNK: usize = 1 << 14;
+
+/// Whether every value is finite (parallel, branch-free within chunks).
+fn all_finite<T: Real>(values: &[T]) -> bool {
+    values
+        .par_chunks(SCAN_CHUNK)
+        .all(|c| c.iter().fold(true, |ok, v| ok & v.is_finite()))
 }
 
 fn check_finite<'a, T: Real, I: Iterator<Item = &'a [T]>>(what: &str, rows: I) -> CoreResult<()> {
@@ -365,6 +397,12 @@ impl<T: Real> OutputGrads<T> {
                     got: format!("{len}"),
                 });
             }
+        }
+        if all_finite(self.color.as_flattened())
+            && all_finite(&self.depth)
+            && all_finite(&self.alpha)
+        {
+            return Ok(());
         }
         check_finite("grads.color", self.color.iter().map(|v| v.as_slice()))?;
         check_finite("grads.depth", self.depth.chunks(1))?;
