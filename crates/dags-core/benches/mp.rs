@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 #[path = "common/mp_scene.rs"]
 mod mp_scene;
 
-use dags_core::mp::{update, GaussianViews, KeyframeInput, MpConfig};
+use dags_core::mp::{update_with_workspace, GaussianViews, KeyframeInput, MpConfig, MpWorkspace};
 use mp_scene::{gaussians, keyframe, H, W};
 use rand::SeedableRng;
 
@@ -29,6 +29,7 @@ fn bench_update(c: &mut Criterion) {
     ] {
         let (uv, mut state) = gaussians(&cfg, n, layout, &mut rng);
         let visible = vec![true; n];
+        let mut workspace = MpWorkspace::new();
         let input = KeyframeInput {
             image_width: W,
             image_height: H,
@@ -41,7 +42,7 @@ fn bench_update(c: &mut Criterion) {
             },
         };
         group.bench_function(format!("{n}_gaussians_1500_features_{layout}"), |b| {
-            b.iter(|| update(&cfg, &mut state, &input).unwrap())
+            b.iter(|| update_with_workspace(&cfg, &mut state, &input, &mut workspace).unwrap())
         });
     }
     group.finish();

@@ -8,7 +8,7 @@
 #[path = "common/mp_scene.rs"]
 mod mp_scene;
 
-use dags_core::mp::{update, GaussianViews, KeyframeInput, MpConfig};
+use dags_core::mp::{update_with_workspace, GaussianViews, KeyframeInput, MpConfig, MpWorkspace};
 use mp_scene::{gaussians, keyframe, H, W};
 use rand::SeedableRng;
 
@@ -36,6 +36,7 @@ fn main() {
     ] {
         let (uv, mut state) = gaussians(&cfg, n, layout, &mut rng);
         let visible = vec![true; n];
+        let mut workspace = MpWorkspace::new();
         let input = KeyframeInput {
             image_width: W,
             image_height: H,
@@ -47,10 +48,10 @@ fn main() {
                 visible: &visible,
             },
         };
-        update(&cfg, &mut state, &input).expect("warm-up");
+        update_with_workspace(&cfg, &mut state, &input, &mut workspace).expect("warm-up");
         let (c0, t0) = (cpu_seconds(), std::time::Instant::now());
         for _ in 0..reps {
-            update(&cfg, &mut state, &input).expect("update");
+            update_with_workspace(&cfg, &mut state, &input, &mut workspace).expect("update");
         }
         let cpu_ms = (cpu_seconds() - c0) * 1e3 / reps as f64;
         let wall_ms = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;

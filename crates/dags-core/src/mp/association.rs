@@ -27,8 +27,9 @@ pub struct AssociatedFeature {
     pub e: f32,
 }
 
-/// Spatial hash of features over the image.
-#[derive(Debug, Clone)]
+/// Spatial hash of features over the image. Its buffers are reused when it is rebuilt
+/// ([`Self::rebuild`]), so one grid kept across keyframes allocates nothing in steady state.
+#[derive(Debug, Clone, Default)]
 pub struct FeatureGrid {
     inv_cell: f32,
     nx: usize,
@@ -36,6 +37,10 @@ pub struct FeatureGrid {
     /// Cell c's features are `items[starts[c]..starts[c + 1]]`.
     starts: Vec<u32>,
     items: Vec<AssociatedFeature>,
+    /// Scratch: each used feature with its cell span [x0, x1, y0, y1].
+    entries: Vec<(AssociatedFeature, [usize; 4])>,
+    /// Scratch: next free slot of each cell while filling.
+    fill: Vec<u32>,
 }
 
 /// Per-Gaussian sums over N(G).
@@ -88,16 +93,34 @@ impl FeatureGrid {
         features: &[FeatureObservation],
         mps: &[FeatureMp],
     ) -> Self {
+        let mut grid = Self::default();
+        grid.rebuild(cfg, width, height, features, mps);
+        grid
+    }
+
+    /// [`Self::build`] into this grid's buffers.
+    pub fn rebuild(
+        &mut self,
+        cfg: &MpConfig,
+        width: usize,
+        height: usize,
+        features: &[FeatureObservation],
+        mps: &[FeatureMp],
+    ) {
         let cell = cfg.association.grid_cell_px;
         let nx = ((width as f32 / cell).ceil() as usize).max(1);
         let ny = ((height as f32 / cell).ceil() as usize).max(1);
         let ncells = nx * ny;
-        let mut entries: Vec<(AssociatedFeature, [usize; 4])> = Vec::new();
+        let radii = cfg.level_radii();
+        self.entries.clear();
         for (f, mp) in features.iter().zip(mps) {
             if !mp.used {
                 continue;
             }
-            let (r, sigma) = cfg.level_radius(f.level);
+            let (r, sigma) = radii
+                .get(usize::from(f.level))
+                .copied()
+                .unwrap_or_else(|| cfg.level_radius(f.level));
             let span = |c: f32, n: usize| {
                 let lo = ((c - r) / cell).floor().max(0.0) as usize;
                 let hi = ((c + r) / cell).floor();
@@ -116,11 +139,14 @@ impl FeatureGrid {
                     m: mp.m,
                     e: f.reprojection_error.unwrap_or(f32::NAN),
                 };
-                entries.push((item, [x0, x1, y0, y1]));
+                self.entries.push((item, [x0, x1, y0, y1]));
             }
         }
-        let mut counts = vec![0u32; ncells + 1];
-        for (_, [x0, x1, y0, y1]) in &entries {
+        // Counting sort of the copies by cell.
+        let counts = &mut self.starts;
+        counts.clear();
+        counts.resize(ncells + 1, 0);
+        for (_, [x0, x1, y0, y1]) in &self.entries {
             for y in *y0..=*y1 {
                 for x in *x0..=*x1 {
                     counts[y * nx + x + 1] += 1;
@@ -130,8 +156,8 @@ impl FeatureGrid {
         for c in 1..=ncells {
             counts[c] += counts[c - 1];
         }
-        let starts = counts;
-        let mut fill = starts.clone();
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.starts);
         let placeholder = AssociatedFeature {
             u: 0.0,
             v: 0.0,
@@ -140,23 +166,20 @@ impl FeatureGrid {
             m: 0.0,
             e: f32::NAN,
         };
-        let mut items = vec![placeholder; starts[ncells] as usize];
-        for (item, [x0, x1, y0, y1]) in &entries {
+        self.items.clear();
+        self.items.resize(self.starts[ncells] as usize, placeholder);
+        for (item, [x0, x1, y0, y1]) in &self.entries {
             for y in *y0..=*y1 {
                 for x in *x0..=*x1 {
                     let c = y * nx + x;
-                    items[fill[c] as usize] = *item;
-                    fill[c] += 1;
+                    self.items[self.fill[c] as usize] = *item;
+                    self.fill[c] += 1;
                 }
             }
         }
-        Self {
-            inv_cell: 1.0 / cell,
-            nx,
-            ny,
-            starts,
-            items,
-        }
+        self.inv_cell = 1.0 / cell;
+        self.nx = nx;
+        self.ny = ny;
     }
 
     /// Number of feature copies stored (for diagnostics).

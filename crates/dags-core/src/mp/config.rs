@@ -442,6 +442,13 @@ impl MpConfig {
         (r, r * a.kernel_sigma_ratio)
     }
 
+    /// [`Self::level_radius`] of every level 0..num_levels (index = level).
+    pub fn level_radii(&self) -> Vec<(f32, f32)> {
+        (0..self.association.num_levels)
+            .map(|s| self.level_radius(s))
+            .collect()
+    }
+
     /// U_max = ln 2 + λ_u / 4: the largest entropy plus the largest variance of values in [0, 1].
     pub fn uncertainty_max(&self) -> f32 {
         std::f32::consts::LN_2 + self.temporal.lambda_u / 4.0

@@ -13,6 +13,12 @@
 //!   that Ū is a median over all of V^t.
 //! - Labels M > τ are refreshed for every Gaussian with the keyframe's τ.
 
+//!
+//! Speed (issue #6: 1M Gaussians in ≤ 20 ms on 2 cores): the Gaussians are processed in a few
+//! large blocks per thread; one pass observes, updates and histograms M and Ũ for the medians
+//! ([`super::median`]); scratch memory (feature grid, entropy table, median buffers) lives in a
+//! [`MpWorkspace`] that the owner of the state keeps across keyframes.
+
 use rayon::prelude::*;
 
 use super::association::FeatureGrid;
@@ -21,12 +27,50 @@ use super::equations::{
     adaptive_alpha, geometric_consistency, label_threshold, minmax_uncertainty, modulated_alpha,
     normalised_uncertainty, temporal_update, EntropyTable,
 };
-use super::median::masked_median_of_count;
+use super::median::{
+    add_histogram, bin_of, masked_median_from_histogram, Histogram, MedianScratch, BINS,
+};
 use super::observation::{feature_motion, instance_motion, validate_features, FeatureMp};
 use super::types::{FeatureObservation, GaussianViews, InstancePrior, MpState};
 use crate::error::{CoreError, CoreResult};
 
-const CHUNK: usize = 4096;
+/// Smallest block of Gaussians one task processes.
+const MIN_BLOCK: usize = 8192;
+
+/// Block length for `n` Gaussians: about four blocks per thread (enough to balance two cores
+/// shared with other work, few enough that per-block histograms cost nothing).
+fn block_len(n: usize) -> usize {
+    let threads = rayon::current_num_threads().max(1);
+    n.div_ceil(4 * threads).max(MIN_BLOCK)
+}
+
+/// Scratch memory reused across MP updates: the feature grid's buffers, the entropy table and
+/// the median's candidate buffers. It carries nothing from one update to the next that changes
+/// results (the table is rebuilt when ε changes), so one workspace may serve any state and
+/// config; whoever owns the [`MpState`] (mapping) keeps one beside it.
+#[derive(Debug, Clone, Default)]
+pub struct MpWorkspace {
+    grid: FeatureGrid,
+    entropy: Option<(u32, EntropyTable)>,
+    median: MedianScratch,
+}
+
+impl MpWorkspace {
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// The entropy table for ε, built once and kept while ε stays the same.
+fn cached_entropy(cache: &mut Option<(u32, EntropyTable)>, eps: f32) -> &EntropyTable {
+    let bits = eps.to_bits();
+    if cache.as_ref().is_some_and(|(b, _)| *b != bits) {
+        *cache = None;
+    }
+    &cache
+        .get_or_insert_with(|| (bits, EntropyTable::new(eps)))
+        .1
+}
 
 /// Everything one keyframe contributes to the MP update.
 #[derive(Debug, Clone, Copy)]
@@ -129,45 +173,123 @@ fn check_inputs(cfg: &MpConfig, state: &MpState, input: &KeyframeInput<'_>) -> C
             });
         }
     }
-    let bad = input
-        .gaussians
+    validate_features(cfg, input.features)
+}
+
+/// Index of the first visible Gaussian with a non-finite projection, if any.
+fn first_bad_projection(views: &GaussianViews<'_>) -> Option<usize> {
+    let block = block_len(views.uv.len());
+    views
         .uv
-        .par_chunks(CHUNK)
-        .zip(input.gaussians.visible.par_chunks(CHUNK))
+        .par_chunks(block)
+        .zip(views.visible.par_chunks(block))
         .enumerate()
         .filter_map(|(c, (uv, vis))| {
-            uv.iter()
-                .zip(vis)
-                .position(|(uv, &v)| v && !(uv[0].is_finite() && uv[1].is_finite()))
-                .map(|i| c * CHUNK + i)
+            // Branch-free scan first (vectorises); the position only for a bad block.
+            let bad = |(uv, &v): (&[f32; 2], &bool)| v & !(uv[0].is_finite() & uv[1].is_finite());
+            if !uv.iter().zip(vis).fold(false, |acc, x| acc | bad(x)) {
+                return None;
+            }
+            uv.iter().zip(vis).position(bad).map(|i| c * block + i)
         })
-        .min();
+        .min()
+}
+
+/// Counts and histograms of one block of the per-Gaussian pass.
+struct BlockTotals {
+    observed: usize,
+    visible: usize,
+    /// Visible Gaussians with M ≤ τ floor after the update.
+    at_most_floor: usize,
+    /// Range of the raw U (for the frame min–max normalisation).
+    u_range: (f32, f32),
+    /// Histograms of the updated M and of Ũ over the visible Gaussians (when final).
+    hist_m: Box<Histogram>,
+    hist_u: Box<Histogram>,
+}
+
+impl BlockTotals {
+    fn new() -> Self {
+        Self {
+            observed: 0,
+            visible: 0,
+            at_most_floor: 0,
+            u_range: (f32::INFINITY, f32::NEG_INFINITY),
+            hist_m: Box::new([0; BINS]),
+            hist_u: Box::new([0; BINS]),
+        }
+    }
+
+    fn merge(mut self, other: Self) -> Self {
+        self.observed += other.observed;
+        self.visible += other.visible;
+        self.at_most_floor += other.at_most_floor;
+        self.u_range = (
+            self.u_range.0.min(other.u_range.0),
+            self.u_range.1.max(other.u_range.1),
+        );
+        add_histogram(&mut self.hist_m, &other.hist_m);
+        add_histogram(&mut self.hist_u, &other.hist_u);
+        self
+    }
+
+    /// Counts M (after the update) and Ũ of a visible Gaussian.
+    #[inline]
+    fn count_final(&mut self, m: f32, u_tilde: f32, floor: f32) {
+        self.at_most_floor += usize::from(m <= floor);
+        self.hist_m[bin_of(m)] += u32::from(m >= 0.0);
+        self.hist_u[bin_of(u_tilde)] += u32::from(u_tilde >= 0.0);
+    }
+}
+
+/// Runs one keyframe's MP update on `state` (see the module header for the steps) with fresh
+/// scratch memory; [`update_with_workspace`] reuses it across keyframes.
+pub fn update(
+    cfg: &MpConfig,
+    state: &mut MpState,
+    input: &KeyframeInput<'_>,
+) -> CoreResult<UpdateReport> {
+    update_with_workspace(cfg, state, input, &mut MpWorkspace::default())
+}
+
+/// [`update`] with the scratch memory of `workspace` (same results).
+pub fn update_with_workspace(
+    cfg: &MpConfig,
+    state: &mut MpState,
+    input: &KeyframeInput<'_>,
+    workspace: &mut MpWorkspace,
+) -> CoreResult<UpdateReport> {
+    check_inputs(cfg, state, input)?;
+    let MpWorkspace {
+        grid,
+        entropy,
+        median,
+    } = workspace;
+    let entropy = cached_entropy(entropy, cfg.temporal.epsilon);
+    // The per-feature step is serial; it overlaps the projection check.
+    let (bad, (features, per_instance)) = rayon::join(
+        || first_bad_projection(&input.gaussians),
+        || {
+            let features = feature_motion(cfg, input.features, input.prior);
+            grid.rebuild(
+                cfg,
+                input.image_width,
+                input.image_height,
+                input.features,
+                &features,
+            );
+            let per_instance = instance_motion(cfg, input.features, &features, input.prior);
+            (features, per_instance)
+        },
+    );
     if let Some(index) = bad {
         return Err(CoreError::NonFinite {
             what: format!("uv of visible gaussian {index}"),
             index,
         });
     }
-    validate_features(cfg, input.features)
-}
-
-/// Runs one keyframe's MP update on `state` (see the module header for the steps).
-pub fn update(
-    cfg: &MpConfig,
-    state: &mut MpState,
-    input: &KeyframeInput<'_>,
-) -> CoreResult<UpdateReport> {
-    check_inputs(cfg, state, input)?;
+    let grid = &*grid;
     let keyframe = state.keyframes;
-    let features = feature_motion(cfg, input.features, input.prior);
-    let grid = FeatureGrid::build(
-        cfg,
-        input.image_width,
-        input.image_height,
-        input.features,
-        &features,
-    );
-    let per_instance = instance_motion(cfg, input.features, &features, input.prior);
     let semantic_at = |uv: [f32; 2]| -> Option<f32> {
         let k = input.prior?.instance_at(uv)?;
         per_instance[k]
@@ -176,24 +298,24 @@ pub fn update(
     let u_max = cfg.uncertainty_max();
     let visible = input.gaussians.visible;
     let uvs = input.gaussians.uv;
-
+    let block = block_len(state.len());
     // Pass 1: observe (M̂ → last_observation, C → alpha scratch, raw U → uncertainty). With
-    // SPEC's fixed normalisation the update is applied in the same pass.
+    // SPEC's fixed normalisation the update is applied in the same pass, which also histograms
+    // the final M and Ũ for the medians.
     let fused = cfg.temporal.uncertainty_norm == UncertaintyNorm::SpecMax;
-    let entropy = EntropyTable::new(cfg.temporal.epsilon);
     let floor = cfg.labels.tau_floor;
-    let (observed, visible_count, mut at_most_floor) = (
-        state.motion_prob.par_chunks_mut(CHUNK),
-        state.last_observation.par_chunks_mut(CHUNK),
-        state.last_observed_keyframe.par_chunks_mut(CHUNK),
-        state.uncertainty.par_chunks_mut(CHUNK),
-        state.alpha.par_chunks_mut(CHUNK),
-        uvs.par_chunks(CHUNK),
-        visible.par_chunks(CHUNK),
+    let mut totals = (
+        state.motion_prob.par_chunks_mut(block),
+        state.last_observation.par_chunks_mut(block),
+        state.last_observed_keyframe.par_chunks_mut(block),
+        state.uncertainty.par_chunks_mut(block),
+        state.alpha.par_chunks_mut(block),
+        uvs.par_chunks(block),
+        visible.par_chunks(block),
     )
         .into_par_iter()
         .map(|(m, obs, kf, unc, alpha, uv, vis)| {
-            let (mut count, mut nv, mut low) = (0usize, 0usize, 0usize);
+            let mut t = BlockTotals::new();
             let rows = m
                 .iter_mut()
                 .zip(obs.iter_mut())
@@ -205,8 +327,8 @@ pub fn update(
                 if !vis {
                     continue;
                 }
-                nv += 1;
-                let (u, o) = observe(cfg, &entropy, &grid, &semantic_at, *uv, *m);
+                t.visible += 1;
+                let (u, o) = observe(cfg, entropy, grid, &semantic_at, *uv, *m);
                 if fused {
                     let u_tilde = normalised_uncertainty(u, u_max);
                     *unc = u_tilde;
@@ -216,46 +338,38 @@ pub fn update(
                         *alpha = a;
                         *obs = m_hat;
                         *kf = keyframe;
-                        count += 1;
+                        t.observed += 1;
                     }
-                    low += usize::from(*m <= floor);
+                    t.count_final(*m, u_tilde, floor);
                 } else {
                     *unc = u;
+                    t.u_range = (t.u_range.0.min(u), t.u_range.1.max(u));
                     if let Some((m_hat, c)) = o {
                         *alpha = c;
                         *obs = m_hat;
                         *kf = keyframe;
-                        count += 1;
+                        t.observed += 1;
                     }
                 }
             }
-            (count, nv, low)
+            t
         })
-        .reduce(|| (0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+        .reduce(BlockTotals::new, BlockTotals::merge);
 
     if !fused {
         // The paper's per-frame min–max normalisation over the visible Gaussians.
-        let (lo, hi) = state
-            .uncertainty
-            .par_iter()
-            .zip(visible.par_iter())
-            .filter(|(_, &v)| v)
-            .map(|(u, _)| (*u, *u))
-            .reduce(
-                || (f32::INFINITY, f32::NEG_INFINITY),
-                |a, b| (a.0.min(b.0), a.1.max(b.1)),
-            );
-        at_most_floor = (
-            state.motion_prob.par_chunks_mut(CHUNK),
-            state.last_observation.par_chunks(CHUNK),
-            state.last_observed_keyframe.par_chunks(CHUNK),
-            state.uncertainty.par_chunks_mut(CHUNK),
-            state.alpha.par_chunks_mut(CHUNK),
-            visible.par_chunks(CHUNK),
+        let (lo, hi) = totals.u_range;
+        let pass2 = (
+            state.motion_prob.par_chunks_mut(block),
+            state.last_observation.par_chunks(block),
+            state.last_observed_keyframe.par_chunks(block),
+            state.uncertainty.par_chunks_mut(block),
+            state.alpha.par_chunks_mut(block),
+            visible.par_chunks(block),
         )
             .into_par_iter()
             .map(|(m, obs, kf, unc, alpha, vis)| {
-                let mut low = 0usize;
+                let mut t = BlockTotals::new();
                 for i in 0..m.len() {
                     if !vis[i] {
                         continue;
@@ -266,38 +380,43 @@ pub fn update(
                         m[i] = temporal_update(m[i], obs[i], a);
                         alpha[i] = a;
                     }
-                    low += usize::from(m[i] <= floor);
+                    t.count_final(m[i], unc[i], floor);
                 }
-                low
+                t
             })
-            .sum();
+            .reduce(BlockTotals::new, BlockTotals::merge);
+        totals.at_most_floor = pass2.at_most_floor;
+        totals.hist_m = pass2.hist_m;
+        totals.hist_u = pass2.hist_u;
     }
+    let visible_count = totals.visible;
 
     // τ = max(median, floor) is the floor whenever the upper middle value is ≤ floor, which
     // the counts decide without a selection.
-    let tau = if visible_count == 0 || at_most_floor > visible_count / 2 {
+    let tau = if visible_count == 0 || totals.at_most_floor > visible_count / 2 {
         floor
     } else {
-        let median_m = masked_median_of_count(&state.motion_prob, visible, visible_count);
+        let median_m =
+            masked_median_from_histogram(&state.motion_prob, visible, &totals.hist_m, median);
         label_threshold(median_m.unwrap_or(f32::NAN), floor)
     };
     let median_uncertainty =
-        masked_median_of_count(&state.uncertainty, visible, visible_count).unwrap_or(0.0);
+        masked_median_from_histogram(&state.uncertainty, visible, &totals.hist_u, median)
+            .unwrap_or(0.0);
 
     // Labels for every Gaussian, flips over those visible now and at the previous keyframe.
-    let (_, visible_dynamic, both, flips) = (
-        state.dynamic.par_chunks_mut(CHUNK),
-        state.visible_prev.par_chunks_mut(CHUNK),
-        state.motion_prob.par_chunks(CHUNK),
-        visible.par_chunks(CHUNK),
+    let (visible_dynamic, both, flips) = (
+        state.dynamic.par_chunks_mut(block),
+        state.visible_prev.par_chunks_mut(block),
+        state.motion_prob.par_chunks(block),
+        visible.par_chunks(block),
     )
         .into_par_iter()
         .map(|(lab, prev, m, vis)| {
-            let (mut nv, mut nd, mut nb, mut nf) = (0usize, 0usize, 0usize, 0usize);
+            let (mut nd, mut nb, mut nf) = (0usize, 0usize, 0usize);
             for i in 0..m.len() {
                 let new = m[i] > tau;
                 if vis[i] {
-                    nv += 1;
                     nd += usize::from(new);
                     if prev[i] {
                         nb += 1;
@@ -307,19 +426,16 @@ pub fn update(
                 lab[i] = new;
                 prev[i] = vis[i];
             }
-            (nv, nd, nb, nf)
+            (nd, nb, nf)
         })
-        .reduce(
-            || (0, 0, 0, 0),
-            |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2, a.3 + b.3),
-        );
+        .reduce(|| (0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
     state.keyframes += 1;
     Ok(UpdateReport {
         keyframe,
         tau,
         median_uncertainty,
         visible: visible_count,
-        observed,
+        observed: totals.observed,
         visible_dynamic,
         flip_ratio: (both > 0).then(|| flips as f32 / both as f32),
         features,
@@ -507,6 +623,78 @@ mod tests {
         assert_abs_diff_eq!(state.motion_prob[0], 0.574_817, epsilon = 1e-4);
         assert_eq!(state.dynamic, vec![true, true, false, false]);
         assert_eq!(r2.flip_ratio, Some(0.5));
+    }
+
+    #[test]
+    fn reused_workspace_gives_the_results_of_fresh_scratch() {
+        // One workspace serves two states, image sizes and a change of ε; every update must
+        // equal the update with fresh scratch memory.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+        let prior = person_prior();
+        let mut workspace = MpWorkspace::new();
+        let mut cfg = MpConfig::default();
+        for round in 0..6 {
+            if round == 3 {
+                cfg.temporal.epsilon = 1e-3;
+                cfg.temporal.uncertainty_norm = UncertaintyNorm::FrameMinmax;
+            }
+            let (w, h) = if round % 2 == 0 { (40, 20) } else { (64, 48) };
+            let n = 500 + 300 * (round % 2);
+            let features: Vec<_> = (0..60)
+                .map(|_| {
+                    let e = rng.random_bool(0.8).then(|| rng.random_range(0.0..4.0));
+                    let mut f = feat(
+                        rng.random_range(0.0..w as f32),
+                        rng.random_range(0.0..h as f32),
+                        e,
+                    );
+                    f.level = rng.random_range(0..4);
+                    f
+                })
+                .collect();
+            let uv: Vec<[f32; 2]> = (0..n)
+                .map(|_| {
+                    [
+                        rng.random_range(0.0..w as f32),
+                        rng.random_range(0.0..h as f32),
+                    ]
+                })
+                .collect();
+            let visible: Vec<bool> = (0..n).map(|_| rng.random_bool(0.9)).collect();
+            let mut fresh = MpState::new(n, 0.2);
+            for m in fresh.motion_prob.iter_mut() {
+                *m = rng.random_range(0.0..1.0);
+            }
+            let mut reused = fresh.clone();
+            let input = KeyframeInput {
+                image_width: w,
+                image_height: h,
+                features: &features,
+                prior: (w == 40).then_some(&prior),
+                prior_refreshed: round % 3 == 0,
+                gaussians: GaussianViews {
+                    uv: &uv,
+                    visible: &visible,
+                },
+            };
+            for _ in 0..2 {
+                let a = update(&cfg, &mut fresh, &input).unwrap();
+                let b = update_with_workspace(&cfg, &mut reused, &input, &mut workspace).unwrap();
+                assert_eq!(a, b);
+                assert!(a.observed > 0 && a.visible > 0);
+            }
+            // NaN (never observed) compares unequal: compare bit patterns.
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&fresh.last_observation),
+                bits(&reused.last_observation)
+            );
+            assert_eq!(fresh.motion_prob, reused.motion_prob);
+            assert_eq!(fresh.uncertainty, reused.uncertainty);
+            assert_eq!(fresh.alpha, reused.alpha);
+            assert_eq!(fresh.dynamic, reused.dynamic);
+        }
     }
 
     #[test]

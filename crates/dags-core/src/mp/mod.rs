@@ -31,7 +31,7 @@ pub use config::{
     FeaturelessRule, FusionMode, MpConfig, SchedulerConfig, SchedulerPolicy, TemporalMode,
     UncertaintyNorm,
 };
-pub use engine::{update, KeyframeInput, UpdateReport};
+pub use engine::{update, update_with_workspace, KeyframeInput, MpWorkspace, UpdateReport};
 pub use median::masked_median;
 pub use scheduler::{Decision, DecisionReason, Scheduler};
 pub use types::{FeatureObservation, GaussianViews, InstanceInfo, InstancePrior, MpState};

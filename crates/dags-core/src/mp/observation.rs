@@ -110,45 +110,51 @@ fn group_moments(
     let instance_stats: Vec<_> = per_instance.iter().map(Moments::mean_std).collect();
 
     // Neighbourhood statistics for uncovered features with e, through a uniform grid whose cell
-    // is the largest possible pair distance 2·r_max.
-    let uncovered: Vec<usize> = (0..features.len())
-        .filter(|&i| instance[i].is_none() && features[i].reprojection_error.is_some())
-        .collect();
-    let radius = |i: usize| cfg.level_radius(features[i].level).0;
+    // is the largest possible pair distance 2·r_max. The occupied cells are found by sorting the
+    // features by (cell row, cell column, index): the three cells of one row of p's 3×3
+    // neighbourhood are then one contiguous run (visited in the same order as cell by cell).
+    let radii = cfg.level_radii();
+    let radius = |i: usize| {
+        let level = features[i].level;
+        radii
+            .get(usize::from(level))
+            .map_or_else(|| cfg.level_radius(level).0, |r| r.0)
+    };
     let mut neighbourhood = vec![None; features.len()];
-    if !uncovered.is_empty() {
+    let uncovered = || {
+        (0..features.len())
+            .filter(|&i| instance[i].is_none() && features[i].reprojection_error.is_some())
+    };
+    if uncovered().next().is_some() {
         let r_max = cfg.level_radius(cfg.association.num_levels - 1).0;
         let cell = 2.0 * r_max;
         let (mut x0, mut y0) = (f32::INFINITY, f32::INFINITY);
-        for &i in &uncovered {
+        for i in uncovered() {
             x0 = x0.min(features[i].uv[0]);
             y0 = y0.min(features[i].uv[1]);
         }
         let cell_of = |i: usize| {
             (
-                ((features[i].uv[0] - x0) / cell) as i64,
                 ((features[i].uv[1] - y0) / cell) as i64,
+                ((features[i].uv[0] - x0) / cell) as i64,
             )
         };
-        let mut cells: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
-        for &i in &uncovered {
-            cells.entry(cell_of(i)).or_default().push(i);
-        }
-        for &p in &uncovered {
-            let (cx, cy) = cell_of(p);
+        let mut sorted: Vec<((i64, i64), usize)> = uncovered().map(|i| (cell_of(i), i)).collect();
+        sorted.sort_unstable();
+        for &((cy, cx), p) in &sorted {
             let mut m = Moments::default();
             for dy in -1..=1 {
-                for dx in -1..=1 {
-                    if let Some(list) = cells.get(&(cx + dx, cy + dy)) {
-                        for &q in list {
-                            let du = features[q].uv[0] - features[p].uv[0];
-                            let dv = features[q].uv[1] - features[p].uv[1];
-                            let reach = radius(p) + radius(q);
-                            if du * du + dv * dv <= reach * reach {
-                                if let Some(e) = features[q].reprojection_error {
-                                    m.push(e);
-                                }
-                            }
+                let row = cy.saturating_add(dy);
+                let first = (row, cx.saturating_sub(1));
+                let last = (row, cx.saturating_add(1));
+                let start = sorted.partition_point(|(key, _)| *key < first);
+                for &(_, q) in sorted[start..].iter().take_while(|(key, _)| *key <= last) {
+                    let du = features[q].uv[0] - features[p].uv[0];
+                    let dv = features[q].uv[1] - features[p].uv[1];
+                    let reach = radius(p) + radius(q);
+                    if du * du + dv * dv <= reach * reach {
+                        if let Some(e) = features[q].reprojection_error {
+                            m.push(e);
                         }
                     }
                 }
