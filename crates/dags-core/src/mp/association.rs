@@ -196,13 +196,11 @@ impl FeatureGrid {
     pub fn associate(&self, uv: [f32; 2]) -> Association {
         let mut acc = Association::default();
         let (x, y) = (uv[0] * self.inv_cell, uv[1] * self.inv_cell);
-        if !(x >= 0.0 && y >= 0.0) {
+        // trunc(x) < nx ⇔ x < nx for x ≥ 0: bounds in floating point, then plain truncations.
+        if !(x >= 0.0 && y >= 0.0 && x < self.nx as f32 && y < self.ny as f32) {
             return acc;
         }
-        let (cx, cy) = (x as usize, y as usize);
-        if cx >= self.nx || cy >= self.ny {
-            return acc;
-        }
+        let (cx, cy) = (x as u32 as usize, y as u32 as usize);
         let c = cy * self.nx + cx;
         let range = self.starts[c] as usize..self.starts[c + 1] as usize;
         for f in &self.items[range] {

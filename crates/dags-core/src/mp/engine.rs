@@ -106,47 +106,157 @@ pub struct UpdateReport {
     pub features: Vec<FeatureMp>,
 }
 
-/// Observation of one visible Gaussian: raw U, and (M̂, C) when observed.
-#[inline]
-fn observe(
-    cfg: &MpConfig,
-    entropy: &EntropyTable,
-    grid: &FeatureGrid,
-    prior_mp_ins: &impl Fn([f32; 2]) -> Option<f32>,
-    uv: [f32; 2],
-    m_prev: f32,
-) -> (f32, Option<(f32, f32)>) {
-    let t = &cfg.temporal;
-    let a = grid.associate(uv);
-    match a.observation() {
-        Some(m_hat) => {
-            let u = entropy.eval(m_prev) + t.lambda_u * a.mp_variance();
-            let c = geometric_consistency(a.error_std(), t.sigma_c_px);
-            (u, Some((m_hat, c)))
+/// The temporal-update constants of one keyframe, copied out of the config once so that the
+/// per-Gaussian loop keeps them in registers.
+#[derive(Debug, Clone, Copy)]
+struct Temporal {
+    mode: TemporalMode,
+    rho_applies_to_fixed: bool,
+    fixed_alpha: f32,
+    alpha_min: f32,
+    alpha_max: f32,
+    rho: f32,
+    refreshed: bool,
+    lambda_u: f32,
+    sigma_c: f32,
+    u_max: f32,
+}
+
+impl Temporal {
+    fn new(cfg: &MpConfig, refreshed: bool) -> Self {
+        let t = &cfg.temporal;
+        Self {
+            mode: t.mode,
+            rho_applies_to_fixed: t.rho_applies_to_fixed,
+            fixed_alpha: t.fixed_alpha,
+            alpha_min: t.alpha_min,
+            alpha_max: t.alpha_max,
+            rho: cfg.scheduler.rho,
+            refreshed,
+            lambda_u: t.lambda_u,
+            sigma_c: t.sigma_c_px,
+            u_max: cfg.uncertainty_max(),
         }
-        None => {
-            let u = entropy.eval(m_prev);
-            (u, prior_mp_ins(uv).map(|m| (m, 1.0)))
+    }
+
+    /// α' for an observed Gaussian.
+    #[inline]
+    fn rate(&self, u_tilde: f32, consistency: f32) -> f32 {
+        match self.mode {
+            TemporalMode::Instant => 1.0,
+            TemporalMode::Fixed if self.rho_applies_to_fixed => {
+                modulated_alpha(self.fixed_alpha, self.refreshed, self.rho)
+            }
+            TemporalMode::Fixed => self.fixed_alpha,
+            TemporalMode::Adaptive => modulated_alpha(
+                adaptive_alpha(u_tilde, consistency, self.alpha_min, self.alpha_max),
+                self.refreshed,
+                self.rho,
+            ),
         }
     }
 }
 
-/// α' for an observed Gaussian.
-#[inline]
-fn rate(cfg: &MpConfig, u_tilde: f32, consistency: f32, refreshed: bool) -> f32 {
-    let t = &cfg.temporal;
-    let rho = cfg.scheduler.rho;
-    match t.mode {
-        TemporalMode::Instant => 1.0,
-        TemporalMode::Fixed if t.rho_applies_to_fixed => {
-            modulated_alpha(t.fixed_alpha, refreshed, rho)
+/// The observation a featureless visible Gaussian takes from the instance covering it.
+#[derive(Debug, Clone, Copy)]
+struct Semantic<'a> {
+    prior: Option<&'a InstancePrior>,
+    /// Per instance of the prior ([`instance_motion`]).
+    per_instance: &'a [Option<f32>],
+}
+
+impl Semantic<'_> {
+    #[inline]
+    fn at(&self, uv: [f32; 2]) -> Option<f32> {
+        let k = self.prior?.instance_at(uv)?;
+        self.per_instance.get(k).copied().flatten()
+    }
+}
+
+/// Everything the per-Gaussian pass reads besides the state.
+struct Pass<'a> {
+    temporal: Temporal,
+    entropy: &'a EntropyTable,
+    grid: &'a FeatureGrid,
+    semantic: Semantic<'a>,
+    keyframe: u32,
+    /// SPEC's fixed normalisation: update in the same pass.
+    fused: bool,
+    floor: f32,
+}
+
+impl Pass<'_> {
+    /// Observation of one visible Gaussian: raw U, and (M̂, C) when observed.
+    #[inline]
+    fn observe(&self, uv: [f32; 2], m_prev: f32) -> (f32, Option<(f32, f32)>) {
+        let t = &self.temporal;
+        let a = self.grid.associate(uv);
+        match a.observation() {
+            Some(m_hat) => {
+                let u = self.entropy.eval(m_prev) + t.lambda_u * a.mp_variance();
+                let c = geometric_consistency(a.error_std(), t.sigma_c);
+                (u, Some((m_hat, c)))
+            }
+            None => {
+                let u = self.entropy.eval(m_prev);
+                (u, self.semantic.at(uv).map(|m| (m, 1.0)))
+            }
         }
-        TemporalMode::Fixed => t.fixed_alpha,
-        TemporalMode::Adaptive => modulated_alpha(
-            adaptive_alpha(u_tilde, consistency, t.alpha_min, t.alpha_max),
-            refreshed,
-            rho,
-        ),
+    }
+
+    /// Pass 1 over one block of Gaussians: observe (M̂ → last_observation, C → alpha scratch,
+    /// raw U → uncertainty); with SPEC's fixed normalisation also the update and the
+    /// histograms. A function of its own (not a closure) so that the compiler knows the
+    /// state's slices alias nothing else.
+    #[allow(clippy::too_many_arguments)]
+    fn observe_block(
+        &self,
+        m: &mut [f32],
+        obs: &mut [f32],
+        kf: &mut [u32],
+        unc: &mut [f32],
+        alpha: &mut [f32],
+        uv: &[[f32; 2]],
+        vis: &[bool],
+    ) -> BlockTotals {
+        let mut t = BlockTotals::new();
+        let rows = m
+            .iter_mut()
+            .zip(obs.iter_mut())
+            .zip(kf.iter_mut())
+            .zip(unc.iter_mut())
+            .zip(alpha.iter_mut())
+            .zip(uv.iter().zip(vis));
+        for (((((m, obs), kf), unc), alpha), (uv, &vis)) in rows {
+            if !vis {
+                continue;
+            }
+            t.visible += 1;
+            let (u, o) = self.observe(*uv, *m);
+            if self.fused {
+                let u_tilde = normalised_uncertainty(u, self.temporal.u_max);
+                *unc = u_tilde;
+                if let Some((m_hat, c)) = o {
+                    let a = self.temporal.rate(u_tilde, c);
+                    *m = temporal_update(*m, m_hat, a);
+                    *alpha = a;
+                    *obs = m_hat;
+                    *kf = self.keyframe;
+                    t.observed += 1;
+                }
+                t.count_final(*m, u_tilde, self.floor);
+            } else {
+                *unc = u;
+                t.u_range = (t.u_range.0.min(u), t.u_range.1.max(u));
+                if let Some((m_hat, c)) = o {
+                    *alpha = c;
+                    *obs = m_hat;
+                    *kf = self.keyframe;
+                    t.observed += 1;
+                }
+            }
+        }
+        t
     }
 }
 
@@ -288,22 +398,27 @@ pub fn update_with_workspace(
             index,
         });
     }
-    let grid = &*grid;
     let keyframe = state.keyframes;
-    let semantic_at = |uv: [f32; 2]| -> Option<f32> {
-        let k = input.prior?.instance_at(uv)?;
-        per_instance[k]
-    };
-    let refreshed = input.prior_refreshed;
-    let u_max = cfg.uncertainty_max();
     let visible = input.gaussians.visible;
     let uvs = input.gaussians.uv;
     let block = block_len(state.len());
-    // Pass 1: observe (M̂ → last_observation, C → alpha scratch, raw U → uncertainty). With
-    // SPEC's fixed normalisation the update is applied in the same pass, which also histograms
-    // the final M and Ũ for the medians.
-    let fused = cfg.temporal.uncertainty_norm == UncertaintyNorm::SpecMax;
     let floor = cfg.labels.tau_floor;
+    let temporal = Temporal::new(cfg, input.prior_refreshed);
+    let fused = cfg.temporal.uncertainty_norm == UncertaintyNorm::SpecMax;
+    let pass = Pass {
+        temporal,
+        entropy,
+        grid,
+        semantic: Semantic {
+            prior: input.prior,
+            per_instance: &per_instance,
+        },
+        keyframe,
+        fused,
+        floor,
+    };
+
+    // Pass 1 (with SPEC's fixed normalisation the only pass over the state before the labels).
     let mut totals = (
         state.motion_prob.par_chunks_mut(block),
         state.last_observation.par_chunks_mut(block),
@@ -315,44 +430,7 @@ pub fn update_with_workspace(
     )
         .into_par_iter()
         .map(|(m, obs, kf, unc, alpha, uv, vis)| {
-            let mut t = BlockTotals::new();
-            let rows = m
-                .iter_mut()
-                .zip(obs.iter_mut())
-                .zip(kf.iter_mut())
-                .zip(unc.iter_mut())
-                .zip(alpha.iter_mut())
-                .zip(uv.iter().zip(vis));
-            for (((((m, obs), kf), unc), alpha), (uv, &vis)) in rows {
-                if !vis {
-                    continue;
-                }
-                t.visible += 1;
-                let (u, o) = observe(cfg, entropy, grid, &semantic_at, *uv, *m);
-                if fused {
-                    let u_tilde = normalised_uncertainty(u, u_max);
-                    *unc = u_tilde;
-                    if let Some((m_hat, c)) = o {
-                        let a = rate(cfg, u_tilde, c, refreshed);
-                        *m = temporal_update(*m, m_hat, a);
-                        *alpha = a;
-                        *obs = m_hat;
-                        *kf = keyframe;
-                        t.observed += 1;
-                    }
-                    t.count_final(*m, u_tilde, floor);
-                } else {
-                    *unc = u;
-                    t.u_range = (t.u_range.0.min(u), t.u_range.1.max(u));
-                    if let Some((m_hat, c)) = o {
-                        *alpha = c;
-                        *obs = m_hat;
-                        *kf = keyframe;
-                        t.observed += 1;
-                    }
-                }
-            }
-            t
+            pass.observe_block(m, obs, kf, unc, alpha, uv, vis)
         })
         .reduce(BlockTotals::new, BlockTotals::merge);
 
@@ -376,7 +454,7 @@ pub fn update_with_workspace(
                     }
                     unc[i] = minmax_uncertainty(unc[i], lo, hi);
                     if kf[i] == keyframe {
-                        let a = rate(cfg, unc[i], alpha[i], refreshed);
+                        let a = temporal.rate(unc[i], alpha[i]);
                         m[i] = temporal_update(m[i], obs[i], a);
                         alpha[i] = a;
                     }
@@ -413,18 +491,16 @@ pub fn update_with_workspace(
     )
         .into_par_iter()
         .map(|(lab, prev, m, vis)| {
+            // Branch-free (non-short-circuit `&`) so that the loop vectorises.
             let (mut nd, mut nb, mut nf) = (0usize, 0usize, 0usize);
-            for i in 0..m.len() {
-                let new = m[i] > tau;
-                if vis[i] {
-                    nd += usize::from(new);
-                    if prev[i] {
-                        nb += 1;
-                        nf += usize::from(new != lab[i]);
-                    }
-                }
-                lab[i] = new;
-                prev[i] = vis[i];
+            for (((lab, prev), &m), &vis) in lab.iter_mut().zip(prev.iter_mut()).zip(m).zip(vis) {
+                let new = m > tau;
+                let both = vis & *prev;
+                nd += usize::from(vis & new);
+                nb += usize::from(both);
+                nf += usize::from(both & (new != *lab));
+                *lab = new;
+                *prev = vis;
             }
             (nd, nb, nf)
         })

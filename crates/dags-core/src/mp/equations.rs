@@ -78,7 +78,8 @@ impl EntropyTable {
     #[inline]
     pub fn eval(&self, m: f32) -> f32 {
         let x = m.clamp(0.0, 1.0) * Self::INTERVALS as f32;
-        let i = (x as usize).min(Self::INTERVALS - 1);
+        // x ∈ [0, INTERVALS] (NaN → 0, as before): a plain truncation.
+        let i = (x as u32 as usize).min(Self::INTERVALS - 1);
         let f = x - i as f32;
         self.values[i] + f * (self.values[i + 1] - self.values[i])
     }

@@ -17,6 +17,9 @@ use rayon::prelude::*;
 const CHUNK: usize = 1 << 16;
 const ROUNDS: [(u32, u32); 3] = [(21, 11), (10, 11), (0, 10)];
 
+/// Values tested together when copying a median's candidates.
+const RUN: usize = 64;
+
 /// Number of histogram bins over [0, 1].
 pub const BINS: usize = 1024;
 
@@ -130,11 +133,29 @@ fn select_in_bins(
         .zip(scratch.parts.par_iter_mut())
         .for_each(|((v, m), part)| {
             part.clear();
-            // b ∈ [first, last] as one unsigned comparison, false for almost every value.
-            let span = last - first;
-            for (&x, &k) in v.iter().zip(m) {
-                if selected(x, k) & (bin_of(x).wrapping_sub(first) <= span) {
-                    part.push(x);
+            // bin_of(x) ∈ [first, last] ⇔ first ≤ x·BINS < last + 1 (x·BINS is exact, and the
+            // last bin also takes everything above): float comparisons only, tested on short
+            // runs with a vectorisable `|`-fold, and copied from the rare runs with a hit.
+            let lo = first as f32;
+            let hi = if last == BINS - 1 {
+                f32::INFINITY
+            } else {
+                (last + 1) as f32
+            };
+            let scale = BINS as f32;
+            let wanted = |x: f32, k: bool| k & (x * scale >= lo) & (x * scale < hi);
+            for (vr, mr) in v.chunks(RUN).zip(m.chunks(RUN)) {
+                if vr
+                    .iter()
+                    .zip(mr)
+                    .fold(false, |acc, (&x, &k)| acc | wanted(x, k))
+                {
+                    part.extend(
+                        vr.iter()
+                            .zip(mr)
+                            .filter(|(&x, &k)| wanted(x, k))
+                            .map(|(&x, _)| x),
+                    );
                 }
             }
         });

@@ -126,13 +126,12 @@ impl InstancePrior {
         // `f32::floor` on baseline x86-64, is not a libm call: this runs per Gaussian).
         let x = uv[0] + 0.5;
         let y = uv[1] + 0.5;
-        if !(x >= 0.0 && y >= 0.0) {
+        // Bounds in floating point (trunc(x) < w ⇔ x < w for x ≥ 0), so that the conversions
+        // below are plain truncations of in-range values.
+        if !(x >= 0.0 && y >= 0.0 && x < self.width as f32 && y < self.height as f32) {
             return None;
         }
-        let (x, y) = (x as usize, y as usize);
-        if x >= self.width || y >= self.height {
-            return None;
-        }
+        let (x, y) = (x as u32 as usize, y as u32 as usize);
         let d = self.dense[y * self.width + x];
         (d != 0).then(|| d as usize - 1)
     }
