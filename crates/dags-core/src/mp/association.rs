@@ -34,6 +34,9 @@ pub struct FeatureGrid {
     inv_cell: f32,
     nx: usize,
     ny: usize,
+    /// nx, ny as floats (the per-Gaussian bounds test).
+    nx_f: f32,
+    ny_f: f32,
     /// Cell c's features are `items[starts[c]..starts[c + 1]]`.
     starts: Vec<u32>,
     items: Vec<AssociatedFeature>,
@@ -180,6 +183,8 @@ impl FeatureGrid {
         self.inv_cell = 1.0 / cell;
         self.nx = nx;
         self.ny = ny;
+        self.nx_f = nx as f32;
+        self.ny_f = ny as f32;
     }
 
     /// Number of feature copies stored (for diagnostics).
@@ -197,7 +202,7 @@ impl FeatureGrid {
         let mut acc = Association::default();
         let (x, y) = (uv[0] * self.inv_cell, uv[1] * self.inv_cell);
         // trunc(x) < nx ⇔ x < nx for x ≥ 0: bounds in floating point, then plain truncations.
-        if !(x >= 0.0 && y >= 0.0 && x < self.nx as f32 && y < self.ny as f32) {
+        if !(x >= 0.0 && y >= 0.0 && x < self.nx_f && y < self.ny_f) {
             return acc;
         }
         let (cx, cy) = (x as u32 as usize, y as u32 as usize);

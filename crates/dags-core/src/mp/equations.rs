@@ -62,16 +62,18 @@ pub fn binary_entropy(m: f32, eps: f32) -> f32 {
 /// million Gaussians would otherwise spend most of its time in two logarithms.
 #[derive(Debug, Clone)]
 pub struct EntropyTable {
-    values: Vec<f32>,
+    /// A fixed-size array, so that indices clamped below `INTERVALS` need no bounds check.
+    values: Box<[f32; Self::INTERVALS + 1]>,
 }
 
 impl EntropyTable {
     const INTERVALS: usize = 16384;
 
     pub fn new(eps: f32) -> Self {
-        let values = (0..=Self::INTERVALS)
-            .map(|i| binary_entropy(i as f32 / Self::INTERVALS as f32, eps))
-            .collect();
+        let mut values = Box::new([0.0; Self::INTERVALS + 1]);
+        for (i, v) in values.iter_mut().enumerate() {
+            *v = binary_entropy(i as f32 / Self::INTERVALS as f32, eps);
+        }
         Self { values }
     }
 

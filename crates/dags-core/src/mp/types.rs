@@ -33,6 +33,9 @@ pub struct InstanceInfo {
 pub struct InstancePrior {
     width: usize,
     height: usize,
+    /// width, height as floats (the per-Gaussian bounds test).
+    width_f: f32,
+    height_f: f32,
     /// Per pixel: 0 outside every mask, else 1 + index into `instances`.
     dense: Vec<u16>,
     instances: Vec<(u16, InstanceInfo)>,
@@ -101,6 +104,8 @@ impl InstancePrior {
         Ok(Self {
             width,
             height,
+            width_f: width as f32,
+            height_f: height as f32,
             dense,
             instances,
         })
@@ -128,7 +133,7 @@ impl InstancePrior {
         let y = uv[1] + 0.5;
         // Bounds in floating point (trunc(x) < w ⇔ x < w for x ≥ 0), so that the conversions
         // below are plain truncations of in-range values.
-        if !(x >= 0.0 && y >= 0.0 && x < self.width as f32 && y < self.height as f32) {
+        if !(x >= 0.0 && y >= 0.0 && x < self.width_f && y < self.height_f) {
             return None;
         }
         let (x, y) = (x as u32 as usize, y as u32 as usize);
