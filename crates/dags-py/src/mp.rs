@@ -4,7 +4,7 @@
 
 use dags_core::mp::{
     self, FeatureObservation, GaussianViews, InstanceInfo, InstancePrior, KeyframeInput, MpConfig,
-    MpState, Scheduler,
+    MpState, MpWorkspace, Scheduler,
 };
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyKeyError, PyValueError};
@@ -176,6 +176,8 @@ impl PyMpConfig {
 pub struct PyMpEngine {
     config: MpConfig,
     state: MpState,
+    /// Scratch memory reused across updates (no effect on results).
+    workspace: MpWorkspace,
 }
 
 fn f32_pairs(name: &str, a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<[f32; 2]>> {
@@ -195,6 +197,7 @@ impl PyMpEngine {
         Self {
             config: config.inner,
             state,
+            workspace: MpWorkspace::new(),
         }
     }
 
@@ -279,9 +282,10 @@ impl PyMpEngine {
         };
         let config = &self.config;
         let state = &mut self.state;
+        let workspace = &mut self.workspace;
         let report = py
             .detach(|| {
-                mp::update(
+                mp::update_with_workspace(
                     config,
                     state,
                     &KeyframeInput {
@@ -295,6 +299,7 @@ impl PyMpEngine {
                             visible: &visible,
                         },
                     },
+                    workspace,
                 )
             })
             .map_err(to_py)?;
