@@ -9,6 +9,9 @@
 //!   ([`super::observation::instance_motion`]: SPEC's MP_ins with K = 0, or the proposed
 //!   instance-level fusion) and keeps its state when no instance covers its pixel.
 //! - Var({M_p}) and σ_e,G are population statistics of N(G); both are 0 for an empty N(G).
+//!   The consistency C of a featureless Gaussian's instance-fused observation is that of the
+//!   features it is built from, exp(−σ_e,k / σ_c) of its instance
+//!   ([`super::observation::instance_consistency`]; 1 under SPEC's MP_ins rule).
 //! - Ũ is computed for every visible Gaussian (from M_{t−1}), also when it is not observed, so
 //!   that Ū is a median over all of V^t.
 //! - Labels M > τ are refreshed for every Gaussian with the keyframe's τ.
@@ -30,7 +33,9 @@ use super::equations::{
 use super::median::{
     add_histogram, bin_of, masked_median_from_histogram, Histogram, MedianScratch, BINS,
 };
-use super::observation::{feature_motion, instance_motion, validate_features, FeatureMp};
+use super::observation::{
+    feature_motion, instance_consistency, instance_motion, validate_features, FeatureMp,
+};
 use super::types::{FeatureObservation, GaussianViews, InstancePrior, MpState};
 use crate::error::{CoreError, CoreResult};
 
@@ -161,15 +166,18 @@ impl Temporal {
 #[derive(Debug, Clone, Copy)]
 struct Semantic<'a> {
     prior: Option<&'a InstancePrior>,
-    /// Per instance of the prior ([`instance_motion`]).
-    per_instance: &'a [Option<f32>],
+    /// Per instance of the prior: M̂ ([`instance_motion`]) and C ([`instance_consistency`]).
+    motion: &'a [Option<f32>],
+    consistency: &'a [f32],
 }
 
 impl Semantic<'_> {
+    /// (M̂, C) at the projected mean, `None` without an observation.
     #[inline]
-    fn at(&self, uv: [f32; 2]) -> Option<f32> {
+    fn at(&self, uv: [f32; 2]) -> Option<(f32, f32)> {
         let k = self.prior?.instance_at(uv)?;
-        self.per_instance.get(k).copied().flatten()
+        let m = self.motion.get(k).copied().flatten()?;
+        Some((m, self.consistency.get(k).copied().unwrap_or(1.0)))
     }
 }
 
@@ -199,7 +207,7 @@ impl Pass<'_> {
             }
             None => {
                 let u = self.entropy.eval(m_prev);
-                (u, self.semantic.at(uv).map(|m| (m, 1.0)))
+                (u, self.semantic.at(uv))
             }
         }
     }
@@ -388,7 +396,10 @@ pub fn update_with_workspace(
                 input.features,
                 &features,
             );
-            let per_instance = instance_motion(cfg, input.features, &features, input.prior);
+            let per_instance = (
+                instance_motion(cfg, input.features, &features, input.prior),
+                instance_consistency(cfg, input.features, &features, input.prior),
+            );
             (features, per_instance)
         },
     );
@@ -411,7 +422,8 @@ pub fn update_with_workspace(
         grid,
         semantic: Semantic {
             prior: input.prior,
-            per_instance: &per_instance,
+            motion: &per_instance.0,
+            consistency: &per_instance.1,
         },
         keyframe,
         fused,

@@ -16,7 +16,9 @@
 //!   ablation it is not used at all.
 
 use super::config::{FeaturelessRule, FusionMode, MpConfig};
-use super::equations::{error_upper_bound, fused_mp, fusion_gain, geo_reliability, mp_geo};
+use super::equations::{
+    error_upper_bound, fused_mp, fusion_gain, geo_reliability, geometric_consistency, mp_geo,
+};
 use super::types::{FeatureObservation, InstancePrior};
 use crate::error::{CoreError, CoreResult};
 
@@ -228,6 +230,40 @@ pub fn feature_motion(
                 m: fused_mp(mp_ins, mp_geo_v.unwrap_or(0.0), gain),
                 used,
             }
+        })
+        .collect()
+}
+
+/// The geometric consistency C of the observation a featureless Gaussian takes inside each
+/// instance (index = instance), for its adaptive rate α (Eq. alpha_rule).
+///
+/// With [`FeaturelessRule::InstanceFused`] that observation is built from the instance's
+/// feature errors, so its consistency is theirs: C_k = exp(−σ_e,k / σ_c) with the instance's
+/// population std of e (1 when none of its features has an error). With SPEC's
+/// [`FeaturelessRule::MpIns`] the observation carries no geometric cue and C = 1.
+pub fn instance_consistency(
+    cfg: &MpConfig,
+    features: &[FeatureObservation],
+    mps: &[FeatureMp],
+    prior: Option<&InstancePrior>,
+) -> Vec<f32> {
+    let Some(prior) = prior else {
+        return Vec::new();
+    };
+    let mut moments = vec![Moments::default(); prior.instances().len()];
+    if cfg.featureless == FeaturelessRule::InstanceFused {
+        for (f, mp) in features.iter().zip(mps) {
+            if let (Some(k), Some(e)) = (mp.instance, f.reprojection_error) {
+                moments[k].push(e);
+            }
+        }
+    }
+    moments
+        .iter()
+        .map(|m| {
+            m.mean_std().map_or(1.0, |(_, std)| {
+                geometric_consistency(std, cfg.temporal.sigma_c_px)
+            })
         })
         .collect()
 }
@@ -446,6 +482,30 @@ mod tests {
         cfg.fusion = FusionMode::GeoOnly;
         assert_eq!(instance_motion(&cfg, &f, &mps, Some(&p)), vec![None, None]);
         assert!(instance_motion(&cfg, &f, &mps, None).is_empty());
+    }
+
+    #[test]
+    fn featureless_observation_consistency_c() {
+        // Balloon errors 4 and 5: σ_e,k = 0.5 → C_k = e^−0.5 (σ_c = 1); the person has no
+        // error → C = 1. SPEC's MP_ins rule carries no geometry: C = 1 everywhere.
+        let mut cfg = MpConfig::default();
+        let f = [
+            feat(11.0, 1.0, Some(4.0)),
+            feat(13.0, 8.0, Some(5.0)),
+            feat(2.0, 2.0, None),
+        ];
+        let p = prior();
+        let mps = feature_motion(&cfg, &f, Some(&p));
+        let c = instance_consistency(&cfg, &f, &mps, Some(&p));
+        assert_eq!(c.len(), 2);
+        assert_eq!(c[0], 1.0);
+        assert_abs_diff_eq!(c[1], (-0.5f32).exp(), epsilon = 1e-6);
+        cfg.featureless = FeaturelessRule::MpIns;
+        assert_eq!(
+            instance_consistency(&cfg, &f, &mps, Some(&p)),
+            vec![1.0, 1.0]
+        );
+        assert!(instance_consistency(&cfg, &f, &mps, None).is_empty());
     }
 
     #[test]

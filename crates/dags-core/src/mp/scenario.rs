@@ -413,7 +413,8 @@ const SEEDS: [u64; 3] = [1, 2, 3];
 
 #[test]
 fn scenario_temporal_ablation_orders_flips_and_accuracy() {
-    for seed in SEEDS {
+    // Eight seeds (not only SEEDS) so that the strict accuracy order is not one seed's luck.
+    for seed in 1..=8 {
         let run = |m| simulate(&with(SchedulerPolicy::Always, m), seed);
         let instant = run(TemporalMode::Instant);
         let fixed = run(TemporalMode::Fixed);
@@ -421,9 +422,7 @@ fn scenario_temporal_ablation_orders_flips_and_accuracy() {
         eprintln!("seed {seed}: instant {instant:?}\n fixed {fixed:?}\n adaptive {adaptive:?}");
         assert!(adaptive.flips < fixed.flips, "seed {seed}");
         assert!(fixed.flips < instant.flips, "seed {seed}");
-        // Adaptive and fixed α label about equally well here (|Δ| ≈ 0.1 pp either way across
-        // seeds): "at least theirs" is asserted up to 0.5 pp; instant is clearly worse.
-        assert!(adaptive.accuracy >= fixed.accuracy - 0.005, "seed {seed}");
+        assert!(adaptive.accuracy >= fixed.accuracy, "seed {seed}");
         assert!(adaptive.accuracy >= instant.accuracy, "seed {seed}");
     }
 }
