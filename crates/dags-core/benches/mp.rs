@@ -5,7 +5,8 @@
 //!
 //! Layouts: `raster` stores Gaussians in the order mapping creates them (back-projected pixels
 //! in raster order, SPEC's "SLAM-like" scenes, sub-pixel jitter); `shuffled` is the same set in
-//! random order, the cache worst case.
+//! random order, the cache worst case. Updates go through `update_with_workspace` with one
+//! `MpWorkspace` kept across iterations, as the owner of the state (mapping) would.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 #[path = "common/mp_scene.rs"]
