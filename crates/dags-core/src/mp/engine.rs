@@ -15,7 +15,6 @@
 //! - Ũ is computed for every visible Gaussian (from M_{t−1}), also when it is not observed, so
 //!   that Ū is a median over all of V^t.
 //! - Labels M > τ are refreshed for every Gaussian with the keyframe's τ.
-
 //!
 //! Speed (issue #6: 1M Gaussians in ≤ 20 ms on 2 cores): the Gaussians are processed in a few
 //! large blocks per thread; one pass observes, updates and histograms M and Ũ for the medians
