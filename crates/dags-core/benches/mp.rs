@@ -5,13 +5,14 @@
 //!
 //! Layouts: `raster` stores Gaussians in the order mapping creates them (back-projected pixels
 //! in raster order, SPEC's "SLAM-like" scenes, sub-pixel jitter); `shuffled` is the same set in
-//! random order, the cache worst case.
+//! random order, the cache worst case. Updates go through `update_with_workspace` with one
+//! `MpWorkspace` kept across iterations, as the owner of the state (mapping) would.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 #[path = "common/mp_scene.rs"]
 mod mp_scene;
 
-use dags_core::mp::{update, GaussianViews, KeyframeInput, MpConfig};
+use dags_core::mp::{update_with_workspace, GaussianViews, KeyframeInput, MpConfig, MpWorkspace};
 use mp_scene::{gaussians, keyframe, H, W};
 use rand::SeedableRng;
 
@@ -29,6 +30,7 @@ fn bench_update(c: &mut Criterion) {
     ] {
         let (uv, mut state) = gaussians(&cfg, n, layout, &mut rng);
         let visible = vec![true; n];
+        let mut workspace = MpWorkspace::new();
         let input = KeyframeInput {
             image_width: W,
             image_height: H,
@@ -41,7 +43,7 @@ fn bench_update(c: &mut Criterion) {
             },
         };
         group.bench_function(format!("{n}_gaussians_1500_features_{layout}"), |b| {
-            b.iter(|| update(&cfg, &mut state, &input).unwrap())
+            b.iter(|| update_with_workspace(&cfg, &mut state, &input, &mut workspace).unwrap())
         });
     }
     group.finish();

@@ -16,7 +16,9 @@
 //!   ablation it is not used at all.
 
 use super::config::{FeaturelessRule, FusionMode, MpConfig};
-use super::equations::{error_upper_bound, fused_mp, fusion_gain, geo_reliability, mp_geo};
+use super::equations::{
+    error_upper_bound, fused_mp, fusion_gain, geo_reliability, geometric_consistency, mp_geo,
+};
 use super::types::{FeatureObservation, InstancePrior};
 use crate::error::{CoreError, CoreResult};
 
@@ -110,45 +112,51 @@ fn group_moments(
     let instance_stats: Vec<_> = per_instance.iter().map(Moments::mean_std).collect();
 
     // Neighbourhood statistics for uncovered features with e, through a uniform grid whose cell
-    // is the largest possible pair distance 2·r_max.
-    let uncovered: Vec<usize> = (0..features.len())
-        .filter(|&i| instance[i].is_none() && features[i].reprojection_error.is_some())
-        .collect();
-    let radius = |i: usize| cfg.level_radius(features[i].level).0;
+    // is the largest possible pair distance 2·r_max. The occupied cells are found by sorting the
+    // features by (cell row, cell column, index): the three cells of one row of p's 3×3
+    // neighbourhood are then one contiguous run (visited in the same order as cell by cell).
+    let radii = cfg.level_radii();
+    let radius = |i: usize| {
+        let level = features[i].level;
+        radii
+            .get(usize::from(level))
+            .map_or_else(|| cfg.level_radius(level).0, |r| r.0)
+    };
     let mut neighbourhood = vec![None; features.len()];
-    if !uncovered.is_empty() {
+    let uncovered = || {
+        (0..features.len())
+            .filter(|&i| instance[i].is_none() && features[i].reprojection_error.is_some())
+    };
+    if uncovered().next().is_some() {
         let r_max = cfg.level_radius(cfg.association.num_levels - 1).0;
         let cell = 2.0 * r_max;
         let (mut x0, mut y0) = (f32::INFINITY, f32::INFINITY);
-        for &i in &uncovered {
+        for i in uncovered() {
             x0 = x0.min(features[i].uv[0]);
             y0 = y0.min(features[i].uv[1]);
         }
         let cell_of = |i: usize| {
             (
-                ((features[i].uv[0] - x0) / cell) as i64,
                 ((features[i].uv[1] - y0) / cell) as i64,
+                ((features[i].uv[0] - x0) / cell) as i64,
             )
         };
-        let mut cells: std::collections::HashMap<(i64, i64), Vec<usize>> = Default::default();
-        for &i in &uncovered {
-            cells.entry(cell_of(i)).or_default().push(i);
-        }
-        for &p in &uncovered {
-            let (cx, cy) = cell_of(p);
+        let mut sorted: Vec<((i64, i64), usize)> = uncovered().map(|i| (cell_of(i), i)).collect();
+        sorted.sort_unstable();
+        for &((cy, cx), p) in &sorted {
             let mut m = Moments::default();
             for dy in -1..=1 {
-                for dx in -1..=1 {
-                    if let Some(list) = cells.get(&(cx + dx, cy + dy)) {
-                        for &q in list {
-                            let du = features[q].uv[0] - features[p].uv[0];
-                            let dv = features[q].uv[1] - features[p].uv[1];
-                            let reach = radius(p) + radius(q);
-                            if du * du + dv * dv <= reach * reach {
-                                if let Some(e) = features[q].reprojection_error {
-                                    m.push(e);
-                                }
-                            }
+                let row = cy.saturating_add(dy);
+                let first = (row, cx.saturating_sub(1));
+                let last = (row, cx.saturating_add(1));
+                let start = sorted.partition_point(|(key, _)| *key < first);
+                for &(_, q) in sorted[start..].iter().take_while(|(key, _)| *key <= last) {
+                    let du = features[q].uv[0] - features[p].uv[0];
+                    let dv = features[q].uv[1] - features[p].uv[1];
+                    let reach = radius(p) + radius(q);
+                    if du * du + dv * dv <= reach * reach {
+                        if let Some(e) = features[q].reprojection_error {
+                            m.push(e);
                         }
                     }
                 }
@@ -222,6 +230,40 @@ pub fn feature_motion(
                 m: fused_mp(mp_ins, mp_geo_v.unwrap_or(0.0), gain),
                 used,
             }
+        })
+        .collect()
+}
+
+/// The geometric consistency C of the observation a featureless Gaussian takes inside each
+/// instance (index = instance), for its adaptive rate α (Eq. alpha_rule).
+///
+/// With [`FeaturelessRule::InstanceFused`] that observation is built from the instance's
+/// feature errors, so its consistency is theirs: C_k = exp(−σ_e,k / σ_c) with the instance's
+/// population std of e (1 when none of its features has an error). With SPEC's
+/// [`FeaturelessRule::MpIns`] the observation carries no geometric cue and C = 1.
+pub fn instance_consistency(
+    cfg: &MpConfig,
+    features: &[FeatureObservation],
+    mps: &[FeatureMp],
+    prior: Option<&InstancePrior>,
+) -> Vec<f32> {
+    let Some(prior) = prior else {
+        return Vec::new();
+    };
+    let mut moments = vec![Moments::default(); prior.instances().len()];
+    if cfg.featureless == FeaturelessRule::InstanceFused {
+        for (f, mp) in features.iter().zip(mps) {
+            if let (Some(k), Some(e)) = (mp.instance, f.reprojection_error) {
+                moments[k].push(e);
+            }
+        }
+    }
+    moments
+        .iter()
+        .map(|m| {
+            m.mean_std().map_or(1.0, |(_, std)| {
+                geometric_consistency(std, cfg.temporal.sigma_c_px)
+            })
         })
         .collect()
 }
@@ -440,6 +482,30 @@ mod tests {
         cfg.fusion = FusionMode::GeoOnly;
         assert_eq!(instance_motion(&cfg, &f, &mps, Some(&p)), vec![None, None]);
         assert!(instance_motion(&cfg, &f, &mps, None).is_empty());
+    }
+
+    #[test]
+    fn featureless_observation_consistency_c() {
+        // Balloon errors 4 and 5: σ_e,k = 0.5 → C_k = e^−0.5 (σ_c = 1); the person has no
+        // error → C = 1. SPEC's MP_ins rule carries no geometry: C = 1 everywhere.
+        let mut cfg = MpConfig::default();
+        let f = [
+            feat(11.0, 1.0, Some(4.0)),
+            feat(13.0, 8.0, Some(5.0)),
+            feat(2.0, 2.0, None),
+        ];
+        let p = prior();
+        let mps = feature_motion(&cfg, &f, Some(&p));
+        let c = instance_consistency(&cfg, &f, &mps, Some(&p));
+        assert_eq!(c.len(), 2);
+        assert_eq!(c[0], 1.0);
+        assert_abs_diff_eq!(c[1], (-0.5f32).exp(), epsilon = 1e-6);
+        cfg.featureless = FeaturelessRule::MpIns;
+        assert_eq!(
+            instance_consistency(&cfg, &f, &mps, Some(&p)),
+            vec![1.0, 1.0]
+        );
+        assert!(instance_consistency(&cfg, &f, &mps, None).is_empty());
     }
 
     #[test]
