@@ -5,8 +5,11 @@ Runs the Rust tracker (through the binding) on:
   * ``walking_xyz`` with ``--gt-masks`` and with no prior                target <= 1.5 cm, >= 2x
   * ``walking_rpy`` with ``--gt-masks``                                  target: no track loss
 ATE by the TUM protocol (``dags_slam.eval.ate``: 0.02 s association, SE(3) alignment, RMSE).
+Also, per frame, the share of the tracker's ORB keypoints, of its correspondences and of its pose
+inliers that lie on dynamic pixels (``dynamic/<stem>.png``); mean and max are reported.
 
     PYTHONPATH=python python benches/tracking_ate.py [--frames 300] [--data /tmp/tracking_ate]
+        [--seeds 0 1 2] [--only walking_xyz] [--json results.json]
 
 Sequences are generated into ``--data`` when missing (about 0.6 s per frame) and reused.
 """
@@ -19,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from dags_slam.datasets import open_sequence
@@ -45,6 +49,34 @@ def sequence_dir(data: Path, preset: str, frames: int, seed: int) -> Path:
     return out
 
 
+def dynamic_shares(root: Path, seq, stats: list[dict]) -> dict:
+    """Per-frame share of keypoints / correspondences / inliers on dynamic pixels."""
+    rows = {"keypoints": [], "correspondences": [], "inliers": []}
+    for index, s in enumerate(stats[1:], start=1):
+        dyn = cv2.imread(str(root / "dynamic" / f"{seq[index].stem}.png"), cv2.IMREAD_UNCHANGED)
+        if dyn is None:
+            return {}
+
+        def share(uv, select=None, dyn=dyn):
+            uv = np.asarray(uv, float).reshape(-1, 2)
+            if select is not None:
+                uv = uv[np.asarray(select, bool)]
+            if not len(uv):
+                return 0.0
+            u = np.clip(np.round(uv[:, 0]).astype(int), 0, dyn.shape[1] - 1)
+            v = np.clip(np.round(uv[:, 1]).astype(int), 0, dyn.shape[0] - 1)
+            return float(np.mean(dyn[v, u] > 0))
+
+        rows["keypoints"].append(share(s["keypoints"]))
+        rows["correspondences"].append(share(s["correspondence_uv"]))
+        rows["inliers"].append(share(s["correspondence_uv"], s["correspondence_inlier"]))
+    out = {}
+    for key, values in rows.items():
+        out[f"dyn_{key}_mean_pct"] = round(100 * float(np.mean(values)), 2) if values else 0.0
+        out[f"dyn_{key}_max_pct"] = round(100 * float(np.max(values)), 2) if values else 0.0
+    return out
+
+
 def run_one(root: Path, gt_masks: bool, settings) -> dict:
     seq = open_sequence(root)
     segmenter = make_segmenter(gt_masks=True, sequence_dir=root) if gt_masks else None
@@ -68,13 +100,14 @@ def run_one(root: Path, gt_masks: bool, settings) -> dict:
         "mean_R_t": float(np.mean([s["inconsistency"] for s in run.stats[1:]])),
         **{k: round(v, 2) for k, v in timing.items()},
         "wall_s": round(run.wall_s, 1),
+        **dynamic_shares(root, seq, run.stats),
     }
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=300)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--data", type=Path, default=Path("/tmp/tracking_ate"))
     parser.add_argument("--config", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
@@ -83,33 +116,46 @@ def main() -> int:
     settings = load_config(args.config)
     only = set(args.only.split(",")) if args.only else None
     results = {}
-    for preset, gt_masks in RUNS:
-        if only and preset not in only:
-            continue
-        root = sequence_dir(args.data, preset, args.frames, args.seed)
-        key = f"{preset} {'--gt-masks' if gt_masks else 'no prior'}"
-        results[key] = run_one(root, gt_masks, settings)
-        r = results[key]
-        print(
-            f"{key:28s} ATE {r['ate_rmse_cm']:6.2f} cm (std {r['ate_std_cm']:.2f}, max "
-            f"{r['ate_max_cm']:.2f})  lost {r['lost']:3d}  recovered {r['recovered']:3d}  "
-            f"KF {r['keyframes']:3d}  inliers {r['mean_inliers']:5.0f}  R_t {r['mean_R_t']:.2f}  "
-            f"{r['total_ms']:.1f} ms/frame (feat {r['features_ms']:.1f}, match "
-            f"{r['matching_ms']:.1f}, pose {r['pose_ms']:.1f})",
-            flush=True,
-        )
-    checks = []
-    if "static no prior" in results:
-        checks.append(("static ATE <= 1.0 cm", results["static no prior"]["ate_rmse_cm"] <= 1.0))
-    if "walking_xyz --gt-masks" in results and "walking_xyz no prior" in results:
-        with_prior = results["walking_xyz --gt-masks"]["ate_rmse_cm"]
-        without = results["walking_xyz no prior"]["ate_rmse_cm"]
-        checks.append(("walking_xyz --gt-masks ATE <= 1.5 cm", with_prior <= 1.5))
-        checks.append(("walking_xyz no prior >= 2x --gt-masks", without >= 2 * with_prior))
-    if "walking_rpy --gt-masks" in results:
-        checks.append(("walking_rpy no track loss", results["walking_rpy --gt-masks"]["lost"] == 0))
-    for name, ok in checks:
-        print(f"{'PASS' if ok else 'MISS'}  {name}")
+    for seed in args.seeds:
+        for preset, gt_masks in RUNS:
+            if only and preset not in only:
+                continue
+            root = sequence_dir(args.data, preset, args.frames, seed)
+            key = f"{preset} {'--gt-masks' if gt_masks else 'no prior'} seed {seed}"
+            results[key] = r = run_one(root, gt_masks, settings)
+            shares = ""
+            if "dyn_keypoints_mean_pct" in r:
+                shares = "  on dynamic px (mean/max %):" + "".join(
+                    f" {name} {r[f'dyn_{key_}_mean_pct']:.1f}/{r[f'dyn_{key_}_max_pct']:.1f}"
+                    for name, key_ in (("keypoints", "keypoints"),
+                                       ("corrs", "correspondences"), ("inliers", "inliers"))
+                )
+            print(
+                f"{key:35s} ATE {r['ate_rmse_cm']:6.2f} cm (std {r['ate_std_cm']:.2f}, max "
+                f"{r['ate_max_cm']:.2f})  lost {r['lost']:3d}  recovered {r['recovered']:3d}  "
+                f"KF {r['keyframes']:3d}  inliers {r['mean_inliers']:5.0f}  R_t "
+                f"{r['mean_R_t']:.2f}  {r['total_ms']:.1f} ms/frame (feat "
+                f"{r['features_ms']:.1f}, match {r['matching_ms']:.1f}, pose "
+                f"{r['pose_ms']:.1f}){shares}",
+                flush=True,
+            )
+        checks = []
+
+        def get(key, seed=seed):
+            return results.get(f"{key} seed {seed}")
+
+        if get("static no prior"):
+            checks.append(("static ATE <= 1.0 cm", get("static no prior")["ate_rmse_cm"] <= 1.0))
+        if get("walking_xyz --gt-masks") and get("walking_xyz no prior"):
+            with_prior = get("walking_xyz --gt-masks")["ate_rmse_cm"]
+            without = get("walking_xyz no prior")["ate_rmse_cm"]
+            checks.append(("walking_xyz --gt-masks ATE <= 1.5 cm", with_prior <= 1.5))
+            checks.append((f"walking_xyz no prior >= 2x --gt-masks (ratio "
+                           f"{without / max(with_prior, 1e-9):.2f})", without >= 2 * with_prior))
+        if get("walking_rpy --gt-masks"):
+            checks.append(("walking_rpy no track loss", get("walking_rpy --gt-masks")["lost"] == 0))
+        for name, ok in checks:
+            print(f"seed {seed}: {'PASS' if ok else 'MISS'}  {name}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     return 0

@@ -191,6 +191,15 @@ impl PyTracker {
         d.set_item("matching_ms", result.matching_ms)?;
         d.set_item("pose_ms", result.pose_ms)?;
         d.set_item("total_ms", result.total_ms)?;
+        let uv_array = |rows: &[[f32; 2]]| {
+            Array2::from_shape_fn((rows.len(), 2), |(i, j)| rows[i][j]).into_pyarray(py)
+        };
+        d.set_item("keypoints", uv_array(&result.keypoints))?;
+        d.set_item("correspondence_uv", uv_array(&result.correspondence_uv))?;
+        d.set_item(
+            "correspondence_inlier",
+            result.correspondence_inlier.clone().into_pyarray(py),
+        )?;
         Ok(d)
     }
 

@@ -49,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
     if args.stats is not None:
         with open(args.stats, "w") as fh:
             for s in run_.stats:
-                row = {k: v for k, v in s.items() if k not in ("camera_from_world",
-                                                             "world_from_camera")}
+                # Scalars only: the poses are in the trajectory, the keypoint arrays too big.
+                row = {k: v for k, v in s.items() if not hasattr(v, "shape")}
                 fh.write(json.dumps(row) + "\n")
     states = run_.states
     timing = run_.timing_ms()

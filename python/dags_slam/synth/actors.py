@@ -190,8 +190,8 @@ class Person(Actor):
         skin = [(224, 172, 140), (198, 134, 96), (141, 85, 54), (240, 200, 170)][
             int(rng.integers(4))
         ]
-        self.shirt = tex.fabric(rng, size_m=0.8)
-        self.pants = tex.fabric(rng, colour=tex.random_colour(rng, 20, 140), pattern="plain")
+        self.shirt = tex.clothing(rng)
+        self.pants = tex.clothing(rng, colour=tex.random_colour(rng, 20, 140), trousers=True)
         self.skin = tex.plain(skin, rng, strength=0.08)
         self.shoes = tex.plain((25, 22, 20), rng, strength=0.3)
         self.head = self._head_texture(rng, skin, self.scale)

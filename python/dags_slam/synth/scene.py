@@ -1,10 +1,12 @@
 """The synthetic indoor scene: room layout around a trajectory, actors, and per-frame rendering.
 
 ``build_layout`` lays a textured room out around the camera trajectory (scene frame: z up, x the
-mean viewing direction): the front wall ~3 m ahead of the front-most camera position, side walls at
-least 1.6 m to the side, a desk with a monitor and two chairs, shelves with books, a cabinet,
+mean viewing direction): the front wall ~3.5 m ahead of the front-most camera position, side walls
+at least 1.6 m to the side, a desk ~2.15 m ahead (as in TUM fr3's office sequences, with room
+to walk between camera and desk) with a monitor and two chairs, shelves with books, a cabinet,
 cardboard boxes, a plant; posters on every wall. ``build_actors`` gives each preset its movers with
-behaviour scripts on the free floor in front of the camera.
+behaviour scripts on the free floor in front of the camera, mostly 0.9–2.8 m from it (TUM fr3
+walking_*: the people walk 1–2 m in front of the hand-held camera, between it and the desk).
 
 ``SyntheticScene.render`` ray-casts the static scene once, then the actors into the same z-buffer,
 so the actor-free (``static``) render is exactly the normal render outside the instance masks.
@@ -113,7 +115,7 @@ def build_layout(cam_positions: np.ndarray, rng: np.random.Generator) -> Layout:
     cmin, cmax = cam_positions.min(axis=0), cam_positions.max(axis=0)
     front = float(cmax[0])
     lo = np.array([cmin[0] - 1.6, min(cmin[1] - 1.6, -2.4), 0.0])
-    hi = np.array([front + 3.0, max(cmax[1] + 1.6, 2.4), max(2.7, cmax[2] + 0.7)])
+    hi = np.array([front + 3.5, max(cmax[1] + 1.6, 2.4), max(2.7, cmax[2] + 0.7)])
     width = hi - lo
     walls = [
         tex.wall(rng, width[1], width[2]),  # -x (back)
@@ -134,9 +136,10 @@ def build_layout(cam_positions: np.ndarray, rng: np.random.Generator) -> Layout:
             xy = (corners @ prim.rotation.T)[:, :2] + prim.centre[:2]
             footprints.append((xy.min(axis=0), xy.max(axis=0)))
 
-    # Desk with monitor, keyboard and a pile of books, ~1.65 m ahead of the front-most camera.
+    # Desk with monitor, keyboard and a pile of books, ~2.15 m ahead of the front-most camera:
+    # the 0.8 m of free floor before it is where the people walk (TUM fr3 walking_*).
     wood = tex.wood(rng)
-    desk_x = front + 1.65 + rng.uniform(-0.1, 0.1)
+    desk_x = front + 2.15 + rng.uniform(-0.1, 0.1)
     desk_y = rng.uniform(-0.2, 0.2)
     add("desk_top", _box((desk_x, desk_y, 0.73), (0.35, 0.8, 0.02), wood))
     for sx in (-1, 1):
@@ -218,7 +221,9 @@ def _random_free_point(layout: Layout, rng, near: Optional[np.ndarray] = None,
     for _ in range(400):
         if rng.random() < in_view:
             angle = rng.uniform(-0.45, 0.45)  # ~ the fr3 camera's horizontal half-FOV (0.53 rad)
-            dist = rng.uniform(1.1, 3.4)
+            # TUM fr3 walking_*: the people walk 1-2 m ahead of the camera, between it and the
+            # desk, now and then past its ends or behind it.
+            dist = rng.uniform(0.9, 2.8)
             p = eye + dist * np.array([np.cos(angle), np.sin(angle)])
         else:
             p = np.array([rng.uniform(layout.front + 0.5, hi[0] - 0.4),

@@ -230,6 +230,59 @@ def fabric(rng: np.random.Generator, colour=None, pattern: str | None = None, si
     return Texture(img, texel_m)
 
 
+def clothing(rng: np.random.Generator, colour=None, trousers: bool = False,
+             size_m=0.8, texel_m=TEXEL_M) -> Texture:
+    """Worn clothes: a printed or woven pattern with creases, seams and (shirts) prints.
+
+    Real clothes carry ORB corners not only in their print but in folds, seams, pockets and the
+    shading of creases, which an ellipsoid body has no geometry for; these are drawn into the
+    texture instead, at a contrast comparable to the room's posters and book spines, so a person
+    is about as feature-rich per pixel as the room behind (measured in docs/synth.md). Never
+    plain: flat-coloured bodies were half as feature-dense as the room.
+    """
+    n = int(np.ceil(size_m / texel_m))
+    colour = colour if colour is not None else random_colour(rng, 30, 220)
+    noise = value_noise(rng, (n, n), octaves=6, base=8)
+    img = _tint(noise, colour, 0.35)
+    second = random_colour(rng, 20, 240)
+    patterns = ("denim", "checks", "stripes") if trousers else ("stripes", "checks", "logo")
+    pattern = patterns[int(rng.integers(len(patterns)))]
+    if pattern == "denim":
+        weave = (np.add.outer(np.arange(n), np.arange(n)) // 2) % 3 == 0
+        img[weave] = (img[weave] * 0.78).astype(np.uint8)
+    elif pattern == "stripes":
+        period = int(rng.integers(8, 20))
+        for y in range(0, n, period):
+            img[y : y + period // 3] = second
+    elif pattern == "checks":
+        period = int(rng.integers(10, 24))
+        yy, xx = np.mgrid[0:n, 0:n]
+        sel = ((yy // period + xx // period) % 2) == 0
+        img[sel] = (img[sel] * 0.5 + np.asarray(second) * 0.5).astype(np.uint8)
+    else:  # logo prints
+        for _ in range(4):
+            c = (int(rng.integers(n)), int(rng.integers(n)))
+            cv2.circle(img, c, int(rng.integers(6, 18)), second, -1, cv2.LINE_AA)
+            _text(img, rng, c[0] - 10, c[1] + 5, 0.5, (250, 250, 250), 1)
+    dark = tuple(int(c * 0.45) for c in colour)
+    light = tuple(int(min(255, c * 1.4 + 30)) for c in colour)
+    for _ in range(int(rng.integers(10, 16))):  # creases: a shadowed fold with a lit edge
+        pts = np.cumsum(rng.normal(0, 9, size=(5, 2)), axis=0) + rng.integers(0, n, size=2)
+        pts = pts.astype(np.int32)
+        cv2.polylines(img, [pts], False, dark, 2, cv2.LINE_AA)
+        cv2.polylines(img, [pts + 2], False, light, 1, cv2.LINE_AA)
+    for _ in range(3):  # seams, stitched
+        y = int(rng.integers(0, n))
+        cv2.line(img, (0, y), (n - 1, y), dark, 1)
+        for x in range(0, n, 6):
+            cv2.line(img, (x, y + 2), (x + 3, y + 2), light, 1)
+    for _ in range(2 if trousers else 1):  # pockets / a chest pocket with buttons
+        x0, y0 = int(rng.integers(0, n - 40)), int(rng.integers(0, n - 40))
+        cv2.rectangle(img, (x0, y0), (x0 + 30, y0 + 34), dark, 1, cv2.LINE_AA)
+        cv2.circle(img, (x0 + 15, y0 + 6), 2, light, -1)
+    return Texture(img, texel_m)
+
+
 def plain(colour, noise_rng: np.random.Generator, size_m=0.4, strength=0.15) -> Texture:
     """A near-uniform colour with mild noise (skin, hair, metal, balloons)."""
     n = int(np.ceil(size_m / TEXEL_M))

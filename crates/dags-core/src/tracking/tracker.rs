@@ -106,6 +106,16 @@ pub struct FrameResult {
     pub matching_ms: f64,
     pub pose_ms: f64,
     pub total_ms: f64,
+    /// Level-0 pixel positions of this frame's ORB keypoints.
+    pub keypoints: Vec<[f32; 2]>,
+    /// Keypoint positions of the correspondences the pose was estimated from, and whether each
+    /// ended as a pose inlier (empty when lost).
+    pub correspondence_uv: Vec<[f32; 2]>,
+    pub correspondence_inlier: Vec<bool>,
+}
+
+fn correspondence_uvs(corrs: &[Correspondence]) -> Vec<[f32; 2]> {
+    corrs.iter().map(|c| [c.uv.x as f32, c.uv.y as f32]).collect()
 }
 
 /// The tracker: camera, configuration, map and motion state.
@@ -283,6 +293,9 @@ impl Tracker {
             matching_ms: 0.0,
             pose_ms: 0.0,
             total_ms: 0.0,
+            keypoints: features.keypoints.clone(),
+            correspondence_uv: Vec::new(),
+            correspondence_inlier: Vec::new(),
         };
 
         let Some(last_pose) = self.last_pose else {
@@ -315,6 +328,8 @@ impl Tracker {
                     {
                         if est.n_inliers >= self.config.min_inliers {
                             result.n_matches = corrs.len();
+                            result.correspondence_uv = correspondence_uvs(&corrs);
+                            result.correspondence_inlier = est.inliers.clone();
                             matched = inlier_map(&owners, &est);
                             estimate = Some(est);
                         }
@@ -513,6 +528,8 @@ impl Tracker {
             match attempt {
                 Ok(Some(est)) => {
                     let m = inlier_map(&owners, &est);
+                    result.correspondence_uv = correspondence_uvs(&corrs);
+                    result.correspondence_inlier = est.inliers.clone();
                     return Ok(Some((est, m, corrs.len())));
                 }
                 Ok(None) | Err(CoreError::TooFewSamples { .. }) => continue,
