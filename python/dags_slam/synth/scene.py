@@ -214,7 +214,7 @@ def build_layout(cam_positions: np.ndarray, rng: np.random.Generator) -> Layout:
 
 
 def _random_free_point(layout: Layout, rng, near: Optional[np.ndarray] = None,
-                       in_view: float = 0.75) -> np.ndarray:
+                       in_view: float = 0.9) -> np.ndarray:
     """A free floor point; with probability ``in_view`` inside the mean camera's field of view."""
     lo, hi = layout.room.lo, layout.room.hi
     eye = layout.camera_xy.mean(axis=0)
