@@ -40,6 +40,7 @@ min_inliers: 20             # proposed: fewer pose inliers = lost
 min_relocalisation_inliers: 40  # proposed: inliers a relocalisation needs
 depth_min_m: 0.1            # proposed: valid sensor depth range (m)
 depth_max_m: 8.0            # proposed
+prior_support_radius_px: 3.0  # proposed: keypoint prior = max over the FAST circle (3 px x1.2^octave)
 # Per-pixel MP prior from instance masks until the MP engine supplies per-point MP
 # (SPEC, Motion probability: MP_ins table).
 prior:

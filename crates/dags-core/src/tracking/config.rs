@@ -54,6 +54,11 @@ pub struct TrackingConfig {
     /// Sensor depth accepted for map points and depth residuals (m).
     pub depth_min_m: f64,
     pub depth_max_m: f64,
+    /// A keypoint's MP prior is the maximum of the prior image over the FAST circle of this
+    /// radius (level-0 px at octave 0, × scale_factor^octave) around it, not only at its centre:
+    /// FAST decides from that circle, so a corner whose circle reaches onto a mover's silhouette
+    /// is made by the mover (proposed: 3, the FAST-9 circle; 0 = the centre pixel only).
+    pub prior_support_radius_px: f64,
 }
 
 impl Default for TrackingConfig {
@@ -68,6 +73,7 @@ impl Default for TrackingConfig {
             min_relocalisation_inliers: 40,
             depth_min_m: 0.1,
             depth_max_m: 8.0,
+            prior_support_radius_px: 3.0,
         }
     }
 }
@@ -143,6 +149,7 @@ impl TrackingConfig {
         "min_relocalisation_inliers",
         "depth_min_m",
         "depth_max_m",
+        "prior_support_radius_px",
     ];
 
     /// Sets one field by dotted name (booleans as 0/1); unknown names are an error.
@@ -184,6 +191,7 @@ impl TrackingConfig {
             "min_relocalisation_inliers" => self.min_relocalisation_inliers = as_count(name, v)?,
             "depth_min_m" => self.depth_min_m = as_real(name, v)?,
             "depth_max_m" => self.depth_max_m = as_real(name, v)?,
+            "prior_support_radius_px" => self.prior_support_radius_px = as_real(name, v)?,
             _ => return Err(invalid(name, "unknown field")),
         }
         Ok(())
@@ -236,6 +244,9 @@ impl TrackingConfig {
                 "keyframe.local_window / max_keyframes",
                 "must be ≥ 1",
             ));
+        }
+        if !(0.0..=32.0).contains(&self.prior_support_radius_px) {
+            return Err(invalid("prior_support_radius_px", "must be in [0, 32]"));
         }
         if self.min_inliers < 3 {
             return Err(invalid("min_inliers", "must be ≥ 3"));

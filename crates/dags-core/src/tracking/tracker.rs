@@ -115,7 +115,10 @@ pub struct FrameResult {
 }
 
 fn correspondence_uvs(corrs: &[Correspondence]) -> Vec<[f32; 2]> {
-    corrs.iter().map(|c| [c.uv.x as f32, c.uv.y as f32]).collect()
+    corrs
+        .iter()
+        .map(|c| [c.uv.x as f32, c.uv.y as f32])
+        .collect()
 }
 
 /// The tracker: camera, configuration, map and motion state.
@@ -259,11 +262,23 @@ impl Tracker {
         (d >= self.config.depth_min_m && d <= self.config.depth_max_m).then_some(d)
     }
 
-    fn prior_at(&self, prior: Option<&[f32]>, uv: [f32; 2]) -> f64 {
-        match (prior, self.pixel_index(uv)) {
-            (Some(p), Some(i)) => p[i] as f64,
-            _ => 0.0,
+    /// MP prior of a keypoint: the maximum of the prior image at its centre and on its FAST
+    /// circle (radius `prior_support_radius_px`·scale^octave, 16 samples), 0 without a prior.
+    fn prior_at(&self, prior: Option<&[f32]>, uv: [f32; 2], octave: u8) -> f64 {
+        let Some(p) = prior else {
+            return 0.0;
+        };
+        let sample = |u: f32, v: f32| self.pixel_index([u, v]).map_or(0.0, |i| p[i] as f64);
+        let mut m = sample(uv[0], uv[1]);
+        let radius = self.config.prior_support_radius_px * self.config.orb.level_scale(octave);
+        if radius > 0.0 {
+            for k in 0..16 {
+                let a = k as f64 * std::f64::consts::PI / 8.0;
+                let (du, dv) = ((radius * a.cos()) as f32, (radius * a.sin()) as f32);
+                m = m.max(sample(uv[0] + du, uv[1] + dv));
+            }
         }
+        m
     }
 
     /// Tracks one frame.
@@ -469,7 +484,7 @@ impl Tracker {
             uv: Vector2::new(kp[0] as f64, kp[1] as f64),
             depth: self.depth_at(frame.depth, kp),
             octave: features.octaves[fi],
-            motion_prob: point_mp.max(self.prior_at(frame.motion_prior, kp)),
+            motion_prob: point_mp.max(self.prior_at(frame.motion_prior, kp, features.octaves[fi])),
         }
     }
 
@@ -585,7 +600,7 @@ impl Tracker {
                     position_world: (world_from_camera * Point3::from(pc)).coords,
                     descriptor: features.descriptors[fi],
                     octave: features.octaves[fi],
-                    motion_prob: self.prior_at(frame.motion_prior, kp),
+                    motion_prob: self.prior_at(frame.motion_prior, kp, features.octaves[fi]),
                     last_keyframe: kf_index,
                 },
             );
@@ -659,6 +674,36 @@ mod tests {
         let mut c = TrackingConfig::default();
         c.orb.n_features = 600;
         c
+    }
+
+    #[test]
+    fn keypoint_prior_is_the_maximum_over_its_fast_circle() {
+        // A mover occupies columns ≥ 100 (prior 1), the rest is background (0.05).
+        let (w, h) = (320usize, 240usize);
+        let prior: Vec<f32> = (0..w * h)
+            .map(|i| if i % w >= 100 { 1.0 } else { 0.05 })
+            .collect();
+        let bg = f64::from(0.05f32);
+        let tracker = Tracker::new(camera(), small_config()).unwrap();
+        let at = |u: f32, octave: u8| tracker.prior_at(Some(&prior), [u, 120.0], octave);
+        // Centre 2 px off the silhouette: the FAST circle (radius 3) reaches onto the mover.
+        assert_eq!(at(98.0, 0), 1.0);
+        assert_eq!(at(96.0, 0), bg);
+        // At octave 3 the circle is 3·1.2³ = 5.2 px wide.
+        assert_eq!(at(95.0, 3), 1.0);
+        assert_eq!(at(94.0, 3), bg);
+        assert_eq!(tracker.prior_at(None, [98.0, 120.0], 0), 0.0);
+        // Radius 0: the centre pixel only (the behaviour before the support circle).
+        let mut centre_only = small_config();
+        centre_only.prior_support_radius_px = 0.0;
+        let tracker = Tracker::new(camera(), centre_only).unwrap();
+        assert_eq!(tracker.prior_at(Some(&prior), [98.0, 120.0], 0), bg);
+        assert_eq!(tracker.prior_at(Some(&prior), [100.0, 120.0], 0), 1.0);
+        // Circle samples outside the image are ignored, not a panic.
+        assert_eq!(tracker.prior_at(Some(&prior), [1.0, 1.0], 7), bg);
+        let mut bad = small_config();
+        bad.prior_support_radius_px = -1.0;
+        assert!(Tracker::new(camera(), bad).is_err());
     }
 
     fn errors(est: &Pose, truth: &Pose) -> (f64, f64) {
