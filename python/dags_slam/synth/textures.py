@@ -236,9 +236,9 @@ def clothing(rng: np.random.Generator, colour=None, trousers: bool = False,
 
     Real clothes carry ORB corners not only in their print but in folds, seams, pockets and the
     shading of creases, which an ellipsoid body has no geometry for; these are drawn into the
-    texture instead, at a contrast comparable to the room's posters and book spines, so a person
-    is about as feature-rich per pixel as the room behind (measured in docs/synth.md). Never
-    plain: flat-coloured bodies were half as feature-dense as the room.
+    texture instead. Never plain (plain trousers left the legs without corners). With the
+    tracker's grid-spread ORB a person gets about 0.8 of its pixel share of the keypoints; its
+    corners are still weaker than the posters' and book spines' (docs/synth.md, measured).
     """
     n = int(np.ceil(size_m / texel_m))
     colour = colour if colour is not None else random_colour(rng, 30, 220)
