@@ -1,7 +1,7 @@
 """The synthetic indoor scene: room layout around a trajectory, actors, and per-frame rendering.
 
 ``build_layout`` lays a textured room out around the camera trajectory (scene frame: z up, x the
-mean viewing direction): the front wall ~3.5 m ahead of the front-most camera position, side walls
+mean viewing direction): the front wall ~3 m ahead of the front-most camera position, side walls
 at least 1.6 m to the side, a desk ~2.15 m ahead (as in TUM fr3's office sequences, with room
 to walk between camera and desk) with a monitor and two chairs, shelves with books, a cabinet,
 cardboard boxes, a plant; posters on every wall. ``build_actors`` gives each preset its movers with
@@ -115,7 +115,7 @@ def build_layout(cam_positions: np.ndarray, rng: np.random.Generator) -> Layout:
     cmin, cmax = cam_positions.min(axis=0), cam_positions.max(axis=0)
     front = float(cmax[0])
     lo = np.array([cmin[0] - 1.6, min(cmin[1] - 1.6, -2.4), 0.0])
-    hi = np.array([front + 3.5, max(cmax[1] + 1.6, 2.4), max(2.7, cmax[2] + 0.7)])
+    hi = np.array([front + 3.0, max(cmax[1] + 1.6, 2.4), max(2.7, cmax[2] + 0.7)])
     width = hi - lo
     walls = [
         tex.wall(rng, width[1], width[2]),  # -x (back)

@@ -145,16 +145,29 @@ def floor(rng: np.random.Generator, size_m: float) -> Texture:
 
 
 def ceiling(rng: np.random.Generator, size_m: float) -> Texture:
-    """Acoustic ceiling tiles with a grid and a few light panels."""
+    """Acoustic ceiling tiles in a 24 mm T-bar grid, light panels, vents and sprinkler heads."""
     n = int(np.ceil(size_m / TEXEL_M))
     noise = value_noise(rng, (n, n), octaves=6, base=10)
     img = _tint(noise, (215, 215, 210), 0.12)
     tile = int(0.6 / TEXEL_M)
-    img[::tile] = (120, 120, 120)
-    img[:, ::tile] = (120, 120, 120)
+    bar = int(round(0.024 / TEXEL_M))  # suspended-ceiling T-bars are 15-24 mm wide
+    for k in range(bar):
+        img[k::tile] = (120, 120, 120)
+        img[:, k::tile] = (120, 120, 120)
     for _ in range(int(size_m)):
         x0, y0 = int(rng.integers(0, n // tile)) * tile, int(rng.integers(0, n // tile)) * tile
-        img[y0 + 2 : y0 + tile - 1, x0 + 2 : x0 + tile - 1] = (250, 250, 245)
+        img[y0 + bar + 2 : y0 + tile - 1, x0 + bar + 2 : x0 + tile - 1] = (250, 250, 245)
+    for _ in range(int(size_m)):  # slotted air vents, one tile each
+        x0, y0 = int(rng.integers(0, n // tile)) * tile, int(rng.integers(0, n // tile)) * tile
+        x0, y0 = x0 + bar + 12, y0 + bar + 12
+        cv2.rectangle(img, (x0, y0), (x0 + 80, y0 + 80), (150, 150, 150), -1)
+        for k in range(6):
+            cv2.rectangle(img, (x0 + 6, y0 + 6 + 12 * k), (x0 + 74, y0 + 11 + 12 * k),
+                          (60, 60, 60), -1)
+    for _ in range(int(size_m * size_m / 4)):  # sprinkler heads, ~1 per 4 m^2
+        c = (int(rng.integers(0, n)), int(rng.integers(0, n)))
+        cv2.circle(img, c, 4, (70, 70, 75), -1, cv2.LINE_AA)
+        cv2.circle(img, c, 2, (200, 60, 40), -1, cv2.LINE_AA)
     return Texture(img, TEXEL_M)
 
 
