@@ -74,7 +74,10 @@ class Tracker:
         Returns timestamp, camera_from_world / world_from_camera (4, 4), state
         ('initialised' | 'tracking' | 'recovered' | 'relocalised' | 'lost'), is_keyframe,
         n_features, n_projected, n_matches, n_inliers, n_rejected_dynamic, tau,
-        mean_verified_error_px, inconsistency (R_t), features_ms, matching_ms, pose_ms, total_ms.
+        mean_verified_error_px, inconsistency (R_t), features_ms, matching_ms, pose_ms, total_ms,
+        keypoints (N, 2) float32 level-0 (u, v) of the frame's ORB keypoints, correspondence_uv
+        (M, 2) float32 keypoints of the correspondences the pose came from and
+        correspondence_inlier (M,) bool (both empty when lost).
         Raises ValueError on wrong shapes, NaN depth or a prior outside [0, 1].
         """
     def set_motion_probabilities(

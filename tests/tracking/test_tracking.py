@@ -123,6 +123,14 @@ def test_tracks_real_photo_warped_by_known_poses(photo):
         assert 0.0 <= out["inconsistency"] <= 1.0
         for key in ("features_ms", "matching_ms", "pose_ms"):
             assert out[key] >= 0.0
+        # The per-keypoint arrays agree with the counts and lie in the image.
+        kp, uv, inl = out["keypoints"], out["correspondence_uv"], out["correspondence_inlier"]
+        assert kp.shape == (out["n_features"], 2) and uv.shape == (out["n_matches"], 2)
+        assert inl.dtype == bool and int(inl.sum()) == out["n_inliers"]
+        for pts in (kp, uv):
+            assert (pts >= -0.5).all() and (pts[:, 0] < W).all() and (pts[:, 1] < H).all()
+        # Every correspondence is one of the frame's keypoints.
+        assert np.isin(uv.view(np.complex64), kp.view(np.complex64)).all()
     assert worst[0] < 0.2 and worst[1] < 0.01, worst
 
 
