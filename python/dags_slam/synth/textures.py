@@ -243,40 +243,57 @@ def fabric(rng: np.random.Generator, colour=None, pattern: str | None = None, si
     return Texture(img, texel_m)
 
 
+def _luma(colour) -> float:
+    r, g, b = colour
+    return 0.299 * r + 0.587 * g + 0.114 * b
+
+
+def _contrasting(rng: np.random.Generator, colour, min_difference=90.0):
+    """A random colour whose luma differs from ``colour``'s by at least ``min_difference``."""
+    for _ in range(100):
+        other = random_colour(rng, 10, 245)
+        if abs(_luma(other) - _luma(colour)) >= min_difference:
+            return other
+    return (245, 245, 240) if _luma(colour) < 128 else (20, 20, 25)
+
+
 def clothing(rng: np.random.Generator, colour=None, trousers: bool = False,
              size_m=0.8, texel_m=TEXEL_M) -> Texture:
-    """Worn clothes: a printed or woven pattern with creases, seams and (shirts) prints.
+    """Worn clothes: a high-contrast print or weave with creases, seams and pockets.
 
-    Real clothes carry ORB corners not only in their print but in folds, seams, pockets and the
-    shading of creases, which an ellipsoid body has no geometry for; these are drawn into the
-    texture instead. Never plain (plain trousers left the legs without corners). With the
-    tracker's grid-spread ORB a person gets about 0.8 of its pixel share of the keypoints; its
-    corners are still weaker than the posters' and book spines' (docs/synth.md, measured).
+    Real clothes carry ORB corners in their print (plaid, checks, logos and lettering) and in
+    folds, seams and pockets, which an ellipsoid body has no geometry for; these are drawn into
+    the texture instead, with a pattern colour whose luma differs from the cloth's by >= 90 grey
+    levels (the contrast of the room's posters and book spines), so a person is about as
+    feature-rich per pixel as the room behind it (measured in docs/synth.md). Never plain.
     """
     n = int(np.ceil(size_m / texel_m))
     colour = colour if colour is not None else random_colour(rng, 30, 220)
     noise = value_noise(rng, (n, n), octaves=6, base=8)
-    img = _tint(noise, colour, 0.35)
-    second = random_colour(rng, 20, 240)
-    patterns = ("denim", "checks", "stripes") if trousers else ("stripes", "checks", "logo")
+    img = _tint(noise, colour, 0.3)
+    second = _contrasting(rng, colour)
+    patterns = ("denim", "checks", "plaid") if trousers else ("plaid", "checks", "print")
     pattern = patterns[int(rng.integers(len(patterns)))]
+    period = int(rng.integers(12, 26))
+    yy, xx = np.mgrid[0:n, 0:n]
     if pattern == "denim":
-        weave = (np.add.outer(np.arange(n), np.arange(n)) // 2) % 3 == 0
-        img[weave] = (img[weave] * 0.78).astype(np.uint8)
-    elif pattern == "stripes":
-        period = int(rng.integers(8, 20))
-        for y in range(0, n, period):
-            img[y : y + period // 3] = second
+        weave = (xx + yy) % 4 < 2
+        img[weave] = (img[weave] * 0.7).astype(np.uint8)
+        for x in range(0, n, 3 * period):  # flat-felled seams and rivets
+            img[:, x : x + 3] = second
     elif pattern == "checks":
-        period = int(rng.integers(10, 24))
-        yy, xx = np.mgrid[0:n, 0:n]
         sel = ((yy // period + xx // period) % 2) == 0
-        img[sel] = (img[sel] * 0.5 + np.asarray(second) * 0.5).astype(np.uint8)
-    else:  # logo prints
-        for _ in range(4):
+        img[sel] = second
+    elif pattern == "plaid":
+        band = max(2, period // 3)
+        rows, cols = (yy % period) < band, (xx % period) < band
+        img[rows ^ cols] = (0.5 * img[rows ^ cols] + 0.5 * np.asarray(second)).astype(np.uint8)
+        img[rows & cols] = second
+    else:  # a printed shirt: logos and lettering
+        for _ in range(6):
             c = (int(rng.integers(n)), int(rng.integers(n)))
-            cv2.circle(img, c, int(rng.integers(6, 18)), second, -1, cv2.LINE_AA)
-            _text(img, rng, c[0] - 10, c[1] + 5, 0.5, (250, 250, 250), 1)
+            cv2.circle(img, c, int(rng.integers(8, 20)), second, -1, cv2.LINE_AA)
+            _text(img, rng, c[0] - 15, c[1] + 30, 0.6, second)
     dark = tuple(int(c * 0.45) for c in colour)
     light = tuple(int(min(255, c * 1.4 + 30)) for c in colour)
     for _ in range(int(rng.integers(10, 16))):  # creases: a shadowed fold with a lit edge
@@ -289,10 +306,10 @@ def clothing(rng: np.random.Generator, colour=None, trousers: bool = False,
         cv2.line(img, (0, y), (n - 1, y), dark, 1)
         for x in range(0, n, 6):
             cv2.line(img, (x, y + 2), (x + 3, y + 2), light, 1)
-    for _ in range(2 if trousers else 1):  # pockets / a chest pocket with buttons
+    for _ in range(2 if trousers else 1):  # pockets with buttons
         x0, y0 = int(rng.integers(0, n - 40)), int(rng.integers(0, n - 40))
-        cv2.rectangle(img, (x0, y0), (x0 + 30, y0 + 34), dark, 1, cv2.LINE_AA)
-        cv2.circle(img, (x0 + 15, y0 + 6), 2, light, -1)
+        cv2.rectangle(img, (x0, y0), (x0 + 30, y0 + 34), dark, 2, cv2.LINE_AA)
+        cv2.circle(img, (x0 + 15, y0 + 6), 3, second, -1)
     return Texture(img, texel_m)
 
 
