@@ -145,16 +145,29 @@ def floor(rng: np.random.Generator, size_m: float) -> Texture:
 
 
 def ceiling(rng: np.random.Generator, size_m: float) -> Texture:
-    """Acoustic ceiling tiles with a grid and a few light panels."""
+    """Acoustic ceiling tiles in a 24 mm T-bar grid, light panels, vents and sprinkler heads."""
     n = int(np.ceil(size_m / TEXEL_M))
     noise = value_noise(rng, (n, n), octaves=6, base=10)
     img = _tint(noise, (215, 215, 210), 0.12)
     tile = int(0.6 / TEXEL_M)
-    img[::tile] = (120, 120, 120)
-    img[:, ::tile] = (120, 120, 120)
+    bar = int(round(0.024 / TEXEL_M))  # suspended-ceiling T-bars are 15-24 mm wide
+    for k in range(bar):
+        img[k::tile] = (120, 120, 120)
+        img[:, k::tile] = (120, 120, 120)
     for _ in range(int(size_m)):
         x0, y0 = int(rng.integers(0, n // tile)) * tile, int(rng.integers(0, n // tile)) * tile
-        img[y0 + 2 : y0 + tile - 1, x0 + 2 : x0 + tile - 1] = (250, 250, 245)
+        img[y0 + bar + 2 : y0 + tile - 1, x0 + bar + 2 : x0 + tile - 1] = (250, 250, 245)
+    for _ in range(int(size_m)):  # slotted air vents, one tile each
+        x0, y0 = int(rng.integers(0, n // tile)) * tile, int(rng.integers(0, n // tile)) * tile
+        x0, y0 = x0 + bar + 12, y0 + bar + 12
+        cv2.rectangle(img, (x0, y0), (x0 + 80, y0 + 80), (150, 150, 150), -1)
+        for k in range(6):
+            cv2.rectangle(img, (x0 + 6, y0 + 6 + 12 * k), (x0 + 74, y0 + 11 + 12 * k),
+                          (60, 60, 60), -1)
+    for _ in range(int(size_m * size_m / 4)):  # sprinkler heads, ~1 per 4 m^2
+        c = (int(rng.integers(0, n)), int(rng.integers(0, n)))
+        cv2.circle(img, c, 4, (70, 70, 75), -1, cv2.LINE_AA)
+        cv2.circle(img, c, 2, (200, 60, 40), -1, cv2.LINE_AA)
     return Texture(img, TEXEL_M)
 
 
@@ -227,6 +240,76 @@ def fabric(rng: np.random.Generator, colour=None, pattern: str | None = None, si
             c = (int(rng.integers(n)), int(rng.integers(n)))
             cv2.circle(img, c, int(rng.integers(6, 18)), second, -1, cv2.LINE_AA)
             _text(img, rng, c[0] - 10, c[1] + 5, 0.5, (250, 250, 250), 1)
+    return Texture(img, texel_m)
+
+
+def _luma(colour) -> float:
+    r, g, b = colour
+    return 0.299 * r + 0.587 * g + 0.114 * b
+
+
+def _contrasting(rng: np.random.Generator, colour, min_difference=90.0):
+    """A random colour whose luma differs from ``colour``'s by at least ``min_difference``."""
+    for _ in range(100):
+        other = random_colour(rng, 10, 245)
+        if abs(_luma(other) - _luma(colour)) >= min_difference:
+            return other
+    return (245, 245, 240) if _luma(colour) < 128 else (20, 20, 25)
+
+
+def clothing(rng: np.random.Generator, colour=None, trousers: bool = False,
+             size_m=0.8, texel_m=TEXEL_M) -> Texture:
+    """Worn clothes: a high-contrast print or weave with creases, seams and pockets.
+
+    Real clothes carry ORB corners in their print (plaid, checks, logos and lettering) and in
+    folds, seams and pockets, which an ellipsoid body has no geometry for; these are drawn into
+    the texture instead, with a pattern colour whose luma differs from the cloth's by >= 90 grey
+    levels (the contrast of the room's posters and book spines), so a person is about as
+    feature-rich per pixel as the room behind it (measured in docs/synth.md). Never plain.
+    """
+    n = int(np.ceil(size_m / texel_m))
+    colour = colour if colour is not None else random_colour(rng, 30, 220)
+    noise = value_noise(rng, (n, n), octaves=6, base=8)
+    img = _tint(noise, colour, 0.3)
+    second = _contrasting(rng, colour)
+    patterns = ("denim", "checks", "plaid") if trousers else ("plaid", "checks", "print")
+    pattern = patterns[int(rng.integers(len(patterns)))]
+    period = int(rng.integers(12, 26))
+    yy, xx = np.mgrid[0:n, 0:n]
+    if pattern == "denim":
+        weave = (xx + yy) % 4 < 2
+        img[weave] = (img[weave] * 0.7).astype(np.uint8)
+        for x in range(0, n, 3 * period):  # flat-felled seams and rivets
+            img[:, x : x + 3] = second
+    elif pattern == "checks":
+        sel = ((yy // period + xx // period) % 2) == 0
+        img[sel] = second
+    elif pattern == "plaid":
+        band = max(2, period // 3)
+        rows, cols = (yy % period) < band, (xx % period) < band
+        img[rows ^ cols] = (0.5 * img[rows ^ cols] + 0.5 * np.asarray(second)).astype(np.uint8)
+        img[rows & cols] = second
+    else:  # a printed shirt: logos and lettering
+        for _ in range(6):
+            c = (int(rng.integers(n)), int(rng.integers(n)))
+            cv2.circle(img, c, int(rng.integers(8, 20)), second, -1, cv2.LINE_AA)
+            _text(img, rng, c[0] - 15, c[1] + 30, 0.6, second)
+    dark = tuple(int(c * 0.45) for c in colour)
+    light = tuple(int(min(255, c * 1.4 + 30)) for c in colour)
+    for _ in range(int(rng.integers(10, 16))):  # creases: a shadowed fold with a lit edge
+        pts = np.cumsum(rng.normal(0, 9, size=(5, 2)), axis=0) + rng.integers(0, n, size=2)
+        pts = pts.astype(np.int32)
+        cv2.polylines(img, [pts], False, dark, 2, cv2.LINE_AA)
+        cv2.polylines(img, [pts + 2], False, light, 1, cv2.LINE_AA)
+    for _ in range(3):  # seams, stitched
+        y = int(rng.integers(0, n))
+        cv2.line(img, (0, y), (n - 1, y), dark, 1)
+        for x in range(0, n, 6):
+            cv2.line(img, (x, y + 2), (x + 3, y + 2), light, 1)
+    for _ in range(2 if trousers else 1):  # pockets with buttons
+        x0, y0 = int(rng.integers(0, n - 40)), int(rng.integers(0, n - 40))
+        cv2.rectangle(img, (x0, y0), (x0 + 30, y0 + 34), dark, 2, cv2.LINE_AA)
+        cv2.circle(img, (x0 + 15, y0 + 6), 3, second, -1)
     return Texture(img, texel_m)
 
 
