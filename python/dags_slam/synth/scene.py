@@ -213,17 +213,26 @@ def build_layout(cam_positions: np.ndarray, rng: np.random.Generator) -> Layout:
 # Actors and their scripts
 
 
+# Distance band (m from the mean camera position) of in-view waypoints. Walkers: TUM fr3
+# walking_*, where the people walk 1-2 m ahead of the camera, between it and the desk, now and
+# then past its ends or behind it. Photo cards (``people_photo``) keep the wider, farther band the
+# generator used first: that preset tests detectors on clearly visible real photos, and cards
+# walking 1 m from the camera hid the others behind them.
+WALKER_VIEW_DISTANCE = (0.9, 2.8)
+CARD_VIEW_DISTANCE = (1.1, 3.4)
+
+
 def _random_free_point(layout: Layout, rng, near: Optional[np.ndarray] = None,
-                       in_view: float = 0.9) -> np.ndarray:
-    """A free floor point; with probability ``in_view`` inside the mean camera's field of view."""
+                       in_view: float = 0.9,
+                       view_distance: tuple[float, float] = WALKER_VIEW_DISTANCE) -> np.ndarray:
+    """A free floor point; with probability ``in_view`` inside the mean camera's field of view,
+    ``view_distance`` metres from it."""
     lo, hi = layout.room.lo, layout.room.hi
     eye = layout.camera_xy.mean(axis=0)
     for _ in range(400):
         if rng.random() < in_view:
             angle = rng.uniform(-0.45, 0.45)  # ~ the fr3 camera's horizontal half-FOV (0.53 rad)
-            # TUM fr3 walking_*: the people walk 1-2 m ahead of the camera, between it and the
-            # desk, now and then past its ends or behind it.
-            dist = rng.uniform(0.9, 2.8)
+            dist = rng.uniform(*view_distance)
             p = eye + dist * np.array([np.cos(angle), np.sin(angle)])
         else:
             p = np.array([rng.uniform(layout.front + 0.5, hi[0] - 0.4),
@@ -256,9 +265,10 @@ def _route(layout: Layout, rng, a: np.ndarray, b: np.ndarray,
 
 
 def walker_script(layout: Layout, rng, duration: float, speed: float,
-                  chair: Optional[Chair]) -> Script:
+                  chair: Optional[Chair],
+                  view_distance: tuple[float, float] = WALKER_VIEW_DISTANCE) -> Script:
     """Walk between free points, turn, stop and start again; sit on ``chair`` now and then."""
-    start = _random_free_point(layout, rng, in_view=1.0)
+    start = _random_free_point(layout, rng, in_view=1.0, view_distance=view_distance)
     heading = float(rng.uniform(-np.pi, np.pi))
     script = Script(start=start, heading=heading)
     pos, t = start, 0.0
@@ -302,7 +312,7 @@ def walker_script(layout: Layout, rng, duration: float, speed: float,
                 continue
         if roll < 0.7:
             for _ in range(30):
-                target = _random_free_point(layout, rng, near=pos)
+                target = _random_free_point(layout, rng, near=pos, view_distance=view_distance)
                 if _path_free(layout, pos, target):
                     walk_to(target)
                     break
@@ -396,7 +406,8 @@ def build_actors(cfg: SynthConfig, layout: Layout, rng: np.random.Generator, t_b
         full = [p for p in photos if p[1].shape[0] > 1.8 * p[1].shape[1]]
         upper = [p for p in photos if p not in full]
         for name, rgba in full:
-            script = walker_script(layout, rng, duration, 0.8 * cfg.walk_speed, None)
+            script = walker_script(layout, rng, duration, 0.8 * cfg.walk_speed, None,
+                                   view_distance=CARD_VIEW_DISTANCE)
             table = tabulate(script, t_begin, t_end + 1.0, cfg.walk_speed)
             actors.append(CutoutPerson(rgba, name, float(rng.uniform(1.65, 1.8)), table,
                                        look_at, script=script))
