@@ -12,8 +12,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 #[path = "common/mp_scene.rs"]
 mod mp_scene;
 
-use dags_core::mp::{update_with_workspace, GaussianViews, KeyframeInput, MpConfig, MpWorkspace};
-use mp_scene::{gaussians, keyframe, H, W};
+use dags_core::mp::{update_with_workspace, MpConfig, MpWorkspace};
+use mp_scene::{gaussians, keyframe, keyframe_input};
 use rand::SeedableRng;
 
 fn bench_update(c: &mut Criterion) {
@@ -31,17 +31,7 @@ fn bench_update(c: &mut Criterion) {
         let (uv, mut state) = gaussians(&cfg, n, layout, &mut rng);
         let visible = vec![true; n];
         let mut workspace = MpWorkspace::new();
-        let input = KeyframeInput {
-            image_width: W,
-            image_height: H,
-            features: &features,
-            prior: Some(&prior),
-            prior_refreshed: false,
-            gaussians: GaussianViews {
-                uv: &uv,
-                visible: &visible,
-            },
-        };
+        let input = keyframe_input(&features, &prior, &uv, &visible);
         group.bench_function(format!("{n}_gaussians_1500_features_{layout}"), |b| {
             b.iter(|| update_with_workspace(&cfg, &mut state, &input, &mut workspace).unwrap())
         });

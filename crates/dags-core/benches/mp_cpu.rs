@@ -8,8 +8,8 @@
 #[path = "common/mp_scene.rs"]
 mod mp_scene;
 
-use dags_core::mp::{update_with_workspace, GaussianViews, KeyframeInput, MpConfig, MpWorkspace};
-use mp_scene::{gaussians, keyframe, H, W};
+use dags_core::mp::{update_with_workspace, MpConfig, MpWorkspace};
+use mp_scene::{gaussians, keyframe, keyframe_input};
 use rand::SeedableRng;
 
 fn cpu_seconds() -> f64 {
@@ -37,17 +37,7 @@ fn main() {
         let (uv, mut state) = gaussians(&cfg, n, layout, &mut rng);
         let visible = vec![true; n];
         let mut workspace = MpWorkspace::new();
-        let input = KeyframeInput {
-            image_width: W,
-            image_height: H,
-            features: &features,
-            prior: Some(&prior),
-            prior_refreshed: false,
-            gaussians: GaussianViews {
-                uv: &uv,
-                visible: &visible,
-            },
-        };
+        let input = keyframe_input(&features, &prior, &uv, &visible);
         update_with_workspace(&cfg, &mut state, &input, &mut workspace).expect("warm-up");
         let (c0, t0) = (cpu_seconds(), std::time::Instant::now());
         for _ in 0..reps {

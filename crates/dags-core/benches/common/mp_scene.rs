@@ -3,7 +3,10 @@
 //! covering a fifth of the image, and N visible Gaussians laid out in raster order (as mapping
 //! creates them, sub-pixel jitter) or shuffled (the cache worst case).
 
-use dags_core::mp::{FeatureObservation, InstanceInfo, InstancePrior, MpConfig, MpState};
+use dags_core::mp::{
+    FeatureObservation, GaussianViews, InstanceInfo, InstancePrior, KeyframeInput, MpConfig,
+    MpState,
+};
 use rand::rngs::StdRng;
 use rand::Rng;
 
@@ -70,4 +73,21 @@ pub fn gaussians(
         *m = rng.random_range(0.0..1.0);
     }
     (uv, state)
+}
+
+/// The benchmark keyframe's update input: every Gaussian visible, the prior reused.
+pub fn keyframe_input<'a>(
+    features: &'a [FeatureObservation],
+    prior: &'a InstancePrior,
+    uv: &'a [[f32; 2]],
+    visible: &'a [bool],
+) -> KeyframeInput<'a> {
+    KeyframeInput {
+        image_width: W,
+        image_height: H,
+        features,
+        prior: Some(prior),
+        prior_refreshed: false,
+        gaussians: GaussianViews { uv, visible },
+    }
 }

@@ -455,16 +455,21 @@ mod tests {
         assert!(!out[1].used);
     }
 
+    /// Two balloon (class −1) features with errors 4 and 5 and a person feature without one.
+    fn balloon_and_person_features() -> [FeatureObservation; 3] {
+        [
+            feat(11.0, 1.0, Some(4.0)),
+            feat(13.0, 8.0, Some(5.0)),
+            feat(2.0, 2.0, None),
+        ]
+    }
+
     #[test]
     fn featureless_instance_observation() {
         let mut cfg = MpConfig::default();
         // Balloon (class −1) features with e = 4 and 5: μ = 4.5, σ = 0.5 → e_ub = 5.5,
         // MP_geo,k = 4.5 / 5.5, Γ_geo = e^−0.5, Γ_ins = c_bg = 0.1. Person has no error → μ = 1.
-        let f = [
-            feat(11.0, 1.0, Some(4.0)),
-            feat(13.0, 8.0, Some(5.0)),
-            feat(2.0, 2.0, None),
-        ];
+        let f = balloon_and_person_features();
         let p = prior();
         let mps = feature_motion(&cfg, &f, Some(&p));
         let inst = instance_motion(&cfg, &f, &mps, Some(&p));
@@ -489,11 +494,7 @@ mod tests {
         // Balloon errors 4 and 5: σ_e,k = 0.5 → C_k = e^−0.5 (σ_c = 1); the person has no
         // error → C = 1. SPEC's MP_ins rule carries no geometry: C = 1 everywhere.
         let mut cfg = MpConfig::default();
-        let f = [
-            feat(11.0, 1.0, Some(4.0)),
-            feat(13.0, 8.0, Some(5.0)),
-            feat(2.0, 2.0, None),
-        ];
+        let f = balloon_and_person_features();
         let p = prior();
         let mps = feature_motion(&cfg, &f, Some(&p));
         let c = instance_consistency(&cfg, &f, &mps, Some(&p));

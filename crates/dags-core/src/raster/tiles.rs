@@ -20,6 +20,7 @@ pub struct TileBins {
     pub offsets: Vec<u32>,
     pub ids: Vec<u32>,
     keys: Vec<u64>,
+    footprints: Vec<Footprint>,
 }
 
 impl TileBins {
@@ -50,7 +51,7 @@ pub fn depth_key<T: Real>(depth: T, id: u32) -> u64 {
 }
 
 /// A visible Gaussian's tile rectangle and sort key, compact for the banded passes.
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Footprint {
     rect: [u32; 4],
     key: u64,
@@ -70,16 +71,19 @@ pub fn bin_gaussians<T: Real>(
     let tiles = tiles_x as usize * tiles_y as usize;
     bins.tiles_x = tiles_x;
     bins.tiles_y = tiles_y;
-    let footprints: Vec<Footprint> = projected
-        .par_iter()
-        .enumerate()
-        .with_min_len(4096)
-        .filter(|(_, p)| p.is_visible())
-        .map(|(id, p)| Footprint {
-            rect: p.tile_rect,
-            key: depth_key(p.depth, id as u32),
-        })
-        .collect();
+    let mut footprints = std::mem::take(&mut bins.footprints);
+    footprints.clear();
+    footprints.par_extend(
+        projected
+            .par_iter()
+            .enumerate()
+            .with_min_len(4096)
+            .filter(|(_, p)| p.is_visible())
+            .map(|(id, p)| Footprint {
+                rect: p.tile_rect,
+                key: depth_key(p.depth, id as u32),
+            }),
+    );
     // One band per thread: each band scans every footprint, so more bands cost more scans.
     let band_rows = (tiles_y as usize)
         .div_ceil(rayon::current_num_threads())
@@ -171,6 +175,7 @@ pub fn bin_gaussians<T: Real>(
         .zip(bins.keys.par_iter())
         .with_min_len(8192)
         .for_each(|(id, &k)| *id = k as u32);
+    bins.footprints = footprints;
 }
 
 #[cfg(test)]
