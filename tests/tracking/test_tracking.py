@@ -106,9 +106,10 @@ def test_motion_prior_image_uses_class_groups():
         motion_prior_image((4, 5), [(np.zeros((2, 2), bool), 0)])
 
 
-def test_tracks_real_photo_warped_by_known_poses(photo):
-    tracker = make_tracker(_Intrinsics())
-    worst = (0.0, 0.0)
+def _photo_run(photo, settings=None):
+    """Worst pose error and the per-frame outputs over the 10 warped photo frames."""
+    tracker = make_tracker(_Intrinsics(), settings)
+    worst, outputs = (0.0, 0.0), []
     for i in range(10):
         rgb, depth = render_plane(photo, camera_from_world(i))
         out = tracker.track(float(i), rgb, depth)
@@ -129,9 +130,32 @@ def test_tracks_real_photo_warped_by_known_poses(photo):
         assert inl.dtype == bool and int(inl.sum()) == out["n_inliers"]
         for pts in (kp, uv):
             assert (pts >= -0.5).all() and (pts[:, 0] < W).all() and (pts[:, 1] < H).all()
-        # Every correspondence is one of the frame's keypoints.
-        assert np.isin(uv.view(np.complex64), kp.view(np.complex64)).all()
+        outputs.append(out)
+    return worst, outputs
+
+
+def _distance_to_nearest_keypoint(out) -> np.ndarray:
+    kp, uv = out["keypoints"], out["correspondence_uv"]
+    return np.linalg.norm(uv[:, None, :] - kp[None, :, :], axis=2).min(axis=1)
+
+
+def test_tracks_real_photo_warped_by_known_poses(photo):
+    worst, outputs = _photo_run(photo)
     assert worst[0] < 0.2 and worst[1] < 0.01, worst
+    # Correspondences are keypoints moved by the sub-pixel alignment, within its travel limit
+    # (1.5 px x 1.2^octave, at most 1.5 x 1.2^7 px); most of them move.
+    shifts = np.concatenate([_distance_to_nearest_keypoint(out) for out in outputs])
+    assert shifts.max() <= 1.5 * 1.2**7 + 1e-3
+    assert np.mean(shifts > 1e-3) > 0.5, np.mean(shifts > 1e-3)
+    # Without it every correspondence is one of the frame's keypoints.
+    settings = load_config()
+    settings.engine["subpixel.enabled"] = 0.0
+    worst_plain, outputs = _photo_run(photo, settings)
+    assert worst_plain[0] < 0.2 and worst_plain[1] < 0.01, worst_plain
+    for out in outputs:
+        kp, uv = out["keypoints"], out["correspondence_uv"]
+        assert np.isin(uv.view(np.complex64), kp.view(np.complex64)).all()
+    print(f"worst error with sub-pixel alignment {worst}, without {worst_plain} (deg, m)")
 
 
 def test_binding_rejects_bad_frames(photo):

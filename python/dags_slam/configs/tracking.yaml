@@ -41,6 +41,11 @@ min_relocalisation_inliers: 40  # proposed: inliers a relocalisation needs
 depth_min_m: 0.1            # proposed: valid sensor depth range (m)
 depth_max_m: 8.0            # proposed
 prior_support_radius_px: 3.0  # proposed: keypoint prior = max over the FAST circle (3 px x1.2^octave)
+subpixel:                   # guided correspondences aligned to their map point's grey patch
+  enabled: true             # proposed: sub-pixel refinement on (ORB keypoints sit on the level grid)
+  max_iterations: 10        # proposed: Gauss-Newton iterations of the patch alignment
+  max_shift_px: 1.5         # proposed: aligned centre within 1.5 px x1.2^octave of the keypoint
+  min_zncc: 0.8             # proposed: zero-mean NCC an accepted alignment reaches
 # Per-pixel MP prior from instance masks until the MP engine supplies per-point MP
 # (SPEC, Motion probability: MP_ins table).
 prior:

@@ -6,6 +6,7 @@ use super::epipolar::EpipolarConfig;
 use super::features::OrbConfig;
 use super::matching::MatchConfig;
 use super::pose::PoseConfig;
+use super::subpixel::SubpixelConfig;
 use crate::error::{CoreError, CoreResult};
 
 /// Keyframe policy and map window (proposed; ORB-SLAM-like).
@@ -59,6 +60,7 @@ pub struct TrackingConfig {
     /// FAST decides from that circle, so a corner whose circle reaches onto a mover's silhouette
     /// is made by the mover (proposed: 3, the FAST-9 circle; 0 = the centre pixel only).
     pub prior_support_radius_px: f64,
+    pub subpixel: SubpixelConfig,
 }
 
 impl Default for TrackingConfig {
@@ -74,6 +76,7 @@ impl Default for TrackingConfig {
             depth_min_m: 0.1,
             depth_max_m: 8.0,
             prior_support_radius_px: 3.0,
+            subpixel: SubpixelConfig::default(),
         }
     }
 }
@@ -150,6 +153,10 @@ impl TrackingConfig {
         "depth_min_m",
         "depth_max_m",
         "prior_support_radius_px",
+        "subpixel.enabled",
+        "subpixel.max_iterations",
+        "subpixel.max_shift_px",
+        "subpixel.min_zncc",
     ];
 
     /// Sets one field by dotted name (booleans as 0/1); unknown names are an error.
@@ -192,6 +199,10 @@ impl TrackingConfig {
             "depth_min_m" => self.depth_min_m = as_real(name, v)?,
             "depth_max_m" => self.depth_max_m = as_real(name, v)?,
             "prior_support_radius_px" => self.prior_support_radius_px = as_real(name, v)?,
+            "subpixel.enabled" => self.subpixel.enabled = as_bool(name, v)?,
+            "subpixel.max_iterations" => self.subpixel.max_iterations = as_count(name, v)?,
+            "subpixel.max_shift_px" => self.subpixel.max_shift_px = as_real(name, v)?,
+            "subpixel.min_zncc" => self.subpixel.min_zncc = as_real(name, v)?,
             _ => return Err(invalid(name, "unknown field")),
         }
         Ok(())
@@ -247,6 +258,15 @@ impl TrackingConfig {
         }
         if !(0.0..=32.0).contains(&self.prior_support_radius_px) {
             return Err(invalid("prior_support_radius_px", "must be in [0, 32]"));
+        }
+        if !(self.subpixel.max_shift_px > 0.0 && self.subpixel.max_shift_px <= 16.0) {
+            return Err(invalid("subpixel.max_shift_px", "must be in (0, 16]"));
+        }
+        if !(-1.0..=1.0).contains(&self.subpixel.min_zncc) {
+            return Err(invalid("subpixel.min_zncc", "must be in [-1, 1]"));
+        }
+        if self.subpixel.max_iterations == 0 {
+            return Err(invalid("subpixel.max_iterations", "must be ≥ 1"));
         }
         if self.min_inliers < 3 {
             return Err(invalid("min_inliers", "must be ≥ 3"));

@@ -4,6 +4,7 @@
 //! * [`features`]: ORB on an 8-level pyramid (kornia-imgproc).
 //! * [`matching`]: Hamming matching with ratio + mutual checks; guided matching by projection.
 //! * [`pose`]: RANSAC initialisation and LM refinement with MP weighting, R_t.
+//! * [`subpixel`]: patch alignment that refines guided correspondences below the pyramid grid.
 //! * [`config`], [`tracker`]: settings, and the frame-to-map tracker with keyframes and
 //!   relocalisation.
 //! * [`epipolar`]: fundamental matrix from pose or 8-point RANSAC, point-to-line distance,
@@ -14,6 +15,7 @@ pub mod epipolar;
 pub mod features;
 pub mod matching;
 pub mod pose;
+pub mod subpixel;
 pub mod tracker;
 
 pub use config::{KeyframeConfig, TrackingConfig};

@@ -15,12 +15,13 @@
 use std::collections::{BTreeMap, HashMap};
 use std::time::Instant;
 
-use nalgebra::{Point3, Vector2, Vector3};
+use nalgebra::{Matrix2, Point3, Vector2, Vector3};
 
 use super::config::TrackingConfig;
 use super::features::{rgb_to_gray, Descriptor, Features, OrbExtractor};
 use super::matching::{match_brute_force, match_guided, Projection};
 use super::pose::{ransac_pose, refine_pose, renormalised, Correspondence, PoseEstimate};
+use super::subpixel::{align_patch, extract_patch, GrayView};
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
@@ -64,6 +65,23 @@ pub struct MapPoint {
     pub motion_prob: f64,
     /// Index (in creation order) of the last keyframe that observed it.
     pub last_keyframe: usize,
+    /// Sum of the inverse-variance weights of the keyframe observations fused into
+    /// `position_world`.
+    pub fusion_weight: f64,
+    /// Grey patch and viewpoint of the keypoint that created the point, for sub-pixel
+    /// alignment (kept while the point is in the local window).
+    pub reference: Option<PatchReference>,
+}
+
+/// Where a map point was first seen: the reference of its sub-pixel alignment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PatchReference {
+    pub camera_from_world: Pose,
+    /// Keypoint (level-0 px) and its sensor depth (m) in that view.
+    pub uv: [f64; 2],
+    pub depth: f64,
+    /// `subpixel::PATCH_LEN` grey values around `uv`.
+    pub patch: Box<[f32]>,
 }
 
 /// A keyframe kept for relocalisation: its pose and the map points it observed.
@@ -288,6 +306,11 @@ impl Tracker {
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
         let gray = rgb_to_gray(frame.rgb, w, h)?;
         let features = self.extractor.extract(&gray, w, h)?;
+        let gray = GrayView {
+            data: &gray,
+            width: w,
+            height: h,
+        };
         let features_ms = ms(t_start);
         self.frame_index += 1;
 
@@ -316,7 +339,7 @@ impl Tracker {
         let Some(last_pose) = self.last_pose else {
             // First frame: it defines the world frame.
             let pose = Pose::identity();
-            self.insert_keyframe(&pose, &features, frame, &HashMap::new());
+            self.insert_keyframe(&pose, &features, frame, &gray, &HashMap::new());
             self.last_pose = Some(pose);
             result.is_keyframe = true;
             result.total_ms = ms(t_start);
@@ -325,6 +348,7 @@ impl Tracker {
 
         let predicted = renormalised(&(self.velocity * last_pose));
         let mut matched: HashMap<usize, u64> = HashMap::new();
+        let mut observed_mp: Vec<(u64, f64)> = Vec::new();
         let mut estimate: Option<PoseEstimate> = None;
         let mut state = TrackingState::Tracking;
 
@@ -333,7 +357,7 @@ impl Tracker {
             for radius_scale in [1.0, 3.0] {
                 let t_match = Instant::now();
                 let (corrs, owners, n_projected) =
-                    self.guided_correspondences(&predicted, &features, frame, radius_scale);
+                    self.guided_correspondences(&predicted, &features, frame, &gray, radius_scale);
                 result.n_projected = n_projected;
                 result.matching_ms += ms(t_match);
                 let t_pose = Instant::now();
@@ -346,6 +370,8 @@ impl Tracker {
                             result.correspondence_uv = correspondence_uvs(&corrs);
                             result.correspondence_inlier = est.inliers.clone();
                             matched = inlier_map(&owners, &est);
+                            observed_mp =
+                                self.observed_priors(&corrs, &owners, &est, &features, frame);
                             estimate = Some(est);
                         }
                     }
@@ -392,7 +418,14 @@ impl Tracker {
                 self.lost = false;
                 self.frames_since_keyframe += 1;
                 if self.needs_keyframe(&pose, matched.len()) {
-                    self.insert_keyframe(&pose, &features, frame, &matched);
+                    // MP updates are counted in keyframes (SPEC): a point takes the prior of
+                    // its latest geometrically verified observation.
+                    for (id, mp) in &observed_mp {
+                        if let Some(p) = self.points.get_mut(id) {
+                            p.motion_prob = *mp;
+                        }
+                    }
+                    self.insert_keyframe(&pose, &features, frame, &gray, &matched);
                     result.is_keyframe = true;
                 }
             }
@@ -417,6 +450,7 @@ impl Tracker {
         pose: &Pose,
         features: &Features,
         frame: &FrameInput<'_>,
+        gray: &GrayView<'_>,
         radius_scale: f32,
     ) -> (Vec<Correspondence>, Vec<(u64, usize)>, usize) {
         let oldest = self
@@ -458,16 +492,45 @@ impl Tracker {
             let Some(point) = self.points.get(&id) else {
                 continue;
             };
-            corrs.push(self.correspondence(
-                point.position_world,
-                point.motion_prob,
-                features,
-                fi,
-                frame,
-            ));
+            let mut corr =
+                self.correspondence(point.position_world, point.motion_prob, features, fi, frame);
+            if let Some(uv) = self.aligned_keypoint(point, &corr, pose, gray) {
+                corr.uv = uv;
+                corr.depth = self.depth_at(frame.depth, [uv.x as f32, uv.y as f32]);
+            }
+            corrs.push(corr);
             owners.push((id, fi));
         }
         (corrs, owners, projections.len())
+    }
+
+    /// The keypoint of `corr` aligned to `point`'s reference patch (module `subpixel`), with
+    /// the patch warp the pose `camera_from_world` predicts; `None` keeps the keypoint.
+    fn aligned_keypoint(
+        &self,
+        point: &MapPoint,
+        corr: &Correspondence,
+        camera_from_world: &Pose,
+        gray: &GrayView<'_>,
+    ) -> Option<Vector2<f64>> {
+        let cfg = &self.config.subpixel;
+        let reference = point.reference.as_ref().filter(|_| cfg.enabled)?;
+        // Affine map of reference offsets into this view: a fronto-parallel plane at the
+        // reference depth, moved by current_from_reference.
+        let current_from_reference = camera_from_world * reference.camera_from_world.inverse();
+        let project = |du: f64, dv: f64| {
+            let pc =
+                self.camera
+                    .unproject(reference.uv[0] + du, reference.uv[1] + dv, reference.depth);
+            self.camera
+                .project(&(current_from_reference * Point3::from(pc)).coords)
+        };
+        let centre = project(0.0, 0.0)?;
+        let warp =
+            Matrix2::from_columns(&[project(1.0, 0.0)? - centre, project(0.0, 1.0)? - centre]);
+        let max_shift = cfg.max_shift_px * self.config.orb.level_scale(corr.octave);
+        let (uv, score) = align_patch(gray, &reference.patch, &warp, corr.uv, max_shift, cfg)?;
+        (score >= cfg.min_zncc).then_some(uv)
     }
 
     fn correspondence(
@@ -486,6 +549,40 @@ impl Tracker {
             octave: features.octaves[fi],
             motion_prob: point_mp.max(self.prior_at(frame.motion_prior, kp, features.octaves[fi])),
         }
+    }
+
+    /// The frame's MP prior at the keypoints of the correspondences that agree with the final
+    /// pose (reprojection within the geometric gate), MP-rejected ones included: the latest
+    /// evidence about their map points. Empty without a prior.
+    fn observed_priors(
+        &self,
+        corrs: &[Correspondence],
+        owners: &[(u64, usize)],
+        est: &PoseEstimate,
+        features: &Features,
+        frame: &FrameInput<'_>,
+    ) -> Vec<(u64, f64)> {
+        if frame.motion_prior.is_none() {
+            return Vec::new();
+        }
+        let gate = self.config.pose.ransac_threshold_px;
+        corrs
+            .iter()
+            .zip(owners)
+            .filter(|(c, _)| {
+                let pc = (est.camera_from_world * Point3::from(c.point_world)).coords;
+                self.camera
+                    .project(&pc)
+                    .is_some_and(|uv| (uv - c.uv).norm() < gate)
+            })
+            .map(|(_, &(id, fi))| {
+                let kp = features.keypoints[fi];
+                (
+                    id,
+                    self.prior_at(frame.motion_prior, kp, features.octaves[fi]),
+                )
+            })
+            .collect()
     }
 
     /// Descriptor matching against up to `max_keyframes` stored keyframes (newest first),
@@ -554,6 +651,13 @@ impl Tracker {
         Ok(None)
     }
 
+    /// Inverse variance of a depth observation at `z` (the pose's depth σ model).
+    fn observation_weight(&self, z: f64) -> f64 {
+        let pc = &self.config.pose;
+        let sigma = (pc.depth_sigma_coeff * z * z).max(pc.depth_sigma_min);
+        1.0 / (sigma * sigma)
+    }
+
     fn needs_keyframe(&self, pose: &Pose, n_tracked: usize) -> bool {
         let kc = &self.config.keyframe;
         let rel = pose * self.last_keyframe_pose.inverse();
@@ -571,6 +675,7 @@ impl Tracker {
         pose: &Pose,
         features: &Features,
         frame: &FrameInput<'_>,
+        gray: &GrayView<'_>,
         matched: &HashMap<usize, u64>,
     ) {
         let kf_index = self.keyframe_count;
@@ -580,7 +685,20 @@ impl Tracker {
         for fi in 0..features.len() {
             let kp = features.keypoints[fi];
             if let Some(id) = matched.get(&fi) {
+                let observed = self.depth_at(frame.depth, kp).map(|z| {
+                    let pc = self.camera.unproject(kp[0] as f64, kp[1] as f64, z);
+                    (
+                        (world_from_camera * Point3::from(pc)).coords,
+                        self.observation_weight(z),
+                    )
+                });
                 if let Some(p) = self.points.get_mut(id) {
+                    if let Some((position, weight)) = observed {
+                        let total = p.fusion_weight + weight;
+                        p.position_world =
+                            (p.position_world * p.fusion_weight + position * weight) / total;
+                        p.fusion_weight = total;
+                    }
                     p.last_keyframe = kf_index;
                     descriptors.push(features.descriptors[fi]);
                     point_ids.push(*id);
@@ -602,6 +720,15 @@ impl Tracker {
                     octave: features.octaves[fi],
                     motion_prob: self.prior_at(frame.motion_prior, kp, features.octaves[fi]),
                     last_keyframe: kf_index,
+                    fusion_weight: self.observation_weight(z),
+                    reference: extract_patch(gray, [kp[0] as f64, kp[1] as f64]).map(|patch| {
+                        PatchReference {
+                            camera_from_world: *pose,
+                            uv: [kp[0] as f64, kp[1] as f64],
+                            depth: z,
+                            patch,
+                        }
+                    }),
                 },
             );
             descriptors.push(features.descriptors[fi]);
@@ -616,6 +743,15 @@ impl Tracker {
             self.keyframes.remove(0);
         }
         self.keyframe_count += 1;
+        // Only the local map is aligned; older points give their patches back.
+        let oldest = self
+            .keyframe_count
+            .saturating_sub(self.config.keyframe.local_window);
+        for p in self.points.values_mut() {
+            if p.last_keyframe < oldest {
+                p.reference = None;
+            }
+        }
         // Points no stored keyframe refers to are gone for good.
         if self.keyframe_count.is_multiple_of(10) {
             let alive: std::collections::HashSet<u64> = self
@@ -901,5 +1037,163 @@ mod tests {
                 .unwrap(),
             0
         );
+    }
+    /// Map point MP of the points created at frame 0 (whose prior was 1 on the left half of
+    /// the image) after `frames` more frames of the moving path with a background-only prior,
+    /// and whether a box moving in view kept its frame-0 MP: (share of left-half points now at
+    /// the background prior, box points at MP 1 / box points).
+    fn stale_prior_run(frames: usize, later_prior_left: bool) -> (f64, usize, usize) {
+        let cam = camera();
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let left_half: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < w / 2 { 1.0 } else { 0.05 })
+            .collect();
+        let background = vec![0.05f32; w * h];
+        let r = render(&cam, &path(0), None);
+        tracker.track(&input(&r, Some(&left_half), 0.0)).unwrap();
+        let first: Vec<u64> = tracker
+            .map_points()
+            .filter(|p| p.motion_prob == 1.0)
+            .map(|p| p.id)
+            .collect();
+        assert!(first.len() > 50, "{} points under the prior", first.len());
+        for i in 1..=frames {
+            let r = render(&cam, &path(i), None);
+            let later = if later_prior_left {
+                &left_half
+            } else {
+                &background
+            };
+            let res = tracker.track(&input(&r, Some(later), i as f64)).unwrap();
+            assert_eq!(res.state, TrackingState::Tracking, "frame {i}");
+        }
+        let relabelled = first
+            .iter()
+            .filter(|id| {
+                tracker
+                    .points
+                    .get(id)
+                    .is_some_and(|p| (p.motion_prob - 0.05).abs() < 1e-6)
+            })
+            .count();
+        (
+            relabelled as f64 / first.len() as f64,
+            first.len(),
+            tracker.keyframe_count(),
+        )
+    }
+
+    #[test]
+    fn map_point_mp_follows_its_latest_verified_observation() {
+        // The static points under the frame-0 prior are re-observed, agree with the pose and
+        // see the background prior: their MP drops to it at the next keyframes.
+        let (share, n, keyframes) = stale_prior_run(20, false);
+        assert!(keyframes >= 3, "{keyframes} keyframes");
+        assert!(share > 0.5, "{share} of {n} points relabelled");
+        // Control: while the prior still covers the left half, only points the camera motion
+        // carried across the border are relabelled.
+        let (control, _, _) = stale_prior_run(20, true);
+        eprintln!("relabelled: {share} with a background prior, {control} with the same prior");
+        assert!(control < 0.5 * share, "control {control}");
+    }
+
+    #[test]
+    fn a_moving_object_keeps_its_mp_when_the_prior_misses_it() {
+        // Segmentation sees the box (a sixth of the view) only at frame 0; its points never
+        // agree with the static pose afterwards, so no later (missing) prior relabels them.
+        let cam = camera();
+        let still = path(0);
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut box_ids = Vec::new();
+        for i in 0..12 {
+            let x = -0.4 + 0.04 * i as f64;
+            let actor = Actor {
+                min: Vector3::new(x, -0.3, 1.5),
+                max: Vector3::new(x + 0.3, 0.3, 1.9),
+            };
+            let r = render(&cam, &still, Some(&actor));
+            let prior: Vec<f32> = r
+                .actor_mask
+                .iter()
+                .map(|&m| if m && i == 0 { 1.0 } else { 0.05 })
+                .collect();
+            let res = tracker.track(&input(&r, Some(&prior), i as f64)).unwrap();
+            if i == 0 {
+                box_ids = tracker
+                    .map_points()
+                    .filter(|p| p.motion_prob == 1.0)
+                    .map(|p| p.id)
+                    .collect();
+            } else {
+                assert_ne!(res.state, TrackingState::Lost, "frame {i}");
+            }
+        }
+        assert!(tracker.keyframe_count() >= 2);
+        assert!(box_ids.len() > 20, "{} box points", box_ids.len());
+        let kept = box_ids
+            .iter()
+            .filter(|id| tracker.points.get(id).is_some_and(|p| p.motion_prob == 1.0))
+            .count();
+        eprintln!("{kept} of {} box points kept MP 1", box_ids.len());
+        assert!(
+            kept as f64 >= 0.9 * box_ids.len() as f64,
+            "{kept} of {} box points kept MP 1",
+            box_ids.len()
+        );
+    }
+
+    #[test]
+    fn keyframes_fuse_a_point_by_inverse_depth_variance() {
+        let cam = camera();
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let grey = vec![128u8; w * h];
+        let gray = GrayView {
+            data: &grey,
+            width: w,
+            height: h,
+        };
+        let rgb = vec![128u8; w * h * 3];
+        let features = Features {
+            keypoints: vec![[100.0, 80.0]],
+            angles: vec![0.0],
+            octaves: vec![0],
+            descriptors: vec![[0u8; 32]],
+        };
+        // First keyframe: the point at 1.0 m on the ray through (100, 80).
+        let d1 = vec![1.0f32; w * h];
+        let f1 = FrameInput {
+            timestamp: 0.0,
+            rgb: &rgb,
+            depth: &d1,
+            motion_prior: None,
+        };
+        tracker.insert_keyframe(&Pose::identity(), &features, &f1, &gray, &HashMap::new());
+        let id = tracker.map_points().next().unwrap().id;
+        // Second keyframe from the same place sees it at 2.0 m. σ_z = max(0.0025 z², 5 mm):
+        // 5 mm at 1 m, 1 cm at 2 m, so the fused depth is the inverse-variance mean 1.2 m.
+        let d2 = vec![2.0f32; w * h];
+        let f2 = FrameInput {
+            timestamp: 1.0,
+            rgb: &rgb,
+            depth: &d2,
+            motion_prior: None,
+        };
+        let matched: HashMap<usize, u64> = [(0usize, id)].into_iter().collect();
+        tracker.insert_keyframe(&Pose::identity(), &features, &f2, &gray, &matched);
+        let p = tracker.points.get(&id).unwrap();
+        let (w1, w2) = (1.0 / 0.005f64.powi(2), 1.0 / (0.0025f64 * 4.0).powi(2));
+        let z = (w1 * 1.0 + w2 * 2.0) / (w1 + w2);
+        let expected = cam.unproject(100.0, 80.0, z);
+        assert!(
+            (p.position_world - expected).norm() < 1e-12,
+            "{:?}",
+            p.position_world
+        );
+        assert!((p.fusion_weight - (w1 + w2)).abs() < 1e-6 * (w1 + w2));
+        assert!((z - 1.2).abs() < 1e-12);
+        // The reference patch stays the first view's.
+        assert_eq!(p.reference.as_ref().map(|r| r.depth), Some(1.0));
     }
 }
