@@ -76,7 +76,8 @@ class Tracker:
         n_features, n_projected, n_matches, n_inliers, n_rejected_dynamic, tau,
         mean_verified_error_px, inconsistency (R_t), features_ms, matching_ms, pose_ms, total_ms,
         keypoints (N, 2) float32 level-0 (u, v) of the frame's ORB keypoints, correspondence_uv
-        (M, 2) float32 keypoints of the correspondences the pose came from and
+        (M, 2) float32 image positions of the correspondences the pose came from (keypoints
+        after sub-pixel alignment) and
         correspondence_inlier (M,) bool (both empty when lost).
         Raises ValueError on wrong shapes, NaN depth or a prior outside [0, 1].
         """

@@ -126,8 +126,8 @@ pub struct FrameResult {
     pub total_ms: f64,
     /// Level-0 pixel positions of this frame's ORB keypoints.
     pub keypoints: Vec<[f32; 2]>,
-    /// Keypoint positions of the correspondences the pose was estimated from, and whether each
-    /// ended as a pose inlier (empty when lost).
+    /// Image positions of the correspondences the pose was estimated from (keypoints after
+    /// sub-pixel alignment), and whether each ended as a pose inlier (empty when lost).
     pub correspondence_uv: Vec<[f32; 2]>,
     pub correspondence_inlier: Vec<bool>,
 }
