@@ -46,6 +46,7 @@ subpixel:                   # guided correspondences aligned to their map point'
   max_iterations: 10        # proposed: Gauss-Newton iterations of the patch alignment
   max_shift_px: 1.5         # proposed: aligned centre within 1.5 px x1.2^octave of the keypoint
   min_zncc: 0.8             # proposed: zero-mean NCC an accepted alignment reaches
+  min_eigen_ratio: 0.05     # proposed: weak/strong gradient eigenvalue ratio (edges, flat patches refused)
 # Per-pixel MP prior from instance masks until the MP engine supplies per-point MP
 # (SPEC, Motion probability: MP_ins table).
 prior:

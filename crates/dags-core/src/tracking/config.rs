@@ -157,6 +157,7 @@ impl TrackingConfig {
         "subpixel.max_iterations",
         "subpixel.max_shift_px",
         "subpixel.min_zncc",
+        "subpixel.min_eigen_ratio",
     ];
 
     /// Sets one field by dotted name (booleans as 0/1); unknown names are an error.
@@ -203,6 +204,7 @@ impl TrackingConfig {
             "subpixel.max_iterations" => self.subpixel.max_iterations = as_count(name, v)?,
             "subpixel.max_shift_px" => self.subpixel.max_shift_px = as_real(name, v)?,
             "subpixel.min_zncc" => self.subpixel.min_zncc = as_real(name, v)?,
+            "subpixel.min_eigen_ratio" => self.subpixel.min_eigen_ratio = as_real(name, v)?,
             _ => return Err(invalid(name, "unknown field")),
         }
         Ok(())
@@ -265,8 +267,14 @@ impl TrackingConfig {
         if !(-1.0..=1.0).contains(&self.subpixel.min_zncc) {
             return Err(invalid("subpixel.min_zncc", "must be in [-1, 1]"));
         }
-        if self.subpixel.max_iterations == 0 {
-            return Err(invalid("subpixel.max_iterations", "must be ≥ 1"));
+        if !(1..=100).contains(&self.subpixel.max_iterations) {
+            return Err(invalid("subpixel.max_iterations", "must be in 1..=100"));
+        }
+        if !(0.0..=1.0).contains(&self.subpixel.min_eigen_ratio) {
+            return Err(invalid("subpixel.min_eigen_ratio", "must be in [0, 1]"));
+        }
+        if !(self.pose.depth_sigma_coeff >= 0.0 && self.pose.depth_sigma_coeff < 1.0) {
+            return Err(invalid("pose.depth_sigma_coeff", "must be in [0, 1)"));
         }
         if self.min_inliers < 3 {
             return Err(invalid("min_inliers", "must be ≥ 3"));

@@ -11,7 +11,10 @@
 //! keypoint. This is the feature-alignment step of semi-direct odometry (SVO), written here
 //! because kornia's ORB exposes neither sub-pixel positions nor its pyramid.
 
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::{Matrix2, Point3, Vector2};
+
+use crate::geometry::camera::PinholeCamera;
+use crate::geometry::se3::Pose;
 
 /// Half width of the square reference patch, full-resolution pixels (patch 2h+1 wide).
 pub const PATCH_HALF: usize = 3;
@@ -29,6 +32,9 @@ pub struct SubpixelConfig {
     pub max_shift_px: f64,
     /// Smallest zero-mean normalised cross-correlation an accepted alignment reaches.
     pub min_zncc: f64,
+    /// Smallest ratio of the normal matrix's eigenvalues (weak / strong gradient direction):
+    /// below it the patch is an edge or flat and has no stable 2D position.
+    pub min_eigen_ratio: f64,
 }
 
 impl Default for SubpixelConfig {
@@ -38,28 +44,41 @@ impl Default for SubpixelConfig {
             max_iterations: 10,
             max_shift_px: 1.5,
             min_zncc: 0.8,
+            min_eigen_ratio: 0.05,
         }
     }
 }
 
-/// A row-major grey image borrowed as floats on demand.
+/// A row-major grey image, sampled bilinearly as floats.
 #[derive(Clone, Copy)]
 pub struct GrayView<'a> {
-    pub data: &'a [u8],
-    pub width: usize,
-    pub height: usize,
+    data: &'a [u8],
+    width: usize,
+    height: usize,
 }
 
-impl GrayView<'_> {
-    /// Bilinear sample with its gradient; `None` where the 2×2 support leaves the image.
+impl<'a> GrayView<'a> {
+    /// Wraps `data` (`width × height` bytes); `None` when the length does not match.
+    pub fn new(data: &'a [u8], width: usize, height: usize) -> Option<Self> {
+        (width.checked_mul(height) == Some(data.len())).then_some(Self {
+            data,
+            width,
+            height,
+        })
+    }
+
+    /// Bilinear sample with its gradient; `None` where the 2×2 support leaves the image (or a
+    /// coordinate is not finite).
     fn sample(&self, x: f64, y: f64) -> Option<(f64, f64, f64)> {
-        if !(x >= 0.0 && y >= 0.0) {
+        // Compared as floats before any cast, so huge or infinite coordinates cannot overflow.
+        if !(x >= 0.0
+            && y >= 0.0
+            && x < self.width.saturating_sub(1) as f64
+            && y < self.height.saturating_sub(1) as f64)
+        {
             return None;
         }
         let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        if x0 + 1 >= self.width || y0 + 1 >= self.height {
-            return None;
-        }
         let (fx, fy) = (x - x0 as f64, y - y0 as f64);
         let at = |u: usize, v: usize| self.data[v * self.width + u] as f64;
         let (a, b) = (at(x0, y0), at(x0 + 1, y0));
@@ -71,6 +90,28 @@ impl GrayView<'_> {
         let gy = bottom - top;
         Some((value, gx, gy))
     }
+}
+
+/// The affine map from reference-patch offsets to this view's pixels, and the reference
+/// keypoint's predicted position: the keypoint's neighbourhood is taken as a fronto-parallel
+/// plane at `reference_depth` in the reference camera and moved by
+/// `current_from_reference = camera_from_world · reference_camera_from_world⁻¹`. `None` when
+/// the point or its neighbours fall behind the camera.
+pub fn predicted_warp(
+    camera: &PinholeCamera,
+    reference_camera_from_world: &Pose,
+    reference_uv: [f64; 2],
+    reference_depth: f64,
+    camera_from_world: &Pose,
+) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+    let current_from_reference = camera_from_world * reference_camera_from_world.inverse();
+    let project = |du: f64, dv: f64| {
+        let pc = camera.unproject(reference_uv[0] + du, reference_uv[1] + dv, reference_depth);
+        camera.project(&(current_from_reference * Point3::from(pc)).coords)
+    };
+    let centre = project(0.0, 0.0)?;
+    let warp = Matrix2::from_columns(&[project(1.0, 0.0)? - centre, project(0.0, 1.0)? - centre]);
+    Some((centre, warp))
 }
 
 /// Grey values of the patch centred at `uv` (axis-aligned, 1 px spacing); `None` near borders.
@@ -98,7 +139,10 @@ pub fn align_patch(
     max_shift: f64,
     config: &SubpixelConfig,
 ) -> Option<(Vector2<f64>, f64)> {
-    if reference.len() != PATCH_LEN || !warp.iter().all(|v| v.is_finite()) {
+    if reference.len() != PATCH_LEN
+        || !warp.iter().all(|v| v.is_finite())
+        || !start.iter().all(|v| v.is_finite())
+    {
         return None;
     }
     let n = PATCH_LEN as f64;
@@ -141,8 +185,12 @@ pub fn align_patch(
             by += gy * residual;
         }
         let det = hxx * hyy - hxy * hxy;
-        // A flat or one-dimensional patch (an edge) has no stable 2D position.
-        if det.is_nan() || det <= 1e-6 * (hxx + hyy) * (hxx + hyy) {
+        // A flat or one-dimensional patch (an edge) has no stable 2D position: the weak
+        // gradient direction must carry a share of the strong one.
+        let half_trace = 0.5 * (hxx + hyy);
+        let spread = (half_trace * half_trace - det).max(0.0).sqrt();
+        let (weak, strong) = (half_trace - spread, half_trace + spread);
+        if !(strong > 0.0 && weak >= config.min_eigen_ratio * strong) {
             return None;
         }
         let step = Vector2::new(hyy * bx - hxy * by, hxx * by - hxy * bx) / det;
@@ -219,11 +267,7 @@ mod tests {
     }
 
     fn view(data: &[u8]) -> GrayView<'_> {
-        GrayView {
-            data,
-            width: W,
-            height: H,
-        }
+        GrayView::new(data, W, H).unwrap()
     }
 
     #[test]
@@ -300,9 +344,17 @@ mod tests {
             &cfg
         )
         .is_none());
-        // A vertical edge fixes u but not v: no 2D position.
+        // A vertical edge fixes u but not v: no 2D position, also under ±2 grey levels of
+        // noise (which gives the normal matrix a small second eigenvalue).
         let edge: Vec<u8> = (0..W * H)
-            .map(|i| if (i % W) < 40 { 60 } else { 180 })
+            .map(|i| {
+                let noise = ((i * 7919) % 5) as u8; // 0..=4, deterministic
+                if (i % W) < 40 {
+                    58 + noise
+                } else {
+                    178 + noise
+                }
+            })
             .collect();
         let patch = extract_patch(&view(&edge), [40.0, 30.0]).unwrap();
         assert!(align_patch(
@@ -331,6 +383,23 @@ mod tests {
             &cfg
         )
         .is_none());
+        // Huge or infinite positions are refused, not an overflow.
+        for bad in [1e19, -1e19, f64::INFINITY, f64::NAN] {
+            let warp = Matrix2::new(bad, 0.0, 0.0, 1.0);
+            let huge = align_patch(
+                &view(&img),
+                &patch,
+                &warp,
+                Vector2::new(44.0, 38.0),
+                2.0,
+                &cfg,
+            );
+            assert!(huge.is_none());
+            let start = Vector2::new(bad, 38.0);
+            assert!(align_patch(&view(&img), &patch, &id, start, 2.0, &cfg).is_none());
+        }
+        assert!(GrayView::new(&img, W, H - 1).is_none());
+        assert!(GrayView::new(&[], 0, 0).is_some_and(|v| v.sample(0.0, 0.0).is_none()));
         // A wrong-length reference or a non-finite warp is refused, not a panic.
         assert!(align_patch(
             &view(&img),
@@ -360,5 +429,51 @@ mod tests {
         assert!((zncc(b, &a) - 1.0).abs() < 1e-12);
         let neg = a.iter().map(|&v| -(v as f64));
         assert!((zncc(neg, &a) + 1.0).abs() < 1e-12);
+    }
+
+    fn errors_of(warp: &Matrix2<f64>, expected: &Matrix2<f64>) -> f64 {
+        (warp - expected).abs().max()
+    }
+
+    #[test]
+    fn predicted_warp_matches_analytic_motions() {
+        use crate::geometry::so3;
+        use nalgebra::Vector3;
+        let camera = PinholeCamera::new(500.0, 500.0, 320.0, 240.0, 640, 480).unwrap();
+        let reference = Pose::identity();
+        // Roll about the optical axis through the principal point: the patch turns by the
+        // same angle (the camera turns by +θ, the image by −θ).
+        let theta = 8f64.to_radians();
+        let rolled = Pose::from_parts(
+            nalgebra::Translation3::identity(),
+            nalgebra::UnitQuaternion::from_matrix(
+                so3::exp(&Vector3::new(0.0, 0.0, theta)).matrix(),
+            ),
+        )
+        .inverse();
+        let (centre, warp) =
+            predicted_warp(&camera, &reference, [320.0, 240.0], 2.0, &rolled).unwrap();
+        assert!((centre - Vector2::new(320.0, 240.0)).norm() < 1e-9);
+        let (c, s) = (theta.cos(), theta.sin());
+        let rotation = Matrix2::new(c, s, -s, c);
+        assert!(errors_of(&warp, &rotation) < 1e-6, "{warp}");
+        // Moving 0.5 m towards a plane 2 m away magnifies it by 2 / 1.5 about the centre.
+        let closer = Pose::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, -0.5),
+            Default::default(),
+        );
+        let (centre, warp) =
+            predicted_warp(&camera, &reference, [320.0, 240.0], 2.0, &closer).unwrap();
+        assert!((centre - Vector2::new(320.0, 240.0)).norm() < 1e-9);
+        assert!(
+            errors_of(&warp, &(Matrix2::identity() * (2.0 / 1.5))) < 1e-9,
+            "{warp}"
+        );
+        // A point that ends behind the camera has no warp.
+        let behind = Pose::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, -3.0),
+            Default::default(),
+        );
+        assert!(predicted_warp(&camera, &reference, [320.0, 240.0], 2.0, &behind).is_none());
     }
 }

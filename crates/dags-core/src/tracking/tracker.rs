@@ -7,21 +7,28 @@
 //! every later frame first tries to relocalise against the stored keyframes. Nothing here
 //! panics on bad input: errors come back as [`CoreError`].
 //!
+//! Guided correspondences are refined below the pyramid grid by aligning each map point's
+//! reference patch ([`super::subpixel`]); keyframes fuse matched points with their new
+//! observation by inverse depth variance.
+//!
 //! Motion probability: every map point carries an MP. It starts from the per-pixel MP prior
-//! image of the keyframe that created it (e.g. instance masks: movable class → high MP) and the
-//! MP engine overwrites it through [`Tracker::set_motion_probabilities`]. A correspondence's MP
-//! is the larger of its map point's MP and the current frame's prior at the keypoint.
+//! image of the keyframe that created it (e.g. instance masks: movable class → high MP); at each
+//! later keyframe with a prior, a point whose correspondence agrees with the pose takes the
+//! prior at that observation; the MP engine overwrites it through
+//! [`Tracker::set_motion_probabilities`] (called after the keyframe, it has the last word). A
+//! correspondence's MP is the larger of its map point's MP and the current frame's prior at the
+//! keypoint.
 
 use std::collections::{BTreeMap, HashMap};
 use std::time::Instant;
 
-use nalgebra::{Matrix2, Point3, Vector2, Vector3};
+use nalgebra::{Point3, Vector2, Vector3};
 
 use super::config::TrackingConfig;
 use super::features::{rgb_to_gray, Descriptor, Features, OrbExtractor};
 use super::matching::{match_brute_force, match_guided, Projection};
 use super::pose::{ransac_pose, refine_pose, renormalised, Correspondence, PoseEstimate};
-use super::subpixel::{align_patch, extract_patch, GrayView};
+use super::subpixel::{align_patch, extract_patch, predicted_warp, GrayView};
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
@@ -158,6 +165,9 @@ pub struct Tracker {
     lost: bool,
     frame_index: usize,
 }
+
+/// χ² quantile (2 degrees of freedom, 95 %): the reprojection inlier gate.
+const CHI2_2DOF_95: f64 = 5.991;
 
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
@@ -306,11 +316,12 @@ impl Tracker {
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
         let gray = rgb_to_gray(frame.rgb, w, h)?;
         let features = self.extractor.extract(&gray, w, h)?;
-        let gray = GrayView {
-            data: &gray,
-            width: w,
-            height: h,
-        };
+        // `rgb_to_gray` returned exactly w·h bytes.
+        let gray = GrayView::new(&gray, w, h).ok_or_else(|| CoreError::Shape {
+            what: "grey image".into(),
+            expected: format!("{h}x{w}"),
+            got: format!("{} bytes", gray.len()),
+        })?;
         let features_ms = ms(t_start);
         self.frame_index += 1;
 
@@ -347,7 +358,7 @@ impl Tracker {
         };
 
         let predicted = renormalised(&(self.velocity * last_pose));
-        let mut matched: HashMap<usize, u64> = HashMap::new();
+        let mut matched: HashMap<usize, (u64, Vector2<f64>)> = HashMap::new();
         let mut observed_mp: Vec<(u64, f64)> = Vec::new();
         let mut estimate: Option<PoseEstimate> = None;
         let mut state = TrackingState::Tracking;
@@ -369,7 +380,7 @@ impl Tracker {
                             result.n_matches = corrs.len();
                             result.correspondence_uv = correspondence_uvs(&corrs);
                             result.correspondence_inlier = est.inliers.clone();
-                            matched = inlier_map(&owners, &est);
+                            matched = inlier_map(&owners, &corrs, &est);
                             observed_mp =
                                 self.observed_priors(&corrs, &owners, &est, &features, frame);
                             estimate = Some(est);
@@ -515,19 +526,13 @@ impl Tracker {
     ) -> Option<Vector2<f64>> {
         let cfg = &self.config.subpixel;
         let reference = point.reference.as_ref().filter(|_| cfg.enabled)?;
-        // Affine map of reference offsets into this view: a fronto-parallel plane at the
-        // reference depth, moved by current_from_reference.
-        let current_from_reference = camera_from_world * reference.camera_from_world.inverse();
-        let project = |du: f64, dv: f64| {
-            let pc =
-                self.camera
-                    .unproject(reference.uv[0] + du, reference.uv[1] + dv, reference.depth);
-            self.camera
-                .project(&(current_from_reference * Point3::from(pc)).coords)
-        };
-        let centre = project(0.0, 0.0)?;
-        let warp =
-            Matrix2::from_columns(&[project(1.0, 0.0)? - centre, project(0.0, 1.0)? - centre]);
+        let (_, warp) = predicted_warp(
+            &self.camera,
+            &reference.camera_from_world,
+            reference.uv,
+            reference.depth,
+            camera_from_world,
+        )?;
         let max_shift = cfg.max_shift_px * self.config.orb.level_scale(corr.octave);
         let (uv, score) = align_patch(gray, &reference.patch, &warp, corr.uv, max_shift, cfg)?;
         (score >= cfg.min_zncc).then_some(uv)
@@ -552,7 +557,7 @@ impl Tracker {
     }
 
     /// The frame's MP prior at the keypoints of the correspondences that agree with the final
-    /// pose (reprojection within the geometric gate), MP-rejected ones included: the latest
+    /// pose (reprojection χ² inlier), MP-rejected ones included: the latest
     /// evidence about their map points. Empty without a prior.
     fn observed_priors(
         &self,
@@ -565,15 +570,17 @@ impl Tracker {
         if frame.motion_prior.is_none() {
             return Vec::new();
         }
-        let gate = self.config.pose.ransac_threshold_px;
         corrs
             .iter()
             .zip(owners)
             .filter(|(c, _)| {
+                // The pose's own inlier test on the reprojection: χ²(2 dof, 95 %) = 5.991 with
+                // σ = sigma_px·1.2^octave.
+                let sigma = self.config.pose.sigma_px * self.config.orb.level_scale(c.octave);
                 let pc = (est.camera_from_world * Point3::from(c.point_world)).coords;
                 self.camera
                     .project(&pc)
-                    .is_some_and(|uv| (uv - c.uv).norm() < gate)
+                    .is_some_and(|uv| (uv - c.uv).norm_squared() < CHI2_2DOF_95 * sigma * sigma)
             })
             .map(|(_, &(id, fi))| {
                 let kp = features.keypoints[fi];
@@ -594,7 +601,7 @@ impl Tracker {
         frame: &FrameInput<'_>,
         max_keyframes: usize,
         result: &mut FrameResult,
-    ) -> CoreResult<Option<(PoseEstimate, HashMap<usize, u64>, usize)>> {
+    ) -> CoreResult<Option<(PoseEstimate, HashMap<usize, (u64, Vector2<f64>)>, usize)>> {
         for kf in self.keyframes.iter().rev().take(max_keyframes) {
             let t_match = Instant::now();
             let matches = match_brute_force(
@@ -639,7 +646,7 @@ impl Tracker {
             result.pose_ms += ms(t_pose);
             match attempt {
                 Ok(Some(est)) => {
-                    let m = inlier_map(&owners, &est);
+                    let m = inlier_map(&owners, &corrs, &est);
                     result.correspondence_uv = correspondence_uvs(&corrs);
                     result.correspondence_inlier = est.inliers.clone();
                     return Ok(Some((est, m, corrs.len())));
@@ -676,7 +683,7 @@ impl Tracker {
         features: &Features,
         frame: &FrameInput<'_>,
         gray: &GrayView<'_>,
-        matched: &HashMap<usize, u64>,
+        matched: &HashMap<usize, (u64, Vector2<f64>)>,
     ) {
         let kf_index = self.keyframe_count;
         let world_from_camera = pose.inverse();
@@ -684,20 +691,25 @@ impl Tracker {
         let mut point_ids = Vec::new();
         for fi in 0..features.len() {
             let kp = features.keypoints[fi];
-            if let Some(id) = matched.get(&fi) {
-                let observed = self.depth_at(frame.depth, kp).map(|z| {
-                    let pc = self.camera.unproject(kp[0] as f64, kp[1] as f64, z);
-                    (
-                        (world_from_camera * Point3::from(pc)).coords,
-                        self.observation_weight(z),
-                    )
-                });
+            if let Some((id, uv)) = matched.get(&fi) {
+                // The observation at the correspondence's (sub-pixel aligned) position.
+                let observed = self
+                    .depth_at(frame.depth, [uv.x as f32, uv.y as f32])
+                    .map(|z| {
+                        let pc = self.camera.unproject(uv.x, uv.y, z);
+                        (
+                            (world_from_camera * Point3::from(pc)).coords,
+                            self.observation_weight(z),
+                        )
+                    });
                 if let Some(p) = self.points.get_mut(id) {
                     if let Some((position, weight)) = observed {
                         let total = p.fusion_weight + weight;
-                        p.position_world =
-                            (p.position_world * p.fusion_weight + position * weight) / total;
-                        p.fusion_weight = total;
+                        if total > 0.0 && total.is_finite() {
+                            p.position_world =
+                                (p.position_world * p.fusion_weight + position * weight) / total;
+                            p.fusion_weight = total;
+                        }
                     }
                     p.last_keyframe = kf_index;
                     descriptors.push(features.descriptors[fi]);
@@ -772,12 +784,17 @@ impl Tracker {
     }
 }
 
-fn inlier_map(owners: &[(u64, usize)], est: &PoseEstimate) -> HashMap<usize, u64> {
+fn inlier_map(
+    owners: &[(u64, usize)],
+    corrs: &[Correspondence],
+    est: &PoseEstimate,
+) -> HashMap<usize, (u64, Vector2<f64>)> {
     owners
         .iter()
+        .zip(corrs)
         .zip(&est.inliers)
         .filter(|(_, inl)| **inl)
-        .map(|((id, fi), _)| (*fi, *id))
+        .map(|((&(id, fi), c), _)| (fi, (id, c.uv)))
         .collect()
 }
 
@@ -1038,10 +1055,10 @@ mod tests {
             0
         );
     }
-    /// Map point MP of the points created at frame 0 (whose prior was 1 on the left half of
-    /// the image) after `frames` more frames of the moving path with a background-only prior,
-    /// and whether a box moving in view kept its frame-0 MP: (share of left-half points now at
-    /// the background prior, box points at MP 1 / box points).
+    /// Points created at frame 0 under a prior of 1 on the left half of the image, tracked
+    /// `frames` more frames along the moving path with a background-only prior (or the same
+    /// left-half prior): (share of them now at the background prior 0.05, their number,
+    /// keyframes).
     fn stale_prior_run(frames: usize, later_prior_left: bool) -> (f64, usize, usize) {
         let cam = camera();
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
@@ -1149,11 +1166,7 @@ mod tests {
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
         let (w, h) = (cam.width as usize, cam.height as usize);
         let grey = vec![128u8; w * h];
-        let gray = GrayView {
-            data: &grey,
-            width: w,
-            height: h,
-        };
+        let gray = GrayView::new(&grey, w, h).unwrap();
         let rgb = vec![128u8; w * h * 3];
         let features = Features {
             keypoints: vec![[100.0, 80.0]],
@@ -1161,7 +1174,7 @@ mod tests {
             octaves: vec![0],
             descriptors: vec![[0u8; 32]],
         };
-        // First keyframe: the point at 1.0 m on the ray through (100, 80).
+        // First keyframe (the world frame): the point at 1.0 m on the ray through (100, 80).
         let d1 = vec![1.0f32; w * h];
         let f1 = FrameInput {
             timestamp: 0.0,
@@ -1171,28 +1184,46 @@ mod tests {
         };
         tracker.insert_keyframe(&Pose::identity(), &features, &f1, &gray, &HashMap::new());
         let id = tracker.map_points().next().unwrap().id;
-        // Second keyframe from the same place sees it at 2.0 m. σ_z = max(0.0025 z², 5 mm):
-        // 5 mm at 1 m, 1 cm at 2 m, so the fused depth is the inverse-variance mean 1.2 m.
-        let d2 = vec![2.0f32; w * h];
+        let first = cam.unproject(100.0, 80.0, 1.0);
+        // Second keyframe: moved and turned, sees the point at its true (sub-pixel) projection
+        // but 0.8 m too deep.
+        let pose2 = se3::from_rt(
+            so3::exp(&Vector3::new(0.02, -0.03, 0.01)).matrix(),
+            &Vector3::new(-0.1, 0.02, 0.05),
+        );
+        let in_second = (pose2 * Point3::from(first)).coords;
+        let uv2 = cam.project(&in_second).unwrap();
+        let z2 = in_second.z + 0.8;
+        let d2 = vec![z2 as f32; w * h];
         let f2 = FrameInput {
             timestamp: 1.0,
             rgb: &rgb,
             depth: &d2,
             motion_prior: None,
         };
-        let matched: HashMap<usize, u64> = [(0usize, id)].into_iter().collect();
-        tracker.insert_keyframe(&Pose::identity(), &features, &f2, &gray, &matched);
+        let matched: HashMap<usize, (u64, Vector2<f64>)> =
+            [(0usize, (id, uv2))].into_iter().collect();
+        tracker.insert_keyframe(&pose2, &features, &f2, &gray, &matched);
         let p = tracker.points.get(&id).unwrap();
-        let (w1, w2) = (1.0 / 0.005f64.powi(2), 1.0 / (0.0025f64 * 4.0).powi(2));
-        let z = (w1 * 1.0 + w2 * 2.0) / (w1 + w2);
-        let expected = cam.unproject(100.0, 80.0, z);
+        // σ_z = max(0.0025 z², 5 mm): inverse-variance mean of the two world positions.
+        let weight = |z: f64| 1.0 / (0.0025 * z * z).max(0.005).powi(2);
+        let z2_stored = z2 as f32 as f64;
+        let second =
+            (pose2.inverse() * Point3::from(cam.unproject(uv2.x, uv2.y, z2_stored))).coords;
+        let (w1, w2) = (weight(1.0), weight(z2_stored));
+        let expected = (first * w1 + second * w2) / (w1 + w2);
         assert!(
-            (p.position_world - expected).norm() < 1e-12,
-            "{:?}",
+            (p.position_world - expected).norm() < 1e-9,
+            "{:?} vs {expected:?}",
             p.position_world
         );
         assert!((p.fusion_weight - (w1 + w2)).abs() < 1e-6 * (w1 + w2));
-        assert!((z - 1.2).abs() < 1e-12);
+        // The fused point lies between the two observations, nearer the more certain first one.
+        let (d_first, d_second) = (
+            (p.position_world - first).norm(),
+            (p.position_world - second).norm(),
+        );
+        assert!(d_first < d_second && d_first > 0.0);
         // The reference patch stays the first view's.
         assert_eq!(p.reference.as_ref().map(|r| r.depth), Some(1.0));
     }
