@@ -857,17 +857,23 @@ mod tests {
     use crate::raster::synthetic::slam_scene;
     use crate::raster::tiles::bin_gaussians;
 
+    /// A 96×80 SLAM-like scene of `n` Gaussians, projected and binned.
+    fn binned_scene(n: usize, opts: &RenderOptions) -> (Vec<ProjectedGaussian<f32>>, TileBins) {
+        let (g, cam) = slam_scene(n, 96, 80);
+        let params = CameraParams::<f32>::new(&cam);
+        let mut projected = Vec::new();
+        project_gaussians(&g, &params, opts, &mut projected);
+        let mut bins = TileBins::default();
+        bin_gaussians(&projected, params.tiles_x(), params.tiles_y(), &mut bins);
+        (projected, bins)
+    }
+
     /// The vectorised row masks equal the scalar per-row chord, and every pixel that passes
     /// the power floor lies inside them.
     #[test]
     fn row_masks_match_scalar_chords_and_cover_the_ellipse() {
-        let (g, cam) = slam_scene(3000, 96, 80);
         let opts = RenderOptions::default();
-        let params = CameraParams::<f32>::new(&cam);
-        let mut projected = Vec::new();
-        project_gaussians(&g, &params, &opts, &mut projected);
-        let mut bins = TileBins::default();
-        bin_gaussians(&projected, params.tiles_x(), params.tiles_y(), &mut bins);
+        let (projected, bins) = binned_scene(3000, &opts);
         let mut checked = 0;
         for t in 0..bins.tile_count() {
             let [bx0, by0, bx1, by1] = tile_bounds(t, bins.tiles_x, 96, 80);
@@ -928,13 +934,8 @@ mod tests {
     /// tile-major sums match the naive per-pixel walk.
     #[test]
     fn avx2_and_baseline_kernels_agree() {
-        let (g, cam) = slam_scene(4000, 96, 80);
         let opts = RenderOptions::default();
-        let params = CameraParams::<f32>::new(&cam);
-        let mut projected = Vec::new();
-        project_gaussians(&g, &params, &opts, &mut projected);
-        let mut bins = TileBins::default();
-        bin_gaussians(&projected, params.tiles_x(), params.tiles_y(), &mut bins);
+        let (projected, bins) = binned_scene(4000, &opts);
         let thr = Thresholds::<f32>::new(&opts);
         let mut sums = Vec::new();
         let mut weights = Vec::new();

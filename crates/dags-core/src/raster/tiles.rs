@@ -57,6 +57,18 @@ struct Footprint {
     key: u64,
 }
 
+/// Consecutive disjoint sub-slices of `data` with the given lengths (their sum ≤ `data.len()`),
+/// so that parallel workers can each own one.
+fn split_by_lengths<T>(mut data: &mut [T], lengths: impl Iterator<Item = usize>) -> Vec<&mut [T]> {
+    let mut out = Vec::with_capacity(lengths.size_hint().0);
+    for len in lengths {
+        let (head, tail) = std::mem::take(&mut data).split_at_mut(len);
+        out.push(head);
+        data = tail;
+    }
+    out
+}
+
 /// Builds the sorted tile lists for `projected` on a `tiles_x × tiles_y` grid.
 ///
 /// Parallel without shared writes: the tile rows are cut into horizontal bands, whose tiles
@@ -97,13 +109,10 @@ pub fn bin_gaussians<T: Real>(
     bins.offsets.clear();
     bins.offsets.resize(tiles + 1, 0);
     {
-        let mut count_slices = Vec::with_capacity(bands.len());
-        let mut rest = &mut bins.offsets[1..];
-        for &(y0, y1) in &bands {
-            let (head, tail) = rest.split_at_mut((y1 - y0) * tx);
-            count_slices.push(head);
-            rest = tail;
-        }
+        let count_slices = split_by_lengths(
+            &mut bins.offsets[1..],
+            bands.iter().map(|&(y0, y1)| (y1 - y0) * tx),
+        );
         count_slices
             .into_par_iter()
             .zip(&bands)
@@ -129,14 +138,12 @@ pub fn bin_gaussians<T: Real>(
     bins.keys.resize(total, 0);
     {
         let offsets = &bins.offsets;
-        let mut key_slices = Vec::with_capacity(bands.len());
-        let mut rest: &mut [u64] = &mut bins.keys;
-        for &(y0, y1) in &bands {
-            let len = (offsets[y1 * tx] - offsets[y0 * tx]) as usize;
-            let (head, tail) = rest.split_at_mut(len);
-            key_slices.push(head);
-            rest = tail;
-        }
+        let key_slices = split_by_lengths(
+            &mut bins.keys,
+            bands
+                .iter()
+                .map(|&(y0, y1)| (offsets[y1 * tx] - offsets[y0 * tx]) as usize),
+        );
         key_slices
             .into_par_iter()
             .zip(&bands)
@@ -159,14 +166,11 @@ pub fn bin_gaussians<T: Real>(
             });
     }
     // Sort each tile's slice in parallel.
-    let mut slices: Vec<&mut [u64]> = Vec::with_capacity(tiles);
-    let mut rest: &mut [u64] = &mut bins.keys;
-    for t in 0..tiles {
-        let len = (bins.offsets[t + 1] - bins.offsets[t]) as usize;
-        let (head, tail) = rest.split_at_mut(len);
-        slices.push(head);
-        rest = tail;
-    }
+    let offsets = &bins.offsets;
+    let mut slices = split_by_lengths(
+        &mut bins.keys,
+        offsets.windows(2).map(|w| (w[1] - w[0]) as usize),
+    );
     slices.par_iter_mut().for_each(|s| s.sort_unstable());
     bins.ids.clear();
     bins.ids.resize(total, 0);

@@ -27,7 +27,7 @@ use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::{self, Pose};
 
 /// χ²(0.95) with 2 and 3 degrees of freedom.
-const CHI2_2DOF: f64 = 5.991;
+pub(crate) const CHI2_2DOF: f64 = 5.991;
 const CHI2_3DOF: f64 = 7.815;
 
 /// One map point observed by one keypoint of the current frame.
@@ -70,6 +70,13 @@ pub struct PoseConfig {
     pub ransac_threshold_px: f64,
     /// e_ref of R_t (SPEC: 4 px).
     pub e_ref_px: f64,
+}
+
+impl PoseConfig {
+    /// Depth σ (m) of a sensor depth `z`: max(depth_sigma_coeff·z², depth_sigma_min).
+    pub fn depth_sigma(&self, z: f64) -> f64 {
+        (self.depth_sigma_coeff * z * z).max(self.depth_sigma_min)
+    }
 }
 
 impl Default for PoseConfig {
@@ -175,7 +182,7 @@ fn residual(
     let mut dof3 = false;
     if let (true, Some(d)) = (config.use_depth, c.depth) {
         if d > 0.0 {
-            let sz = (config.depth_sigma_coeff * d * d).max(config.depth_sigma_min);
+            let sz = config.depth_sigma(d);
             r.z = p.z - d;
             let jt = se3::transformed_point_jacobian(&p);
             j.fixed_view_mut::<1, 6>(2, 0)

@@ -333,17 +333,22 @@ mod tests {
     fn refuses_flat_edge_border_and_far_alignments() {
         let cfg = SubpixelConfig::default();
         let id = Matrix2::identity();
+        // True when the alignment of `patch` in `image` from `start` is refused.
+        let refused =
+            |image: &[u8], patch: &[f32], warp: &Matrix2<f64>, start: [f64; 2], max_shift: f64| {
+                align_patch(
+                    &view(image),
+                    patch,
+                    warp,
+                    Vector2::new(start[0], start[1]),
+                    max_shift,
+                    &cfg,
+                )
+                .is_none()
+            };
         let flat = vec![120u8; W * H];
         let patch = extract_patch(&view(&flat), [40.0, 40.0]).unwrap();
-        assert!(align_patch(
-            &view(&flat),
-            &patch,
-            &id,
-            Vector2::new(40.0, 40.0),
-            2.0,
-            &cfg
-        )
-        .is_none());
+        assert!(refused(&flat, &patch, &id, [40.0, 40.0], 2.0));
         // A vertical edge fixes u but not v: no 2D position, also under ±2 grey levels of
         // noise (which gives the normal matrix a small second eigenvalue).
         let edge: Vec<u8> = (0..W * H)
@@ -357,69 +362,26 @@ mod tests {
             })
             .collect();
         let patch = extract_patch(&view(&edge), [40.0, 30.0]).unwrap();
-        assert!(align_patch(
-            &view(&edge),
-            &patch,
-            &id,
-            Vector2::new(40.3, 30.0),
-            2.0,
-            &cfg
-        )
-        .is_none());
+        assert!(refused(&edge, &patch, &id, [40.3, 30.0], 2.0));
         // Patches that leave the image.
         let img = raster(|u, v| (u, v));
         assert!(extract_patch(&view(&img), [1.0, 40.0]).is_none());
         assert!(extract_patch(&view(&img), [40.0, (H - 2) as f64]).is_none());
         let patch = extract_patch(&view(&img), [44.0, 38.0]).unwrap();
-        assert!(align_patch(&view(&img), &patch, &id, Vector2::new(1.0, 1.0), 2.0, &cfg).is_none());
+        assert!(refused(&img, &patch, &id, [1.0, 1.0], 2.0));
         // The true position lies 3 px away but only 1 px of travel is allowed.
         let shifted = raster(|u, v| (u - 3.0, v));
-        assert!(align_patch(
-            &view(&shifted),
-            &patch,
-            &id,
-            Vector2::new(44.0, 38.0),
-            1.0,
-            &cfg
-        )
-        .is_none());
-        // Huge or infinite positions are refused, not an overflow.
+        assert!(refused(&shifted, &patch, &id, [44.0, 38.0], 1.0));
+        // Huge, infinite or NaN warps and starts are refused, not an overflow or a panic.
         for bad in [1e19, -1e19, f64::INFINITY, f64::NAN] {
             let warp = Matrix2::new(bad, 0.0, 0.0, 1.0);
-            let huge = align_patch(
-                &view(&img),
-                &patch,
-                &warp,
-                Vector2::new(44.0, 38.0),
-                2.0,
-                &cfg,
-            );
-            assert!(huge.is_none());
-            let start = Vector2::new(bad, 38.0);
-            assert!(align_patch(&view(&img), &patch, &id, start, 2.0, &cfg).is_none());
+            assert!(refused(&img, &patch, &warp, [44.0, 38.0], 2.0));
+            assert!(refused(&img, &patch, &id, [bad, 38.0], 2.0));
         }
         assert!(GrayView::new(&img, W, H - 1).is_none());
         assert!(GrayView::new(&[], 0, 0).is_some_and(|v| v.sample(0.0, 0.0).is_none()));
-        // A wrong-length reference or a non-finite warp is refused, not a panic.
-        assert!(align_patch(
-            &view(&img),
-            &patch[..10],
-            &id,
-            Vector2::new(44.0, 38.0),
-            2.0,
-            &cfg
-        )
-        .is_none());
-        let nan = Matrix2::new(f64::NAN, 0.0, 0.0, 1.0);
-        assert!(align_patch(
-            &view(&img),
-            &patch,
-            &nan,
-            Vector2::new(44.0, 38.0),
-            2.0,
-            &cfg
-        )
-        .is_none());
+        // A wrong-length reference is refused.
+        assert!(refused(&img, &patch[..10], &id, [44.0, 38.0], 2.0));
     }
 
     #[test]

@@ -27,7 +27,10 @@ use nalgebra::{Point3, Vector2, Vector3};
 use super::config::TrackingConfig;
 use super::features::{rgb_to_gray, Descriptor, Features, OrbExtractor};
 use super::matching::{match_brute_force, match_guided, Projection};
-use super::pose::{ransac_pose, refine_pose, renormalised, Correspondence, PoseEstimate};
+use super::pose::{
+    ransac_pose, refine_pose, renormalised, reprojection_error, Correspondence, PoseEstimate,
+    CHI2_2DOF,
+};
 use super::subpixel::{align_patch, extract_patch, predicted_warp, GrayView};
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
@@ -166,8 +169,16 @@ pub struct Tracker {
     frame_index: usize,
 }
 
-/// χ² quantile (2 degrees of freedom, 95 %): the reprojection inlier gate.
-const CHI2_2DOF_95: f64 = 5.991;
+/// The map point id and feature index behind a correspondence.
+type MatchOwner = (u64, usize);
+
+/// (cos, sin) of the 16 directions of the FAST circle (the keypoint prior's samples).
+static FAST_CIRCLE: std::sync::LazyLock<[(f64, f64); 16]> = std::sync::LazyLock::new(|| {
+    std::array::from_fn(|k| {
+        let a = k as f64 * std::f64::consts::PI / 8.0;
+        (a.cos(), a.sin())
+    })
+});
 
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
@@ -300,9 +311,8 @@ impl Tracker {
         let mut m = sample(uv[0], uv[1]);
         let radius = self.config.prior_support_radius_px * self.config.orb.level_scale(octave);
         if radius > 0.0 {
-            for k in 0..16 {
-                let a = k as f64 * std::f64::consts::PI / 8.0;
-                let (du, dv) = ((radius * a.cos()) as f32, (radius * a.sin()) as f32);
+            for &(c, s) in FAST_CIRCLE.iter() {
+                let (du, dv) = ((radius * c) as f32, (radius * s) as f32);
                 m = m.max(sample(uv[0] + du, uv[1] + dv));
             }
         }
@@ -359,7 +369,8 @@ impl Tracker {
 
         let predicted = renormalised(&(self.velocity * last_pose));
         let mut matched: HashMap<usize, (u64, Vector2<f64>)> = HashMap::new();
-        let mut observed_mp: Vec<(u64, f64)> = Vec::new();
+        // The guided correspondences the pose came from (for the keyframe's MP update).
+        let mut guided: Option<(Vec<Correspondence>, Vec<MatchOwner>)> = None;
         let mut estimate: Option<PoseEstimate> = None;
         let mut state = TrackingState::Tracking;
 
@@ -381,9 +392,8 @@ impl Tracker {
                             result.correspondence_uv = correspondence_uvs(&corrs);
                             result.correspondence_inlier = est.inliers.clone();
                             matched = inlier_map(&owners, &corrs, &est);
-                            observed_mp =
-                                self.observed_priors(&corrs, &owners, &est, &features, frame);
                             estimate = Some(est);
+                            guided = Some((corrs, owners));
                         }
                     }
                 }
@@ -431,9 +441,12 @@ impl Tracker {
                 if self.needs_keyframe(&pose, matched.len()) {
                     // MP updates are counted in keyframes (SPEC): a point takes the prior of
                     // its latest geometrically verified observation.
-                    for (id, mp) in &observed_mp {
-                        if let Some(p) = self.points.get_mut(id) {
-                            p.motion_prob = *mp;
+                    if let Some((corrs, owners)) = &guided {
+                        let observed = self.observed_priors(corrs, owners, &est, &features, frame);
+                        for (id, mp) in observed {
+                            if let Some(p) = self.points.get_mut(&id) {
+                                p.motion_prob = mp;
+                            }
                         }
                     }
                     self.insert_keyframe(&pose, &features, frame, &gray, &matched);
@@ -577,10 +590,8 @@ impl Tracker {
                 // The pose's own inlier test on the reprojection: χ²(2 dof, 95 %) = 5.991 with
                 // σ = sigma_px·1.2^octave.
                 let sigma = self.config.pose.sigma_px * self.config.orb.level_scale(c.octave);
-                let pc = (est.camera_from_world * Point3::from(c.point_world)).coords;
-                self.camera
-                    .project(&pc)
-                    .is_some_and(|uv| (uv - c.uv).norm_squared() < CHI2_2DOF_95 * sigma * sigma)
+                let e = reprojection_error(&self.camera, &est.camera_from_world, c);
+                e * e < CHI2_2DOF * sigma * sigma
             })
             .map(|(_, &(id, fi))| {
                 let kp = features.keypoints[fi];
@@ -660,8 +671,7 @@ impl Tracker {
 
     /// Inverse variance of a depth observation at `z` (the pose's depth σ model).
     fn observation_weight(&self, z: f64) -> f64 {
-        let pc = &self.config.pose;
-        let sigma = (pc.depth_sigma_coeff * z * z).max(pc.depth_sigma_min);
+        let sigma = self.config.pose.depth_sigma(z);
         1.0 / (sigma * sigma)
     }
 
@@ -906,6 +916,16 @@ mod tests {
         assert!(tracker.keyframe_count() >= 2);
     }
 
+    /// At frame `i`: a box 1.5–1.9 m in front of the camera, `width` m wide, from y = −0.3 m
+    /// to `bottom`, sliding 4 cm per frame to the right.
+    fn sliding_box(i: usize, width: f64, bottom: f64) -> Actor {
+        let x = -0.4 + 0.04 * i as f64;
+        Actor {
+            min: Vector3::new(x, -0.3, 1.5),
+            max: Vector3::new(x + width, bottom, 1.9),
+        }
+    }
+
     /// Worst pose error (deg, m) over a still camera watching a box slide 4 cm per frame.
     fn moving_box_run(with_prior: bool) -> (f64, f64, usize) {
         let cam = camera();
@@ -913,13 +933,8 @@ mod tests {
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
         let mut worst = (0.0f64, 0.0f64, usize::MAX);
         for i in 0..12 {
-            // A box 1.5 m in front of the camera, a third of the view.
-            let x = -0.4 + 0.04 * i as f64;
-            let actor = Actor {
-                min: Vector3::new(x, -0.3, 1.5),
-                max: Vector3::new(x + 0.6, 0.6, 1.9),
-            };
-            let r = render(&cam, &still, Some(&actor));
+            // A box a third of the view.
+            let r = render(&cam, &still, Some(&sliding_box(i, 0.6, 0.6)));
             let prior: Vec<f32> = r
                 .actor_mask
                 .iter()
@@ -1124,12 +1139,7 @@ mod tests {
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
         let mut box_ids = Vec::new();
         for i in 0..12 {
-            let x = -0.4 + 0.04 * i as f64;
-            let actor = Actor {
-                min: Vector3::new(x, -0.3, 1.5),
-                max: Vector3::new(x + 0.3, 0.3, 1.9),
-            };
-            let r = render(&cam, &still, Some(&actor));
+            let r = render(&cam, &still, Some(&sliding_box(i, 0.3, 0.3)));
             let prior: Vec<f32> = r
                 .actor_mask
                 .iter()
