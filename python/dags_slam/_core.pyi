@@ -73,7 +73,8 @@ class Tracker:
 
         Returns timestamp, camera_from_world / world_from_camera (4, 4), state
         ('initialised' | 'tracking' | 'recovered' | 'relocalised' | 'lost'), is_keyframe,
-        n_features, n_projected, n_matches, n_inliers, n_rejected_dynamic, tau,
+        n_features, n_projected, n_matches, n_inliers, inlier_support (sum of 1 - MP over the
+        inliers; below min_inliers the frame is lost), n_rejected_dynamic, tau,
         mean_verified_error_px, inconsistency (R_t), features_ms, matching_ms, pose_ms, total_ms,
         keypoints (N, 2) float32 level-0 (u, v) of the frame's ORB keypoints, correspondence_uv
         (M, 2) float32 image positions of the correspondences the pose came from (keypoints

@@ -120,6 +120,8 @@ def _photo_run(photo, settings=None):
         r, t = pose_error(out["camera_from_world"], camera_from_world(i))
         worst = (max(worst[0], r), max(worst[1], t))
         assert out["n_inliers"] >= 100
+        # No prior: every MP is 0, so the support is the inlier count.
+        assert out["inlier_support"] == out["n_inliers"]
         assert np.allclose(out["world_from_camera"] @ out["camera_from_world"], np.eye(4))
         assert 0.0 <= out["inconsistency"] <= 1.0
         for key in ("features_ms", "matching_ms", "pose_ms"):

@@ -81,6 +81,7 @@ fn bench(c: &mut Criterion) {
                 uv: Vector2::new(kp[0] as f64, kp[1] as f64),
                 depth: Some(frames[1].depth[idx.min(w * h - 1)] as f64),
                 octave: f1.octaves[fi],
+                aligned: false,
                 motion_prob: 0.05,
             }
         })

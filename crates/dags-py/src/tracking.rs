@@ -183,6 +183,7 @@ impl PyTracker {
         d.set_item("n_projected", result.n_projected)?;
         d.set_item("n_matches", result.n_matches)?;
         d.set_item("n_inliers", result.n_inliers)?;
+        d.set_item("inlier_support", result.inlier_support)?;
         d.set_item("n_rejected_dynamic", result.n_rejected_dynamic)?;
         d.set_item("tau", result.tau)?;
         d.set_item("mean_verified_error_px", result.mean_verified_error_px)?;

@@ -13,7 +13,8 @@ matching:
   guided_radius: 15.0       # ORB-SLAM: guided search radius at level 0 (px, x1.2^octave)
   max_octave_diff: 1        # ORB-SLAM: octave gate of guided matching
 pose:
-  sigma_px: 1.0             # proposed: reprojection sigma at level 0 (px, x1.2^octave)
+  sigma_px: 1.0             # proposed: reprojection sigma of a keypoint at level 0 (px, x1.2^octave)
+  aligned_sigma_px: 0.5     # proposed: reprojection sigma of a sub-pixel aligned keypoint (level-0 px, any octave)
   depth_sigma_coeff: 0.0025 # proposed: depth sigma k*z^2 (1 cm at 2 m, Kinect-like)
   depth_sigma_min: 0.005    # proposed: lower bound of the depth sigma (m)
   use_depth: true           # SPEC: reprojection (+ depth) residuals
@@ -36,8 +37,8 @@ keyframe:
   max_frames: 20            # proposed: ... or 20 frames
   local_window: 6           # proposed: points of the last 6 keyframes form the local map
   max_keyframes: 200        # proposed: keyframes kept for relocalisation
-min_inliers: 20             # proposed: fewer pose inliers = lost
-min_relocalisation_inliers: 40  # proposed: inliers a relocalisation needs
+min_inliers: 20             # proposed: pose inlier support sum(1 - MP) below this = lost
+min_relocalisation_inliers: 40  # proposed: inlier support sum(1 - MP) a relocalisation needs
 depth_min_m: 0.1            # proposed: valid sensor depth range (m)
 depth_max_m: 8.0            # proposed
 prior_support_radius_px: 3.0  # proposed: keypoint prior = max over the FAST circle (3 px x1.2^octave)

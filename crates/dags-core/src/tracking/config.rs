@@ -48,9 +48,10 @@ pub struct TrackingConfig {
     pub pose: PoseConfig,
     pub epipolar: EpipolarConfig,
     pub keyframe: KeyframeConfig,
-    /// Fewer pose inliers than this means the frame is lost (proposed 20).
+    /// A pose whose inlier support Σ (1 − MP) is below this is not accepted: the frame is lost
+    /// (proposed 20).
     pub min_inliers: usize,
-    /// Inliers a relocalisation needs (proposed 40).
+    /// Inlier support Σ (1 − MP) a relocalisation needs, in RANSAC and after LM (proposed 40).
     pub min_relocalisation_inliers: usize,
     /// Sensor depth accepted for map points and depth residuals (m).
     pub depth_min_m: f64,
@@ -128,6 +129,7 @@ impl TrackingConfig {
         "matching.guided_radius",
         "matching.max_octave_diff",
         "pose.sigma_px",
+        "pose.aligned_sigma_px",
         "pose.depth_sigma_coeff",
         "pose.depth_sigma_min",
         "pose.use_depth",
@@ -175,6 +177,7 @@ impl TrackingConfig {
                 self.matching.max_octave_diff = as_count(name, v)?.min(255) as u8
             }
             "pose.sigma_px" => self.pose.sigma_px = as_real(name, v)?,
+            "pose.aligned_sigma_px" => self.pose.aligned_sigma_px = as_real(name, v)?,
             "pose.depth_sigma_coeff" => self.pose.depth_sigma_coeff = as_real(name, v)?,
             "pose.depth_sigma_min" => self.pose.depth_sigma_min = as_real(name, v)?,
             "pose.use_depth" => self.pose.use_depth = as_bool(name, v)?,
@@ -217,6 +220,7 @@ impl TrackingConfig {
             ("matching.ratio", self.matching.ratio as f64),
             ("matching.guided_radius", self.matching.guided_radius as f64),
             ("pose.sigma_px", self.pose.sigma_px),
+            ("pose.aligned_sigma_px", self.pose.aligned_sigma_px),
             ("pose.depth_sigma_min", self.pose.depth_sigma_min),
             ("pose.ransac_threshold_px", self.pose.ransac_threshold_px),
             ("pose.e_ref_px", self.pose.e_ref_px),

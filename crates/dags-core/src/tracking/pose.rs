@@ -7,7 +7,8 @@
 //!   number of reprojection inliers. With RGB-D this replaces a 2D-3D PnP solver and is exact
 //!   for noise-free data.
 //! * Refinement: Levenberg–Marquardt on whitened reprojection (2) + depth (1) residuals,
-//!   σ_px = σ₀·1.2^octave and σ_z = max(k·z², σ_z,min), a Huber kernel on the whitened norm
+//!   σ_px = σ₀·1.2^octave for a keypoint on its pyramid level's grid, σ_px = σ_aligned for one
+//!   refined by sub-pixel patch alignment, and σ_z = max(k·z², σ_z,min), a Huber kernel on the whitened norm
 //!   (δ² = χ²₀.₉₅ with 3 dof, 2 without depth), pose updated by left perturbation
 //!   `camera_from_world ← exp(ξ)·camera_from_world` (SPEC, Conventions). ORB-SLAM-style
 //!   rounds: after each round correspondences whose χ² exceeds the gate are excluded from the
@@ -39,8 +40,11 @@ pub struct Correspondence {
     pub uv: Vector2<f64>,
     /// Sensor depth at the keypoint (metres); `None` where depth is missing.
     pub depth: Option<f64>,
-    /// Pyramid level of the keypoint (sets σ_px).
+    /// Pyramid level of the keypoint (sets σ_px of an unaligned keypoint).
     pub octave: u8,
+    /// `uv` comes from sub-pixel patch alignment (σ_px = `aligned_sigma_px`) rather than the
+    /// keypoint's pyramid grid (σ_px = `sigma_px`·1.2^octave).
+    pub aligned: bool,
     /// Motion probability of the correspondence in [0, 1].
     pub motion_prob: f64,
 }
@@ -48,8 +52,11 @@ pub struct Correspondence {
 /// Solver settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PoseConfig {
-    /// Reprojection σ at level 0, pixels (proposed 1).
+    /// Reprojection σ of a keypoint at level 0, pixels (proposed 1; × 1.2^octave).
     pub sigma_px: f64,
+    /// Reprojection σ of a sub-pixel aligned keypoint, level-0 pixels at every octave (the
+    /// patch is aligned in the full-resolution image; proposed 0.5).
+    pub aligned_sigma_px: f64,
     /// Depth σ coefficient k in σ_z = k·z² (proposed 0.0025 m⁻¹: 1 cm at 2 m, Kinect-like).
     pub depth_sigma_coeff: f64,
     /// Lower bound of σ_z, metres (proposed 0.005).
@@ -77,12 +84,22 @@ impl PoseConfig {
     pub fn depth_sigma(&self, z: f64) -> f64 {
         (self.depth_sigma_coeff * z * z).max(self.depth_sigma_min)
     }
+
+    /// Reprojection σ (level-0 px) of a correspondence's keypoint.
+    pub fn pixel_sigma(&self, c: &Correspondence) -> f64 {
+        if c.aligned {
+            self.aligned_sigma_px
+        } else {
+            self.sigma_px * 1.2f64.powi(c.octave as i32)
+        }
+    }
 }
 
 impl Default for PoseConfig {
     fn default() -> Self {
         Self {
             sigma_px: 1.0,
+            aligned_sigma_px: 0.5,
             depth_sigma_coeff: 0.0025,
             depth_sigma_min: 0.005,
             use_depth: true,
@@ -106,6 +123,10 @@ pub struct PoseEstimate {
     pub inliers: Vec<bool>,
     /// Number of inliers.
     pub n_inliers: usize,
+    /// Σ (1 − MP) over the inliers: how much of the inlier set acts on the pose. When most
+    /// correspondences lie on movers, τ = median MP = 1 rejects none of them and they stay
+    /// inliers of weight 0; this counts them as nothing.
+    pub support: f64,
     /// Correspondences rejected because MP > τ.
     pub n_rejected_dynamic: usize,
     /// The τ used.
@@ -173,7 +194,7 @@ fn residual(
     }
     let uv = camera.project(&p)?;
     let jp = camera.project_pose_jacobian(&p);
-    let sigma = config.sigma_px * 1.2f64.powi(c.octave as i32);
+    let sigma = config.pixel_sigma(c);
     let info_px = 1.0 / (sigma * sigma);
     let mut r = Vector3::new(uv.x - c.uv.x, uv.y - c.uv.y, 0.0);
     let mut j = nalgebra::Matrix3x6::zeros();
@@ -453,6 +474,12 @@ fn summarise(
     PoseEstimate {
         camera_from_world: pose,
         n_inliers: active.iter().filter(|a| **a).count(),
+        support: active
+            .iter()
+            .zip(weights)
+            .filter(|(a, _)| **a)
+            .map(|(_, w)| w)
+            .sum(),
         inliers: active,
         n_rejected_dynamic: dynamic.iter().filter(|d| **d).count(),
         tau,
@@ -480,10 +507,18 @@ impl SplitMix {
     pub(crate) fn below(&mut self, n: usize) -> usize {
         (self.next_u64() % n.max(1) as u64) as usize
     }
+
+    /// Uniform in [0, 1).
+    pub(crate) fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
 }
 
-/// RANSAC over 3-point rigid 3D-3D fits; returns the camera_from_world hypothesis with most
-/// reprojection inliers and their count, `None` when no hypothesis could be formed. MP-rejected
+/// RANSAC over 3-point rigid 3D-3D fits; returns the camera_from_world hypothesis with the
+/// largest support, Σ (1 − MP) over its reprojection inliers, and that support; `None` when no
+/// hypothesis could be formed. Minimal sets are drawn with probability ∝ (1 − MP), so a frame
+/// whose matches are mostly on movers (τ = median MP = 1 rejects none) still hypothesises from
+/// the background, and a hypothesis that fits a moving person scores nothing. MP-rejected
 /// correspondences (MP > τ) and those without depth take no part.
 pub fn ransac_pose(
     camera: &PinholeCamera,
@@ -491,16 +526,31 @@ pub fn ransac_pose(
     tau: Option<f64>,
     config: &PoseConfig,
     seed: u64,
-) -> CoreResult<Option<(Pose, usize)>> {
+) -> CoreResult<Option<(Pose, f64)>> {
     check_inputs(corrs)?;
     let tau = tau.unwrap_or_else(|| dynamic_threshold(corrs, config.tau_min));
-    let (_, dynamic) = mp_weights(corrs, tau, config);
+    let (weights, dynamic) = mp_weights(corrs, tau, config);
     let candidates: Vec<usize> = (0..corrs.len())
-        .filter(|&i| !dynamic[i] && corrs[i].depth.is_some_and(|d| d > 0.0))
+        .filter(|&i| !dynamic[i] && weights[i] > 0.0 && corrs[i].depth.is_some_and(|d| d > 0.0))
         .collect();
     if candidates.len() < 3 {
         return Ok(None);
     }
+    // Cumulative (1 − MP) for sampling ∝ weight.
+    let cumulative: Vec<f64> = candidates
+        .iter()
+        .scan(0.0, |sum, &i| {
+            *sum += weights[i];
+            Some(*sum)
+        })
+        .collect();
+    let total = cumulative.last().copied().unwrap_or(0.0);
+    let draw = |rng: &mut SplitMix| -> usize {
+        let u = rng.unit() * total;
+        cumulative
+            .partition_point(|&c| c <= u)
+            .min(candidates.len() - 1)
+    };
     let in_camera: Vec<Vector3<f64>> = candidates
         .iter()
         .map(|&i| {
@@ -509,12 +559,12 @@ pub fn ransac_pose(
         })
         .collect();
     let mut rng = SplitMix::new(seed);
-    let mut best: Option<(Pose, usize)> = None;
+    let mut best: Option<(Pose, f64)> = None;
     let thr = config.ransac_threshold_px;
     for _ in 0..config.ransac_iterations {
-        let a = rng.below(candidates.len());
-        let b = rng.below(candidates.len());
-        let c = rng.below(candidates.len());
+        let a = draw(&mut rng);
+        let b = draw(&mut rng);
+        let c = draw(&mut rng);
         if a == b || b == c || a == c {
             continue;
         }
@@ -529,12 +579,13 @@ pub fn ransac_pose(
             continue;
         };
         let pose = renormalised(&se3::from_rt(fit.rotation.matrix(), &fit.translation));
-        let count = candidates
+        let support: f64 = candidates
             .iter()
             .filter(|&&i| reprojection_error(camera, &pose, &corrs[i]) < thr)
-            .count();
-        if best.as_ref().is_none_or(|(_, n)| count > *n) {
-            best = Some((pose, count));
+            .map(|&i| weights[i])
+            .sum();
+        if best.as_ref().is_none_or(|(_, s)| support > *s) {
+            best = Some((pose, support));
         }
     }
     Ok(best)
@@ -557,6 +608,15 @@ mod tests {
         (d.rotation.angle().to_degrees(), d.translation.vector.norm())
     }
 
+    /// The people of [`scene`] move 12 cm sideways and 5 cm forward, turning 4° about the
+    /// vertical axis, between the map and the frame.
+    fn people_motion() -> Pose {
+        se3::from_rt(
+            so3::exp(&Vector3::new(0.0, 4f64.to_radians(), 0.0)).matrix(),
+            &Vector3::new(0.12, 0.0, 0.05),
+        )
+    }
+
     /// Scene: static points and "people" points that moved coherently between map and frame.
     struct Scene {
         truth: Pose,
@@ -570,11 +630,7 @@ mod tests {
             so3::exp(&Vector3::new(0.05, -0.1, 0.03)).matrix(),
             &Vector3::new(0.3, -0.1, 0.2),
         );
-        // The people move 12 cm sideways and 5 cm forward, turning 4° about the vertical axis.
-        let people_motion = se3::from_rt(
-            so3::exp(&Vector3::new(0.0, 4f64.to_radians(), 0.0)).matrix(),
-            &Vector3::new(0.12, 0.0, 0.05),
-        );
+        let people_motion = people_motion();
         let px_noise = Normal::new(0.0, 0.5).unwrap();
         let n_dyn = (n as f64 * dynamic_share).round() as usize;
         let mut corrs = Vec::new();
@@ -607,6 +663,7 @@ mod tests {
                 uv,
                 depth: Some(depth),
                 octave: 0,
+                aligned: false,
                 motion_prob,
             });
         }
@@ -672,19 +729,131 @@ mod tests {
         }
     }
 
+    /// Half the keypoints are sub-pixel aligned (0.25 px noise), half sit on the grid of
+    /// octave 3 (1.2³ = 1.73 px noise). Weighting each by its own σ (the `aligned` flag) is the
+    /// minimum-variance estimate; flagging all as grid keypoints must do worse on average.
+    #[test]
+    fn aligned_keypoints_weigh_by_their_own_sigma() {
+        let cam = camera();
+        let config = PoseConfig {
+            use_motion_prob: false,
+            ..PoseConfig::default()
+        };
+        assert_eq!(
+            config.pixel_sigma(&Correspondence {
+                point_world: Vector3::zeros(),
+                uv: Vector2::zeros(),
+                depth: None,
+                octave: 3,
+                aligned: false,
+                motion_prob: 0.0,
+            }),
+            1.2f64.powi(3)
+        );
+        let (mut sq_flagged, mut sq_unflagged) = (0.0, 0.0);
+        for seed in 0..20 {
+            let mut rng = StdRng::seed_from_u64(300 + seed);
+            let mut s = scene(300 + seed, 200, 0.0);
+            for (i, c) in s.corrs.iter_mut().enumerate() {
+                let p = (s.truth * nalgebra::Point3::from(c.point_world)).coords;
+                let aligned = i % 2 == 0;
+                let sigma = if aligned { 0.25 } else { 1.2f64.powi(3) };
+                let noise = Normal::new(0.0, sigma).unwrap();
+                c.uv = cam.project(&p).unwrap()
+                    + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng));
+                c.depth = None;
+                c.octave = if aligned { 0 } else { 3 };
+                c.aligned = aligned;
+            }
+            let init = perturbed(&s.truth);
+            let flagged = refine_pose(&cam, &init, &s.corrs, None, &config).unwrap();
+            for c in &mut s.corrs {
+                c.aligned = false;
+                c.octave = 3;
+            }
+            let unflagged = refine_pose(&cam, &init, &s.corrs, None, &config).unwrap();
+            sq_flagged += pose_error(&flagged.camera_from_world, &s.truth).1.powi(2);
+            sq_unflagged += pose_error(&unflagged.camera_from_world, &s.truth).1.powi(2);
+        }
+        let (rms_flagged, rms_unflagged) =
+            ((sq_flagged / 20.0).sqrt(), (sq_unflagged / 20.0).sqrt());
+        assert!(
+            rms_flagged < 0.8 * rms_unflagged,
+            "RMS translation error {rms_flagged} m with the flag, {rms_unflagged} m without"
+        );
+    }
+
     #[test]
     fn ransac_then_refine_recovers_pose_from_identity() {
         let cam = camera();
         for seed in 0..3 {
             let s = scene(200 + seed, 300, 0.5);
             let cfg = PoseConfig::default();
-            let (init, count) = ransac_pose(&cam, &s.corrs, None, &cfg, seed)
+            let (init, support) = ransac_pose(&cam, &s.corrs, None, &cfg, seed)
                 .unwrap()
                 .unwrap();
-            assert!(count > 100, "seed {seed}: {count} RANSAC inliers");
+            assert!(support > 100.0, "seed {seed}: RANSAC support {support}");
             let est = refine_pose(&cam, &init, &s.corrs, None, &cfg).unwrap();
             let (r, t) = pose_error(&est.camera_from_world, &s.truth);
             assert!(r < 0.1 && t < 0.005, "seed {seed}: {r} deg / {t} m");
+        }
+    }
+
+    /// The camera_from_world that maps the movers' map points onto their observations.
+    fn mover_pose(truth: &Pose) -> Pose {
+        truth * people_motion()
+    }
+
+    /// 70 % of the correspondences lie on a coherently moving person with MP 1, so
+    /// τ = median MP = 1 rejects none of them. RANSAC must still find the camera (sampling and
+    /// scoring by 1 − MP), and the movers' weight-0 inliers must add nothing to the support
+    /// that accepts a relocalisation.
+    #[test]
+    fn movers_in_the_majority_neither_steer_nor_support_ransac() {
+        let cam = camera();
+        for seed in 0..4 {
+            let mut s = scene(400 + seed, 300, 0.7);
+            let n_dyn = 210;
+            for (i, c) in s.corrs.iter_mut().enumerate() {
+                c.motion_prob = if i < n_dyn { 1.0 } else { 0.05 };
+            }
+            let cfg = PoseConfig::default();
+            assert_eq!(dynamic_threshold(&s.corrs, cfg.tau_min), 1.0);
+            let (init, support) = ransac_pose(&cam, &s.corrs, None, &cfg, seed)
+                .unwrap()
+                .unwrap();
+            // A minimal-set hypothesis is rough; it must be the camera's, not the movers'.
+            let (r, t) = pose_error(&init, &s.truth);
+            let (r_m, t_m) = pose_error(&init, &mover_pose(&s.truth));
+            assert!(
+                r < 1.5 && t < 0.05 && t < t_m,
+                "seed {seed}: RANSAC {r} deg / {t} m"
+            );
+            assert!(r_m > 2.0, "seed {seed}: {r_m} deg from the movers' motion");
+            let n_static = 300 - n_dyn;
+            assert!(support <= 0.95 * n_static as f64 + 1e-9 && support > 0.8 * n_static as f64);
+            let est = refine_pose(&cam, &init, &s.corrs, None, &cfg).unwrap();
+            let (r, t) = pose_error(&est.camera_from_world, &s.truth);
+            assert!(r < 0.1 && t < 0.005, "seed {seed}: refined {r} deg / {t} m");
+            assert!(est.support <= 0.95 * n_static as f64 + 1e-9);
+            assert!(est.n_inliers as f64 > est.support);
+            // The movers' rigid motion is a "pose" that a plain inlier count prefers (it fits
+            // their 210 correspondences); weighted by 1 − MP it scores next to nothing.
+            let score = |pose: &Pose| -> (usize, f64) {
+                let inl: Vec<&Correspondence> = s
+                    .corrs
+                    .iter()
+                    .filter(|c| reprojection_error(&cam, pose, c) < cfg.ransac_threshold_px)
+                    .collect();
+                (inl.len(), inl.iter().map(|c| 1.0 - c.motion_prob).sum())
+            };
+            let (count_mover, support_mover) = score(&mover_pose(&s.truth));
+            let (count_truth, support_truth) = score(&s.truth);
+            assert!(count_mover > count_truth, "{count_mover} vs {count_truth}");
+            assert!(
+                support_mover < 0.25 * support_truth,
+                "{support_mover} vs {support_truth}"
+            );
         }
     }
 
@@ -708,6 +877,7 @@ mod tests {
                 },
                 depth: Some(z),
                 octave: 0,
+                aligned: false,
                 motion_prob: if dynamic { 0.9 } else { 0.1 },
             });
         }

@@ -124,6 +124,8 @@ pub struct FrameResult {
     pub n_projected: usize,
     pub n_matches: usize,
     pub n_inliers: usize,
+    /// Σ (1 − MP) over the pose inliers (what `min_inliers` is compared with).
+    pub inlier_support: f64,
     pub n_rejected_dynamic: usize,
     /// τ used for MP rejection.
     pub tau: f64,
@@ -344,6 +346,7 @@ impl Tracker {
             n_projected: 0,
             n_matches: 0,
             n_inliers: 0,
+            inlier_support: 0.0,
             n_rejected_dynamic: 0,
             tau: self.config.pose.tau_min,
             mean_verified_error_px: 0.0,
@@ -387,7 +390,7 @@ impl Tracker {
                     if let Ok(est) =
                         refine_pose(&self.camera, &predicted, &corrs, None, &self.config.pose)
                     {
-                        if est.n_inliers >= self.config.min_inliers {
+                        if est.support >= self.config.min_inliers as f64 {
                             result.n_matches = corrs.len();
                             result.correspondence_uv = correspondence_uvs(&corrs);
                             result.correspondence_inlier = est.inliers.clone();
@@ -426,6 +429,7 @@ impl Tracker {
                 result.camera_from_world = pose;
                 result.state = state;
                 result.n_inliers = est.n_inliers;
+                result.inlier_support = est.support;
                 result.n_rejected_dynamic = est.n_rejected_dynamic;
                 result.tau = est.tau;
                 result.mean_verified_error_px = est.mean_verified_error_px;
@@ -520,6 +524,7 @@ impl Tracker {
                 self.correspondence(point.position_world, point.motion_prob, features, fi, frame);
             if let Some(uv) = self.aligned_keypoint(point, &corr, pose, gray) {
                 corr.uv = uv;
+                corr.aligned = true;
                 corr.depth = self.depth_at(frame.depth, [uv.x as f32, uv.y as f32]);
             }
             corrs.push(corr);
@@ -565,6 +570,7 @@ impl Tracker {
             uv: Vector2::new(kp[0] as f64, kp[1] as f64),
             depth: self.depth_at(frame.depth, kp),
             octave: features.octaves[fi],
+            aligned: false,
             motion_prob: point_mp.max(self.prior_at(frame.motion_prior, kp, features.octaves[fi])),
         }
     }
@@ -588,8 +594,8 @@ impl Tracker {
             .zip(owners)
             .filter(|(c, _)| {
                 // The pose's own inlier test on the reprojection: χ²(2 dof, 95 %) = 5.991 with
-                // σ = sigma_px·1.2^octave.
-                let sigma = self.config.pose.sigma_px * self.config.orb.level_scale(c.octave);
+                // σ of the correspondence's keypoint (aligned or on its pyramid grid).
+                let sigma = self.config.pose.pixel_sigma(c);
                 let e = reprojection_error(&self.camera, &est.camera_from_world, c);
                 e * e < CHI2_2DOF * sigma * sigma
             })
@@ -648,11 +654,11 @@ impl Tracker {
                 else {
                     return Ok(None);
                 };
-                if count < self.config.min_relocalisation_inliers {
+                if count < self.config.min_relocalisation_inliers as f64 {
                     return Ok(None);
                 }
                 let est = refine_pose(&self.camera, &init, &corrs, None, &self.config.pose)?;
-                Ok((est.n_inliers >= self.config.min_relocalisation_inliers).then_some(est))
+                Ok((est.support >= self.config.min_relocalisation_inliers as f64).then_some(est))
             })();
             result.pose_ms += ms(t_pose);
             match attempt {
