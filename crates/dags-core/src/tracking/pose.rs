@@ -8,8 +8,8 @@
 //!   for noise-free data.
 //! * Refinement: Levenberg–Marquardt on whitened reprojection (2) + depth (1) residuals,
 //!   σ_px = σ₀·1.2^octave for a keypoint on its pyramid level's grid, σ_px = σ_aligned for one
-//!   refined by sub-pixel patch alignment, and σ_z = max(k·z², σ_z,min), a Huber kernel on the whitened norm
-//!   (δ² = χ²₀.₉₅ with 3 dof, 2 without depth), pose updated by left perturbation
+//!   refined by sub-pixel patch alignment, and σ_z = max(k·z², σ_z,min), a Huber kernel on the
+//!   whitened norm (δ² = χ²₀.₉₅ with 3 dof, 2 without depth), pose updated by left perturbation
 //!   `camera_from_world ← exp(ξ)·camera_from_world` (SPEC, Conventions). ORB-SLAM-style
 //!   rounds: after each round correspondences whose χ² exceeds the gate are excluded from the
 //!   next one (and re-tested), the last round without the kernel.
@@ -85,7 +85,8 @@ impl PoseConfig {
         (self.depth_sigma_coeff * z * z).max(self.depth_sigma_min)
     }
 
-    /// Reprojection σ (level-0 px) of a correspondence's keypoint.
+    /// Reprojection σ (level-0 px) of a correspondence's keypoint. The octave factor 1.2 is
+    /// ORB's default `orb.scale_factor`; the solver does not follow a changed one.
     pub fn pixel_sigma(&self, c: &Correspondence) -> f64 {
         if c.aligned {
             self.aligned_sigma_px
@@ -514,6 +515,15 @@ impl SplitMix {
     }
 }
 
+/// The index i with cumulative[i−1] ≤ u·total < cumulative[i] (total = the last running sum):
+/// a draw ∝ weight for u uniform in [0, 1). `cumulative` is non-empty and non-decreasing.
+fn weighted_index(cumulative: &[f64], u: f64) -> usize {
+    let total = cumulative.last().copied().unwrap_or(0.0);
+    cumulative
+        .partition_point(|&c| c <= u * total)
+        .min(cumulative.len().saturating_sub(1))
+}
+
 /// RANSAC over 3-point rigid 3D-3D fits; returns the camera_from_world hypothesis with the
 /// largest support, Σ (1 − MP) over its reprojection inliers, and that support; `None` when no
 /// hypothesis could be formed. Minimal sets are drawn with probability ∝ (1 − MP), so a frame
@@ -544,13 +554,7 @@ pub fn ransac_pose(
             Some(*sum)
         })
         .collect();
-    let total = cumulative.last().copied().unwrap_or(0.0);
-    let draw = |rng: &mut SplitMix| -> usize {
-        let u = rng.unit() * total;
-        cumulative
-            .partition_point(|&c| c <= u)
-            .min(candidates.len() - 1)
-    };
+    let draw = |rng: &mut SplitMix| weighted_index(&cumulative, rng.unit());
     let in_camera: Vec<Vector3<f64>> = candidates
         .iter()
         .map(|&i| {
@@ -739,17 +743,17 @@ mod tests {
             use_motion_prob: false,
             ..PoseConfig::default()
         };
-        assert_eq!(
-            config.pixel_sigma(&Correspondence {
-                point_world: Vector3::zeros(),
-                uv: Vector2::zeros(),
-                depth: None,
-                octave: 3,
-                aligned: false,
-                motion_prob: 0.0,
-            }),
-            1.2f64.powi(3)
-        );
+        let mut probe = Correspondence {
+            point_world: Vector3::zeros(),
+            uv: Vector2::zeros(),
+            depth: None,
+            octave: 3,
+            aligned: false,
+            motion_prob: 0.0,
+        };
+        assert_eq!(config.pixel_sigma(&probe), 1.2f64.powi(3));
+        probe.aligned = true;
+        assert_eq!(config.pixel_sigma(&probe), config.aligned_sigma_px);
         let (mut sq_flagged, mut sq_unflagged) = (0.0, 0.0);
         for seed in 0..20 {
             let mut rng = StdRng::seed_from_u64(300 + seed);
@@ -799,37 +803,75 @@ mod tests {
         }
     }
 
+    #[test]
+    fn weighted_index_draws_in_proportion_to_weight() {
+        // Weights 1, 3, 0.5 as running sums.
+        let cumulative = [1.0, 4.0, 4.5];
+        let mut counts = [0usize; 3];
+        let n = 9000;
+        for k in 0..n {
+            counts[weighted_index(&cumulative, (k as f64 + 0.5) / n as f64)] += 1;
+        }
+        assert_eq!(counts, [2000, 6000, 1000]);
+        assert_eq!(weighted_index(&cumulative, 0.0), 0);
+        assert_eq!(weighted_index(&cumulative, 1.0 - 1e-12), 2);
+        assert_eq!(weighted_index(&[2.0], 0.7), 0);
+    }
+
+    /// Movers with MP 0.9 carry 70 % of the correspondences: τ = median MP = 0.9 rejects none,
+    /// they stay RANSAC candidates of weight 0.1, and a plain inlier count prefers their motion.
+    /// Scored by support, RANSAC returns the camera.
+    #[test]
+    fn ransac_prefers_the_background_over_a_majority_of_uncertain_movers() {
+        for seed in 0..4 {
+            let (_, _, support) = ransac_among_movers(500 + seed, 0.9);
+            assert!(
+                support > 0.8 * 0.95 * 90.0,
+                "seed {seed}: support {support}"
+            );
+        }
+    }
+
+    /// `scene(seed, 300, 0.7)` with the 210 movers at MP `mover_mp` and the background at
+    /// 0.05 (τ = median MP = `mover_mp`); RANSAC's hypothesis, checked to be the camera's
+    /// rather than the movers' (a minimal-set hypothesis is rough), and its support.
+    fn ransac_among_movers(seed: u64, mover_mp: f64) -> (Scene, Pose, f64) {
+        let cam = camera();
+        let mut s = scene(seed, 300, 0.7);
+        for (i, c) in s.corrs.iter_mut().enumerate() {
+            c.motion_prob = if i < 210 { mover_mp } else { 0.05 };
+        }
+        let cfg = PoseConfig::default();
+        assert_eq!(dynamic_threshold(&s.corrs, cfg.tau_min), mover_mp);
+        let (init, support) = ransac_pose(&cam, &s.corrs, None, &cfg, seed)
+            .unwrap()
+            .unwrap();
+        let (r, t) = pose_error(&init, &s.truth);
+        let (r_m, t_m) = pose_error(&init, &mover_pose(&s.truth));
+        assert!(
+            r < 1.5 && t < 0.05 && t < t_m,
+            "seed {seed}: RANSAC {r} deg / {t} m"
+        );
+        assert!(r_m > 2.0, "seed {seed}: {r_m} deg from the movers' motion");
+        (s, init, support)
+    }
+
     /// The camera_from_world that maps the movers' map points onto their observations.
     fn mover_pose(truth: &Pose) -> Pose {
         truth * people_motion()
     }
 
     /// 70 % of the correspondences lie on a coherently moving person with MP 1, so
-    /// τ = median MP = 1 rejects none of them. RANSAC must still find the camera (sampling and
-    /// scoring by 1 − MP), and the movers' weight-0 inliers must add nothing to the support
-    /// that accepts a relocalisation.
+    /// τ = median MP = 1 rejects none of them. RANSAC must still find the camera (weight-0
+    /// correspondences take no part in it), and the movers' weight-0 inliers must add nothing
+    /// to the support that accepts a relocalisation.
     #[test]
     fn movers_in_the_majority_neither_steer_nor_support_ransac() {
         let cam = camera();
+        let cfg = PoseConfig::default();
         for seed in 0..4 {
-            let mut s = scene(400 + seed, 300, 0.7);
             let n_dyn = 210;
-            for (i, c) in s.corrs.iter_mut().enumerate() {
-                c.motion_prob = if i < n_dyn { 1.0 } else { 0.05 };
-            }
-            let cfg = PoseConfig::default();
-            assert_eq!(dynamic_threshold(&s.corrs, cfg.tau_min), 1.0);
-            let (init, support) = ransac_pose(&cam, &s.corrs, None, &cfg, seed)
-                .unwrap()
-                .unwrap();
-            // A minimal-set hypothesis is rough; it must be the camera's, not the movers'.
-            let (r, t) = pose_error(&init, &s.truth);
-            let (r_m, t_m) = pose_error(&init, &mover_pose(&s.truth));
-            assert!(
-                r < 1.5 && t < 0.05 && t < t_m,
-                "seed {seed}: RANSAC {r} deg / {t} m"
-            );
-            assert!(r_m > 2.0, "seed {seed}: {r_m} deg from the movers' motion");
+            let (s, init, support) = ransac_among_movers(400 + seed, 1.0);
             let n_static = 300 - n_dyn;
             assert!(support <= 0.95 * n_static as f64 + 1e-9 && support > 0.8 * n_static as f64);
             let est = refine_pose(&cam, &init, &s.corrs, None, &cfg).unwrap();

@@ -649,12 +649,12 @@ impl Tracker {
                     return Ok(None);
                 }
                 let seed = self.frame_index as u64;
-                let Some((init, count)) =
+                let Some((init, support)) =
                     ransac_pose(&self.camera, &corrs, None, &self.config.pose, seed)?
                 else {
                     return Ok(None);
                 };
-                if count < self.config.min_relocalisation_inliers as f64 {
+                if support < self.config.min_relocalisation_inliers as f64 {
                     return Ok(None);
                 }
                 let est = refine_pose(&self.camera, &init, &corrs, None, &self.config.pose)?;
