@@ -39,6 +39,7 @@ keyframe:
   max_keyframes: 200        # proposed: keyframes kept for relocalisation
 min_inliers: 20             # proposed: pose inlier support sum(1 - MP) below this = lost
 min_relocalisation_inliers: 40  # proposed: inlier support sum(1 - MP) a relocalisation needs
+max_view_angle_deg: 60.0    # ORB-SLAM: relocalisation inliers seen within 60 deg of the keyframe's view
 depth_min_m: 0.1            # proposed: valid sensor depth range (m)
 depth_max_m: 8.0            # proposed
 prior_support_radius_px: 3.0  # proposed: keypoint prior = max over the FAST circle (3 px x1.2^octave)

@@ -53,6 +53,9 @@ pub struct TrackingConfig {
     pub min_inliers: usize,
     /// Inlier support Σ (1 − MP) a relocalisation needs, in RANSAC and after LM (proposed 40).
     pub min_relocalisation_inliers: usize,
+    /// After LM, a relocalisation counts only the inliers it sees within this angle of the
+    /// direction the matched keyframe saw them from (ORB-SLAM's viewing-angle test: 60°).
+    pub max_view_angle_deg: f64,
     /// Sensor depth accepted for map points and depth residuals (m).
     pub depth_min_m: f64,
     pub depth_max_m: f64,
@@ -74,6 +77,7 @@ impl Default for TrackingConfig {
             keyframe: KeyframeConfig::default(),
             min_inliers: 20,
             min_relocalisation_inliers: 40,
+            max_view_angle_deg: 60.0,
             depth_min_m: 0.1,
             depth_max_m: 8.0,
             prior_support_radius_px: 3.0,
@@ -152,6 +156,7 @@ impl TrackingConfig {
         "keyframe.max_keyframes",
         "min_inliers",
         "min_relocalisation_inliers",
+        "max_view_angle_deg",
         "depth_min_m",
         "depth_max_m",
         "prior_support_radius_px",
@@ -200,6 +205,7 @@ impl TrackingConfig {
             "keyframe.max_keyframes" => self.keyframe.max_keyframes = as_count(name, v)?,
             "min_inliers" => self.min_inliers = as_count(name, v)?,
             "min_relocalisation_inliers" => self.min_relocalisation_inliers = as_count(name, v)?,
+            "max_view_angle_deg" => self.max_view_angle_deg = as_real(name, v)?,
             "depth_min_m" => self.depth_min_m = as_real(name, v)?,
             "depth_max_m" => self.depth_max_m = as_real(name, v)?,
             "prior_support_radius_px" => self.prior_support_radius_px = as_real(name, v)?,
@@ -279,6 +285,9 @@ impl TrackingConfig {
         }
         if !(self.pose.depth_sigma_coeff >= 0.0 && self.pose.depth_sigma_coeff < 1.0) {
             return Err(invalid("pose.depth_sigma_coeff", "must be in [0, 1)"));
+        }
+        if !(self.max_view_angle_deg > 0.0 && self.max_view_angle_deg <= 180.0) {
+            return Err(invalid("max_view_angle_deg", "must be in (0, 180]"));
         }
         if self.min_inliers < 3 {
             return Err(invalid("min_inliers", "must be ≥ 3"));

@@ -515,6 +515,34 @@ impl SplitMix {
     }
 }
 
+/// The support Σ (1 − MP) of `est`'s inliers that `est`'s camera sees from within
+/// `max_angle_deg` of the direction from which the `reference` camera (camera_from_world) saw
+/// them. A binary descriptor does not match a surface seen from the far side, so inliers beyond
+/// it (ORB-SLAM's viewing-angle test: 60°) come from repeated texture, not from the place the
+/// reference saw.
+pub fn view_consistent_support(
+    est: &PoseEstimate,
+    corrs: &[Correspondence],
+    reference: &Pose,
+    max_angle_deg: f64,
+    config: &PoseConfig,
+) -> f64 {
+    let (weights, _) = mp_weights(corrs, est.tau, config);
+    let centre = |pose: &Pose| pose.inverse().translation.vector;
+    let (now, then) = (centre(&est.camera_from_world), centre(reference));
+    let min_cos = max_angle_deg.to_radians().cos();
+    corrs
+        .iter()
+        .zip(&est.inliers)
+        .zip(&weights)
+        .filter(|((c, inlier), _)| {
+            let (a, b) = (c.point_world - now, c.point_world - then);
+            **inlier && a.dot(&b) >= min_cos * a.norm() * b.norm()
+        })
+        .map(|(_, w)| w)
+        .sum()
+}
+
 /// The index i with cumulative[i−1] ≤ u·total < cumulative[i] (total = the last running sum):
 /// a draw ∝ weight for u uniform in [0, 1). `cumulative` is non-empty and non-decreasing.
 fn weighted_index(cumulative: &[f64], u: f64) -> usize {
@@ -801,6 +829,51 @@ mod tests {
             let (r, t) = pose_error(&est.camera_from_world, &s.truth);
             assert!(r < 0.1 && t < 0.005, "seed {seed}: {r} deg / {t} m");
         }
+    }
+
+    /// Two points 2 m in front of the camera at the origin; the reference camera sees them from
+    /// a centre moved sideways by 2·tan θ, i.e. from θ away for the point on the axis.
+    #[test]
+    fn view_consistent_support_counts_inliers_within_the_viewing_angle() {
+        let cfg = PoseConfig::default();
+        let corr = |x: f64, mp: f64| Correspondence {
+            point_world: Vector3::new(x, 0.0, 2.0),
+            uv: Vector2::zeros(),
+            depth: None,
+            octave: 0,
+            aligned: false,
+            motion_prob: mp,
+        };
+        let corrs = [corr(0.0, 0.2), corr(0.0, 0.0), corr(0.5, 0.0)];
+        let est = PoseEstimate {
+            camera_from_world: Pose::identity(),
+            inliers: vec![true, true, false],
+            n_inliers: 2,
+            support: 1.8,
+            n_rejected_dynamic: 0,
+            tau: 0.5,
+            mean_verified_error_px: 0.0,
+            n_verified: 2,
+            inconsistency: 0.0,
+            final_rms: 0.0,
+        };
+        // A reference centred at (2·tan θ, 0, 0), turned (orientation does not matter).
+        let reference = |theta_deg: f64| {
+            let c = Vector3::new(2.0 * theta_deg.to_radians().tan(), 0.0, 0.0);
+            let r = so3::exp(&Vector3::new(0.0, 0.3, 0.0));
+            // centre c: camera_from_world = [R | −R c].
+            se3::from_rt(r.matrix(), &(-(r * c)))
+        };
+        let support =
+            |theta: f64| view_consistent_support(&est, &corrs, &reference(theta), 60.0, &cfg);
+        assert!((support(0.0) - 1.8).abs() < 1e-12);
+        assert!((support(59.0) - 1.8).abs() < 1e-12);
+        assert_eq!(support(61.0), 0.0);
+        // The outlier at x = 0.5 never counts, whatever the reference.
+        assert!(
+            (view_consistent_support(&est, &corrs, &Pose::identity(), 180.0, &cfg) - 1.8).abs()
+                < 1e-12
+        );
     }
 
     #[test]

@@ -28,8 +28,8 @@ use super::config::TrackingConfig;
 use super::features::{rgb_to_gray, Descriptor, Features, OrbExtractor};
 use super::matching::{match_brute_force, match_guided, Projection};
 use super::pose::{
-    ransac_pose, refine_pose, renormalised, reprojection_error, Correspondence, PoseEstimate,
-    CHI2_2DOF,
+    ransac_pose, refine_pose, renormalised, reprojection_error, view_consistent_support,
+    Correspondence, PoseEstimate, CHI2_2DOF,
 };
 use super::subpixel::{align_patch, extract_patch, predicted_warp, GrayView};
 use crate::error::{CoreError, CoreResult};
@@ -658,7 +658,14 @@ impl Tracker {
                     return Ok(None);
                 }
                 let est = refine_pose(&self.camera, &init, &corrs, None, &self.config.pose)?;
-                Ok((est.support >= self.config.min_relocalisation_inliers as f64).then_some(est))
+                let support = view_consistent_support(
+                    &est,
+                    &corrs,
+                    &kf.camera_from_world,
+                    self.config.max_view_angle_deg,
+                    &self.config.pose,
+                );
+                Ok((support >= self.config.min_relocalisation_inliers as f64).then_some(est))
             })();
             result.pose_ms += ms(t_pose);
             match attempt {
