@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any, Optional
 
 from dags_slam.errors import DatasetError
+from dags_slam.synth.sensor import DepthModel
 
 
 @dataclass
@@ -37,22 +38,23 @@ class SynthConfig:
     # Shading.
     ambient: float = 0.45
     diffuse: float = 0.55
-    # Depth model.
-    depth_noise: bool = True
-    depth_min: float = 0.4
-    depth_max: float = 5.0
-    sigma0: float = 0.0012
-    sigma2: float = 0.0019
-    baseline_m: float = 0.075
-    subpixel: float = 8.0
-    projector_shadow: bool = True
-    edge_relative: float = 0.04
-    edge_hole_prob: float = 0.5
-    dark_albedo: float = 0.03
-    dark_hole_prob: float = 0.7
-    grazing_cos: float = 0.15
-    grazing_hole_prob: float = 0.8
-    dropout_prob: float = 0.002
+    # Depth model: the sensor model's defaults (synth/sensor.py, DepthModel); `depth_noise` is
+    # its `enabled`, and the generator passes every other field of the same name through.
+    depth_noise: bool = DepthModel.enabled
+    depth_min: float = DepthModel.depth_min
+    depth_max: float = DepthModel.depth_max
+    sigma0: float = DepthModel.sigma0
+    sigma2: float = DepthModel.sigma2
+    baseline_m: float = DepthModel.baseline_m
+    subpixel: float = DepthModel.subpixel
+    projector_shadow: bool = DepthModel.projector_shadow
+    edge_relative: float = DepthModel.edge_relative
+    edge_hole_prob: float = DepthModel.edge_hole_prob
+    dark_albedo: float = DepthModel.dark_albedo
+    dark_hole_prob: float = DepthModel.dark_hole_prob
+    grazing_cos: float = DepthModel.grazing_cos
+    grazing_hole_prob: float = DepthModel.grazing_hole_prob
+    dropout_prob: float = DepthModel.dropout_prob
     # Colour model.
     rgb_noise_sigma: float = 2.0
     exposure_changes: bool = False

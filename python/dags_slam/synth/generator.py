@@ -345,24 +345,13 @@ class SynthSequence:
             cfg.diffuse,
             cfg.velocity_dt,
         )
+        # SynthConfig carries every DepthModel field under the same name but these three.
+        passed = {f.name for f in dataclasses.fields(DepthModel)} - {"fx", "native_fx", "enabled"}
         self.depth_model = DepthModel(
             fx=camera.fx,
             native_fx=cfg.fx,
-            depth_min=cfg.depth_min,
-            depth_max=cfg.depth_max,
-            sigma0=cfg.sigma0,
-            sigma2=cfg.sigma2,
-            baseline_m=cfg.baseline_m,
-            subpixel=cfg.subpixel,
-            projector_shadow=cfg.projector_shadow,
-            edge_relative=cfg.edge_relative,
-            edge_hole_prob=cfg.edge_hole_prob,
-            dark_albedo=cfg.dark_albedo,
-            dark_hole_prob=cfg.dark_hole_prob,
-            grazing_cos=cfg.grazing_cos,
-            grazing_hole_prob=cfg.grazing_hole_prob,
-            dropout_prob=cfg.dropout_prob,
             enabled=cfg.depth_noise,
+            **{name: getattr(cfg, name) for name in passed},
         )
         self.colour_model = ColourModel(
             noise_sigma=cfg.rgb_noise_sigma,
