@@ -270,6 +270,22 @@ mod tests {
         GrayView::new(data, W, H).unwrap()
     }
 
+    /// `align_patch` with the identity warp, 2 px of travel and the default settings.
+    fn align_unwarped(
+        image: &[u8],
+        reference: &[f32],
+        start: Vector2<f64>,
+    ) -> Option<(Vector2<f64>, f64)> {
+        align_patch(
+            &view(image),
+            reference,
+            &Matrix2::identity(),
+            start,
+            2.0,
+            &SubpixelConfig::default(),
+        )
+    }
+
     #[test]
     fn recovers_a_known_subpixel_shift() {
         let first = raster(|u, v| (u, v));
@@ -277,17 +293,8 @@ mod tests {
         // The second image shows the field shifted by (dx, dy): a field point at p appears at p + d.
         let second = raster(|u, v| (u - dx, v - dy));
         let reference = extract_patch(&view(&first), [44.0, 38.0]).unwrap();
-        let cfg = SubpixelConfig::default();
         let start = Vector2::new(44.0, 38.0); // the integer keypoint, 0.71 px off
-        let (uv, score) = align_patch(
-            &view(&second),
-            &reference,
-            &Matrix2::identity(),
-            start,
-            2.0,
-            &cfg,
-        )
-        .unwrap();
+        let (uv, score) = align_unwarped(&second, &reference, start).unwrap();
         let err = (uv - Vector2::new(44.0 + dx, 38.0 + dy)).norm();
         assert!(err < 0.05, "aligned {uv:?}, error {err} px");
         assert!(score > 0.99, "zncc {score}");
@@ -317,15 +324,8 @@ mod tests {
             "aligned {uv:?}, truth {truth:?}"
         );
         // Without the warp the same alignment is worse.
-        let plain = align_patch(
-            &view(&second),
-            &reference,
-            &Matrix2::identity(),
-            start,
-            2.0,
-            &cfg,
-        )
-        .map_or(f64::INFINITY, |(p, _)| (p - truth).norm());
+        let plain = align_unwarped(&second, &reference, start)
+            .map_or(f64::INFINITY, |(p, _)| (p - truth).norm());
         assert!(plain > (uv - truth).norm(), "identity warp {plain} px");
     }
 

@@ -174,6 +174,18 @@ pub struct Tracker {
 /// The map point id and feature index behind a correspondence.
 type MatchOwner = (u64, usize);
 
+/// A pose inlier as the frame saw it: its map point, image position (sub-pixel aligned where
+/// the alignment succeeded) and the sensor depth there.
+#[derive(Debug, Clone, Copy)]
+struct MatchedObservation {
+    point_id: u64,
+    uv: Vector2<f64>,
+    depth: Option<f64>,
+}
+
+/// Pose inliers by feature index.
+type Matched = HashMap<usize, MatchedObservation>;
+
 /// (cos, sin) of the 16 directions of the FAST circle (the keypoint prior's samples).
 static FAST_CIRCLE: std::sync::LazyLock<[(f64, f64); 16]> = std::sync::LazyLock::new(|| {
     std::array::from_fn(|k| {
@@ -371,7 +383,7 @@ impl Tracker {
         };
 
         let predicted = renormalised(&(self.velocity * last_pose));
-        let mut matched: HashMap<usize, (u64, Vector2<f64>)> = HashMap::new();
+        let mut matched = Matched::new();
         // The guided correspondences the pose came from (for the keyframe's MP update).
         let mut guided: Option<(Vec<Correspondence>, Vec<MatchOwner>)> = None;
         let mut estimate: Option<PoseEstimate> = None;
@@ -618,7 +630,7 @@ impl Tracker {
         frame: &FrameInput<'_>,
         max_keyframes: usize,
         result: &mut FrameResult,
-    ) -> CoreResult<Option<(PoseEstimate, HashMap<usize, (u64, Vector2<f64>)>, usize)>> {
+    ) -> CoreResult<Option<(PoseEstimate, Matched, usize)>> {
         for kf in self.keyframes.iter().rev().take(max_keyframes) {
             let t_match = Instant::now();
             let matches = match_brute_force(
@@ -706,7 +718,7 @@ impl Tracker {
         features: &Features,
         frame: &FrameInput<'_>,
         gray: &GrayView<'_>,
-        matched: &HashMap<usize, (u64, Vector2<f64>)>,
+        matched: &Matched,
     ) {
         let kf_index = self.keyframe_count;
         let world_from_camera = pose.inverse();
@@ -714,18 +726,21 @@ impl Tracker {
         let mut point_ids = Vec::new();
         for fi in 0..features.len() {
             let kp = features.keypoints[fi];
-            if let Some((id, uv)) = matched.get(&fi) {
+            if let Some(&MatchedObservation {
+                point_id: id,
+                uv,
+                depth,
+            }) = matched.get(&fi)
+            {
                 // The observation at the correspondence's (sub-pixel aligned) position.
-                let observed = self
-                    .depth_at(frame.depth, [uv.x as f32, uv.y as f32])
-                    .map(|z| {
-                        let pc = self.camera.unproject(uv.x, uv.y, z);
-                        (
-                            (world_from_camera * Point3::from(pc)).coords,
-                            self.observation_weight(z),
-                        )
-                    });
-                if let Some(p) = self.points.get_mut(id) {
+                let observed = depth.map(|z| {
+                    let pc = self.camera.unproject(uv.x, uv.y, z);
+                    (
+                        (world_from_camera * Point3::from(pc)).coords,
+                        self.observation_weight(z),
+                    )
+                });
+                if let Some(p) = self.points.get_mut(&id) {
                     if let Some((position, weight)) = observed {
                         let total = p.fusion_weight + weight;
                         if total > 0.0 && total.is_finite() {
@@ -736,7 +751,7 @@ impl Tracker {
                     }
                     p.last_keyframe = kf_index;
                     descriptors.push(features.descriptors[fi]);
-                    point_ids.push(*id);
+                    point_ids.push(id);
                 }
                 continue;
             }
@@ -807,17 +822,22 @@ impl Tracker {
     }
 }
 
-fn inlier_map(
-    owners: &[(u64, usize)],
-    corrs: &[Correspondence],
-    est: &PoseEstimate,
-) -> HashMap<usize, (u64, Vector2<f64>)> {
+fn inlier_map(owners: &[(u64, usize)], corrs: &[Correspondence], est: &PoseEstimate) -> Matched {
     owners
         .iter()
         .zip(corrs)
         .zip(&est.inliers)
         .filter(|(_, inl)| **inl)
-        .map(|((&(id, fi), c), _)| (fi, (id, c.uv)))
+        .map(|((&(point_id, fi), c), _)| {
+            (
+                fi,
+                MatchedObservation {
+                    point_id,
+                    uv: c.uv,
+                    depth: c.depth,
+                },
+            )
+        })
         .collect()
 }
 
@@ -1224,8 +1244,13 @@ mod tests {
             depth: &d2,
             motion_prior: None,
         };
-        let matched: HashMap<usize, (u64, Vector2<f64>)> =
-            [(0usize, (id, uv2))].into_iter().collect();
+        // As the correspondence carries it: the sensor depth at uv2 (stored as f32).
+        let observation = MatchedObservation {
+            point_id: id,
+            uv: uv2,
+            depth: tracker.depth_at(&d2, [uv2.x as f32, uv2.y as f32]),
+        };
+        let matched: Matched = [(0usize, observation)].into_iter().collect();
         tracker.insert_keyframe(&pose2, &features, &f2, &gray, &matched);
         let p = tracker.points.get(&id).unwrap();
         // σ_z = max(0.0025 z², 5 mm): inverse-variance mean of the two world positions.
