@@ -1,12 +1,19 @@
 """Detector backend: detect-only YOLOX ONNX models, with box masks refined by depth.
 
-YOLOX layout (``yolox_nano.onnx``): one image input (BGR 0-255, no normalisation, top-left
-letterbox padded with 114), one output ``(1, N, 5 + nc)``: per anchor x, y, log w, log h,
-objectness and class scores (probabilities). A raw head (N = cells of the stride 8/16/32 grids)
-is decoded as ``(x + grid_x) * stride``, ``exp(log w) * stride``; an export with decoding in the
-graph (centres in input pixels: median anchor x above 8) is used as is. Confidence = objectness x
-best class score, class-aware NMS. Each box becomes a mask: the foreground depth cluster inside
-it (:mod:`dags_slam.semantics.depth_refine`) when depth is given, the box itself otherwise.
+YOLOX layout (``yolox_nano.onnx``): one float32 image input (BGR 0-255, no normalisation,
+top-left letterbox padded with 114; a dynamic size runs at 416), one output ``(1, N, 5 + nc)``:
+per anchor x, y, log w, log h, objectness and class scores (probabilities). A raw head (N = cells
+of the stride 8/16/32 grids) is decoded as ``(x + grid_x) * stride``, ``exp(log w) * stride``; an
+export with decoding in the graph (centres in input pixels: median anchor x above 8 on the probe)
+is used as is. Confidence = objectness x best class score, class-aware NMS. Each box becomes a
+mask: the foreground depth cluster inside it (:mod:`dags_slam.semantics.depth_refine`) when depth
+is given, the box itself otherwise.
+
+Checked on load, each failure a :class:`ModelError` naming the file: the input as above, the
+output's rank, batch axis and class count (80 COCO classes; YOLOX exports carry no names), the
+raw head's anchor count against the grids, and a probe run on a plain grey frame: finite values,
+objectness and class scores in [0, 1], boxes within one input size of the input, (almost) no
+confident anchor. Every frame's output is checked for NaN/inf and scores in [0, 1].
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from typing import Optional
 import numpy as np
 
 from dags_slam.errors import ModelError
+from dags_slam.semantics import checks
 from dags_slam.semantics import onnx_runtime as rt
 from dags_slam.semantics.base import Instance, SegmentationResult, Segmenter, box_crop_mask
 from dags_slam.semantics.coco import COCO_CLASSES
@@ -36,8 +44,11 @@ def yolox_grid(height: int, width: int, strides=STRIDES) -> tuple[np.ndarray, np
     return np.concatenate(grids).astype(np.float64), np.concatenate(steps).astype(np.float64)
 
 
-def inspect_detector_layout(session, path) -> tuple[str, int]:
-    """Check a YOLOX-style detector export; returns (output name, number of classes)."""
+FAMILY = "YOLOX"
+
+
+def _single_output(session, path):
+    """The declared (1, N, 5 + classes) output; ModelError for any other output signature."""
     _, outputs = rt.io_signature(session)
     if len(outputs) != 1 or len(outputs[0].shape) != 3:
         hint = (
@@ -49,13 +60,34 @@ def inspect_detector_layout(session, path) -> tuple[str, int]:
             f"{path} is not a YOLOX-layout detector: expected one (1, N, 5 + classes) output, "
             f"found {rt.describe_signature(session)}{hint}"
         )
-    channels = outputs[0].shape[2]
+    out = outputs[0]
+    if out.dtype != "tensor(float)":
+        raise ModelError(
+            f"{path}: {FAMILY} model expects a float32 output, got {out.name} of type {out.dtype}"
+        )
+    return out
+
+
+def inspect_detector_layout(session, path, output_shape=None) -> tuple[str, int]:
+    """Check a YOLOX-style detector export; returns (output name, number of classes).
+
+    ``output_shape`` is the concrete shape of a probe run (dynamic axes resolved); without it
+    the declared shape is checked.
+    """
+    out = _single_output(session, path)
+    shape = tuple(out.shape if output_shape is None else output_shape)
+    channels = shape[2]
     if not isinstance(channels, int) or channels < 6:
         raise ModelError(
             f"{path} is not a YOLOX-layout detector: last output axis must hold x, y, w, h, "
             f"objectness and class scores, found {rt.describe_signature(session)}"
         )
-    return outputs[0].name, channels - 5
+    if not isinstance(shape[0], int) or shape[0] != 1 or not isinstance(shape[1], int):
+        raise ModelError(
+            f"{path}: {FAMILY} model expects a (1, N, 5 + classes) output, got {out.name} "
+            f"with shape {list(shape)}"
+        )
+    return out.name, channels - 5
 
 
 class DetectorSegmenter(Segmenter):
@@ -63,10 +95,15 @@ class DetectorSegmenter(Segmenter):
 
     Args:
         model_path: the ``.onnx`` file.
-        conf: keep detections with objectness x class score above this.
-        iou: NMS IoU threshold (class-aware).
+        conf: keep detections with objectness x class score above this, in [0, 1].
+        iou: NMS IoU threshold (class-aware), in (0, 1].
+        max_det: at most this many instances per frame (>= 1).
+        classes: keep only these COCO class ids, 0-79 (None: all).
         refine: depth-refinement settings; None keeps plain box masks even with depth.
         providers, threads: onnxruntime options as for the YOLO-seg backend.
+
+    Bad arguments raise ``ValueError`` naming the argument; a model that does not fit the
+    layout raises :class:`ModelError` naming the file.
     """
 
     name = "detector"
@@ -82,44 +119,91 @@ class DetectorSegmenter(Segmenter):
         providers: rt.Providers = "auto",
         threads: int = 0,
     ):
+        self.conf = checks.check_conf("conf", conf)
+        self.iou = checks.check_iou("iou", iou)
+        self.max_det = checks.check_int("max_det", max_det, 1)
+        self.classes = checks.check_class_ids("classes", classes)
+        threads = checks.check_threads("threads", threads)
+        if refine is not None and not isinstance(refine, DepthRefineConfig):
+            raise ValueError(f"refine must be a DepthRefineConfig or None, got {refine!r}")
+        self.refine = refine
         self.model_path = Path(model_path)
         self.session = rt.load_session(self.model_path, providers, threads)
-        self.input = rt.image_input(self.session, self.model_path, default_size=416)
-        self.output_name, self.num_classes = inspect_detector_layout(self.session, self.model_path)
-        self.class_names = (
-            list(COCO_CLASSES)
-            if self.num_classes == len(COCO_CLASSES)
-            else [f"class_{i}" for i in range(self.num_classes)]
+        self.input = rt.image_input(
+            self.session, self.model_path, default_size=416, family=FAMILY
         )
+        (probe,) = rt.run_session(
+            self.session,
+            self.model_path,
+            [_single_output(self.session, self.model_path).name],
+            rt.to_tensor(rt.neutral_image(self.input), self.input, scale01=False),
+            self.input,
+        )
+        self.output_name, self.num_classes = inspect_detector_layout(
+            self.session, self.model_path, probe.shape
+        )
+        self.coco_ids = rt.coco_ids_for_classes(self.model_path, FAMILY, self.num_classes, None)
+        self.class_names = list(COCO_CLASSES)
         self.grid, self.strides = yolox_grid(self.input.height, self.input.width)
-        self.conf, self.iou, self.max_det = conf, iou, max_det
-        self.classes = None if classes is None else set(classes)
-        self.refine = refine
+        self.raw_head = True
+        self._check_probe(probe)
         self.providers = self.session.get_providers()
 
-    def detect(self, rgb: np.ndarray):
-        """Boxes (K, 4) in original pixels, class ids (K,), confidences (K,)."""
-        h, w = rgb.shape[:2]
-        image, lb = rt.letterbox(
-            np.ascontiguousarray(rgb[:, :, ::-1]), self.input.height, self.input.width, False
-        )
-        (out,) = self.session.run(
-            [self.output_name], {self.input.name: rt.to_tensor(image, self.input, scale01=False)}
-        )
+    def _check_probe(self, probe: np.ndarray) -> None:
+        """Decide raw head or decoded boxes on the grey probe and check it is plausible."""
+        pred = self._checked(probe, "on a plain grey probe image")
+        self.raw_head = bool(np.median(pred[:, 0]) <= 8.0)
+        if self.raw_head and len(pred) != len(self.grid):
+            raise ModelError(
+                f"{self.model_path}: raw YOLOX head has {len(pred)} anchors, the stride "
+                f"8/16/32 grids of a {self.input.width}x{self.input.height} input have "
+                f"{len(self.grid)}"
+            )
+        xyxy = rt.cxcywh_to_xyxy(self._boxes(pred))
+        rt.check_probe_boxes(self.model_path, FAMILY, xyxy, self.input)
+        scores = pred[:, 5:] * pred[:, 4:5]
+        rt.check_probe_detections(self.model_path, FAMILY, scores.max(axis=1, initial=0.0))
+
+    def _checked(self, out: np.ndarray, when: str) -> np.ndarray:
+        """(N, 5 + nc) float64 predictions of one run, finite, scores in [0, 1]."""
+        rt.check_finite(self.model_path, FAMILY, self.output_name, out, when)
         pred = out[0].astype(np.float64)
+        rt.check_unit_scores(
+            self.model_path, FAMILY, "objectness and class scores", pred[:, 4:], when
+        )
+        return pred
+
+    def _boxes(self, pred: np.ndarray) -> np.ndarray:
+        """(N, 4) cx cy w h in input pixels."""
         boxes = pred[:, :4].copy()
-        if np.median(pred[:, 0]) <= 8.0:  # raw head: grid offsets and log sizes
+        if self.raw_head:  # grid offsets and log sizes
             if len(pred) != len(self.grid):
                 raise ModelError(
-                    f"{self.model_path}: raw YOLOX head has {len(pred)} anchors, the stride "
-                    f"8/16/32 grids of a {self.input.width}x{self.input.height} input have "
+                    f"{self.model_path}: raw YOLOX head gave {len(pred)} anchors, expected "
                     f"{len(self.grid)}"
                 )
             boxes[:, :2] = (boxes[:, :2] + self.grid) * self.strides[:, None]
             boxes[:, 2:] = np.exp(np.minimum(boxes[:, 2:], 20.0)) * self.strides[:, None]
-        scores = pred[:, 5:] * pred[:, 4:5]
-        class_ids = scores.argmax(axis=1)
-        confidence = scores[np.arange(len(scores)), class_ids]
+        return boxes
+
+    def detect(self, rgb: np.ndarray):
+        """Boxes (K, 4) in original pixels, COCO class ids (K,), confidences (K,)."""
+        h, w = rgb.shape[:2]
+        image, lb = rt.letterbox(
+            np.ascontiguousarray(rgb[:, :, ::-1]), self.input.height, self.input.width, False
+        )
+        (out,) = rt.run_session(
+            self.session,
+            self.model_path,
+            [self.output_name],
+            rt.to_tensor(image, self.input, scale01=False),
+            self.input,
+        )
+        pred = self._checked(out, "on an input frame")
+        boxes = self._boxes(pred)
+        scores = np.clip(pred[:, 5:] * pred[:, 4:5], 0.0, 1.0)
+        class_ids = self.coco_ids[scores.argmax(axis=1)] if len(scores) else np.zeros(0, int)
+        confidence = scores.max(axis=1, initial=0.0)
         keep = confidence > self.conf
         if self.classes is not None:
             keep &= np.isin(class_ids, list(self.classes))

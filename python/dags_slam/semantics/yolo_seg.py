@@ -7,11 +7,18 @@ class score (no objectness); class-aware NMS. Mask = sigmoid(coefficients · pro
 bilinearly upsampled to the input size, letterbox padding removed, resized to the frame,
 thresholded at 0.5 and cropped to the box.
 
-Layout is checked on load: one 4-D image input (NCHW or NHWC) and two outputs, a 3-D prediction
-tensor (``(1, 4 + nc + nm, N)`` or transposed) and 4-D prototypes (``(1, nm, mh, mw)`` or
-channels-last). Conventions the exports differ in are decided by inspection: box units (input
-pixels, or normalised 0-1 as TFLite exports give: all anchor centres <= 2 means normalised) and
-whether class scores are probabilities (otherwise a sigmoid is applied).
+Layout is checked on load against what this decoder needs, and every failure is a
+:class:`ModelError` naming the file ("... expects ..., got ..."): one float32 image input
+(``(1, 3, H, W)`` or ``(1, H, W, 3)``; a dynamic size runs at 640), two outputs, a 3-D
+prediction tensor ``(1, 4 + nc + 32, N)`` (or transposed) and 4-D prototypes ``(1, 32, mh, mw)``
+(or channels-last); ``nc`` is 80 COCO classes, or the metadata's ``names``, all COCO names
+(:func:`dags_slam.semantics.onnx_runtime.coco_ids_for_classes`). A probe run on a plain grey
+frame must give finite outputs, boxes within one input size of the input, and (almost) no
+confident anchor. Conventions the exports differ in are decided on that probe, once: box units
+(input pixels, or normalised 0-1 as TFLite exports give: all anchor centres <= 2 means
+normalised) and whether class scores are probabilities (all in [0, 1]; otherwise logits, and a
+sigmoid is applied). Every frame's outputs are checked for NaN/inf (and probabilities for
+[0, 1]) before decoding.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import cv2
 import numpy as np
 
 from dags_slam.errors import ModelError
+from dags_slam.semantics import checks
 from dags_slam.semantics import onnx_runtime as rt
 from dags_slam.semantics.base import Instance, SegmentationResult, Segmenter, box_crop_mask
 from dags_slam.semantics.coco import COCO_CLASSES
@@ -31,18 +39,21 @@ from dags_slam.semantics.coco import COCO_CLASSES
 BOX_FORMATS = ("auto", "pixel", "normalized")
 
 
+FAMILY = "YOLO-seg"
+NUM_COEFFS = 32
+"""Mask coefficients per anchor (= prototype channels) of every ultralytics segmentation head."""
+
+
 @dataclass(frozen=True)
 class SegLayout:
-    """Where things are in a YOLO-seg export's outputs."""
+    """Where things are in a YOLO-seg export's outputs (from the probe's concrete shapes)."""
 
     pred_name: str
     proto_name: str
     num_classes: int
     num_coeffs: int
-
-
-def _int_dims(shape) -> bool:
-    return all(isinstance(d, int) and d > 0 for d in shape)
+    pred_channels_first: bool = True
+    proto_channels_first: bool = True
 
 
 def _pred_channels_first(shape, num_coeffs: int) -> bool:
@@ -54,15 +65,17 @@ def _pred_channels_first(shape, num_coeffs: int) -> bool:
         return True
     if fits2:
         return False
-    raise ValueError("no prediction axis holds 4 box values, class scores and coefficients")
+    raise ValueError(
+        f"expects a (1, 4 + classes + {num_coeffs}, N) prediction output, got {list(shape)}"
+    )
 
 
 def _proto_channels_first(shape) -> bool:
     return shape[1] <= shape[3]
 
 
-def inspect_seg_layout(session, path) -> SegLayout:
-    """Check a YOLO-seg export's I/O; :class:`ModelError` naming what does not fit."""
+def _outputs_by_rank(session, path):
+    """The declared prediction (3-D) and prototype (4-D) outputs; ModelError otherwise."""
     _, outputs = rt.io_signature(session)
     rank3 = [o for o in outputs if len(o.shape) == 3]
     rank4 = [o for o in outputs if len(o.shape) == 4]
@@ -72,25 +85,56 @@ def inspect_seg_layout(session, path) -> SegLayout:
             f"prototypes, found {rt.describe_signature(session)} (detect-only models: use the "
             "detector backend)"
         )
-    pred, proto = rank3[0], rank4[0]
-    if not _int_dims(proto.shape) or not _int_dims(pred.shape[1:]):
+    for info in rank3 + rank4:
+        if info.dtype != "tensor(float)":
+            raise ModelError(
+                f"{path}: {FAMILY} model expects float32 outputs, got {info.name} of type "
+                f"{info.dtype}"
+            )
+    return rank3[0], rank4[0]
+
+
+def inspect_seg_layout(session, path, pred_shape=None, proto_shape=None) -> SegLayout:
+    """Check a YOLO-seg export's outputs; :class:`ModelError` naming what does not fit.
+
+    ``pred_shape`` / ``proto_shape`` are the concrete shapes of a probe run (dynamic axes
+    resolved); without them the declared shapes must be fixed.
+    """
+    pred, proto = _outputs_by_rank(session, path)
+    pred_shape = tuple(pred.shape if pred_shape is None else pred_shape)
+    proto_shape = tuple(proto.shape if proto_shape is None else proto_shape)
+    for name, shape in ((pred.name, pred_shape), (proto.name, proto_shape)):
+        if not all(isinstance(d, int) and d > 0 for d in shape):
+            raise ModelError(
+                f"{path}: YOLO-seg outputs need fixed sizes, found {rt.describe_signature(session)}"
+            )
+        if shape[0] != 1:
+            raise ModelError(
+                f"{path}: {FAMILY} model expects a batch axis of 1 on {name}, got {list(shape)}"
+            )
+    proto_first = _proto_channels_first(proto_shape)
+    num_coeffs = proto_shape[1] if proto_first else proto_shape[3]
+    if num_coeffs != NUM_COEFFS:
         raise ModelError(
-            f"{path}: YOLO-seg outputs need fixed sizes, found {rt.describe_signature(session)}"
+            f"{path}: {FAMILY} model expects {NUM_COEFFS} mask prototypes ({proto.name} "
+            f"(1, {NUM_COEFFS}, h, w)), got {proto.name} with shape {list(proto_shape)}"
         )
-    num_coeffs = proto.shape[1] if _proto_channels_first(proto.shape) else proto.shape[3]
     try:
-        first = _pred_channels_first(pred.shape, num_coeffs)
+        first = _pred_channels_first(pred_shape, num_coeffs)
     except ValueError as err:
         raise ModelError(
-            f"{path} is not a YOLO-seg export: {err} ({num_coeffs} prototypes; "
+            f"{path} is not a YOLO-seg export: {pred.name} {err} ({num_coeffs} prototypes; "
             f"{rt.describe_signature(session)})"
         ) from None
-    channels = pred.shape[1] if first else pred.shape[2]
-    return SegLayout(pred.name, proto.name, channels - 4 - num_coeffs, num_coeffs)
+    channels = pred_shape[1] if first else pred_shape[2]
+    return SegLayout(
+        pred.name, proto.name, channels - 4 - num_coeffs, num_coeffs, first, proto_first
+    )
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
-    return 1.0 / (1.0 + np.exp(-x))
+    with np.errstate(over="ignore"):
+        return 1.0 / (1.0 + np.exp(-x))
 
 
 class YoloSegSegmenter(Segmenter):
@@ -98,14 +142,18 @@ class YoloSegSegmenter(Segmenter):
 
     Args:
         model_path: the ``.onnx`` file (always given by the user; nothing is downloaded).
-        conf: keep detections whose best class score exceeds this.
-        iou: NMS IoU threshold (class-aware).
-        mask_threshold: threshold on the upsampled sigmoid mask.
-        max_det: at most this many instances per frame.
-        classes: keep only these class ids (None: all).
-        box_format: ``"auto"`` (inspect outputs), ``"pixel"`` or ``"normalized"``.
+        conf: keep detections whose best class score exceeds this, in [0, 1].
+        iou: NMS IoU threshold (class-aware), in (0, 1].
+        mask_threshold: threshold on the upsampled sigmoid mask, in (0, 1).
+        max_det: at most this many instances per frame (>= 1).
+        classes: keep only these COCO class ids, 0-79 (None: all).
+        box_format: ``"auto"`` (decided on the probe), ``"pixel"`` or ``"normalized"``.
         providers: ``"auto"``, ``"cpu"`` or a list of onnxruntime provider names.
         threads: onnxruntime intra-op threads (0: its default).
+
+    Bad arguments raise ``ValueError`` naming the argument; a model that does not fit the
+    layout above raises :class:`ModelError` naming the file. ``class_names`` is the COCO table
+    (instances carry COCO ids); ``model_class_names`` the model's own, in its order.
     """
 
     name = "yolo-seg"
@@ -124,46 +172,77 @@ class YoloSegSegmenter(Segmenter):
     ):
         if box_format not in BOX_FORMATS:
             raise ValueError(f"box_format must be one of {BOX_FORMATS}, got {box_format!r}")
+        self.conf = checks.check_conf("conf", conf)
+        self.iou = checks.check_iou("iou", iou)
+        self.mask_threshold = checks.check_number(
+            "mask_threshold", mask_threshold, 0.0, 1.0, low_open=True, high_open=True
+        )
+        self.max_det = checks.check_int("max_det", max_det, 1)
+        self.classes = checks.check_class_ids("classes", classes)
+        threads = checks.check_threads("threads", threads)
+        self.box_format = box_format
         self.model_path = Path(model_path)
         self.session = rt.load_session(self.model_path, providers, threads)
-        self.input = rt.image_input(self.session, self.model_path)
-        self.layout = inspect_seg_layout(self.session, self.model_path)
+        self.input = rt.image_input(self.session, self.model_path, family=FAMILY)
+        pred_out, proto_out = _outputs_by_rank(self.session, self.model_path)
+        pred, proto = rt.run_session(
+            self.session,
+            self.model_path,
+            [pred_out.name, proto_out.name],
+            rt.to_tensor(rt.neutral_image(self.input), self.input, scale01=True),
+            self.input,
+        )
+        self.layout = inspect_seg_layout(self.session, self.model_path, pred.shape, proto.shape)
         names = rt.metadata_class_names(rt.metadata(self.session))
-        if names is not None and len(names) != self.layout.num_classes:
-            raise ModelError(
-                f"{self.model_path}: metadata names {len(names)} classes but the prediction "
-                f"tensor holds {self.layout.num_classes}"
-            )
-        if names is None:
-            if self.layout.num_classes == len(COCO_CLASSES):
-                names = list(COCO_CLASSES)
-            else:
-                names = [f"class_{i}" for i in range(self.layout.num_classes)]
-        self.class_names = names
-        self.conf = conf
-        self.iou = iou
-        self.mask_threshold = mask_threshold
-        self.max_det = max_det
-        self.classes = None if classes is None else set(classes)
-        self.box_format = box_format
+        self.coco_ids = rt.coco_ids_for_classes(
+            self.model_path, FAMILY, self.layout.num_classes, names
+        )
+        self.model_class_names = names if names is not None else list(COCO_CLASSES)
+        self.class_names = list(COCO_CLASSES)
+        self.scores_are_logits = False
+        self.boxes_normalized = box_format == "normalized"
+        self._check_probe(pred, proto)
         self.providers = self.session.get_providers()
 
-    def _run(self, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pred, proto = self.session.run(
-            [self.layout.pred_name, self.layout.proto_name], {self.input.name: tensor}
+    def _check_probe(self, pred: np.ndarray, proto: np.ndarray) -> None:
+        """Decide the export's conventions on the grey probe and check it is plausible."""
+        when = "on a plain grey probe image"
+        pred, proto = self._arrange(pred, proto, when)
+        boxes, scores = pred[:, :4].astype(np.float64), pred[:, 4 : 4 + self.layout.num_classes]
+        self.scores_are_logits = bool(scores.size) and (
+            scores.min() < -rt.SCORE_TOLERANCE or scores.max() > 1 + rt.SCORE_TOLERANCE
         )
-        pred = pred[0]
-        if _pred_channels_first((1,) + pred.shape, self.layout.num_coeffs):
-            pred = pred.T
-        proto = proto[0]
-        if not _proto_channels_first((1,) + proto.shape):
-            proto = proto.transpose(2, 0, 1)
+        if self.box_format == "auto":
+            self.boxes_normalized = bool(boxes.size) and float(np.abs(boxes[:, :2]).max()) <= 2.0
+        boxes = self._to_input_pixels(boxes)
+        rt.check_probe_boxes(self.model_path, FAMILY, rt.cxcywh_to_xyxy(boxes), self.input)
+        scores = sigmoid(scores) if self.scores_are_logits else scores
+        rt.check_probe_detections(self.model_path, FAMILY, scores.max(axis=1, initial=0.0))
+
+    def _arrange(self, pred: np.ndarray, proto: np.ndarray, when: str):
+        """Checked (N, 4 + nc + nm) predictions and (nm, mh, mw) prototypes of one run."""
+        rt.check_finite(self.model_path, FAMILY, self.layout.pred_name, pred, when)
+        rt.check_finite(self.model_path, FAMILY, self.layout.proto_name, proto, when)
+        pred = pred[0].T if self.layout.pred_channels_first else pred[0]
+        proto = proto[0] if self.layout.proto_channels_first else proto[0].transpose(2, 0, 1)
         return pred.astype(np.float32), proto.astype(np.float32)
 
-    def _boxes_are_normalized(self, boxes: np.ndarray) -> bool:
-        if self.box_format != "auto":
-            return self.box_format == "normalized"
-        return bool(boxes.size) and float(np.abs(boxes[:, :2]).max()) <= 2.0
+    def _to_input_pixels(self, boxes: np.ndarray) -> np.ndarray:
+        if self.boxes_normalized:
+            boxes = boxes.copy()
+            boxes[:, [0, 2]] *= self.input.width
+            boxes[:, [1, 3]] *= self.input.height
+        return boxes
+
+    def _run(self, tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pred, proto = rt.run_session(
+            self.session,
+            self.model_path,
+            [self.layout.pred_name, self.layout.proto_name],
+            tensor,
+            self.input,
+        )
+        return self._arrange(pred, proto, "on an input frame")
 
     def _segment(self, rgb, depth, *, stem, index) -> SegmentationResult:
         h, w = rgb.shape[:2]
@@ -172,16 +251,16 @@ class YoloSegSegmenter(Segmenter):
         )
         pred, proto = self._run(rt.to_tensor(image, self.input, scale01=True))
         nc = self.layout.num_classes
-        boxes = pred[:, :4].astype(np.float64)
+        boxes = self._to_input_pixels(pred[:, :4].astype(np.float64))
         scores = pred[:, 4 : 4 + nc]
         coeffs = pred[:, 4 + nc :]
-        if scores.size and (scores.min() < 0.0 or scores.max() > 1.0):
+        if self.scores_are_logits:
             scores = sigmoid(scores)
-        if self._boxes_are_normalized(boxes):
-            boxes[:, [0, 2]] *= self.input.width
-            boxes[:, [1, 3]] *= self.input.height
-        class_ids = scores.argmax(axis=1)
-        confidence = scores[np.arange(len(scores)), class_ids]
+        else:
+            rt.check_unit_scores(self.model_path, FAMILY, "class scores", scores, "on a frame")
+            scores = np.clip(scores, 0.0, 1.0)
+        class_ids = self.coco_ids[scores.argmax(axis=1)] if len(scores) else np.zeros(0, int)
+        confidence = scores.max(axis=1, initial=0.0)
         keep = confidence > self.conf
         if self.classes is not None:
             keep &= np.isin(class_ids, list(self.classes))
