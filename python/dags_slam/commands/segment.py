@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from dags_slam.errors import DatasetError
+from dags_slam.semantics.checks import arg_type, check_conf, check_threads
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 
@@ -32,7 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("input", metavar="IMAGE_OR_DIR", help="an image, image folder or sequence")
     parser.add_argument("--seg-model", metavar="PATH", required=True, help="ONNX model file")
     parser.add_argument("--out", metavar="DIR", default=None, help="write overlays (and masks)")
-    parser.add_argument("--conf", type=float, default=0.5, help="confidence threshold (0.5)")
+    parser.add_argument(
+        "--conf", type=arg_type(check_conf), default=0.5, help="confidence threshold, 0-1 (0.5)"
+    )
     parser.add_argument(
         "--backend",
         choices=("auto", "yolo-seg", "detector"),
@@ -42,7 +45,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--detector", action="store_true", help="same as --backend detector (box masks + depth)"
     )
-    parser.add_argument("--threads", type=int, default=0, help="onnxruntime threads (0: default)")
+    parser.add_argument(
+        "--threads",
+        type=arg_type(check_threads, int),
+        default=0,
+        help="onnxruntime threads (0: its default)",
+    )
     parser.add_argument(
         "--every", type=int, default=1, metavar="K", help="sequences: every K-th frame only"
     )

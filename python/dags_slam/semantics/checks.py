@@ -52,8 +52,10 @@ def check_number(
 
 def check_int(name: str, value, minimum: int, maximum: Optional[int] = None) -> int:
     """``value`` as an int when it is an integer (not a bool or float) in range; ValueError else."""
-    rule = f"must be an integer >= {minimum}" if maximum is None else (
-        f"must be an integer in [{minimum}, {maximum}]"
+    rule = (
+        f"must be an integer >= {minimum}"
+        if maximum is None
+        else (f"must be an integer in [{minimum}, {maximum}]")
     )
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise _Requirement(name, f"{rule}, got {value!r}")
@@ -69,14 +71,17 @@ def check_class_ids(name: str, classes: Optional[Iterable]) -> Optional[frozense
         return None
     if isinstance(classes, (str, bytes)) or not isinstance(classes, Iterable):
         raise _Requirement(name, f"must be a list of COCO class ids or None, got {classes!r}")
-    return frozenset(
-        check_int(f"{name} entry", c, 0, len(COCO_CLASSES) - 1) for c in list(classes)
-    )
+    return frozenset(check_int(f"{name} entry", c, 0, len(COCO_CLASSES) - 1) for c in list(classes))
 
 
 def check_threads(name: str, value) -> int:
     """onnxruntime intra-op threads: 0 (its default) or a positive count."""
     return check_int(name, value, 0, 1024)
+
+
+def check_seed(name: str, value) -> int:
+    """A random seed (numpy's generators take integers >= 0)."""
+    return check_int(name, value, 0)
 
 
 def check_conf(name: str, value) -> float:

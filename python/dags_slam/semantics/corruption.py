@@ -35,6 +35,7 @@ import numpy as np
 from scipy import ndimage
 
 from dags_slam.semantics.base import Instance, SegmentationResult, Segmenter, mask_box
+from dags_slam.semantics.checks import check_int, check_number, check_seed
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,10 @@ class CorruptionConfig:
     seed: int = 0
 
     def __post_init__(self):
-        if not 0.0 <= self.dropout <= 1.0:
-            raise ValueError(f"dropout must be in [0, 1], got {self.dropout}")
-        if self.delay < 0:
-            raise ValueError(f"delay must be >= 0 frames, got {self.delay}")
+        check_int("dilation_px", self.dilation_px, -1000, 1000)
+        check_number("dropout", self.dropout, 0.0, 1.0)
+        check_int("delay", self.delay, 0)
+        check_seed("seed", self.seed)
 
     @property
     def is_identity(self) -> bool:

@@ -129,9 +129,7 @@ class DetectorSegmenter(Segmenter):
         self.refine = refine
         self.model_path = Path(model_path)
         self.session = rt.load_session(self.model_path, providers, threads)
-        self.input = rt.image_input(
-            self.session, self.model_path, default_size=416, family=FAMILY
-        )
+        self.input = rt.image_input(self.session, self.model_path, default_size=416, family=FAMILY)
         (probe,) = rt.run_session(
             self.session,
             self.model_path,

@@ -5,6 +5,11 @@ layout unless ``--seg-backend`` says), ``--masks DIR`` reads a SPEC mask folder,
 reads the sequence's own ``masks/`` passing only COCO-classed instances; none of them means no
 semantic prior (``make_segmenter`` returns None). ``--prior-corruption`` wraps whichever prior in
 the corrupted-prior protocol (:mod:`dags_slam.semantics.corruption`).
+
+Numeric flags are range-checked while parsing (:func:`dags_slam.semantics.checks.arg_type`):
+``--seg-conf`` a finite number in [0, 1], ``--prior-seed`` an integer >= 0; a bad value exits 2
+with argparse's ``argument --seg-conf: ...`` before any work. The Python API checks the same
+ranges (``ValueError`` naming the argument).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from pathlib import Path
 from typing import Optional
 
 from dags_slam.errors import DagsError, ModelError
+from dags_slam.semantics import checks
 from dags_slam.semantics import onnx_runtime as rt
 from dags_slam.semantics.base import Segmenter
 from dags_slam.semantics.corruption import PRESETS, CorruptionConfig, corrupt, preset
@@ -47,6 +53,8 @@ def make_model_segmenter(
     """The backend for a model file (layout decides when ``backend == "auto"``)."""
     if backend not in BACKENDS:
         raise DagsError(f"unknown segmentation backend {backend!r} (known: {', '.join(BACKENDS)})")
+    conf = checks.check_conf("conf", conf)
+    threads = checks.check_threads("threads", threads)
     kind = inspect_model_kind(path) if backend == "auto" else backend
     if kind == "yolo-seg":
         from dags_slam.semantics.yolo_seg import YoloSegSegmenter
@@ -79,6 +87,8 @@ def make_segmenter(
         corruption: corrupted-prior settings applied to whichever prior is chosen.
         frames: indexable frame source for frame-exact delay (e.g. the open sequence).
     """
+    conf = checks.check_conf("conf", conf)
+    threads = checks.check_threads("threads", threads)
     chosen = [
         name
         for name, on in (
@@ -143,7 +153,7 @@ def add_prior_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     )
     group.add_argument(
         "--seg-conf",
-        type=float,
+        type=checks.arg_type(checks.check_conf),
         default=0.5,
         metavar="C",
         help="confidence threshold for --seg-model (default 0.5)",
@@ -155,7 +165,11 @@ def add_prior_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
         help="corrupt the prior (paper's robustness protocol; see docs/semantics.md)",
     )
     group.add_argument(
-        "--prior-seed", type=int, default=0, help="seed of the corruption's random dropout"
+        "--prior-seed",
+        type=checks.arg_type(checks.check_seed, int),
+        default=0,
+        metavar="N",
+        help="seed of the corruption's random dropout (integer >= 0)",
     )
     return parser
 

@@ -14,6 +14,7 @@ passes only instances with a COCO class (class >= 0); class -1 movers are left t
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Optional
 
@@ -22,18 +23,33 @@ import numpy as np
 
 from dags_slam.errors import DatasetError
 from dags_slam.semantics.base import Instance, SegmentationResult, Segmenter, mask_box
+from dags_slam.semantics.coco import COCO_CLASSES
 
 MISSING_POLICIES = ("error", "empty")
 
 
 def _read_id_json(path: Path, what: str, required: bool) -> dict[int, float]:
+    """An object mapping instance ids (1..65535, each once) to finite numbers."""
     if not path.is_file():
+        if path.exists():
+            raise DatasetError(f"{what} {path} is not a file")
         if required:
             raise DatasetError(f"{what} not found: {path}")
         return {}
+
+    def unique_keys(pairs):
+        seen = {}
+        for key, value in pairs:
+            if key in seen:
+                raise DatasetError(f"{path}: key {key!r} given twice")
+            seen[key] = value
+        return seen
+
     try:
-        raw = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
+        raw = json.loads(path.read_bytes().decode("utf-8"), object_pairs_hook=unique_keys)
+    except OSError as err:
+        raise DatasetError(f"cannot read {what} {path}: {err}") from err
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
         raise DatasetError(f"{path}: not valid JSON ({err})") from err
     if not isinstance(raw, dict):
         raise DatasetError(f"{path}: expected an object mapping instance id to a value")
@@ -45,20 +61,40 @@ def _read_id_json(path: Path, what: str, required: bool) -> dict[int, float]:
             raise DatasetError(f"{path}: instance id {key!r} is not an integer") from None
         if ident <= 0 or ident > 65535:
             raise DatasetError(f"{path}: instance id {ident} outside 1..65535")
+        if ident in out:
+            raise DatasetError(f"{path}: instance id {ident} given twice (as {key!r})")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise DatasetError(f"{path}: value of instance {ident} is not a number: {value!r}")
+        if not math.isfinite(value):
+            raise DatasetError(f"{path}: value of instance {ident} is not finite: {value!r}")
         out[ident] = value
     return out
 
 
 def read_classes(mask_dir) -> dict[int, int]:
-    """``classes.json`` of a mask folder: instance id -> COCO class id (or -1)."""
+    """``classes.json`` of a mask folder: instance id -> COCO class id (0-79) or -1."""
     path = Path(mask_dir) / "classes.json"
     classes = _read_id_json(path, "mask classes file", required=True)
+    top = len(COCO_CLASSES) - 1
     for ident, cls in classes.items():
-        if int(cls) != cls or not -1 <= cls <= 65535:
-            raise DatasetError(f"{path}: class of instance {ident} must be an integer >= -1")
+        if int(cls) != cls or not -1 <= cls <= top:
+            raise DatasetError(
+                f"{path}: class of instance {ident} must be a COCO class id 0..{top} or -1, "
+                f"got {cls!r}"
+            )
     return {k: int(v) for k, v in classes.items()}
+
+
+def read_scores(mask_dir) -> dict[int, float]:
+    """Optional ``scores.json`` of a mask folder: instance id -> confidence in [0, 1]."""
+    path = Path(mask_dir) / "scores.json"
+    scores = _read_id_json(path, "mask scores file", required=False)
+    for ident, score in scores.items():
+        if not 0.0 <= score <= 1.0:
+            raise DatasetError(
+                f"{path}: score of instance {ident} must be in [0, 1], got {score!r}"
+            )
+    return {k: float(v) for k, v in scores.items()}
 
 
 def read_id_image(path: Path) -> np.ndarray:
@@ -87,7 +123,7 @@ class MaskFolderSegmenter(Segmenter):
         if missing not in MISSING_POLICIES:
             raise ValueError(f"missing must be one of {MISSING_POLICIES}, got {missing!r}")
         self.classes = read_classes(self.mask_dir)
-        self.scores = _read_id_json(self.mask_dir / "scores.json", "scores", required=False)
+        self.scores = read_scores(self.mask_dir)
         self.min_class = min_class
         self.missing = missing
 
