@@ -209,8 +209,9 @@ class YoloSegSegmenter(Segmenter):
         when = "on a plain grey probe image"
         pred, proto = self._arrange(pred, proto, when)
         boxes, scores = pred[:, :4].astype(np.float64), pred[:, 4 : 4 + self.layout.num_classes]
-        self.scores_are_logits = bool(scores.size) and (
-            scores.min() < -rt.SCORE_TOLERANCE or scores.max() > 1 + rt.SCORE_TOLERANCE
+        self.scores_are_logits = bool(
+            scores.size
+            and (scores.min() < -rt.SCORE_TOLERANCE or scores.max() > 1 + rt.SCORE_TOLERANCE)
         )
         if self.box_format == "auto":
             self.boxes_normalized = bool(boxes.size) and float(np.abs(boxes[:, :2]).max()) <= 2.0
