@@ -388,18 +388,54 @@ def test_layout_fitting_neither_backend(tmp_path):
 # ------------------------------------------------------------------- CLI: models and the flags
 
 
-def test_cli_segment_rejects_a_bad_model_with_exit_2(tmp_path, capsys):
-    model = build_model(
-        tmp_path / "int.onnx", seg_outputs(), inputs=[("images", INT64, [1, 3, 320, 320])]
-    )
+def right_rank_seg(path):
+    """The reported case: outputs of the right ranks only (YOLO-seg by layout)."""
+    outputs = {
+        "output0": np.zeros((1, 150, 10), np.float32),
+        "output1": np.zeros((1, 3, 4, 4), np.float32),
+    }
+    return build_model(path, outputs)
+
+
+def right_rank_yolox(path):
+    """The reported case: one 3-D output, 145 'classes', scores 6364."""
+    return build_model(path, {"output": np.full((1, 10, 150), 6364.0, np.float32)})
+
+
+CLI_MODEL_CASES = {
+    "right-rank-yolo-seg": (right_rank_seg, "YOLO-seg model expects 32 mask prototypes"),
+    "right-rank-yolox": (
+        right_rank_yolox,
+        "YOLOX model expects the 80 COCO classes (or class names in its metadata), got 145 classes",
+    ),
+    "int64-input": (
+        lambda p: build_model(p, seg_outputs(), inputs=[("images", INT64, [1, 3, 320, 320])]),
+        "YOLO-seg model expects a float32 image input, got images of type tensor(int64)",
+    ),
+    "empty-file": (lambda p: _write(p, b""), "is not a loadable ONNX model: the file is empty"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CLI_MODEL_CASES))
+def test_cli_segment_rejects_a_bad_model_with_exit_2(tmp_path, capsys, case):
+    make, reason = CLI_MODEL_CASES[case]
+    model = make(tmp_path / "bad.onnx")
     image = tmp_path / "frame.png"
     assert cv2.imwrite(str(image), np.zeros((8, 8, 3), np.uint8))
     assert main(["segment", str(image), "--seg-model", str(model)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err == (
-        f"dags-slam segment: error: {model}: YOLO-seg model expects a float32 image input, got "
-        "images of type tensor(int64)"
-    )
+    captured = capsys.readouterr()
+    assert captured.out == ""  # nothing printed as a detection
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"dags-slam segment: error: {model}")
+    assert reason in lines[0]
+
+
+@pytest.mark.parametrize("backend", ["auto", "yolo-seg", "detector"])
+def test_model_without_outputs(tmp_path, backend):
+    path = build_model(tmp_path / "no_outputs.onnx", {})
+    with pytest.raises(ModelError, match=r"outputs \[\]") as err:
+        make_model_segmenter(path, backend=backend, providers="cpu")
+    assert str(err.value).startswith(str(path))
 
 
 FLAG_CASES = {

@@ -145,17 +145,23 @@ def real_model(shared, name):
     return path
 
 
-@pytest.mark.parametrize(
-    "size", [(1, 4000), (4000, 1), (1, 1), (2, 3)], ids=lambda s: f"{s[0]}x{s[1]}"
-)
-def test_segment_cli_on_extreme_images(shared, tmp_path, capsys, size):
+EXTREME_SIZES = {"strip": (1, 4000), "column": (4000, 1), "pixel": (1, 1), "tiny": (2, 3)}
+
+
+@pytest.mark.parametrize("name", ["yolov8n_seg_320.onnx", "yolox_nano.onnx"])
+def test_segment_cli_on_extreme_images(shared, tmp_path, capsys, name):
     """The reported crash: `dags-slam segment` on a 1x4000 image (cv2 resize to 0 rows)."""
-    image = tmp_path / "strip.png"
     rng = np.random.default_rng(1)
-    assert cv2.imwrite(str(image), rng.integers(0, 256, (*size, 3), dtype=np.uint8))
-    for name in ("yolov8n_seg_320.onnx", "yolox_nano.onnx"):
-        model = real_model(shared, name)
-        assert main(["segment", str(image), "--seg-model", str(model), "--threads", "1"]) == 0
-        for line in capsys.readouterr().out.splitlines():  # any box lies inside the frame
-            x1, y1, x2, y2 = (float(v) for v in line.split("\t")[3].split())
-            assert 0 <= x1 <= x2 <= size[1] and 0 <= y1 <= y2 <= size[0]
+    for stem, size in EXTREME_SIZES.items():
+        pixels = rng.integers(0, 256, (*size, 3), dtype=np.uint8)
+        assert cv2.imwrite(str(tmp_path / f"{stem}.png"), pixels)
+    model = real_model(shared, name)
+    out = tmp_path / "out"
+    assert main(["segment", str(tmp_path), "--seg-model", str(model), "--out", str(out)]) == 0
+    for line in capsys.readouterr().out.splitlines():  # any box lies inside its frame
+        source, _, _, box = line.split("\t")
+        h, w = EXTREME_SIZES[source.removesuffix(".png")]
+        x1, y1, x2, y2 = (float(v) for v in box.split())
+        assert 0 <= x1 <= x2 <= w and 0 <= y1 <= y2 <= h
+    for stem, size in EXTREME_SIZES.items():  # every overlay written at the frame's size
+        assert cv2.imread(str(out / f"{stem}_overlay.png")).shape == (*size, 3)
