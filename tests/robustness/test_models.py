@@ -536,6 +536,24 @@ def test_yolo_seg_only_arguments(tmp_path, kwargs, message):
         YoloSegSegmenter(tmp_path / "never-opened.onnx", **kwargs)
 
 
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (dict(path=None), "path must be a file path, got None"),
+        (dict(path=3), "path must be a file path, got 3"),
+        (dict(providers=5), 'providers must be "auto", "cpu" or a list of provider names, got 5'),
+        (dict(providers=["NoSuchExecutionProvider"]), "['NoSuchExecutionProvider'] not installed"),
+    ],
+    ids=["path-none", "path-int", "providers-int", "providers-unknown"],
+)
+def test_model_path_and_providers(shared, kwargs, message):
+    kwargs = {"path": shared / "models" / "yolox_nano.onnx", **kwargs}
+    with pytest.raises(ValueError, match=re.escape(message)):
+        make_model_segmenter(**kwargs)
+    with pytest.raises(ValueError, match="seg_model must be a file path, got 3"):
+        make_segmenter(seg_model=3)
+
+
 def test_detector_refine_must_be_a_config(tmp_path):
     with pytest.raises(ValueError, match="refine must be a DepthRefineConfig or None, got 'yes'"):
         DetectorSegmenter(tmp_path / "never-opened.onnx", refine="yes")

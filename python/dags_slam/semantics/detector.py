@@ -18,7 +18,6 @@ confident anchor. Every frame's output is checked for NaN/inf and scores in [0, 
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Optional
 
 import numpy as np
@@ -127,7 +126,7 @@ class DetectorSegmenter(Segmenter):
         if refine is not None and not isinstance(refine, DepthRefineConfig):
             raise ValueError(f"refine must be a DepthRefineConfig or None, got {refine!r}")
         self.refine = refine
-        self.model_path = Path(model_path)
+        self.model_path = rt.model_file(model_path)
         self.session = rt.load_session(self.model_path, providers, threads)
         self.input = rt.image_input(self.session, self.model_path, default_size=416, family=FAMILY)
         (probe,) = rt.run_session(

@@ -15,7 +15,6 @@ ranges (``ValueError`` naming the argument).
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Optional
 
 from dags_slam.errors import DagsError, ModelError
@@ -55,6 +54,7 @@ def make_model_segmenter(
         raise DagsError(f"unknown segmentation backend {backend!r} (known: {', '.join(BACKENDS)})")
     conf = checks.check_conf("conf", conf)
     threads = checks.check_threads("threads", threads)
+    path = rt.model_file(path, "path")
     kind = inspect_model_kind(path) if backend == "auto" else backend
     if kind == "yolo-seg":
         from dags_slam.semantics.yolo_seg import YoloSegSegmenter
@@ -104,7 +104,11 @@ def make_segmenter(
         return None
     if seg_model is not None:
         segmenter = make_model_segmenter(
-            Path(seg_model), backend=backend, conf=conf, providers=providers, threads=threads
+            rt.model_file(seg_model, "seg_model"),
+            backend=backend,
+            conf=conf,
+            providers=providers,
+            threads=threads,
         )
     elif masks is not None:
         from dags_slam.semantics.mask_folder import MaskFolderSegmenter

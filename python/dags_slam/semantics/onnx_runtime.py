@@ -10,6 +10,7 @@ as ultralytics' default).
 from __future__ import annotations
 
 import ast
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence, Union
@@ -35,6 +36,12 @@ def choose_providers(providers: Providers = "auto") -> list[str]:
     import onnxruntime as ort
 
     available = ort.get_available_providers()
+    if not isinstance(providers, (str, type(None))) and not (
+        isinstance(providers, (list, tuple)) and all(isinstance(p, str) for p in providers)
+    ):
+        raise ValueError(
+            f'providers must be "auto", "cpu" or a list of provider names, got {providers!r}'
+        )
     if providers is None or providers == "auto":
         chosen = [p for p in ACCELERATED_PROVIDERS if p in available]
         return chosen + ["CPUExecutionProvider"]
@@ -50,11 +57,18 @@ def choose_providers(providers: Providers = "auto") -> list[str]:
     return list(providers)
 
 
+def model_file(path, name: str = "model_path") -> Path:
+    """``path`` as a Path; ``ValueError`` naming the argument for anything but a path."""
+    if isinstance(path, bytes) or not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"{name} must be a file path, got {path!r}")
+    return Path(path)
+
+
 def load_session(path, providers: Providers = "auto", threads: int = 0):
     """An onnxruntime session for ``path``; :class:`ModelError` for a missing or invalid file."""
     import onnxruntime as ort
 
-    path = Path(path)
+    path = model_file(path)
     if not path.is_file():
         raise ModelError(f"model file not found: {path}")
     if path.stat().st_size == 0:

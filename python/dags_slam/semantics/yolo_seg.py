@@ -24,7 +24,6 @@ sigmoid is applied). Every frame's outputs are checked for NaN/inf (and probabil
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Optional
 
 import cv2
@@ -181,7 +180,7 @@ class YoloSegSegmenter(Segmenter):
         self.classes = checks.check_class_ids("classes", classes)
         threads = checks.check_threads("threads", threads)
         self.box_format = box_format
-        self.model_path = Path(model_path)
+        self.model_path = rt.model_file(model_path)
         self.session = rt.load_session(self.model_path, providers, threads)
         self.input = rt.image_input(self.session, self.model_path, family=FAMILY)
         pred_out, proto_out = _outputs_by_rank(self.session, self.model_path)
