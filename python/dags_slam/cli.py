@@ -3,13 +3,18 @@
 Each subcommand lives in ``dags_slam.commands.<name>`` and exposes ``register(subparsers)``,
 which adds its parser and sets ``func`` (a callable taking the parsed namespace and returning an
 exit code). Errors users can fix (missing files, malformed input) are raised as
-:class:`dags_slam.errors.DagsError` and printed as one line, not as a traceback.
+:class:`dags_slam.errors.DagsError` and printed as one line, not as a traceback (exit 2); bad
+flags and numbers are refused by argparse (exit 2, see ``commands._args``). Output piped into a
+reader that closes early (``| head``) ends the command quietly with 141 (128 + SIGPIPE, what a
+shell reports for a command killed by the broken pipe); Ctrl-C ends it with 130 after the
+command has written what it had (``dags_slam.frames.track_to_files``).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Optional, Sequence
 
@@ -33,11 +38,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
+EXIT_INTERRUPTED = 130  # 128 + SIGINT
+
+
+def _quiet_stdout() -> None:
+    """After a broken pipe: send what is still buffered (and later prints) to /dev/null, so the
+    interpreter's final flush does not raise again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # stdout without a file descriptor (tests)
+        pass
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # --help, --version, or argparse's usage error (exit 2)
+        code = exit_.code
+        return code if isinstance(code, int) else (0 if code is None else 2)
+    try:
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit flush
+        return code
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT_BROKEN_PIPE
+    except KeyboardInterrupt:
+        print(f"dags-slam {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except DagsError as err:
         print(f"dags-slam {args.command}: error: {err}", file=sys.stderr)
         return 2

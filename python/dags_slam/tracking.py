@@ -5,7 +5,10 @@
 * :func:`motion_prior_image` turns instances (mask + COCO class) into the per-pixel MP prior
   the tracker uses until the MP engine supplies per-point MP (SPEC, Motion probability: μ per
   class group, background and class −1 at 0.05);
-* :func:`track_sequence` runs :class:`dags_slam._core.Tracker` over an opened sequence.
+* :func:`track_sequence` runs :class:`dags_slam._core.Tracker` over an opened sequence into a
+  :class:`TrackingRun`: one status per input frame (``frames.tsv``, :mod:`dags_slam.frames`),
+  poses for tracked frames only; a bad frame stops the run (or is skipped), and a run in which
+  no frame after the first is tracked is an error.
 
 The compiled core is imported lazily so this module loads without it.
 """
@@ -13,6 +16,7 @@ The compiled core is imported lazily so this module loads without it.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, Iterable, List, Optional, Tuple, Union
@@ -21,6 +25,7 @@ import numpy as np
 import yaml
 
 from dags_slam.errors import DagsError
+from dags_slam.frames import FrameRecord, status_counts, write_run
 
 PathLike = Union[str, Path]
 
@@ -135,24 +140,96 @@ def prior_from_segmenter(segmenter, settings: TrackingSettings) -> PriorSource:
     return prior
 
 
+class BadFrameError(DagsError):
+    """A frame could not be read or tracked and the run stopped there (``on_bad_frame="stop"``);
+    ``run`` holds everything computed before it."""
+
+    def __init__(self, message: str, run: TrackingRun) -> None:
+        super().__init__(message)
+        self.run = run
+
+
+class NoFrameTrackedError(DagsError):
+    """No frame after the initialising one was tracked (every one lost or skipped)."""
+
+    def __init__(self, message: str, run: TrackingRun) -> None:
+        super().__init__(message)
+        self.run = run
+
+
 @dataclass
 class TrackingRun:
-    """Output of :func:`track_sequence`."""
+    """Output of :func:`track_sequence`, filled in frame by frame.
 
-    timestamps: np.ndarray
-    world_from_camera: np.ndarray
-    stats: List[dict]
-    wall_s: float
+    ``frames`` has one :class:`dags_slam.frames.FrameRecord` per input frame (status tracked /
+    recovered / relocalised / lost / skipped); ``stats`` one engine result dict per tracker call
+    (lost frames included, skipped ones not; ``frame_index`` says which frame).
+    ``timestamps`` / ``world_from_camera`` are the **tracked frames only**: a lost frame's pose
+    is the tracker's guess and is never reported as a pose.
+    """
+
+    frames: List[FrameRecord] = field(default_factory=list)
+    stats: List[dict] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    @property
+    def tracked(self) -> List[FrameRecord]:
+        return [f for f in self.frames if f.tracked]
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        """(N,) colour stamps of the tracked frames."""
+        return np.array([f.timestamp for f in self.tracked], dtype=np.float64)
+
+    @property
+    def world_from_camera(self) -> np.ndarray:
+        """(N, 4, 4) poses of the tracked frames (world = first camera)."""
+        tracked = self.tracked
+        if not tracked:
+            return np.zeros((0, 4, 4))
+        return np.stack([f.world_from_camera for f in tracked])
 
     @property
     def states(self) -> List[str]:
+        """The engine's state per tracker call (initialised / tracking / ... / lost)."""
         return [s["state"] for s in self.stats]
+
+    def counts(self) -> Dict[str, int]:
+        """Frames per ``frames.tsv`` status."""
+        return status_counts(self.frames)
+
+    @property
+    def tracked_share(self) -> float:
+        """Share of the input frames that were tracked (0 when there are none)."""
+        return len(self.tracked) / len(self.frames) if self.frames else 0.0
+
+    def describe_share(self) -> str:
+        """E.g. ``"tracked 58 of 60 frames (96.7 %; 2 lost, 0 skipped)"``."""
+        c = self.counts()
+        return (f"tracked {len(self.tracked)} of {len(self.frames)} frames "
+                f"({100 * self.tracked_share:.1f} %; {c['lost']} lost, {c['skipped']} skipped)")
+
+    def write(self, trajectory: PathLike) -> Path:
+        """Write the tracked frames' TUM trajectory and ``frames.tsv`` beside it
+        (:func:`dags_slam.frames.write_run`); returns the ``frames.tsv`` path."""
+        return write_run(trajectory, self.frames)
 
     def timing_ms(self) -> Dict[str, float]:
         """Mean per-frame engine time (ms) of features, matching, pose and total."""
         keys = ("features_ms", "matching_ms", "pose_ms", "total_ms")
         rows = self.stats[1:] or self.stats
+        if not rows:
+            return dict.fromkeys(keys, 0.0)
         return {k: float(np.mean([s[k] for s in rows])) for k in keys}
+
+
+_STATUS_OF_STATE = {
+    "initialised": "tracked",
+    "tracking": "tracked",
+    "recovered": "recovered",
+    "relocalised": "relocalised",
+    "lost": "lost",
+}
 
 
 def make_tracker(intrinsics, settings: Optional[TrackingSettings] = None):
@@ -174,39 +251,117 @@ def make_tracker(intrinsics, settings: Optional[TrackingSettings] = None):
         raise DagsError(str(exc)) from exc
 
 
+def _first_frame_hint(depth: Optional[np.ndarray], first: Optional[dict]) -> str:
+    """What the initialising frame looked like (for the no-frame-tracked message)."""
+    if depth is None or first is None:
+        return ""
+    features = f"{first.get('n_features', 0)} ORB features"
+    valid = depth[np.isfinite(depth) & (depth > 0)]
+    if valid.size == 0:
+        seen = f"{features} and no depth at all (every pixel 0)"
+    else:
+        seen = (f"{features} and depth in {100 * valid.size / depth.size:.1f} % of its pixels, "
+                f"median {float(np.median(valid)):.3g} m")
+    return f"; the first frame has {seen} (check the images, depth images and depth_scale)"
+
+
 def track_sequence(
     sequence,
     prior: Optional[PriorSource] = None,
     settings: Optional[TrackingSettings] = None,
     limit: Optional[int] = None,
     progress: Optional[Callable[[int, dict], None]] = None,
+    on_bad_frame: str = "stop",
+    warn: Optional[Callable[[str], None]] = None,
+    run: Optional[TrackingRun] = None,
 ) -> TrackingRun:
-    """Track every frame of ``sequence`` (``dags_slam.datasets.Sequence``); the world frame is
-    the first camera. ``prior(frame, index)`` gives the per-pixel MP prior or None."""
+    """Track the frames of ``sequence`` (``dags_slam.datasets.Sequence``); the world frame is
+    the first tracked camera. ``prior(frame, index)`` gives the per-pixel MP prior or None.
+
+    A frame that cannot be read or tracked (unreadable or missing image, wrong size, a prior
+    that fails: :class:`DagsError` / ``ValueError``) stops the run with :class:`BadFrameError`
+    (``on_bad_frame="stop"``, the default: a silently thinner sequence changes the results) or
+    is recorded as ``skipped`` with a ``warn`` message (``"skip"``). When no frame after the
+    initialising one is tracked, :class:`NoFrameTrackedError`. ``run`` (filled in place, also
+    when an exception or Ctrl-C ends the loop) lets the caller keep everything computed so far.
+    """
+    if on_bad_frame not in ("stop", "skip"):
+        raise ValueError(f"on_bad_frame must be 'stop' or 'skip', got {on_bad_frame!r}")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise ValueError(f"limit must be a positive integer or None, got {limit!r}")
     if getattr(sequence.intrinsics, "distortion", None):
         raise DagsError(
             f"{sequence.path}: distorted intrinsics are not supported by the tracker; "
             "undistort the images first"
         )
-    tracker = make_tracker(sequence.intrinsics, settings)
-    stamps, poses, stats = [], [], []
-    start = time.perf_counter()
-    for index, frame in enumerate(sequence):
-        if limit is not None and index >= limit:
-            break
-        mp = prior(frame, index) if prior is not None else None
-        depth = np.ascontiguousarray(frame.depth, np.float32)
-        rgb = np.ascontiguousarray(frame.rgb, np.uint8)
-        try:
-            result = tracker.track(frame.timestamp, rgb, depth, mp)
-        except ValueError as exc:
-            raise DagsError(f"{frame.rgb_path}: {exc}") from exc
-        stamps.append(frame.timestamp)
-        poses.append(result["world_from_camera"])
-        stats.append(result)
-        if progress is not None:
-            progress(index, result)
-    wall = time.perf_counter() - start
-    if not stamps:
+    if warn is None:
+        def warn(message: str) -> None:
+            warnings.warn(message, stacklevel=3)
+    if len(sequence) == 0:
         raise DagsError(f"{sequence.path}: no frames to track")
-    return TrackingRun(np.asarray(stamps), np.stack(poses), stats, wall)
+    run = run if run is not None else TrackingRun()
+    tracker = make_tracker(sequence.intrinsics, settings)
+    count = len(sequence) if limit is None else min(limit, len(sequence))
+    first_depth: Optional[np.ndarray] = None
+    start = time.perf_counter()
+    index = 0
+    try:
+        for index in range(count):
+            frame = sequence[index]
+            try:
+                mp = prior(frame, index) if prior is not None else None
+                depth = np.ascontiguousarray(frame.depth, np.float32)
+                rgb = np.ascontiguousarray(frame.rgb, np.uint8)
+                try:
+                    result = tracker.track(frame.timestamp, rgb, depth, mp)
+                except ValueError as exc:
+                    raise DagsError(f"{frame.rgb_path}: {exc}") from exc
+            except (DagsError, ValueError) as exc:
+                if on_bad_frame == "stop":
+                    run.frames.append(FrameRecord(index, frame.timestamp, frame.rgb_path.name,
+                                                  "skipped", f"bad frame, run stopped: {exc}"))
+                    _mark_unreached(run, sequence, index + 1, count, "run stopped at frame "
+                                    f"{index}")
+                    raise BadFrameError(
+                        f"frame {index}: {exc} (run stopped; --on-bad-frame skip would skip it)",
+                        run,
+                    ) from exc
+                run.frames.append(FrameRecord(index, frame.timestamp, frame.rgb_path.name,
+                                              "skipped", str(exc)))
+                warn(f"frame {index} skipped: {exc}")
+                continue
+            if first_depth is None:
+                first_depth = depth
+            result["frame_index"] = index
+            status = _STATUS_OF_STATE.get(result["state"], "lost")
+            pose = result["world_from_camera"] if status != "lost" else None
+            run.frames.append(FrameRecord(index, frame.timestamp, frame.rgb_path.name, status,
+                                          world_from_camera=pose))
+            run.stats.append(result)
+            if progress is not None:
+                progress(index, result)
+    except KeyboardInterrupt:
+        _mark_unreached(run, sequence, len(run.frames), count, "run interrupted")
+        raise
+    finally:
+        run.wall_s = time.perf_counter() - start
+    if not run.tracked:
+        raise NoFrameTrackedError(
+            f"{sequence.path}: no frame could be read ({count} of {count} skipped)", run
+        )
+    if len(run.stats) > 1 and len(run.tracked) == 1:
+        lost = run.counts()["lost"]
+        raise NoFrameTrackedError(
+            f"{sequence.path}: no frame was tracked after the first: {lost} of "
+            f"{len(run.stats) - 1} lost{_first_frame_hint(first_depth, run.stats[0])}",
+            run,
+        )
+    return run
+
+
+def _mark_unreached(run: TrackingRun, sequence, begin: int, end: int, note: str) -> None:
+    """Rows for the frames a stopped or interrupted run never reached (status skipped)."""
+    for index in range(begin, end):
+        frame = sequence[index]
+        run.frames.append(FrameRecord(index, frame.timestamp, frame.rgb_path.name, "skipped",
+                                      f"not processed: {note}"))

@@ -22,6 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from dags_slam.commands._args import add_sequence_arguments, positive_int, seed_int, size_type
+from dags_slam.commands._output import output_dir
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -33,20 +36,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, default=Path("dags-slam-demo"),
                         help="output folder (default ./dags-slam-demo)")
     parser.add_argument("--preset", default="walking_xyz", help="synth preset (walking_xyz)")
-    parser.add_argument("--frames", type=int, default=60, help="frames (default 60)")
-    parser.add_argument("--size", default="320x240", help="image size WxH (default 320x240)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--frames", type=positive_int, default=60, help="frames (default 60)")
+    parser.add_argument("--size", type=size_type, default=(320, 240),
+                        help="image size WxH (default 320x240)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="random seed (default 0)")
     parser.add_argument("--no-track", action="store_true",
                         help="only generate and summarise the sequence")
+    add_sequence_arguments(parser)
     parser.set_defaults(func=run)
 
 
 def make_sequence(args: argparse.Namespace) -> Path:
-    from dags_slam.commands.synth import parse_size
     from dags_slam.synth import generate
 
-    return generate(args.preset, args.out, frames=args.frames, size=parse_size(args.size),
-                    seed=args.seed)
+    return generate(args.preset, args.out, frames=args.frames, size=args.size, seed=args.seed)
 
 
 def summarise_sequence(path: Path) -> dict[str, Any]:
@@ -105,12 +108,15 @@ def print_report(summary: dict[str, Any]) -> None:
     print(f"  static cloud points   {summary['static_cloud_points']}")
 
 
-def track_and_eval(path: Path) -> dict[str, Any]:
-    """Track the sequence with and without the ground-truth instance prior; ATE of each."""
-    from dags_slam.datasets import open_sequence, write_trajectory
+def track_and_eval(path: Path, on_bad_frame: str = "stop") -> dict[str, Any]:
+    """Track the sequence with and without the ground-truth instance prior; ATE of each over
+    the tracked frames, with the share of frames tracked (``frames.tsv`` beside each
+    trajectory)."""
+    from dags_slam.datasets import open_sequence
     from dags_slam.eval import ate
+    from dags_slam.frames import frames_path, track_to_files
     from dags_slam.semantics.factory import make_segmenter
-    from dags_slam.tracking import load_config, prior_from_segmenter, track_sequence
+    from dags_slam.tracking import load_config, prior_from_segmenter
 
     seq = open_sequence(path)
     gt = seq.groundtruth
@@ -122,12 +128,18 @@ def track_and_eval(path: Path) -> dict[str, Any]:
     }
     for name, segmenter in priors.items():
         prior = prior_from_segmenter(segmenter, settings) if segmenter is not None else None
-        run_ = track_sequence(seq, prior=prior, settings=settings)
         traj = path / f"trajectory_{name}.txt"
-        write_trajectory(traj, run_.timestamps, run_.world_from_camera)
+        run_ = track_to_files(seq, traj, prior=prior, settings=settings,
+                              on_bad_frame=on_bad_frame, warn=_warn)
+        counts = run_.counts()
         entry: dict[str, Any] = {
             "trajectory": str(traj),
-            "lost_frames": run_.states.count("lost"),
+            "frames_tsv": str(frames_path(traj)),
+            "frames": len(run_.frames),
+            "tracked_frames": len(run_.tracked),
+            "tracked_share": run_.tracked_share,
+            "lost_frames": counts["lost"],
+            "skipped_frames": counts["skipped"],
             "ms_per_frame": run_.timing_ms()["total_ms"],
         }
         if gt is not None:
@@ -137,21 +149,30 @@ def track_and_eval(path: Path) -> dict[str, Any]:
     return results
 
 
+def _warn(message: str) -> None:
+    import sys
+
+    print(f"dags-slam demo: warning: {message}", file=sys.stderr)
+
+
 def print_tracking(results: dict[str, Any]) -> None:
     for name, entry in results.items():
         label = "tracking, GT-mask prior" if name == "gt_masks" else "tracking, no prior   "
         ate_text = (f"ATE RMSE {100 * entry['ate_rmse_m']:.2f} cm over {entry['ate_pairs']} poses"
                     if "ate_rmse_m" in entry else "no ground truth")
-        print(f"  {label} {ate_text}, {entry['lost_frames']} lost, "
-              f"{entry['ms_per_frame']:.1f} ms/frame -> {entry['trajectory']}")
+        print(f"  {label} {ate_text}, tracked {entry['tracked_frames']} of {entry['frames']} "
+              f"frames ({100 * entry['tracked_share']:.1f} %, {entry['lost_frames']} lost, "
+              f"{entry['skipped_frames']} skipped), {entry['ms_per_frame']:.1f} ms/frame "
+              f"-> {entry['trajectory']}")
 
 
 def run(args: argparse.Namespace) -> int:
+    output_dir(args.out, "--out")
     path = make_sequence(args)
     summary = summarise_sequence(path)
     print_report(summary)
     if not args.no_track:
-        summary["tracking"] = track_and_eval(path)
+        summary["tracking"] = track_and_eval(path, args.on_bad_frame)
         print_tracking(summary["tracking"])
     (path / "demo.json").write_text(json.dumps(summary, indent=2))
     return 0

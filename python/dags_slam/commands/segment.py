@@ -18,6 +18,8 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from dags_slam.commands._args import nonneg_int, positive_int
+from dags_slam.commands._output import output_dir
 from dags_slam.errors import DatasetError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
@@ -42,9 +44,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--detector", action="store_true", help="same as --backend detector (box masks + depth)"
     )
-    parser.add_argument("--threads", type=int, default=0, help="onnxruntime threads (0: default)")
     parser.add_argument(
-        "--every", type=int, default=1, metavar="K", help="sequences: every K-th frame only"
+        "--threads", type=nonneg_int, default=0, help="onnxruntime threads (0: default)"
+    )
+    parser.add_argument(
+        "--every", type=positive_int, default=1, metavar="K",
+        help="sequences: every K-th frame only",
     )
     parser.set_defaults(func=run)
 
@@ -101,26 +106,17 @@ def _write(path: Path, image: np.ndarray) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        return _run(args)
-    except BrokenPipeError:  # output piped into `head` and the like
-        return 0
-
-
-def _run(args: argparse.Namespace) -> int:
     from dags_slam.semantics.factory import make_model_segmenter
 
     source = Path(args.input)
     if not source.exists():
         raise DatasetError(f"input not found: {source}")
-    if args.every < 1:
-        raise DatasetError(f"--every must be >= 1, got {args.every}")
+    out: Optional[Path] = output_dir(args.out, "--out") if args.out else None
     backend = "detector" if args.detector else args.backend
     segmenter = make_model_segmenter(
         Path(args.seg_model), backend=backend, conf=args.conf, threads=args.threads
     )
     class_names = getattr(segmenter, "class_names", [])
-    out: Optional[Path] = Path(args.out) if args.out else None
     if source.is_dir() and (source / "rgb.txt").is_file():
         return _run_sequence(source, segmenter, class_names, out, args.every)
     if source.is_dir():

@@ -11,15 +11,9 @@ import argparse
 import json
 from pathlib import Path
 
+from dags_slam.commands._args import nonneg_float, positive_int, seed_int, size_type
+from dags_slam.commands._output import output_dir
 from dags_slam.errors import DatasetError
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise DatasetError(f"--size must look like 640x480, got {text!r}") from None
-    return w, h
 
 
 def parse_sets(items) -> dict:
@@ -41,14 +35,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--preset", default="walking_xyz", help="preset name (--list-presets)")
     parser.add_argument("--out", type=Path, help="output folder (created)")
-    parser.add_argument("--frames", type=int, default=None,
+    parser.add_argument("--frames", type=positive_int, default=None,
                         help="number of frames at 30 Hz (default: to the trajectory's end)")
-    parser.add_argument("--size", default="640x480", help="image size WxH (default 640x480)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--size", type=size_type, default=(640, 480),
+                        help="image size WxH (default 640x480)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="random seed (default 0)")
     parser.add_argument("--trajectory", type=Path, default=None,
                         help="TUM trajectory file driving the camera (default: the preset's TUM "
                         "sequence from $DAGS_TUM_GT or ../shared/data/tum_gt, else procedural)")
-    parser.add_argument("--start", type=float, default=0.0,
+    parser.add_argument("--start", type=nonneg_float, default=0.0,
                         help="start this many seconds into the trajectory (default 0)")
     parser.add_argument("--people-dir", type=Path, default=None,
                         help="RGBA person cut-outs for the people_photo preset "
@@ -69,11 +64,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise DatasetError("--out DIR is required")
+    output_dir(args.out, "--out")
     out = generate(
         args.preset,
         args.out,
         frames=args.frames,
-        size=parse_size(args.size),
+        size=args.size,
         seed=args.seed,
         trajectory=args.trajectory,
         start=args.start,

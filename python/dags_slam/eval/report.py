@@ -16,15 +16,19 @@ PathLike = Union[str, Path]
 _STATS = ("rmse", "mean", "median", "std", "min", "max")
 
 
-def format_ate_table(result: AteResult, title: str = "ATE") -> str:
-    """A fixed-width table of the ATE statistics in metres (6 decimals) and centimetres."""
+def format_ate_table(result: AteResult, title: str = "ATE", tracked: str = "") -> str:
+    """A fixed-width table of the ATE statistics in metres (6 decimals) and centimetres;
+    ``tracked`` (the share of frames tracked, see :mod:`dags_slam.eval.tracked_share`) is
+    printed under the title."""
     mode = "Sim(3)" if result.sim3 else "SE(3)"
     lines = [
         f"{title} ({mode} alignment, {result.pairs} pairs, max time difference "
         f"{result.max_difference:g} s" + (f", scale {result.scale:.6f}" if result.sim3 else "")
         + ")",
-        f"{'statistic':<10} {'m':>12} {'cm':>10}",
     ]
+    if tracked:
+        lines.append(tracked)
+    lines.append(f"{'statistic':<10} {'m':>12} {'cm':>10}")
     for name in _STATS:
         value = getattr(result, name)
         lines.append(f"{name:<10} {value:>12.6f} {value * 100:>10.4f}")
