@@ -4,7 +4,9 @@ Runs the Rust tracker (through the binding) on:
   * ``static``      (no actors, walking_xyz trajectory), no prior        target ATE <= 1.0 cm
   * ``walking_xyz`` with ``--gt-masks`` and with no prior                target <= 1.5 cm, >= 2x
   * ``walking_rpy`` with ``--gt-masks``                                  target: no track loss
-ATE by the TUM protocol (``dags_slam.eval.ate``: 0.02 s association, SE(3) alignment, RMSE).
+ATE by the TUM protocol (``dags_slam.eval.ate``: 0.02 s association, SE(3) alignment, RMSE) over
+the tracked frames; every row states the share of frames tracked, and each ATE target also
+requires 0 lost frames (a lost frame is never scored, so the ATE alone could hide it).
 Also, per frame, the share of the tracker's ORB keypoints, of its correspondences and of its pose
 inliers that lie on dynamic pixels (``dynamic/<stem>.png``); mean and max are reported.
 
@@ -52,7 +54,8 @@ def sequence_dir(data: Path, preset: str, frames: int, seed: int) -> Path:
 def dynamic_shares(root: Path, seq, stats: list[dict]) -> dict:
     """Per-frame share of keypoints / correspondences / inliers on dynamic pixels."""
     rows = {"keypoints": [], "correspondences": [], "inliers": []}
-    for index, s in enumerate(stats[1:], start=1):
+    for s in stats[1:]:
+        index = s["frame_index"]
         dyn = cv2.imread(str(root / "dynamic" / f"{seq[index].stem}.png"), cv2.IMREAD_UNCHANGED)
         if dyn is None:
             return {}
@@ -90,7 +93,9 @@ def run_one(root: Path, gt_masks: bool, settings) -> dict:
         "ate_rmse_cm": 100 * result.rmse,
         "ate_std_cm": 100 * result.std,
         "ate_max_cm": 100 * result.max,
-        "frames": len(states),
+        "frames": len(run.frames),
+        "tracked": len(run.tracked),
+        "tracked_pct": round(100 * run.tracked_share, 1),
         "lost": states.count("lost"),
         "recovered": states.count("recovered"),
         "relocalised": states.count("relocalised"),
@@ -132,7 +137,8 @@ def main() -> int:
                 )
             print(
                 f"{key:35s} ATE {r['ate_rmse_cm']:6.2f} cm (std {r['ate_std_cm']:.2f}, max "
-                f"{r['ate_max_cm']:.2f})  lost {r['lost']:3d}  recovered {r['recovered']:3d}  "
+                f"{r['ate_max_cm']:.2f})  tracked {r['tracked']}/{r['frames']} "
+                f"({r['tracked_pct']:.1f} %)  lost {r['lost']:3d}  recovered {r['recovered']:3d}  "
                 f"KF {r['keyframes']:3d}  inliers {r['mean_inliers']:5.0f}  R_t "
                 f"{r['mean_R_t']:.2f}  {r['total_ms']:.1f} ms/frame (feat "
                 f"{r['features_ms']:.1f}, match {r['matching_ms']:.1f}, pose "
@@ -145,11 +151,14 @@ def main() -> int:
             return results.get(f"{key} seed {seed}")
 
         if get("static no prior"):
-            checks.append(("static ATE <= 1.0 cm", get("static no prior")["ate_rmse_cm"] <= 1.0))
+            static = get("static no prior")
+            checks.append(("static ATE <= 1.0 cm, 0 lost",
+                           static["ate_rmse_cm"] <= 1.0 and static["lost"] == 0))
         if get("walking_xyz --gt-masks") and get("walking_xyz no prior"):
             with_prior = get("walking_xyz --gt-masks")["ate_rmse_cm"]
             without = get("walking_xyz no prior")["ate_rmse_cm"]
-            checks.append(("walking_xyz --gt-masks ATE <= 1.5 cm", with_prior <= 1.5))
+            checks.append(("walking_xyz --gt-masks ATE <= 1.5 cm, 0 lost",
+                           with_prior <= 1.5 and get("walking_xyz --gt-masks")["lost"] == 0))
             checks.append((f"walking_xyz no prior >= 2x --gt-masks (ratio "
                            f"{without / max(with_prior, 1e-9):.2f})", without >= 2 * with_prior))
         if get("walking_rpy --gt-masks"):

@@ -98,13 +98,18 @@ def test_tracked_share_from_frames_tsv_or_ground_truth(tmp_path):
     keep = [i for i in range(12) if i not in (4, 9)]
     write_trajectory(est, stamps[keep], poses[keep])
     result = ate(stamps, poses, stamps[keep], poses[keep])
-    missing = tracked_share(est, stamps[keep], stamps, result.pairs)
-    assert missing.source == "ground truth" and (missing.tracked, missing.total) == (10, 12)
-    assert "no frames.tsv beside the estimate" in missing.describe()
+    missing = tracked_share(est, stamps[keep], stamps, result.stamps)
+    assert missing.source == "ground truth span" and missing.tracked == 10
+    # Pairs 0..11 span the whole 11/30 s; the largest gap is around the dropped frame 9 (2/30 s).
+    assert missing.covered_s == pytest.approx(11 / 30) and missing.span_s == pytest.approx(11 / 30)
+    assert missing.largest_gap_s == pytest.approx(2 / 30)
+    assert missing.describe() == ("tracked share unknown (no frames.tsv beside the estimate); "
+                                  "the 10 pairs span 0.37 s of the ground truth's 0.37 s "
+                                  "(100.0 %), largest gap 0.067 s")
     records = [FrameRecord(i, float(stamps[i]), f"{i}.png", "tracked" if i in keep else
                            ("lost" if i == 4 else "skipped")) for i in range(12)]
     write_frames_tsv(frames_path(est), records)
-    share = tracked_share(est, stamps[keep], stamps, result.pairs)
+    share = tracked_share(est, stamps[keep], stamps, result.stamps)
     assert (share.source, share.tracked, share.total, share.lost, share.skipped) == (
         "frames.tsv", 10, 12, 1, 1)
     table = format_ate_table(result, tracked=share.describe())
@@ -112,5 +117,5 @@ def test_tracked_share_from_frames_tsv_or_ground_truth(tmp_path):
                                      f"{frames_path(est)})")
     # A frames.tsv from another run (different tracked frames) is not trusted.
     write_frames_tsv(frames_path(est), records[:6])
-    stale = tracked_share(est, stamps[keep], stamps, result.pairs)
-    assert stale.source == "ground truth" and "does not match the estimate" in stale.note
+    stale = tracked_share(est, stamps[keep], stamps, result.stamps)
+    assert stale.source == "ground truth span" and "does not match the estimate" in stale.note

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise
     except ValueError as err:
         raise DatasetError(f"ATE: {err}") from err
-    share = tracked_share(args.est, est_stamps, gt_stamps, ate_result.pairs)
+    share = tracked_share(args.est, est_stamps, gt_stamps, ate_result.stamps)
     print(format_ate_table(ate_result, tracked=share.describe()))
     rpe_result = None
     try:
