@@ -167,7 +167,7 @@ def test_bad_windows_and_trajectory_files_name_the_problem(tmp_path, shared):
 def test_cli_reports_errors_as_one_line(tmp_path, capsys):
     rc = main(["synth", "--preset", "walking_xyz", "--size", "64by48", "--out", str(tmp_path)])
     assert rc == 2
-    assert "--size must look like 640x480" in capsys.readouterr().err
+    assert "argument --size: must look like WIDTHxHEIGHT (e.g. 640x480)" in capsys.readouterr().err
     assert main(["synth", "--list-presets"]) == 0
     listing = capsys.readouterr().out
     assert all(p in listing for p in PRESETS)
