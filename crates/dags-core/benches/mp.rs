@@ -8,6 +8,8 @@
 //! random order, the cache worst case. Updates go through `update_with_workspace` with one
 //! `MpWorkspace` kept across iterations, as the owner of the state (mapping) would.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Benchmark binary: a failed set-up aborts it.
+
 use criterion::{criterion_group, criterion_main, Criterion};
 #[path = "common/mp_scene.rs"]
 mod mp_scene;

@@ -5,6 +5,8 @@
 //! wall-time estimate is that cost / 2 (the update is data-parallel over Gaussians except for
 //! the per-feature step, < 0.5 ms).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Benchmark binary: a failed set-up aborts it.
+
 #[path = "common/mp_scene.rs"]
 mod mp_scene;
 

@@ -1,6 +1,8 @@
 //! Criterion benchmarks of the CPU rasteriser at 640×480 on SLAM-like scenes (SPEC,
 //! Rasteriser): forward, and forward + backward, for 20k, 100k and 300k Gaussians.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Benchmark binary: a failed set-up aborts it.
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use dags_core::raster::synthetic::slam_scene;
 use dags_core::raster::{CpuRasterizer, OutputGrads, RenderOptions};

@@ -2,6 +2,8 @@
 //! (LM on ~600 correspondences), plus the whole `Tracker::track` call on a rendered sequence.
 //! Run on one core: `RAYON_NUM_THREADS=1 cargo bench -p dags-core --bench tracking`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Benchmark binary: a failed set-up aborts it.
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use dags_core::geometry::camera::PinholeCamera;
 use dags_core::geometry::se3::{self, Pose};

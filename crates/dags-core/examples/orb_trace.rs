@@ -1,6 +1,8 @@
 //! Wall and process-CPU time of ORB extraction and of the whole tracker per rendered 640×480
 //! frame (the CPU figure is what one core costs on a loaded machine). Run with
 //! `RAYON_NUM_THREADS=1`; KORNIA_ORB_TRACE=1 prints kornia's per-level breakdown.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Example binary: a failed set-up aborts it.
 use dags_core::geometry::camera::PinholeCamera;
 use dags_core::geometry::se3::Pose;
 use dags_core::tracking::features::{rgb_to_gray, OrbConfig, OrbExtractor};

@@ -1,6 +1,8 @@
 //! Per-stage timings of the CPU rasteriser on the SLAM-like benchmark scene:
 //! `cargo run -p dags-core --release --example raster_timing -- [N] [repeats]`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Example binary: a failed set-up aborts it.
+
 use std::time::Instant;
 
 /// Process CPU time in seconds (all threads), from /proc/self/stat (Linux; 0 elsewhere).

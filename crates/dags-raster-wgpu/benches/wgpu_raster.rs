@@ -8,6 +8,8 @@
 //! time per benchmark (default 5). Without an adapter the benchmark fails loudly unless
 //! `DAGS_REQUIRE_GPU=0`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Benchmark binary: a failed set-up aborts it.
+
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
