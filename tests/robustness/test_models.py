@@ -489,9 +489,7 @@ FLAG_CASES = {
 @pytest.mark.parametrize("case", sorted(FLAG_CASES))
 def test_prior_flags_are_range_checked_by_argparse(case, capsys):
     argv, message = FLAG_CASES[case]
-    with pytest.raises(SystemExit) as exit_info:
-        main(argv)
-    assert exit_info.value.code == 2
+    assert main(argv) == 2
     assert message in capsys.readouterr().err
 
 
