@@ -14,8 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from dags_slam import yamlio
 from dags_slam._core import MpConfig, MpEngine, MpScheduler
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "mp.yaml"
@@ -32,10 +31,10 @@ __all__ = [
 
 def config_to_dict(config: MpConfig) -> dict[str, Any]:
     """The whole configuration as a nested dict (YAML field names)."""
-    return yaml.safe_load(config.to_yaml())
+    return yamlio.loads(config.to_yaml(), "<MpConfig>")
 
 
 def config_from_dict(values: dict[str, Any]) -> MpConfig:
     """A validated configuration from a (possibly partial) nested dict; missing fields keep the
     defaults. Raises ValueError naming an unknown or out-of-range field."""
-    return MpConfig.from_yaml_str(yaml.safe_dump(values))
+    return MpConfig.from_yaml_str(yamlio.dumps(values))

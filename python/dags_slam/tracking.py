@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Callable, Dict, Iterable, List, Optional, Tuple, Union
 
 import numpy as np
-import yaml
+from dags_slam import yamlio
 
 from dags_slam.errors import DagsError
 
@@ -80,10 +80,7 @@ def load_config(path: Optional[PathLike] = None) -> TrackingSettings:
         if path is not None:
             raise DagsError(f"{source}: tracking config not found")
         return TrackingSettings()
-    try:
-        data = yaml.safe_load(source.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise DagsError(f"{source}: not valid YAML ({exc})") from exc
+    data = yamlio.load_file(source, "tracking config") or {}
     if not isinstance(data, dict):
         raise DagsError(f"{source}: expected a mapping at the top level")
     settings = TrackingSettings()

@@ -29,8 +29,8 @@ from pathlib import Path
 from typing import Optional, Tuple, Union
 
 import numpy as np
-import yaml
 
+from dags_slam import yamlio
 from dags_slam.errors import DatasetError
 
 PathLike = Union[str, Path]
@@ -141,13 +141,7 @@ class Intrinsics:
             text = path.read_text()
         except OSError as err:
             raise DatasetError(f"{path}: cannot read intrinsics file ({err.strerror})") from err
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            mark = getattr(err, "problem_mark", None)
-            where = f":{mark.line + 1}" if mark is not None else ""
-            problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-            raise DatasetError(f"{path}{where}: invalid YAML ({problem})") from err
+        data = yamlio.loads(text, path, error=DatasetError)
         if not isinstance(data, dict):
             raise DatasetError(f"{path}: expected a mapping with keys {', '.join(_REQUIRED_KEYS)}")
         missing = [key for key in _REQUIRED_KEYS if key not in data]
@@ -201,4 +195,4 @@ class Intrinsics:
             del data["distortion"]
         else:
             data["distortion"] = list(self.distortion)
-        Path(path).write_text(yaml.safe_dump(data, sort_keys=False))
+        Path(path).write_text(yamlio.dumps(data, sort_keys=False))
