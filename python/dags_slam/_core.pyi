@@ -41,12 +41,52 @@ def backproject_depth(
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]]:
     """Camera-frame points (N, 3) and flat pixel indices (N,) of valid depths (H, W) in metres."""
 
+# --- COCO class table (dags_core::mp::classes; mu per class: MpConfig.class_prior) ------------
+
+def coco_class_names() -> list[str]:
+    """The 80 COCO class names in YOLO's 0-based index order (person = 0)."""
+
+def coco_class_name(class_id: int) -> str | None:
+    """Name of a 0-based COCO class id; None outside 0..80 (including -1)."""
+
+def coco_class_id(name: str) -> int | None:
+    """0-based COCO id of an exact (lower-case) class name; None for other names."""
+
+def coco_motion_group(class_id: int) -> str | None:
+    """Motion group of a COCO class id (person, animal, vehicle, hand_held, chair, furniture:
+    the mu fields of MpConfig's ``semantic``); None outside 0..80."""
+
+def coco_motion_groups() -> list[str]:
+    """Every motion group name, in table order."""
+
 # --- tracking ---------------------------------------------------------------------------------
+
+class TrackingConfig:
+    """Tracking front-end configuration with the defaults of ``configs/tracking.yaml`` (serde in
+    the engine: unknown fields, wrong types and out-of-range values raise ValueError naming the
+    file and the field; missing fields keep the defaults; YAML 1.2 numbers)."""
+
+    def __init__(self) -> None: ...
+    @staticmethod
+    def from_yaml(path: str | os.PathLike[str]) -> TrackingConfig:
+        """Reads and validates a YAML file (ValueError naming the file and the field)."""
+    @staticmethod
+    def from_yaml_str(text: str, origin: str = "<string>") -> TrackingConfig:
+        """Parses YAML text (same rules as ``from_yaml``); ``origin`` names it in errors."""
+    def to_yaml(self) -> str:
+        """The whole configuration as YAML text."""
+    def get(self, key: str) -> Any:
+        """Value at a dotted path (``"pose.use_motion_prob"``); a section gives a dict."""
+    def set(self, key: str, value: Any) -> None:
+        """Sets and validates the value at a dotted path (KeyError unknown, ValueError invalid)."""
+    def __getattr__(self, name: str) -> Any:
+        """A top-level field or section (a dict copy): ``config.min_inliers``, ``config.pose``."""
+    def __eq__(self, other: object) -> bool: ...
 
 class Tracker:
     """Frame-to-map RGB-D tracker: ORB (8 levels, 1.2), guided matching under a constant-velocity
     prediction, MP-weighted Levenberg-Marquardt pose, keyframes, relocalisation. The world frame
-    is the first camera. ``config`` maps dotted names (``Tracker.config_fields()``) to values.
+    is the first camera. ``config`` is a :class:`TrackingConfig` (None = the defaults).
     """
 
     def __init__(
@@ -57,11 +97,11 @@ class Tracker:
         cy: float,
         width: int,
         height: int,
-        config: dict[str, float | int | bool] | None = None,
+        config: TrackingConfig | None = None,
     ) -> None: ...
-    @staticmethod
-    def config_fields() -> list[str]:
-        """Dotted field names accepted in ``config`` (as in configs/tracking.yaml)."""
+    @property
+    def config(self) -> TrackingConfig:
+        """The configuration in use (a copy)."""
     def track(
         self,
         timestamp: float,
@@ -153,6 +193,9 @@ class MpConfig:
         """Value at a dotted path (``"temporal.alpha_min"``); a section gives a dict."""
     def set(self, key: str, value: Any) -> None:
         """Sets and validates the value at a dotted path (KeyError unknown, ValueError invalid)."""
+    def class_prior(self, class_id: int) -> float:
+        """mu(cls) of MP_ins for a COCO class id: the override or the motion group's value from
+        ``semantic``; class -1 and ids outside the table take ``semantic.unknown_class``."""
     def __eq__(self, other: object) -> bool: ...
 
 class MpEngine:

@@ -1,7 +1,9 @@
 """Tracking-only mode (SPEC, Tracking): per-frame RGB-D tracking by the Rust front-end.
 
-* :func:`load_config` reads ``configs/tracking.yaml`` into the engine's dotted field names and
-  the instance-prior table;
+* :func:`load_config` reads ``configs/tracking.yaml`` into the engine's typed
+  :class:`TrackingConfig` (serde: unknown fields, wrong types and out-of-range values are
+  errors naming the file and the field) and pairs it with the :class:`~dags_slam.mp.MpConfig`
+  whose ``semantic`` section holds μ per class (one table, ``configs/mp.yaml``);
 * :func:`motion_prior_image` turns instances (mask + COCO class) into the per-pixel MP prior
   the tracker uses until the MP engine supplies per-point MP (SPEC, Motion probability: μ per
   class group, background and class −1 at 0.05);
@@ -15,86 +17,68 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Dict, Iterable, List, Optional, Tuple, Union
+from typing import TYPE_CHECKING, Callable, Dict, Iterable, List, Optional, Tuple, Union
 
 import numpy as np
-from dags_slam import yamlio
 
 from dags_slam.errors import DagsError
+
+if TYPE_CHECKING:
+    from dags_slam._core import MpConfig, TrackingConfig
 
 PathLike = Union[str, Path]
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "tracking.yaml"
+DEFAULT_MP_CONFIG = Path(__file__).resolve().parent / "configs" / "mp.yaml"
 
-# COCO class id groups (0-based YOLO indices), as in the MP engine's class table.
-_GROUPS = {
-    "person": [0],
-    "animal": list(range(14, 24)),
-    "vehicle": list(range(1, 9)),
-    "hand_held": list(range(24, 56)) + list(range(63, 68)) + [73] + list(range(76, 80)),
-    "chair": [56],
-    "furniture": list(range(9, 14)) + list(range(57, 63)) + list(range(68, 73)) + [74, 75],
-}
 
-DEFAULT_PRIOR = {
-    "person": 1.0,
-    "animal": 0.9,
-    "vehicle": 0.7,
-    "hand_held": 0.5,
-    "chair": 0.3,
-    "furniture": 0.1,
-    "background": 0.05,
-}
+def _default_tracking() -> TrackingConfig:
+    from dags_slam._core import TrackingConfig
+
+    return TrackingConfig()
+
+
+def _default_mp() -> MpConfig:
+    from dags_slam._core import MpConfig
+
+    return MpConfig()
 
 
 @dataclass
 class TrackingSettings:
-    """Engine fields (dotted names → numbers) and the class-group MP prior table."""
+    """The tracker's :class:`TrackingConfig` and the :class:`MpConfig` giving μ per class for
+    the per-pixel prior. Change a tracking field with ``settings.tracking.set(...)``."""
 
-    engine: Dict[str, float] = field(default_factory=dict)
-    prior: Dict[str, float] = field(default_factory=lambda: dict(DEFAULT_PRIOR))
+    tracking: TrackingConfig = field(default_factory=_default_tracking)
+    mp: MpConfig = field(default_factory=_default_mp)
 
     def class_motion_prior(self, class_id: int) -> float:
-        """μ(class): the group value; background's for class −1 and unknown ids."""
-        for group, ids in _GROUPS.items():
-            if class_id in ids:
-                return float(self.prior[group])
-        return float(self.prior["background"])
+        """μ(class) from ``mp``'s ``semantic`` section (``semantic.unknown_class`` for class −1
+        and ids outside the COCO table)."""
+        return float(self.mp.class_prior(int(class_id)))
+
+    @property
+    def background_prior(self) -> float:
+        """μ(bg), outside every instance mask."""
+        return float(self.mp.get("semantic.background"))
 
 
-def _flatten(node: dict, prefix: str, out: Dict[str, float], source: Path) -> None:
-    for key, value in node.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            _flatten(value, f"{name}.", out, source)
-        elif isinstance(value, bool) or isinstance(value, (int, float)):
-            out[name] = float(value)
-        else:
-            raise DagsError(f"{source}: `{name}` must be a number or true/false, got {value!r}")
+def load_config(path: Optional[PathLike] = None,
+                mp_path: Optional[PathLike] = None) -> TrackingSettings:
+    """Read a tracking YAML (default ``configs/tracking.yaml``) and the MP config whose
+    ``semantic`` section gives μ per class (default ``configs/mp.yaml``). A missing file, a
+    YAML error, an unknown field, a wrong type or an out-of-range value raises
+    :class:`DagsError` naming the file and the field."""
+    from dags_slam._core import MpConfig, TrackingConfig
 
-
-def load_config(path: Optional[PathLike] = None) -> TrackingSettings:
-    """Read a tracking YAML (default ``configs/tracking.yaml``; missing default = built-ins)."""
-    source = Path(path) if path is not None else DEFAULT_CONFIG
-    if not source.is_file():
-        if path is not None:
-            raise DagsError(f"{source}: tracking config not found")
-        return TrackingSettings()
-    data = yamlio.load_file(source, "tracking config") or {}
-    if not isinstance(data, dict):
-        raise DagsError(f"{source}: expected a mapping at the top level")
-    settings = TrackingSettings()
-    prior = data.pop("prior", {}) or {}
-    if not isinstance(prior, dict):
-        raise DagsError(f"{source}: `prior` must be a mapping")
-    for key, value in prior.items():
-        if key not in DEFAULT_PRIOR:
-            raise DagsError(f"{source}: unknown `prior.{key}` (known: {', '.join(DEFAULT_PRIOR)})")
-        if not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
-            raise DagsError(f"{source}: `prior.{key}` must be a number in [0, 1]")
-        settings.prior[key] = float(value)
-    _flatten(data, "", settings.engine, source)
-    return settings
+    tracking_path = Path(path) if path is not None else DEFAULT_CONFIG
+    mp_source = Path(mp_path) if mp_path is not None else DEFAULT_MP_CONFIG
+    try:
+        return TrackingSettings(
+            TrackingConfig.from_yaml(tracking_path), MpConfig.from_yaml(mp_source)
+        )
+    except ValueError as exc:
+        raise DagsError(str(exc)) from exc
 
 
 def motion_prior_image(
@@ -105,7 +89,7 @@ def motion_prior_image(
     """(H, W) float32 MP prior: μ(class) inside each instance mask (the larger where masks
     overlap), μ(background) elsewhere. ``instances`` yields (bool mask (H, W), COCO class)."""
     settings = settings or TrackingSettings()
-    prior = np.full(shape, settings.prior["background"], np.float32)
+    prior = np.full(shape, settings.background_prior, np.float32)
     for mask, class_id in instances:
         mask = np.asarray(mask, bool)
         if mask.shape != tuple(shape):
@@ -165,7 +149,7 @@ def make_tracker(intrinsics, settings: Optional[TrackingSettings] = None):
             intrinsics.cy,
             int(intrinsics.width),
             int(intrinsics.height),
-            settings.engine,
+            settings.tracking,
         )
     except ValueError as exc:
         raise DagsError(str(exc)) from exc

@@ -9,13 +9,14 @@ import cv2
 import numpy as np
 import pytest
 
-from dags_slam import _core
+from dags_slam import _core, yamlio
 from dags_slam.cli import main as cli_main
 from dags_slam.datasets import read_trajectory, write_trajectory
 from dags_slam.errors import DagsError
 from dags_slam.eval import ate
 from dags_slam.geometry import se3_exp
 from dags_slam.tracking import (
+    DEFAULT_CONFIG,
     TrackingSettings,
     load_config,
     make_tracker,
@@ -62,26 +63,50 @@ def pose_error(est: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     return float(angle), float(np.linalg.norm(d[:3, 3]))
 
 
-def test_default_config_matches_engine_fields():
+def test_default_config_is_the_engine_default_and_the_yaml_file():
     settings = load_config()
-    assert set(settings.engine) == set(_core.Tracker.config_fields())
-    assert settings.engine["orb.n_features"] == 1200
-    assert settings.engine["pose.e_ref_px"] == 4.0
-    assert settings.prior["person"] == 1.0
+    assert settings.tracking == _core.TrackingConfig()
+    assert settings.tracking == _core.TrackingConfig.from_yaml(DEFAULT_CONFIG)
+    assert settings.mp == _core.MpConfig()
+    # Values as written in configs/tracking.yaml, read through the one YAML reader.
+    on_disk = yamlio.load_file(DEFAULT_CONFIG)
+    assert settings.tracking.get("orb.n_features") == on_disk["orb"]["n_features"] == 1200
+    assert settings.tracking.pose == on_disk["pose"]
+    assert settings.tracking.min_inliers == on_disk["min_inliers"]
+    assert yamlio.loads(settings.tracking.to_yaml()) == on_disk
 
 
-def test_bad_configs_name_the_problem(tmp_path):
+def test_config_set_changes_one_field_and_validates():
+    config = _core.TrackingConfig()
+    config.set("pose.use_motion_prob", False)
+    assert config.get("pose.use_motion_prob") is False
+    expected = _core.TrackingConfig.from_yaml_str("pose:\n  use_motion_prob: false\n")
+    assert config == expected and config != _core.TrackingConfig()
+    tracker = _core.Tracker(FX, FY, CX, CY, W, H, config)
+    assert tracker.config == expected
+    with pytest.raises(KeyError, match="pose.use_motion_probs"):
+        config.set("pose.use_motion_probs", False)
+    with pytest.raises(ValueError, match="pose.tau_min"):
+        config.set("pose.tau_min", 1.5)
+    with pytest.raises(ValueError, match="orb.n_features"):
+        config.set("orb.n_features", 2.5)
+    assert config == expected  # a refused set changes nothing
+    with pytest.raises(AttributeError, match="no tracking config field `posee`"):
+        _ = config.posee
+
+
+def test_bad_configs_name_the_file_and_the_field(tmp_path):
     bad = tmp_path / "t.yaml"
     bad.write_text("orb:\n  n_features: many\n")
-    with pytest.raises(DagsError, match="orb.n_features"):
+    with pytest.raises(DagsError, match=r"t\.yaml.*orb\.n_features"):
         load_config(bad)
-    bad.write_text("prior:\n  person: 3\n")
-    with pytest.raises(DagsError, match="prior.person"):
+    bad.write_text("prior:\n  person: 1.0\n")  # the old class table: now an unknown field
+    with pytest.raises(DagsError, match=r"t\.yaml.*unknown field `prior`"):
         load_config(bad)
     bad.write_text("orb:\n  n_features: 2.5\n")
-    with pytest.raises(DagsError, match="orb.n_features"):
-        make_tracker(_Intrinsics(), load_config(bad))
-    with pytest.raises(DagsError, match="not found"):
+    with pytest.raises(DagsError, match=r"t\.yaml.*orb\.n_features"):
+        load_config(bad)
+    with pytest.raises(DagsError, match="missing.yaml"):
         load_config(tmp_path / "missing.yaml")
 
 
@@ -91,6 +116,7 @@ class _Intrinsics:
 
 def test_motion_prior_image_uses_class_groups():
     settings = TrackingSettings()
+    mp = _core.MpConfig()
     person = np.zeros((4, 5), bool)
     person[0, :2] = True
     chair = np.zeros((4, 5), bool)
@@ -99,11 +125,29 @@ def test_motion_prior_image_uses_class_groups():
     unclassed[3, 4] = True
     prior = motion_prior_image((4, 5), [(person, 0), (chair, 56), (unclassed, -1)], settings)
     assert prior.dtype == np.float32
-    assert prior[0, 0] == 1.0 and prior[0, 1] == 1.0  # person wins the overlap
-    assert prior[0, 2] == pytest.approx(0.3)
-    assert prior[3, 4] == pytest.approx(0.05) and prior[2, 2] == pytest.approx(0.05)
+    # μ from the one table, MpConfig's `semantic` section (configs/mp.yaml).
+    assert prior[0, 0] == mp.get("semantic.person") == 1.0  # person wins the overlap
+    assert prior[0, 1] == 1.0
+    assert prior[0, 2] == np.float32(mp.get("semantic.chair")) == np.float32(0.3)
+    assert prior[3, 4] == np.float32(mp.get("semantic.unknown_class")) == np.float32(0.05)
+    assert prior[2, 2] == np.float32(mp.get("semantic.background")) == np.float32(0.05)
     with pytest.raises(DagsError):
         motion_prior_image((4, 5), [(np.zeros((2, 2), bool), 0)])
+
+
+def test_motion_prior_image_follows_the_mp_config():
+    # A changed μ (group value or per-class override) reaches the tracker's prior image.
+    mp = _core.MpConfig()
+    mp.set("semantic.chair", 0.6)
+    mp.set("semantic.class_overrides.dog", 0.25)
+    mp.set("semantic.background", 0.01)
+    settings = TrackingSettings(mp=mp)
+    chair = np.zeros((2, 2), bool)
+    chair[0, 0] = True
+    dog = np.zeros((2, 2), bool)
+    dog[1, 1] = True
+    prior = motion_prior_image((2, 2), [(chair, 56), (dog, 16)], settings)
+    np.testing.assert_array_equal(prior, np.float32([[0.6, 0.01], [0.01, 0.25]]))
 
 
 def _photo_run(photo, settings=None):
@@ -151,7 +195,7 @@ def test_tracks_real_photo_warped_by_known_poses(photo):
     assert np.mean(shifts > 1e-3) > 0.5, np.mean(shifts > 1e-3)
     # Without it every correspondence is one of the frame's keypoints.
     settings = load_config()
-    settings.engine["subpixel.enabled"] = 0.0
+    settings.tracking.set("subpixel.enabled", False)
     worst_plain, outputs = _photo_run(photo, settings)
     assert worst_plain[0] < 0.2 and worst_plain[1] < 0.01, worst_plain
     for out in outputs:

@@ -5,6 +5,8 @@
 
 use pyo3::prelude::*;
 
+mod classes;
+mod config_tree;
 mod errors;
 mod geometry;
 mod mp;
@@ -14,6 +16,7 @@ mod tracking;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    classes::register(m)?;
     geometry::register(m)?;
     mp::register(m)?;
     raster::register(m)?;

@@ -7,11 +7,11 @@ use dags_core::mp::{
     MpState, MpWorkspace, Scheduler,
 };
 use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
-use pyo3::exceptions::{PyKeyError, PyValueError};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
-use serde_norway::Value;
+use pyo3::types::PyDict;
 
+use crate::config_tree;
 use crate::errors::{shape_error, to_py};
 
 /// Configuration of the MP engine and scheduler (SPEC defaults; `configs/mp.yaml`).
@@ -19,77 +19,6 @@ use crate::errors::{shape_error, to_py};
 #[derive(Clone)]
 pub struct PyMpConfig {
     pub inner: MpConfig,
-}
-
-fn value_to_py(py: Python<'_>, v: &Value) -> PyResult<Py<PyAny>> {
-    Ok(match v {
-        Value::Null => py.None(),
-        Value::Bool(b) => b.into_pyobject(py)?.to_owned().into_any().unbind(),
-        Value::Number(n) => {
-            if let Some(i) = n.as_i64() {
-                i.into_pyobject(py)?.into_any().unbind()
-            } else {
-                n.as_f64()
-                    .unwrap_or(f64::NAN)
-                    .into_pyobject(py)?
-                    .into_any()
-                    .unbind()
-            }
-        }
-        Value::String(s) => s.into_pyobject(py)?.into_any().unbind(),
-        Value::Sequence(seq) => {
-            let list = PyList::empty(py);
-            for x in seq {
-                list.append(value_to_py(py, x)?)?;
-            }
-            list.into_any().unbind()
-        }
-        Value::Mapping(m) => {
-            let d = PyDict::new(py);
-            for (k, x) in m {
-                d.set_item(value_to_py(py, k)?, value_to_py(py, x)?)?;
-            }
-            d.into_any().unbind()
-        }
-        Value::Tagged(t) => value_to_py(py, &t.value)?,
-    })
-}
-
-fn py_to_value(obj: &Bound<'_, PyAny>) -> PyResult<Value> {
-    if obj.is_none() {
-        return Ok(Value::Null);
-    }
-    if let Ok(b) = obj.cast::<pyo3::types::PyBool>() {
-        return Ok(Value::Bool(b.is_true()));
-    }
-    if let Ok(i) = obj.extract::<i64>() {
-        return Ok(Value::Number(i.into()));
-    }
-    if let Ok(f) = obj.extract::<f64>() {
-        return Ok(Value::Number(f.into()));
-    }
-    if let Ok(s) = obj.extract::<String>() {
-        return Ok(Value::String(s));
-    }
-    if let Ok(d) = obj.cast::<PyDict>() {
-        let mut m = serde_norway::Mapping::new();
-        for (k, v) in d.iter() {
-            m.insert(py_to_value(&k)?, py_to_value(&v)?);
-        }
-        return Ok(Value::Mapping(m));
-    }
-    Err(PyValueError::new_err(format!(
-        "unsupported config value {obj}: use bool, int, float, str, dict or None"
-    )))
-}
-
-impl PyMpConfig {
-    /// The config as a YAML value tree; going through the text keeps f32 fields at their
-    /// shortest decimal form (0.05, not 0.05000000074505806).
-    fn tree(&self) -> PyResult<Value> {
-        let text = self.inner.to_yaml_string().map_err(to_py)?;
-        serde_norway::from_str(&text).map_err(|e| PyValueError::new_err(e.to_string()))
-    }
 }
 
 #[pymethods]
@@ -126,40 +55,28 @@ impl PyMpConfig {
 
     /// The value at a dotted path, e.g. `"temporal.alpha_min"` or `"scheduler"` (a dict).
     fn get(&self, py: Python<'_>, key: &str) -> PyResult<Py<PyAny>> {
-        let tree = self.tree()?;
-        let mut node = &tree;
-        for part in key.split('.') {
-            node = node
-                .get(part)
-                .ok_or_else(|| PyKeyError::new_err(format!("no config field `{key}`")))?;
-        }
-        value_to_py(py, node)
+        config_tree::get_path(py, &self.inner, "mp config", key)
     }
 
     /// Sets the value at a dotted path; the result is validated (ValueError naming the field
     /// on a wrong type or range, KeyError on an unknown field).
     fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
-        let mut tree = self.tree()?;
-        let parts: Vec<&str> = key.split('.').collect();
-        let mut node = &mut tree;
-        for (i, part) in parts.iter().enumerate() {
-            let is_map_entry = i + 1 == parts.len()
-                && node.as_mapping().is_some()
-                && key.starts_with("semantic.class_overrides.");
-            if is_map_entry {
-                node.as_mapping_mut()
-                    .map(|m| m.insert(Value::String((*part).to_string()), Value::Null));
-            }
-            node = node
-                .get_mut(*part)
-                .ok_or_else(|| PyKeyError::new_err(format!("no config field `{key}`")))?;
-        }
-        *node = py_to_value(value)?;
-        let inner: MpConfig = serde_norway::from_value(tree)
-            .map_err(|e| PyValueError::new_err(format!("mp config field `{key}`: {e}")))?;
-        inner.validate().map_err(to_py)?;
-        self.inner = inner;
+        self.inner = config_tree::set_path(
+            &self.inner,
+            "mp config",
+            key,
+            value,
+            Some("semantic.class_overrides."),
+            |c: &MpConfig| c.validate().map_err(to_py),
+        )?;
         Ok(())
+    }
+
+    /// μ(cls) of MP_ins for a 0-based COCO class id: the class override or the class's
+    /// motion-group value from `semantic`; class −1 and ids outside the table take
+    /// `semantic.unknown_class`.
+    fn class_prior(&self, class_id: i32) -> f32 {
+        self.inner.semantic.class_prior(class_id)
     }
 
     fn __eq__(&self, other: &Self) -> bool {

@@ -1,4 +1,5 @@
-//! Tracking bindings: the frame-to-map RGB-D tracker (`Tracker`) and the epipolar
+//! Tracking bindings: the tracking configuration (`TrackingConfig`), the frame-to-map RGB-D
+//! tracker (`Tracker`) and the epipolar
 //! verification entry points (`fundamental_from_pose`, `fundamental_ransac`,
 //! `epipolar_verify`). Arrays are copied in, the GIL is released while Rust works.
 
@@ -16,10 +17,11 @@ use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
     PyUntypedArrayMethods,
 };
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyAttributeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use crate::config_tree;
 use crate::errors::{shape_error, to_py};
 
 fn pose_to_array(pose: &Pose) -> Array2<f64> {
@@ -62,9 +64,88 @@ fn camera(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> PyResu
     PinholeCamera::new(fx, fy, cx, cy, width, height).map_err(to_py)
 }
 
+/// Tracking configuration (SPEC defaults; `configs/tracking.yaml`), the serde config of the
+/// engine: YAML in and out, dotted-path get/set, sections and fields as attributes.
+#[pyclass(name = "TrackingConfig", module = "dags_slam._core", from_py_object)]
+#[derive(Clone)]
+pub struct PyTrackingConfig {
+    pub inner: TrackingConfig,
+}
+
+#[pymethods]
+impl PyTrackingConfig {
+    /// The defaults (identical to `configs/tracking.yaml`).
+    #[new]
+    fn new() -> Self {
+        Self {
+            inner: TrackingConfig::default(),
+        }
+    }
+
+    /// Reads and validates a YAML file; missing fields keep the defaults, unknown fields,
+    /// wrong types and out-of-range values raise ValueError naming the file and the field.
+    #[staticmethod]
+    fn from_yaml(path: std::path::PathBuf) -> PyResult<Self> {
+        Ok(Self {
+            inner: TrackingConfig::from_yaml_file(&path).map_err(to_py)?,
+        })
+    }
+
+    /// Parses and validates YAML text; `origin` names the source in errors.
+    #[staticmethod]
+    #[pyo3(signature = (text, origin = "<string>"))]
+    fn from_yaml_str(text: &str, origin: &str) -> PyResult<Self> {
+        Ok(Self {
+            inner: TrackingConfig::from_yaml_str(text, origin).map_err(to_py)?,
+        })
+    }
+
+    /// The whole configuration as YAML text.
+    fn to_yaml(&self) -> PyResult<String> {
+        self.inner.to_yaml_string().map_err(to_py)
+    }
+
+    /// The value at a dotted path, e.g. `"pose.use_motion_prob"` or `"orb"` (a dict).
+    fn get(&self, py: Python<'_>, key: &str) -> PyResult<Py<PyAny>> {
+        config_tree::get_path(py, &self.inner, "tracking config", key)
+    }
+
+    /// Sets the value at a dotted path, e.g. `set("pose.use_motion_prob", False)`; the result
+    /// is validated (ValueError naming the field on a wrong type or range, KeyError on an
+    /// unknown field).
+    fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.inner = config_tree::set_path(
+            &self.inner,
+            "tracking config",
+            key,
+            value,
+            None,
+            |c: &TrackingConfig| c.validate().map_err(to_py),
+        )?;
+        Ok(())
+    }
+
+    /// A top-level field or section as an attribute: `config.min_inliers`, `config.pose`
+    /// (a dict copy; change values with `set`).
+    fn __getattr__(&self, py: Python<'_>, name: &str) -> PyResult<Py<PyAny>> {
+        if name.contains('.') {
+            return Err(PyAttributeError::new_err(name.to_string()));
+        }
+        config_tree::get_path(py, &self.inner, "tracking config", name)
+            .map_err(|_| PyAttributeError::new_err(format!("no tracking config field `{name}`")))
+    }
+
+    fn __eq__(&self, other: &Self) -> bool {
+        self.inner == other.inner
+    }
+
+    fn __repr__(&self) -> String {
+        format!("TrackingConfig({:?})", self.inner)
+    }
+}
+
 /// Frame-to-map RGB-D tracker (ORB, guided matching, MP-weighted LM pose, keyframes,
-/// relocalisation). `config` maps dotted field names (see `Tracker.config_fields()`) to
-/// numbers or booleans.
+/// relocalisation) with a `TrackingConfig` (the defaults when None).
 #[pyclass(name = "Tracker", module = "dags_slam._core")]
 pub struct PyTracker {
     inner: Tracker,
@@ -84,25 +165,10 @@ impl PyTracker {
         cy: f64,
         width: u32,
         height: u32,
-        config: Option<&Bound<'_, PyDict>>,
+        config: Option<PyTrackingConfig>,
     ) -> PyResult<Self> {
         let cam = camera(fx, fy, cx, cy, width, height)?;
-        let mut cfg = TrackingConfig::default();
-        if let Some(d) = config {
-            for (k, v) in d.iter() {
-                let name: String = k.extract()?;
-                let value: f64 = if let Ok(b) = v.extract::<bool>() {
-                    f64::from(u8::from(b))
-                } else {
-                    v.extract::<f64>().map_err(|_| {
-                        PyValueError::new_err(format!(
-                            "tracking config `{name}`: expected a number or a boolean"
-                        ))
-                    })?
-                };
-                cfg.set(&name, value).map_err(to_py)?;
-            }
-        }
+        let cfg = config.map(|c| c.inner).unwrap_or_default();
         let inner = Tracker::new(cam, cfg).map_err(to_py)?;
         Ok(Self {
             inner,
@@ -111,10 +177,12 @@ impl PyTracker {
         })
     }
 
-    /// Dotted names accepted in `config`.
-    #[staticmethod]
-    fn config_fields() -> Vec<&'static str> {
-        TrackingConfig::FIELDS.to_vec()
+    /// The configuration in use (a copy).
+    #[getter]
+    fn config(&self) -> PyTrackingConfig {
+        PyTrackingConfig {
+            inner: self.inner.config().clone(),
+        }
     }
 
     /// Tracks one frame: rgb (H, W, 3) uint8, depth (H, W) float32 metres (0 = missing),
@@ -396,6 +464,7 @@ fn epipolar_verify<'py>(
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyTrackingConfig>()?;
     m.add_class::<PyTracker>()?;
     m.add_function(wrap_pyfunction!(fundamental_from_pose, m)?)?;
     m.add_function(wrap_pyfunction!(fundamental_ransac, m)?)?;

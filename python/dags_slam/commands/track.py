@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = load_config(args.config)
     if args.no_motion_prob:
-        settings.engine["pose.use_motion_prob"] = 0.0
+        settings.tracking.set("pose.use_motion_prob", False)
     seq = open_sequence(args.dataset)
     segmenter = segmenter_from_args(args, sequence_dir=args.dataset, frames=seq)
     prior = prior_from_segmenter(segmenter, settings) if segmenter is not None else None

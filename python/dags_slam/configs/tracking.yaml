@@ -1,6 +1,8 @@
 # Tracking front-end defaults (SPEC, Tracking). Every value names its source:
 # paper = DAGS-SLAM paper, SPEC = /SPEC.md, proposed = ours (tune only on `dags-slam synth` presets),
 # ORB-SLAM = the value ORB-SLAM2/3 use (SPEC leaves it open).
+# Read by dags_core::tracking::TrackingConfig (YAML 1.2; unknown fields are errors, missing fields
+# keep these defaults, every value is range-checked); a test checks this file equals Default.
 orb:
   n_features: 1200          # SPEC (proposed): ~1200 features
   n_levels: 8               # SPEC (proposed): 8 pyramid levels
@@ -49,13 +51,5 @@ subpixel:                   # guided correspondences aligned to their map point'
   max_shift_px: 1.5         # proposed: aligned centre within 1.5 px x1.2^octave of the keypoint
   min_zncc: 0.8             # proposed: zero-mean NCC an accepted alignment reaches
   min_eigen_ratio: 0.05     # proposed: weak/strong gradient eigenvalue ratio (edges, flat patches refused)
-# Per-pixel MP prior from instance masks until the MP engine supplies per-point MP
-# (SPEC, Motion probability: MP_ins table).
-prior:
-  person: 1.0               # SPEC (proposed)
-  animal: 0.9               # SPEC (proposed)
-  vehicle: 0.7              # SPEC (proposed)
-  hand_held: 0.5            # SPEC (proposed)
-  chair: 0.3                # SPEC (proposed)
-  furniture: 0.1            # SPEC (proposed)
-  background: 0.05          # SPEC (proposed): background and class -1
+# The per-pixel MP prior the tracker weights keypoints with (until the MP engine supplies
+# per-point MP) takes mu per class from configs/mp.yaml's `semantic` section (one table).

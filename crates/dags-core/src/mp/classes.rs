@@ -118,6 +118,38 @@ pub enum MotionGroup {
     Furniture,
 }
 
+impl MotionGroup {
+    /// Every group, in the order of the table above.
+    pub const ALL: [MotionGroup; 6] = [
+        MotionGroup::Person,
+        MotionGroup::Animal,
+        MotionGroup::Vehicle,
+        MotionGroup::HandHeld,
+        MotionGroup::Chair,
+        MotionGroup::Furniture,
+    ];
+
+    /// The group's name, as its μ field in `configs/mp.yaml`'s `semantic` section.
+    pub fn name(self) -> &'static str {
+        match self {
+            MotionGroup::Person => "person",
+            MotionGroup::Animal => "animal",
+            MotionGroup::Vehicle => "vehicle",
+            MotionGroup::HandHeld => "hand_held",
+            MotionGroup::Chair => "chair",
+            MotionGroup::Furniture => "furniture",
+        }
+    }
+}
+
+/// The name of a 0-based COCO class id; `None` outside 0..80 (including −1).
+pub fn coco_name(class_id: i32) -> Option<&'static str> {
+    usize::try_from(class_id)
+        .ok()
+        .and_then(|i| COCO_CLASS_NAMES.get(i))
+        .copied()
+}
+
 /// The motion group of a 0-based COCO class id; `None` for ids outside 0..80 (including −1).
 pub fn coco_group(class_id: i32) -> Option<MotionGroup> {
     use MotionGroup::*;
@@ -180,5 +212,28 @@ mod tests {
             coco_group(coco_id("couch").unwrap()),
             Some(MotionGroup::Furniture)
         );
+        assert_eq!(coco_name(79), Some("toothbrush"));
+        assert_eq!(coco_name(-1), None);
+        assert_eq!(coco_name(80), None);
+    }
+
+    #[test]
+    fn group_names_are_the_semantic_config_fields() {
+        // Each group's name is a μ field of `semantic`, holding that group's prior.
+        let semantic = serde_norway::to_value(super::super::config::SemanticConfig::default())
+            .unwrap_or(serde_norway::Value::Null);
+        let defaults = super::super::config::SemanticConfig::default();
+        for group in MotionGroup::ALL {
+            let mu = semantic.get(group.name()).and_then(|v| v.as_f64());
+            assert_eq!(mu, Some(f64::from(defaults.group_prior(group))), "{group:?}");
+        }
+        // The groups partition the 80 classes: every id has exactly one group.
+        let mut counts = [0usize; 6];
+        for id in 0..80 {
+            let g = coco_group(id).unwrap();
+            counts[MotionGroup::ALL.iter().position(|x| *x == g).unwrap()] += 1;
+        }
+        assert_eq!(counts.iter().sum::<usize>(), 80);
+        assert_eq!(counts, [1, 10, 8, 42, 1, 18]);
     }
 }

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::classes::{coco_group, coco_id, MotionGroup};
+use super::classes::{coco_group, coco_id, coco_name, MotionGroup};
 use crate::error::{CoreError, CoreResult};
 
 /// Everything the MP engine and scheduler read; nested by subsystem step.
@@ -303,22 +303,26 @@ impl SemanticConfig {
     /// μ(cls) for a 0-based COCO class id; class −1 and ids outside the table take
     /// `unknown_class`.
     pub fn class_prior(&self, class_id: i32) -> f32 {
-        if let Some(name) = usize::try_from(class_id)
-            .ok()
-            .and_then(|i| super::classes::COCO_CLASS_NAMES.get(i))
-        {
-            if let Some(mu) = self.class_overrides.get(*name) {
+        if let Some(name) = coco_name(class_id) {
+            if let Some(mu) = self.class_overrides.get(name) {
                 return *mu;
             }
         }
         match coco_group(class_id) {
-            Some(MotionGroup::Person) => self.person,
-            Some(MotionGroup::Animal) => self.animal,
-            Some(MotionGroup::Vehicle) => self.vehicle,
-            Some(MotionGroup::HandHeld) => self.hand_held,
-            Some(MotionGroup::Chair) => self.chair,
-            Some(MotionGroup::Furniture) => self.furniture,
+            Some(group) => self.group_prior(group),
             None => self.unknown_class,
+        }
+    }
+
+    /// μ of a motion group.
+    pub fn group_prior(&self, group: MotionGroup) -> f32 {
+        match group {
+            MotionGroup::Person => self.person,
+            MotionGroup::Animal => self.animal,
+            MotionGroup::Vehicle => self.vehicle,
+            MotionGroup::HandHeld => self.hand_held,
+            MotionGroup::Chair => self.chair,
+            MotionGroup::Furniture => self.furniture,
         }
     }
 }
@@ -332,7 +336,14 @@ impl MpConfig {
                 what: format!("mp config {origin}"),
                 reason: e.to_string(),
             })?;
-        cfg.validate()?;
+        // Range errors name the source too: `invalid mp config <origin>: field `x`: …`.
+        cfg.validate().map_err(|e| match e {
+            CoreError::InvalidParameter { what, reason } => CoreError::InvalidParameter {
+                what: format!("mp config {origin}"),
+                reason: format!("{}: {reason}", what.trim_start_matches("mp config ")),
+            },
+            other => other,
+        })?;
         Ok(cfg)
     }
 

@@ -1,6 +1,13 @@
 //! Tracking configuration: every default of `configs/tracking.yaml` (SPEC, Tracking; values
-//! marked there as paper / SPEC / proposed), settable by dotted name so the Python side can
-//! pass a flattened YAML file without a YAML parser in the engine.
+//! marked there as paper / SPEC / proposed), read from YAML like [`crate::mp::MpConfig`].
+//!
+//! YAML parsing uses `serde_norway` (YAML 1.2: `1.0e12` is a number); unknown fields are
+//! rejected naming the field and the file, missing fields keep their defaults, and
+//! [`TrackingConfig::validate`] range-checks every field, naming it (`pose.tau_min`).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
 
 use super::epipolar::EpipolarConfig;
 use super::features::OrbConfig;
@@ -10,7 +17,8 @@ use super::subpixel::SubpixelConfig;
 use crate::error::{CoreError, CoreResult};
 
 /// Keyframe policy and map window (proposed; ORB-SLAM-like).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct KeyframeConfig {
     /// New keyframe when the camera moved this far from the last keyframe (m).
     pub max_translation_m: f64,
@@ -41,7 +49,8 @@ impl Default for KeyframeConfig {
 }
 
 /// Everything the tracker needs.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct TrackingConfig {
     pub orb: OrbConfig,
     pub matching: MatchConfig,
@@ -86,212 +95,184 @@ impl Default for TrackingConfig {
     }
 }
 
-fn invalid(name: &str, reason: &str) -> CoreError {
-    CoreError::InvalidParameter {
-        what: format!("tracking config `{name}`"),
-        reason: reason.to_string(),
+/// A field whose value is out of range: its dotted name and why.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct FieldError {
+    pub field: String,
+    pub reason: String,
+}
+
+impl FieldError {
+    fn new(field: &str, reason: String) -> Self {
+        Self {
+            field: field.to_string(),
+            reason,
+        }
+    }
+
+    /// `invalid tracking config field `name`: reason`.
+    pub(crate) fn into_core(self) -> CoreError {
+        CoreError::InvalidParameter {
+            what: format!("tracking config field `{}`", self.field),
+            reason: self.reason,
+        }
     }
 }
 
-fn as_count(name: &str, v: f64) -> CoreResult<usize> {
-    if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < 1e9 {
-        Ok(v as usize)
+/// `lo ≤ value ≤ hi`, finite.
+pub(crate) fn check_in(field: &str, value: f64, lo: f64, hi: f64) -> Result<(), FieldError> {
+    if value.is_finite() && value >= lo && value <= hi {
+        Ok(())
     } else {
-        Err(invalid(
-            name,
-            &format!("expected a non-negative integer, got {v}"),
+        Err(FieldError::new(
+            field,
+            format!("{value} is outside [{lo}, {hi}]"),
         ))
     }
 }
 
-fn as_bool(name: &str, v: f64) -> CoreResult<bool> {
-    match v {
-        0.0 => Ok(false),
-        1.0 => Ok(true),
-        _ => Err(invalid(name, &format!("expected true/false, got {v}"))),
+/// `0 < value ≤ hi`, finite.
+pub(crate) fn check_positive(field: &str, value: f64, hi: f64) -> Result<(), FieldError> {
+    if value.is_finite() && value > 0.0 && value <= hi {
+        Ok(())
+    } else {
+        Err(FieldError::new(
+            field,
+            format!("{value} is outside (0, {hi}]"),
+        ))
     }
 }
 
-fn as_real(name: &str, v: f64) -> CoreResult<f64> {
-    if v.is_finite() {
-        Ok(v)
+/// An integer count in `lo..=hi`.
+pub(crate) fn check_count(field: &str, value: usize, lo: usize, hi: usize) -> Result<(), FieldError> {
+    if (lo..=hi).contains(&value) {
+        Ok(())
     } else {
-        Err(invalid(name, "not a finite number"))
+        Err(FieldError::new(
+            field,
+            format!("{value} is outside {lo}..={hi}"),
+        ))
     }
 }
+
+/// Largest pixel distance, metre distance and iteration count a field may take: far beyond any
+/// useful value, small enough that no product or allocation overflows.
+const MAX_PX: f64 = 1e4;
+const MAX_M: f64 = 1e4;
+const MAX_ITERATIONS: usize = 100_000;
+const MAX_COUNT: usize = 1_000_000;
 
 impl TrackingConfig {
-    /// Dotted names accepted by [`set`](Self::set), as in `configs/tracking.yaml`.
-    pub const FIELDS: &'static [&'static str] = &[
-        "orb.n_features",
-        "orb.n_levels",
-        "orb.scale_factor",
-        "orb.ini_fast_threshold",
-        "orb.min_fast_threshold",
-        "matching.max_distance",
-        "matching.ratio",
-        "matching.guided_radius",
-        "matching.max_octave_diff",
-        "pose.sigma_px",
-        "pose.aligned_sigma_px",
-        "pose.depth_sigma_coeff",
-        "pose.depth_sigma_min",
-        "pose.use_depth",
-        "pose.use_motion_prob",
-        "pose.tau_min",
-        "pose.rounds",
-        "pose.iterations",
-        "pose.ransac_iterations",
-        "pose.ransac_threshold_px",
-        "pose.e_ref_px",
-        "epipolar.threshold_px",
-        "epipolar.min_baseline_m",
-        "epipolar.ransac_iterations",
-        "epipolar.ransac_threshold_px",
-        "keyframe.max_translation_m",
-        "keyframe.max_rotation_deg",
-        "keyframe.min_tracked_ratio",
-        "keyframe.max_frames",
-        "keyframe.local_window",
-        "keyframe.max_keyframes",
-        "min_inliers",
-        "min_relocalisation_inliers",
-        "max_view_angle_deg",
-        "depth_min_m",
-        "depth_max_m",
-        "prior_support_radius_px",
-        "subpixel.enabled",
-        "subpixel.max_iterations",
-        "subpixel.max_shift_px",
-        "subpixel.min_zncc",
-        "subpixel.min_eigen_ratio",
-    ];
-
-    /// Sets one field by dotted name (booleans as 0/1); unknown names are an error.
-    pub fn set(&mut self, name: &str, v: f64) -> CoreResult<()> {
-        match name {
-            "orb.n_features" => self.orb.n_features = as_count(name, v)?,
-            "orb.n_levels" => self.orb.n_levels = as_count(name, v)?,
-            "orb.scale_factor" => self.orb.scale_factor = as_real(name, v)? as f32,
-            "orb.ini_fast_threshold" => self.orb.ini_fast_threshold = as_real(name, v)? as f32,
-            "orb.min_fast_threshold" => self.orb.min_fast_threshold = as_real(name, v)? as f32,
-            "matching.max_distance" => self.matching.max_distance = as_count(name, v)? as u32,
-            "matching.ratio" => self.matching.ratio = as_real(name, v)? as f32,
-            "matching.guided_radius" => self.matching.guided_radius = as_real(name, v)? as f32,
-            "matching.max_octave_diff" => {
-                self.matching.max_octave_diff = as_count(name, v)?.min(255) as u8
-            }
-            "pose.sigma_px" => self.pose.sigma_px = as_real(name, v)?,
-            "pose.aligned_sigma_px" => self.pose.aligned_sigma_px = as_real(name, v)?,
-            "pose.depth_sigma_coeff" => self.pose.depth_sigma_coeff = as_real(name, v)?,
-            "pose.depth_sigma_min" => self.pose.depth_sigma_min = as_real(name, v)?,
-            "pose.use_depth" => self.pose.use_depth = as_bool(name, v)?,
-            "pose.use_motion_prob" => self.pose.use_motion_prob = as_bool(name, v)?,
-            "pose.tau_min" => self.pose.tau_min = as_real(name, v)?,
-            "pose.rounds" => self.pose.rounds = as_count(name, v)?,
-            "pose.iterations" => self.pose.iterations = as_count(name, v)?,
-            "pose.ransac_iterations" => self.pose.ransac_iterations = as_count(name, v)?,
-            "pose.ransac_threshold_px" => self.pose.ransac_threshold_px = as_real(name, v)?,
-            "pose.e_ref_px" => self.pose.e_ref_px = as_real(name, v)?,
-            "epipolar.threshold_px" => self.epipolar.threshold_px = as_real(name, v)?,
-            "epipolar.min_baseline_m" => self.epipolar.min_baseline_m = as_real(name, v)?,
-            "epipolar.ransac_iterations" => self.epipolar.ransac_iterations = as_count(name, v)?,
-            "epipolar.ransac_threshold_px" => self.epipolar.ransac_threshold_px = as_real(name, v)?,
-            "keyframe.max_translation_m" => self.keyframe.max_translation_m = as_real(name, v)?,
-            "keyframe.max_rotation_deg" => self.keyframe.max_rotation_deg = as_real(name, v)?,
-            "keyframe.min_tracked_ratio" => self.keyframe.min_tracked_ratio = as_real(name, v)?,
-            "keyframe.max_frames" => self.keyframe.max_frames = as_count(name, v)?,
-            "keyframe.local_window" => self.keyframe.local_window = as_count(name, v)?,
-            "keyframe.max_keyframes" => self.keyframe.max_keyframes = as_count(name, v)?,
-            "min_inliers" => self.min_inliers = as_count(name, v)?,
-            "min_relocalisation_inliers" => self.min_relocalisation_inliers = as_count(name, v)?,
-            "max_view_angle_deg" => self.max_view_angle_deg = as_real(name, v)?,
-            "depth_min_m" => self.depth_min_m = as_real(name, v)?,
-            "depth_max_m" => self.depth_max_m = as_real(name, v)?,
-            "prior_support_radius_px" => self.prior_support_radius_px = as_real(name, v)?,
-            "subpixel.enabled" => self.subpixel.enabled = as_bool(name, v)?,
-            "subpixel.max_iterations" => self.subpixel.max_iterations = as_count(name, v)?,
-            "subpixel.max_shift_px" => self.subpixel.max_shift_px = as_real(name, v)?,
-            "subpixel.min_zncc" => self.subpixel.min_zncc = as_real(name, v)?,
-            "subpixel.min_eigen_ratio" => self.subpixel.min_eigen_ratio = as_real(name, v)?,
-            _ => return Err(invalid(name, "unknown field")),
-        }
-        Ok(())
+    /// Parses YAML text (a partial document keeps the defaults for missing fields) and
+    /// validates it. `origin` (a file name) is named in every error.
+    pub fn from_yaml_str(text: &str, origin: &str) -> CoreResult<Self> {
+        let cfg: TrackingConfig =
+            serde_norway::from_str(text).map_err(|e| CoreError::InvalidParameter {
+                what: format!("tracking config {origin}"),
+                reason: e.to_string(),
+            })?;
+        cfg.check().map_err(|e| CoreError::InvalidParameter {
+            what: format!("tracking config {origin}"),
+            reason: format!("field `{}`: {}", e.field, e.reason),
+        })?;
+        Ok(cfg)
     }
 
-    /// Checks value ranges; the error names the field.
+    /// Reads and validates a YAML file such as `configs/tracking.yaml`.
+    pub fn from_yaml_file(path: impl AsRef<Path>) -> CoreResult<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| CoreError::InvalidParameter {
+            what: format!("tracking config file {}", path.display()),
+            reason: e.to_string(),
+        })?;
+        Self::from_yaml_str(&text, &path.display().to_string())
+    }
+
+    /// The configuration as YAML text (all fields).
+    pub fn to_yaml_string(&self) -> CoreResult<String> {
+        serde_norway::to_string(self).map_err(|e| CoreError::InvalidParameter {
+            what: "tracking config".into(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// Checks every field's range; the error names the field (`tracking config field
+    /// `pose.tau_min``).
     pub fn validate(&self) -> CoreResult<()> {
-        self.orb.validate()?;
-        let positive = [
-            ("matching.ratio", self.matching.ratio as f64),
-            ("matching.guided_radius", self.matching.guided_radius as f64),
-            ("pose.sigma_px", self.pose.sigma_px),
-            ("pose.aligned_sigma_px", self.pose.aligned_sigma_px),
-            ("pose.depth_sigma_min", self.pose.depth_sigma_min),
-            ("pose.ransac_threshold_px", self.pose.ransac_threshold_px),
-            ("pose.e_ref_px", self.pose.e_ref_px),
-            ("epipolar.threshold_px", self.epipolar.threshold_px),
-            (
-                "epipolar.ransac_threshold_px",
-                self.epipolar.ransac_threshold_px,
-            ),
-            (
-                "keyframe.max_translation_m",
-                self.keyframe.max_translation_m,
-            ),
-            ("keyframe.max_rotation_deg", self.keyframe.max_rotation_deg),
-            ("depth_max_m", self.depth_max_m),
-        ];
-        for (name, v) in positive {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(invalid(name, &format!("must be > 0, got {v}")));
-            }
-        }
-        if self.matching.ratio > 1.0 {
-            return Err(invalid("matching.ratio", "must be ≤ 1"));
-        }
-        if !(0.0..=1.0).contains(&self.pose.tau_min) {
-            return Err(invalid("pose.tau_min", "must be in [0, 1]"));
-        }
-        if !(0.0..=1.0).contains(&self.keyframe.min_tracked_ratio) {
-            return Err(invalid("keyframe.min_tracked_ratio", "must be in [0, 1]"));
-        }
-        if self.depth_min_m < 0.0 || self.depth_min_m >= self.depth_max_m {
-            return Err(invalid("depth_min_m", "need 0 ≤ depth_min_m < depth_max_m"));
-        }
-        if self.pose.rounds == 0 || self.pose.iterations == 0 {
-            return Err(invalid("pose.rounds / pose.iterations", "must be ≥ 1"));
-        }
-        if self.keyframe.local_window == 0 || self.keyframe.max_keyframes == 0 {
-            return Err(invalid(
-                "keyframe.local_window / max_keyframes",
-                "must be ≥ 1",
+        self.check().map_err(FieldError::into_core)
+    }
+
+    fn check(&self) -> Result<(), FieldError> {
+        self.orb.check()?;
+        let m = &self.matching;
+        check_count("matching.max_distance", m.max_distance as usize, 1, 256)?;
+        check_positive("matching.ratio", f64::from(m.ratio), 1.0)?;
+        check_positive("matching.guided_radius", f64::from(m.guided_radius), MAX_PX)?;
+        check_count(
+            "matching.max_octave_diff",
+            usize::from(m.max_octave_diff),
+            0,
+            self.orb.n_levels,
+        )?;
+        let p = &self.pose;
+        check_positive("pose.sigma_px", p.sigma_px, MAX_PX)?;
+        check_positive("pose.aligned_sigma_px", p.aligned_sigma_px, MAX_PX)?;
+        check_in("pose.depth_sigma_coeff", p.depth_sigma_coeff, 0.0, 1.0)?;
+        if p.depth_sigma_coeff >= 1.0 {
+            return Err(FieldError::new(
+                "pose.depth_sigma_coeff",
+                format!("{} is outside [0, 1)", p.depth_sigma_coeff),
             ));
         }
-        if !(0.0..=32.0).contains(&self.prior_support_radius_px) {
-            return Err(invalid("prior_support_radius_px", "must be in [0, 32]"));
+        check_positive("pose.depth_sigma_min", p.depth_sigma_min, MAX_M)?;
+        check_in("pose.tau_min", p.tau_min, 0.0, 1.0)?;
+        check_count("pose.rounds", p.rounds, 1, 100)?;
+        check_count("pose.iterations", p.iterations, 1, 1000)?;
+        check_count("pose.ransac_iterations", p.ransac_iterations, 1, MAX_ITERATIONS)?;
+        check_positive("pose.ransac_threshold_px", p.ransac_threshold_px, MAX_PX)?;
+        check_positive("pose.e_ref_px", p.e_ref_px, MAX_PX)?;
+        let e = &self.epipolar;
+        check_positive("epipolar.threshold_px", e.threshold_px, MAX_PX)?;
+        check_in("epipolar.min_baseline_m", e.min_baseline_m, 0.0, MAX_M)?;
+        check_count(
+            "epipolar.ransac_iterations",
+            e.ransac_iterations,
+            1,
+            MAX_ITERATIONS,
+        )?;
+        check_positive("epipolar.ransac_threshold_px", e.ransac_threshold_px, MAX_PX)?;
+        let k = &self.keyframe;
+        check_positive("keyframe.max_translation_m", k.max_translation_m, MAX_M)?;
+        check_positive("keyframe.max_rotation_deg", k.max_rotation_deg, 180.0)?;
+        check_in("keyframe.min_tracked_ratio", k.min_tracked_ratio, 0.0, 1.0)?;
+        check_count("keyframe.max_frames", k.max_frames, 1, MAX_COUNT)?;
+        check_count("keyframe.local_window", k.local_window, 1, MAX_COUNT)?;
+        check_count("keyframe.max_keyframes", k.max_keyframes, 1, MAX_COUNT)?;
+        check_count("min_inliers", self.min_inliers, 3, MAX_COUNT)?;
+        check_count(
+            "min_relocalisation_inliers",
+            self.min_relocalisation_inliers,
+            3,
+            MAX_COUNT,
+        )?;
+        check_positive("max_view_angle_deg", self.max_view_angle_deg, 180.0)?;
+        check_positive("depth_max_m", self.depth_max_m, MAX_M)?;
+        check_in("depth_min_m", self.depth_min_m, 0.0, self.depth_max_m)?;
+        if self.depth_min_m >= self.depth_max_m {
+            return Err(FieldError::new(
+                "depth_min_m",
+                format!(
+                    "{} must be below depth_max_m ({})",
+                    self.depth_min_m, self.depth_max_m
+                ),
+            ));
         }
-        if !(self.subpixel.max_shift_px > 0.0 && self.subpixel.max_shift_px <= 16.0) {
-            return Err(invalid("subpixel.max_shift_px", "must be in (0, 16]"));
-        }
-        if !(-1.0..=1.0).contains(&self.subpixel.min_zncc) {
-            return Err(invalid("subpixel.min_zncc", "must be in [-1, 1]"));
-        }
-        if !(1..=100).contains(&self.subpixel.max_iterations) {
-            return Err(invalid("subpixel.max_iterations", "must be in 1..=100"));
-        }
-        if !(0.0..=1.0).contains(&self.subpixel.min_eigen_ratio) {
-            return Err(invalid("subpixel.min_eigen_ratio", "must be in [0, 1]"));
-        }
-        if !(self.pose.depth_sigma_coeff >= 0.0 && self.pose.depth_sigma_coeff < 1.0) {
-            return Err(invalid("pose.depth_sigma_coeff", "must be in [0, 1)"));
-        }
-        if !(self.max_view_angle_deg > 0.0 && self.max_view_angle_deg <= 180.0) {
-            return Err(invalid("max_view_angle_deg", "must be in (0, 180]"));
-        }
-        if self.min_inliers < 3 {
-            return Err(invalid("min_inliers", "must be ≥ 3"));
-        }
+        check_in("prior_support_radius_px", self.prior_support_radius_px, 0.0, 32.0)?;
+        let s = &self.subpixel;
+        check_count("subpixel.max_iterations", s.max_iterations, 1, 100)?;
+        check_positive("subpixel.max_shift_px", s.max_shift_px, 16.0)?;
+        check_in("subpixel.min_zncc", s.min_zncc, -1.0, 1.0)?;
+        check_in("subpixel.min_eigen_ratio", s.min_eigen_ratio, 0.0, 1.0)?;
         Ok(())
     }
 }
@@ -300,71 +281,161 @@ impl TrackingConfig {
 mod tests {
     use super::*;
 
-    #[test]
-    fn every_listed_field_is_settable_and_defaults_validate() {
-        let c = TrackingConfig::default();
-        c.validate().unwrap();
-        for name in TrackingConfig::FIELDS {
-            let mut probe = c.clone();
-            // 2 is a valid count and real and differs from every default; booleans take 0
-            // (all default to true).
-            if probe.set(name, 2.0).is_err() {
-                probe.set(name, 0.0).unwrap();
+    fn repo_yaml() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/tracking.yaml")
+    }
+
+    fn dotted_keys(v: &serde_norway::Value, prefix: &str, out: &mut Vec<String>) {
+        if let serde_norway::Value::Mapping(m) = v {
+            for (k, v) in m {
+                let k = format!("{prefix}{}", k.as_str().unwrap_or("?"));
+                dotted_keys(v, &format!("{k}."), out);
+                out.push(k);
             }
-            assert_ne!(probe, c, "{name} did not change anything");
         }
     }
 
     #[test]
-    fn bad_values_name_the_field() {
-        let mut c = TrackingConfig::default();
-        let e = c.set("orb.n_features", 2.5).unwrap_err().to_string();
-        assert!(e.contains("orb.n_features"), "{e}");
-        assert!(c.set("pose.use_depth", 0.5).is_err());
-        assert!(c.set("no.such.field", 1.0).is_err());
-        c.set("matching.ratio", 0.0).unwrap();
-        let e = c.validate().unwrap_err().to_string();
-        assert!(e.contains("matching.ratio"), "{e}");
+    fn configs_yaml_equals_the_compiled_defaults_and_lists_every_field() {
+        let path = repo_yaml();
+        let cfg = TrackingConfig::from_yaml_file(&path).unwrap();
+        assert_eq!(cfg, TrackingConfig::default());
+        // Completeness: the file spells out every field (no default silently filled in).
+        let text = std::fs::read_to_string(&path).unwrap();
+        let file: serde_norway::Value = serde_norway::from_str(&text).unwrap();
+        let full = serde_norway::to_value(TrackingConfig::default()).unwrap();
+        let (mut a, mut b) = (vec![], vec![]);
+        dotted_keys(&file, "", &mut a);
+        dotted_keys(&full, "", &mut b);
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
     }
 
-    fn flatten(prefix: &str, value: &serde_norway::Value, out: &mut Vec<(String, f64)>) {
-        match value {
-            serde_norway::Value::Mapping(map) => {
-                for (k, v) in map {
-                    let key = k.as_str().unwrap();
-                    let name = if prefix.is_empty() {
-                        key.to_string()
-                    } else {
-                        format!("{prefix}.{key}")
-                    };
-                    flatten(&name, v, out);
+    #[test]
+    fn yaml_round_trip_and_partial_override() {
+        let mut cfg = TrackingConfig::default();
+        cfg.pose.use_motion_prob = false;
+        cfg.orb.n_features = 800;
+        cfg.matching.ratio = 0.7;
+        let text = cfg.to_yaml_string().unwrap();
+        assert_eq!(TrackingConfig::from_yaml_str(&text, "rt").unwrap(), cfg);
+        let partial =
+            TrackingConfig::from_yaml_str("pose:\n  use_motion_prob: false\n", "p").unwrap();
+        let mut expected = TrackingConfig::default();
+        expected.pose.use_motion_prob = false;
+        assert_eq!(partial, expected);
+        // YAML 1.2 floats: an exponent without a dot is a number.
+        let far = TrackingConfig::from_yaml_str("depth_max_m: 1.0e3\n", "f").unwrap();
+        assert_eq!(far.depth_max_m, 1000.0);
+        assert_eq!(
+            TrackingConfig::from_yaml_str("", "empty").unwrap(),
+            TrackingConfig::default()
+        );
+    }
+
+    #[test]
+    fn unknown_fields_and_wrong_types_name_the_field_and_the_file() {
+        for (text, field) in [
+            ("pose:\n  use_motion_probs: true\n", "use_motion_probs"),
+            ("min_inlier: 3\n", "min_inlier"),
+            ("prior:\n  person: 1.0\n", "prior"),
+            ("orb:\n  n_features: many\n", "orb.n_features"),
+            ("orb:\n  n_features: 12.5\n", "orb.n_features"),
+            ("pose:\n  use_depth: 1\n", "pose.use_depth"),
+            ("matching:\n  max_octave_diff: 300\n", "matching.max_octave_diff"),
+            ("orb: 3\n", "orb"),
+        ] {
+            let err = TrackingConfig::from_yaml_str(text, "dir/t.yaml").unwrap_err();
+            let msg = err.to_string();
+            assert!(msg.contains("dir/t.yaml") && msg.contains(field), "{text}: {msg}");
+        }
+        let err = TrackingConfig::from_yaml_file("/nonexistent/tracking.yaml").unwrap_err();
+        assert!(err.to_string().contains("/nonexistent/tracking.yaml"), "{err}");
+    }
+
+    #[test]
+    fn every_field_is_range_checked() {
+        // One out-of-range value per field, each refused naming that field (and the file).
+        let cases: &[(&str, &str)] = &[
+            ("orb.n_features", "orb:\n  n_features: 0\n"),
+            ("orb.n_levels", "orb:\n  n_levels: 17\n"),
+            ("orb.scale_factor", "orb:\n  scale_factor: 1.0\n"),
+            ("orb.min_fast_threshold", "orb:\n  min_fast_threshold: 0\n"),
+            ("orb.ini_fast_threshold", "orb:\n  ini_fast_threshold: 5\n"),
+            ("matching.max_distance", "matching:\n  max_distance: 0\n"),
+            ("matching.ratio", "matching:\n  ratio: 1.5\n"),
+            ("matching.guided_radius", "matching:\n  guided_radius: .nan\n"),
+            ("matching.max_octave_diff", "matching:\n  max_octave_diff: 9\n"),
+            ("pose.sigma_px", "pose:\n  sigma_px: -1\n"),
+            ("pose.aligned_sigma_px", "pose:\n  aligned_sigma_px: 0\n"),
+            ("pose.depth_sigma_coeff", "pose:\n  depth_sigma_coeff: 1.0\n"),
+            ("pose.depth_sigma_min", "pose:\n  depth_sigma_min: .inf\n"),
+            ("pose.tau_min", "pose:\n  tau_min: 1.5\n"),
+            ("pose.rounds", "pose:\n  rounds: 0\n"),
+            ("pose.iterations", "pose:\n  iterations: 0\n"),
+            ("pose.ransac_iterations", "pose:\n  ransac_iterations: 0\n"),
+            ("pose.ransac_threshold_px", "pose:\n  ransac_threshold_px: 0\n"),
+            ("pose.e_ref_px", "pose:\n  e_ref_px: -4\n"),
+            ("epipolar.threshold_px", "epipolar:\n  threshold_px: 0\n"),
+            ("epipolar.min_baseline_m", "epipolar:\n  min_baseline_m: -0.01\n"),
+            ("epipolar.ransac_iterations", "epipolar:\n  ransac_iterations: 0\n"),
+            (
+                "epipolar.ransac_threshold_px",
+                "epipolar:\n  ransac_threshold_px: 1.0e12\n",
+            ),
+            ("keyframe.max_translation_m", "keyframe:\n  max_translation_m: 0\n"),
+            ("keyframe.max_rotation_deg", "keyframe:\n  max_rotation_deg: 181\n"),
+            ("keyframe.min_tracked_ratio", "keyframe:\n  min_tracked_ratio: 2\n"),
+            ("keyframe.max_frames", "keyframe:\n  max_frames: 0\n"),
+            ("keyframe.local_window", "keyframe:\n  local_window: 0\n"),
+            ("keyframe.max_keyframes", "keyframe:\n  max_keyframes: 0\n"),
+            ("min_inliers", "min_inliers: 2\n"),
+            ("min_relocalisation_inliers", "min_relocalisation_inliers: 0\n"),
+            ("max_view_angle_deg", "max_view_angle_deg: 0\n"),
+            ("depth_max_m", "depth_max_m: 0\n"),
+            ("depth_min_m", "depth_min_m: 8.0\n"),
+            ("prior_support_radius_px", "prior_support_radius_px: 33\n"),
+            ("subpixel.max_iterations", "subpixel:\n  max_iterations: 0\n"),
+            ("subpixel.max_shift_px", "subpixel:\n  max_shift_px: 17\n"),
+            ("subpixel.min_zncc", "subpixel:\n  min_zncc: -1.5\n"),
+            ("subpixel.min_eigen_ratio", "subpixel:\n  min_eigen_ratio: 1.1\n"),
+        ];
+        for (field, text) in cases {
+            let err = TrackingConfig::from_yaml_str(text, "t.yaml").unwrap_err();
+            let msg = err.to_string();
+            assert!(
+                msg.starts_with(&format!("invalid tracking config t.yaml: field `{field}`: ")),
+                "{text}: {msg}"
+            );
+        }
+        // Every numeric field has a case (booleans need none: serde refuses non-booleans).
+        let mut numeric = vec![];
+        let full = serde_norway::to_value(TrackingConfig::default()).unwrap();
+        fn leaves(v: &serde_norway::Value, prefix: &str, out: &mut Vec<String>) {
+            if let serde_norway::Value::Mapping(m) = v {
+                for (k, v) in m {
+                    let k = format!("{prefix}{}", k.as_str().unwrap_or("?"));
+                    match v {
+                        serde_norway::Value::Mapping(_) => leaves(v, &format!("{k}."), out),
+                        serde_norway::Value::Bool(_) => {}
+                        _ => out.push(k),
+                    }
                 }
             }
-            serde_norway::Value::Bool(b) => out.push((prefix.to_string(), f64::from(u8::from(*b)))),
-            other => out.push((prefix.to_string(), other.as_f64().unwrap())),
         }
-    }
-
-    #[test]
-    fn configs_yaml_equals_the_compiled_defaults() {
-        // The shipped YAML (read by the Python wrapper) and `Default` must not drift apart.
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/tracking.yaml");
-        let text = std::fs::read_to_string(&path).unwrap();
-        let mut root: serde_norway::Value = serde_norway::from_str(&text).unwrap();
-        // `prior` is the Python-side class table, not an engine field.
-        root.as_mapping_mut().unwrap().remove("prior");
-        let mut values = Vec::new();
-        flatten("", &root, &mut values);
-        let mut from_yaml = TrackingConfig::default();
-        for (name, v) in &values {
-            from_yaml.set(name, *v).unwrap();
-        }
-        assert_eq!(from_yaml, TrackingConfig::default());
-        let mut names: Vec<&str> = values.iter().map(|(n, _)| n.as_str()).collect();
-        names.sort_unstable();
-        let mut fields = TrackingConfig::FIELDS.to_vec();
-        fields.sort_unstable();
-        assert_eq!(names, fields, "configs/tracking.yaml must list every field");
+        leaves(&full, "", &mut numeric);
+        let mut covered: Vec<String> = cases.iter().map(|(f, _)| f.to_string()).collect();
+        numeric.sort();
+        covered.sort();
+        assert_eq!(numeric, covered);
+        // validate() names the field without a file.
+        let mut c = TrackingConfig::default();
+        c.matching.ratio = 0.0;
+        let e = c.validate().unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "invalid tracking config field `matching.ratio`: 0 is outside (0, 1]"
+        );
     }
 }

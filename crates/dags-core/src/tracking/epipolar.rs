@@ -21,7 +21,8 @@ use crate::geometry::se3::Pose;
 use crate::geometry::so3::hat;
 
 /// Verification settings.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct EpipolarConfig {
     /// ε: a Gaussian is static when its median distance is below this (paper: 1 px).
     pub threshold_px: f64,

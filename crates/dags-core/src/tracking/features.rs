@@ -11,13 +11,15 @@
 use kornia_image::{Image, ImageSize};
 use kornia_imgproc::features::OrbDetector;
 
+use super::config::{check_count, check_in, check_positive, FieldError};
 use crate::error::{CoreError, CoreResult};
 
 /// A 256-bit rBRIEF descriptor.
 pub type Descriptor = [u8; 32];
 
 /// ORB extractor settings (defaults: SPEC, Tracking).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct OrbConfig {
     /// Number of features to keep over all levels (SPEC: ~1200).
     pub n_features: usize,
@@ -44,30 +46,33 @@ impl Default for OrbConfig {
 }
 
 impl OrbConfig {
-    /// Checks ranges; names the offending field.
+    /// Checks ranges; names the offending field (`tracking config field `orb.n_levels``).
     pub fn validate(&self) -> CoreResult<()> {
-        let bad = |what: &str, reason: &str| {
-            Err(CoreError::InvalidParameter {
-                what: format!("orb.{what}"),
-                reason: reason.to_string(),
-            })
-        };
-        if self.n_features == 0 {
-            return bad("n_features", "must be > 0");
+        self.check().map_err(FieldError::into_core)
+    }
+
+    pub(crate) fn check(&self) -> Result<(), FieldError> {
+        check_count("orb.n_features", self.n_features, 1, 100_000)?;
+        check_count("orb.n_levels", self.n_levels, 1, 16)?;
+        let scale = f64::from(self.scale_factor);
+        check_in("orb.scale_factor", scale, 1.0, 4.0)?;
+        if scale <= 1.0 || scale >= 4.0 {
+            return Err(FieldError {
+                field: "orb.scale_factor".into(),
+                reason: format!("{scale} is outside (1, 4)"),
+            });
         }
-        if self.n_levels == 0 || self.n_levels > 16 {
-            return bad("n_levels", "must be in 1..=16");
-        }
-        if !(self.scale_factor > 1.0 && self.scale_factor < 4.0) {
-            return bad("scale_factor", "must be in (1, 4)");
-        }
-        if !(self.min_fast_threshold > 0.0 && self.ini_fast_threshold >= self.min_fast_threshold) {
-            return bad(
-                "fast thresholds",
-                "need 0 < min_fast_threshold <= ini_fast_threshold",
-            );
-        }
-        Ok(())
+        check_positive(
+            "orb.min_fast_threshold",
+            f64::from(self.min_fast_threshold),
+            255.0,
+        )?;
+        check_in(
+            "orb.ini_fast_threshold",
+            f64::from(self.ini_fast_threshold),
+            f64::from(self.min_fast_threshold),
+            255.0,
+        )
     }
 
     /// Scale of pyramid level `octave` relative to level 0 (`scale_factor^octave`).

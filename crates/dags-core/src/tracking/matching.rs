@@ -10,7 +10,8 @@
 use super::features::{hamming, Descriptor, Features};
 
 /// Matcher thresholds (ORB-SLAM's tuning; SPEC leaves them open).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct MatchConfig {
     /// Maximum Hamming distance of an accepted match (ORB-SLAM TH_HIGH = 100, TH_LOW = 50).
     pub max_distance: u32,

@@ -50,7 +50,8 @@ pub struct Correspondence {
 }
 
 /// Solver settings.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct PoseConfig {
     /// Reprojection σ of a keypoint at level 0, pixels (proposed 1; × 1.2^octave).
     pub sigma_px: f64,

@@ -22,7 +22,8 @@ pub const PATCH_HALF: usize = 3;
 pub const PATCH_LEN: usize = (2 * PATCH_HALF + 1) * (2 * PATCH_HALF + 1);
 
 /// Settings of the alignment (defaults: `configs/tracking.yaml`, `subpixel`).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct SubpixelConfig {
     /// Refine guided correspondences at all.
     pub enabled: bool,
