@@ -23,6 +23,10 @@ plain scalar                value
 ``2024-01-01``
 ==========================  ==========================================
 
+The engine's serde_norway reads the same numbers with two differences, both for integer fields
+only: it refuses ``017`` (leading zero) and reads ``0b101`` as 5; a float field reads ``017`` as
+17.0 and refuses ``0x1F``. Configs should write plain decimals.
+
 Parse errors raise :class:`YamlError` (a :class:`~dags_slam.errors.DagsError` and ValueError)
 or the error class a caller passes, with the message ``<file>:<line>: invalid YAML (<problem>)``.
 """

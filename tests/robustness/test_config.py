@@ -20,7 +20,7 @@ from dags_slam.tracking import load_config
 # field, wrong type) end with the position in the file; range errors name the dotted field.
 TRACKING_CASES = [
     ("unknown-top-level-field", "min_inlier: 3\n",
-     r"unknown field `min_inlier`, expected one of .* at line 1 column 1"),
+     r"unknown field `min_inlier`, expected one of `orb`, `matching`, .*`min_inliers`"),
     ("unknown-nested-field", "pose:\n  use_motion_probs: true\n",
      r"pose: unknown field `use_motion_probs`, expected one of .* at line 2 column 3"),
     ("removed-prior-section", "prior:\n  person: 1.0\n",
@@ -30,7 +30,7 @@ TRACKING_CASES = [
     ("float-for-count", "orb:\n  n_features: 12.5\n",
      r"orb\.n_features: invalid type: floating point `12\.5`, expected usize"),
     ("negative-count", "keyframe:\n  max_frames: -1\n",
-     r"keyframe\.max_frames: invalid value: integer `-1`, expected usize"),
+     r"keyframe\.max_frames: invalid type: integer `-1`, expected usize at line 2 column 15"),
     ("count-overflows-u8", "matching:\n  max_octave_diff: 300\n",
      r"matching\.max_octave_diff: invalid value: integer `300`, expected u8"),
     ("number-for-bool", "pose:\n  use_depth: 1\n",
@@ -71,10 +71,17 @@ TRACKING_CASES = [
      r"invalid type: sequence, expected struct TrackingConfig"),
     ("top-level-scalar", "42\n",
      r"invalid type: integer `42`, expected struct TrackingConfig"),
-    ("duplicate-key", "min_inliers: 20\nmin_inliers: 30\n",
-     r"duplicate entry with key \"min_inliers\""),
-    ("invalid-yaml-syntax", "pose: [1,\n",
-     r"did not find expected ',' or ']' at line 2 column 1"),
+    ("duplicate-key", "min_inliers: 20\nmin_inliers: 30\n", r"duplicate field `min_inliers`"),
+    ("unterminated-flow-mapping", "orb: {n_features: 3\n",
+     r"did not find expected ',' or '}' at line 2 column 1, while parsing a flow mapping"),
+    ("unterminated-quote", "min_inliers: 'abc\n",
+     r"found unexpected end of stream at line 2 column 1, while scanning a quoted scalar"),
+    ("bad-indentation", "orb:\n  n_features: 3\n bad: 1\n",
+     r"did not find expected key at line 3 column 2, while parsing a block mapping"),
+    ("tab-indentation", "\tpose: 1\n", r"found character that cannot start any token"),
+    ("multiple-documents", "min_inliers: 3\n---\nmin_inliers: 4\n",
+     r"deserializing from YAML containing more than one document is not supported"),
+    ("unknown-anchor", "min_inliers: *x\n", r"unknown anchor at line 1 column 14"),
 ]
 
 
@@ -203,19 +210,26 @@ NUMBERS = [
 def test_yaml_numbers_stay_numbers(text, value):
     loaded = yamlio.loads(f"v: {text}\n")["v"]
     assert loaded == value and type(loaded) is type(value)
-    assert _core.TrackingConfig.from_yaml_str(f"depth_max_m: {text}\n", "t").depth_max_m \
-        == value if 0 < value <= 1e4 else True
+
+
+@pytest.mark.parametrize("text", ["1.0e2", "1e-6", "1.5E+2", ".5", "+45"])
+def test_python_and_engine_read_the_same_float(text):
+    # The same YAML text gives the same number in Python and in the engine (serde_norway).
+    engine = _core.TrackingConfig.from_yaml_str(f"max_view_angle_deg: {text}\n", "t")
+    assert engine.max_view_angle_deg == yamlio.loads(f"v: {text}\n")["v"]
 
 
 def test_yaml_nan_is_a_float():
     assert math.isnan(yamlio.loads("v: .nan\n")["v"])
 
 
-@pytest.mark.parametrize("text", ["1_000", "yes", "off", "0b101", "1:30", "2024-01-01"])
+@pytest.mark.parametrize("text", ["1_000", "yes", "off", "1:30", "2024-01-01"])
 def test_yaml11_forms_are_strings(text):
-    # Documented in yamlio: YAML 1.1-only forms are strings, so a numeric field refuses them.
+    # Documented in yamlio: YAML 1.1-only forms are strings, here and in the engine, so a
+    # numeric field refuses them naming the field.
     assert yamlio.loads(f"v: {text}\n")["v"] == text
-    with pytest.raises(ValueError, match="depth_max_m: invalid type: string"):
+    message = f'invalid tracking config t: depth_max_m: invalid type: string "{text}", expected f64'
+    with pytest.raises(ValueError, match=re.escape(message)):
         _core.TrackingConfig.from_yaml_str(f"depth_max_m: {text}\n", "t")
 
 

@@ -217,7 +217,7 @@ def test_binding_rejects_bad_frames(photo):
         tracker.track(0.0, rgb, bad)
     with pytest.raises(ValueError, match="motion prior"):
         tracker.track(0.0, rgb, depth, np.full((H, W), 1.5, np.float32))
-    with pytest.raises(ValueError, match="unknown"):
+    with pytest.raises(TypeError, match="config"):  # a typed TrackingConfig, not a dict
         _core.Tracker(FX, FY, CX, CY, W, H, {"no.such": 1})
 
 
