@@ -225,7 +225,11 @@ mod tests {
         let defaults = super::super::config::SemanticConfig::default();
         for group in MotionGroup::ALL {
             let mu = semantic.get(group.name()).and_then(|v| v.as_f64());
-            assert_eq!(mu, Some(f64::from(defaults.group_prior(group))), "{group:?}");
+            assert_eq!(
+                mu,
+                Some(f64::from(defaults.group_prior(group))),
+                "{group:?}"
+            );
         }
         // The groups partition the 80 classes: every id has exactly one group.
         let mut counts = [0usize; 6];

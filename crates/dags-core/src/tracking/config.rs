@@ -144,7 +144,12 @@ pub(crate) fn check_positive(field: &str, value: f64, hi: f64) -> Result<(), Fie
 }
 
 /// An integer count in `lo..=hi`.
-pub(crate) fn check_count(field: &str, value: usize, lo: usize, hi: usize) -> Result<(), FieldError> {
+pub(crate) fn check_count(
+    field: &str,
+    value: usize,
+    lo: usize,
+    hi: usize,
+) -> Result<(), FieldError> {
     if (lo..=hi).contains(&value) {
         Ok(())
     } else {
@@ -228,7 +233,12 @@ impl TrackingConfig {
         check_in("pose.tau_min", p.tau_min, 0.0, 1.0)?;
         check_count("pose.rounds", p.rounds, 1, 100)?;
         check_count("pose.iterations", p.iterations, 1, 1000)?;
-        check_count("pose.ransac_iterations", p.ransac_iterations, 1, MAX_ITERATIONS)?;
+        check_count(
+            "pose.ransac_iterations",
+            p.ransac_iterations,
+            1,
+            MAX_ITERATIONS,
+        )?;
         check_positive("pose.ransac_threshold_px", p.ransac_threshold_px, MAX_PX)?;
         check_positive("pose.e_ref_px", p.e_ref_px, MAX_PX)?;
         let e = &self.epipolar;
@@ -240,7 +250,11 @@ impl TrackingConfig {
             1,
             MAX_ITERATIONS,
         )?;
-        check_positive("epipolar.ransac_threshold_px", e.ransac_threshold_px, MAX_PX)?;
+        check_positive(
+            "epipolar.ransac_threshold_px",
+            e.ransac_threshold_px,
+            MAX_PX,
+        )?;
         let k = &self.keyframe;
         check_positive("keyframe.max_translation_m", k.max_translation_m, MAX_M)?;
         check_positive("keyframe.max_rotation_deg", k.max_rotation_deg, 180.0)?;
@@ -267,7 +281,12 @@ impl TrackingConfig {
                 ),
             ));
         }
-        check_in("prior_support_radius_px", self.prior_support_radius_px, 0.0, 32.0)?;
+        check_in(
+            "prior_support_radius_px",
+            self.prior_support_radius_px,
+            0.0,
+            32.0,
+        )?;
         let s = &self.subpixel;
         check_count("subpixel.max_iterations", s.max_iterations, 1, 100)?;
         check_positive("subpixel.max_shift_px", s.max_shift_px, 16.0)?;
@@ -343,15 +362,24 @@ mod tests {
             ("orb:\n  n_features: many\n", "orb.n_features"),
             ("orb:\n  n_features: 12.5\n", "orb.n_features"),
             ("pose:\n  use_depth: 1\n", "pose.use_depth"),
-            ("matching:\n  max_octave_diff: 300\n", "matching.max_octave_diff"),
+            (
+                "matching:\n  max_octave_diff: 300\n",
+                "matching.max_octave_diff",
+            ),
             ("orb: 3\n", "orb"),
         ] {
             let err = TrackingConfig::from_yaml_str(text, "dir/t.yaml").unwrap_err();
             let msg = err.to_string();
-            assert!(msg.contains("dir/t.yaml") && msg.contains(field), "{text}: {msg}");
+            assert!(
+                msg.contains("dir/t.yaml") && msg.contains(field),
+                "{text}: {msg}"
+            );
         }
         let err = TrackingConfig::from_yaml_file("/nonexistent/tracking.yaml").unwrap_err();
-        assert!(err.to_string().contains("/nonexistent/tracking.yaml"), "{err}");
+        assert!(
+            err.to_string().contains("/nonexistent/tracking.yaml"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -365,47 +393,85 @@ mod tests {
             ("orb.ini_fast_threshold", "orb:\n  ini_fast_threshold: 5\n"),
             ("matching.max_distance", "matching:\n  max_distance: 0\n"),
             ("matching.ratio", "matching:\n  ratio: 1.5\n"),
-            ("matching.guided_radius", "matching:\n  guided_radius: .nan\n"),
-            ("matching.max_octave_diff", "matching:\n  max_octave_diff: 9\n"),
+            (
+                "matching.guided_radius",
+                "matching:\n  guided_radius: .nan\n",
+            ),
+            (
+                "matching.max_octave_diff",
+                "matching:\n  max_octave_diff: 9\n",
+            ),
             ("pose.sigma_px", "pose:\n  sigma_px: -1\n"),
             ("pose.aligned_sigma_px", "pose:\n  aligned_sigma_px: 0\n"),
-            ("pose.depth_sigma_coeff", "pose:\n  depth_sigma_coeff: 1.0\n"),
+            (
+                "pose.depth_sigma_coeff",
+                "pose:\n  depth_sigma_coeff: 1.0\n",
+            ),
             ("pose.depth_sigma_min", "pose:\n  depth_sigma_min: .inf\n"),
             ("pose.tau_min", "pose:\n  tau_min: 1.5\n"),
             ("pose.rounds", "pose:\n  rounds: 0\n"),
             ("pose.iterations", "pose:\n  iterations: 0\n"),
             ("pose.ransac_iterations", "pose:\n  ransac_iterations: 0\n"),
-            ("pose.ransac_threshold_px", "pose:\n  ransac_threshold_px: 0\n"),
+            (
+                "pose.ransac_threshold_px",
+                "pose:\n  ransac_threshold_px: 0\n",
+            ),
             ("pose.e_ref_px", "pose:\n  e_ref_px: -4\n"),
             ("epipolar.threshold_px", "epipolar:\n  threshold_px: 0\n"),
-            ("epipolar.min_baseline_m", "epipolar:\n  min_baseline_m: -0.01\n"),
-            ("epipolar.ransac_iterations", "epipolar:\n  ransac_iterations: 0\n"),
+            (
+                "epipolar.min_baseline_m",
+                "epipolar:\n  min_baseline_m: -0.01\n",
+            ),
+            (
+                "epipolar.ransac_iterations",
+                "epipolar:\n  ransac_iterations: 0\n",
+            ),
             (
                 "epipolar.ransac_threshold_px",
                 "epipolar:\n  ransac_threshold_px: 1.0e12\n",
             ),
-            ("keyframe.max_translation_m", "keyframe:\n  max_translation_m: 0\n"),
-            ("keyframe.max_rotation_deg", "keyframe:\n  max_rotation_deg: 181\n"),
-            ("keyframe.min_tracked_ratio", "keyframe:\n  min_tracked_ratio: 2\n"),
+            (
+                "keyframe.max_translation_m",
+                "keyframe:\n  max_translation_m: 0\n",
+            ),
+            (
+                "keyframe.max_rotation_deg",
+                "keyframe:\n  max_rotation_deg: 181\n",
+            ),
+            (
+                "keyframe.min_tracked_ratio",
+                "keyframe:\n  min_tracked_ratio: 2\n",
+            ),
             ("keyframe.max_frames", "keyframe:\n  max_frames: 0\n"),
             ("keyframe.local_window", "keyframe:\n  local_window: 0\n"),
             ("keyframe.max_keyframes", "keyframe:\n  max_keyframes: 0\n"),
             ("min_inliers", "min_inliers: 2\n"),
-            ("min_relocalisation_inliers", "min_relocalisation_inliers: 0\n"),
+            (
+                "min_relocalisation_inliers",
+                "min_relocalisation_inliers: 0\n",
+            ),
             ("max_view_angle_deg", "max_view_angle_deg: 0\n"),
             ("depth_max_m", "depth_max_m: 0\n"),
             ("depth_min_m", "depth_min_m: 8.0\n"),
             ("prior_support_radius_px", "prior_support_radius_px: 33\n"),
-            ("subpixel.max_iterations", "subpixel:\n  max_iterations: 0\n"),
+            (
+                "subpixel.max_iterations",
+                "subpixel:\n  max_iterations: 0\n",
+            ),
             ("subpixel.max_shift_px", "subpixel:\n  max_shift_px: 17\n"),
             ("subpixel.min_zncc", "subpixel:\n  min_zncc: -1.5\n"),
-            ("subpixel.min_eigen_ratio", "subpixel:\n  min_eigen_ratio: 1.1\n"),
+            (
+                "subpixel.min_eigen_ratio",
+                "subpixel:\n  min_eigen_ratio: 1.1\n",
+            ),
         ];
         for (field, text) in cases {
             let err = TrackingConfig::from_yaml_str(text, "t.yaml").unwrap_err();
             let msg = err.to_string();
             assert!(
-                msg.starts_with(&format!("invalid tracking config t.yaml: field `{field}`: ")),
+                msg.starts_with(&format!(
+                    "invalid tracking config t.yaml: field `{field}`: "
+                )),
                 "{text}: {msg}"
             );
         }

@@ -5,8 +5,8 @@
 //! * [`matching`]: Hamming matching with ratio + mutual checks; guided matching by projection.
 //! * [`pose`]: RANSAC initialisation and LM refinement with MP weighting, R_t.
 //! * [`subpixel`]: patch alignment that refines guided correspondences below the pyramid grid.
-//! * [`config`], [`tracker`]: settings, and the frame-to-map tracker with keyframes and
-//!   relocalisation.
+//! * [`config`], [`tracker`]: settings (serde YAML, `configs/tracking.yaml`, every field
+//!   range-checked), and the frame-to-map tracker with keyframes and relocalisation.
 //! * [`epipolar`]: fundamental matrix from pose or 8-point RANSAC, point-to-line distance,
 //!   per-Gaussian verification with the depth-transfer fallback.
 
