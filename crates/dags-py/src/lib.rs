@@ -10,6 +10,7 @@ mod geometry;
 mod mp;
 mod raster;
 mod tracking;
+mod undistort;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -18,5 +19,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     mp::register(m)?;
     raster::register(m)?;
     tracking::register(m)?;
+    undistort::register(m)?;
     Ok(())
 }

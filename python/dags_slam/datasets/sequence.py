@@ -13,6 +13,13 @@ otherwise ``world_from_camera`` is ``None``. Intrinsics come from, in order: the
 argument, ``intrinsics.yaml``, the folder name (``rgbd_dataset_freiburg{1,2,3}_*``,
 ``rgbd_bonn_*``). Images are read only when a frame's ``rgb`` / ``depth`` is first accessed;
 opening checks that every listed file exists.
+
+Distorted cameras (TUM fr1/fr2, BONN, or ``distortion:`` in ``intrinsics.yaml``) are undistorted
+on load by the engine's Brown–Conrady remap (:mod:`dags_slam.datasets.undistort`), built once per
+sequence: ``Sequence.intrinsics`` and ``Frame.intrinsics`` are then the undistorted camera (same
+K, ``distortion`` None) and every image a frame returns (colour, depth, masks, static renders) is
+undistorted; ``Sequence.stored_intrinsics`` keeps the calibration as stored. Errors about an image
+name the image and the list line that lists it.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from dags_slam.datasets.images import load_depth, load_dynamic_mask, load_instan
 from dags_slam.datasets.intrinsics import Intrinsics
 from dags_slam.datasets.textfiles import read_stamped_files
 from dags_slam.datasets.trajectory import read_trajectory
+from dags_slam.datasets.undistort import FrameUndistorter
 from dags_slam.errors import DatasetError
 
 PathLike = Union[str, Path]
@@ -45,21 +53,49 @@ class Frame:
     intrinsics: Intrinsics
     world_from_camera: Optional[np.ndarray] = None
     root: Optional[Path] = field(default=None, repr=False)
+    stored_intrinsics: Optional[Intrinsics] = field(default=None, repr=False)
+    """The camera the files were recorded with (``None``: the same as ``intrinsics``)."""
+    undistorter: Optional[FrameUndistorter] = field(default=None, repr=False)
+    """Applied to every image read when the stored camera is distorted."""
+    rgb_line: Optional[int] = field(default=None, repr=False)
+    depth_line: Optional[int] = field(default=None, repr=False)
 
     @property
     def stem(self) -> str:
         """Colour file name without extension: the key of ``masks/<stem>.png`` etc."""
         return self.rgb_path.stem
 
+    @property
+    def _stored(self) -> Intrinsics:
+        return self.stored_intrinsics or self.intrinsics
+
+    def _listed(self, load, list_name: str, line: Optional[int]):
+        """``load()``, its DatasetError extended with the list line naming the image."""
+        try:
+            return load()
+        except DatasetError as err:
+            if self.root is None or line is None:
+                raise
+            raise DatasetError(f"{err} (listed at {self.root / list_name}:{line})") from err
+
+    def _undistort(self, image: Optional[np.ndarray], kind: str) -> Optional[np.ndarray]:
+        if image is None or self.undistorter is None:
+            return image
+        return getattr(self.undistorter, kind)(image)
+
     @cached_property
     def rgb(self) -> np.ndarray:
-        """(H, W, 3) uint8 RGB."""
-        return load_rgb(self.rgb_path, self.intrinsics)
+        """(H, W, 3) uint8 RGB (undistorted when the stored camera is distorted)."""
+        image = self._listed(lambda: load_rgb(self.rgb_path, self._stored), "rgb.txt",
+                             self.rgb_line)
+        return self._undistort(image, "rgb")
 
     @cached_property
     def depth(self) -> np.ndarray:
-        """(H, W) float32 metres, 0 = missing."""
-        return load_depth(self.depth_path, self.intrinsics)
+        """(H, W) float32 metres, 0 = missing (undistorted by nearest neighbour)."""
+        depth = self._listed(lambda: load_depth(self.depth_path, self._stored), "depth.txt",
+                             self.depth_line)
+        return self._undistort(depth, "depth")
 
     def _optional(self, *parts: str) -> Optional[Path]:
         if self.root is None:
@@ -71,25 +107,29 @@ class Frame:
     def instance_mask(self) -> Optional[np.ndarray]:
         """``masks/<stem>.png`` as (H, W) uint16 ids, or ``None`` when the sequence has none."""
         path = self._optional("masks", f"{self.stem}.png")
-        return None if path is None else load_instance_mask(path, self.intrinsics)
+        mask = None if path is None else load_instance_mask(path, self._stored)
+        return self._undistort(mask, "labels")
 
     @property
     def dynamic_mask(self) -> Optional[np.ndarray]:
         """``dynamic/<stem>.png`` as (H, W) bool (True = moving surface), or ``None``."""
         path = self._optional("dynamic", f"{self.stem}.png")
-        return None if path is None else load_dynamic_mask(path, self.intrinsics)
+        mask = None if path is None else load_dynamic_mask(path, self._stored)
+        return self._undistort(mask, "mask")
 
     @property
     def static_rgb(self) -> Optional[np.ndarray]:
         """Actor-free render ``static/rgb/<rgb file name>``, or ``None``."""
         path = self._optional("static", "rgb", self.rgb_path.name)
-        return None if path is None else load_rgb(path, self.intrinsics)
+        image = None if path is None else load_rgb(path, self._stored)
+        return self._undistort(image, "rgb")
 
     @property
     def static_depth(self) -> Optional[np.ndarray]:
         """Actor-free depth ``static/depth/<depth file name>`` in metres, or ``None``."""
         path = self._optional("static", "depth", self.depth_path.name)
-        return None if path is None else load_depth(path, self.intrinsics)
+        depth = None if path is None else load_depth(path, self._stored)
+        return self._undistort(depth, "depth")
 
 
 class Sequence:
@@ -101,9 +141,13 @@ class Sequence:
         intrinsics: Intrinsics,
         frames: List[Frame],
         groundtruth: Optional[Tuple[np.ndarray, np.ndarray]],
+        stored_intrinsics: Optional[Intrinsics] = None,
     ) -> None:
         self.path = path
         self.intrinsics = intrinsics
+        """The camera of the images the frames return (undistorted: ``distortion`` None)."""
+        self.stored_intrinsics = stored_intrinsics or intrinsics
+        """The calibration of the stored files (with ``distortion`` for TUM fr1/fr2, BONN)."""
         self._frames = frames
         self.groundtruth = groundtruth
         """``(timestamps, world_from_camera)`` of ``groundtruth.txt`` or ``None``."""
@@ -167,28 +211,30 @@ def _read_id_map(path: Path, kind: type) -> Optional[dict]:
     return result
 
 
-def _resolve_intrinsics(root: Path, intrinsics: Optional[Intrinsics]) -> Intrinsics:
+def _resolve_intrinsics(root: Path, intrinsics: Optional[Intrinsics]) -> Tuple[Intrinsics, str]:
+    """The stored camera and where it came from (named in errors about it)."""
     if intrinsics is not None:
-        return intrinsics
+        return intrinsics, f"{root}: intrinsics argument"
     yaml_path = root / "intrinsics.yaml"
-    if yaml_path.is_file():
-        return Intrinsics.from_yaml(yaml_path)
+    if yaml_path.exists():
+        return Intrinsics.from_yaml(yaml_path), str(yaml_path)
     from_name = Intrinsics.from_folder_name(root.name)
     if from_name is not None:
-        return from_name
+        return from_name, f"{root}: calibration of folder name {root.name!r}"
     raise DatasetError(
         f"{root}: cannot tell the camera: add intrinsics.yaml (fx fy cx cy width height "
         f"depth_scale) or name the folder rgbd_dataset_freiburg{{1,2,3}}_* / rgbd_bonn_*"
     )
 
 
-def _image_list(root: Path, name: str) -> Tuple[np.ndarray, List[Path]]:
+def _image_list(root: Path, name: str) -> Tuple[np.ndarray, List[Path], List[int]]:
     list_path = root / name
     rows = read_stamped_files(list_path)
     if not rows:
         raise DatasetError(f"{list_path}: lists no images")
     stamps = []
     paths = []
+    lines = []
     seen: Dict[float, int] = {}
     for line, stamp, filename in rows:
         if stamp in seen:
@@ -198,10 +244,12 @@ def _image_list(root: Path, name: str) -> Tuple[np.ndarray, List[Path]]:
         seen[stamp] = line
         image_path = root / filename
         if not image_path.is_file():
-            raise DatasetError(f"{list_path}:{line}: listed image {image_path} not found")
+            what = "is not a file" if image_path.exists() else "not found"
+            raise DatasetError(f"{list_path}:{line}: listed image {image_path} {what}")
         stamps.append(stamp)
         paths.append(image_path)
-    return np.asarray(stamps, dtype=np.float64), paths
+        lines.append(line)
+    return np.asarray(stamps, dtype=np.float64), paths, lines
 
 
 def open_sequence(
@@ -212,10 +260,13 @@ def open_sequence(
     """Open a TUM-layout sequence folder (TUM RGB-D, BONN, or generic with intrinsics.yaml)."""
     root = Path(path)
     if not root.is_dir():
-        raise DatasetError(f"{root}: sequence folder not found")
-    camera = _resolve_intrinsics(root, intrinsics)
-    rgb_stamps, rgb_paths = _image_list(root, "rgb.txt")
-    depth_stamps, depth_paths = _image_list(root, "depth.txt")
+        what = "is not a folder" if root.exists() else "sequence folder not found"
+        raise DatasetError(f"{root}: {what}")
+    stored, source = _resolve_intrinsics(root, intrinsics)
+    undistorter = FrameUndistorter(stored, source) if stored.is_distorted else None
+    camera = stored.undistorted()
+    rgb_stamps, rgb_paths, rgb_lines = _image_list(root, "rgb.txt")
+    depth_stamps, depth_paths, depth_lines = _image_list(root, "depth.txt")
     rgb_index, depth_index = associate(rgb_stamps, depth_stamps, max_difference)
     if rgb_index.size == 0:
         raise DatasetError(
@@ -237,7 +288,11 @@ def open_sequence(
             intrinsics=camera,
             world_from_camera=pose,
             root=root,
+            stored_intrinsics=stored,
+            undistorter=undistorter,
+            rgb_line=rgb_lines[i],
+            depth_line=depth_lines[j],
         )
         for i, j, pose in zip(rgb_index, depth_index, poses)
     ]
-    return Sequence(root, camera, frames, groundtruth)
+    return Sequence(root, camera, frames, groundtruth, stored)

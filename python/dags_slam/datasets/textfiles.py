@@ -21,11 +21,16 @@ def read_lines(path: PathLike) -> List[Tuple[int, List[str]]]:
     """Return ``(line_number, fields)`` for each data line of a TUM text file (1-based lines)."""
     path = Path(path)
     if not path.is_file():
-        raise DatasetError(f"{path}: file not found")
+        raise DatasetError(f"{path}: {'is not a file' if path.exists() else 'file not found'}")
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise DatasetError(f"{path}: cannot read text file ({err})") from err
+        data = path.read_bytes()
+    except OSError as err:
+        raise DatasetError(f"{path}: cannot read text file ({err.strerror})") from err
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data[: err.start].count(b"\n") + 1
+        raise DatasetError(f"{path}:{line}: not UTF-8 text (byte {err.start})") from err
     rows = []
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()

@@ -6,6 +6,7 @@
 
 pub mod align;
 pub mod camera;
+pub mod distortion;
 pub mod se3;
 pub mod so3;
 
