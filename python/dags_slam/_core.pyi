@@ -222,3 +222,42 @@ def raster_render_backward(
 
 def raster_backend_name(backend: str = "auto") -> str:
     """The backend a choice resolves to: "cpu" or "wgpu"."""
+
+# --- undistortion -----------------------------------------------------------------------------
+
+class Undistorter:
+    """Brown-Conrady undistortion of one camera (OpenCV/TUM order k1, k2, p1, p2, k3): the remap
+    table (for each undistorted pixel, its distorted source) is computed once from the stored
+    camera's K, size and coefficients; the undistorted camera keeps the same K. Pixels whose
+    source is outside the stored image are 0 in every output.
+
+    Raises ValueError naming the field for a bad camera, a coefficient count other than 5, a
+    non-finite coefficient, or coefficients that fold the image (Jacobian determinant <= 0).
+    """
+
+    def __init__(
+        self,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        distortion: list[float],
+    ) -> None: ...
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def distortion(self) -> list[float]:
+        """The coefficients (k1, k2, p1, p2, k3)."""
+    def colour(self, image: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+        """Undistorted (H, W, C) or (H, W) uint8 image, bilinear."""
+    def depth(self, depth: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """Undistorted (H, W) float32 depth (metres, 0 = missing), nearest source pixel; an
+        invalid source stays invalid. Raises ValueError on NaN/Inf or negative depth."""
+    def labels(self, labels: npt.NDArray[np.uint16]) -> npt.NDArray[np.uint16]:
+        """Undistorted (H, W) uint16 label image (instance ids, masks), nearest source pixel."""
+    def source_map(self) -> npt.NDArray[np.float32]:
+        """The remap table: (H, W, 2) distorted source (x, y) of every undistorted pixel."""

@@ -105,17 +105,25 @@ def nearest_index(u, v, width, height):
     )
 
 
-def distort_frame(rgb, depth_png, K, d):
+def distort_frame(rgb, depth_png, K, d, source=None):
     """The distorted images of an undistorted colour (H, W, 3) and raw uint16 depth (H, W):
-    colour bilinear, depth nearest (0 outside the original)."""
+    colour bilinear, depth nearest (0 outside the original). ``source``: a precomputed
+    :func:`undistorted_source` of the same camera."""
     height, width = depth_png.shape
-    su, sv = undistorted_source(K, d, width, height)
+    su, sv = source if source is not None else undistorted_source(K, d, width, height)
     ok = inside(su, sv, width, height)
     colour = np.clip(np.round(sample_bilinear(rgb, su, sv)), 0, 255).astype(np.uint8)
     colour[~ok] = 0
     nu, nv = nearest_index(su, sv, width, height)
     depth = np.where(ok, depth_png[nv, nu], 0).astype(np.uint16)
     return colour, depth
+
+
+def band_limit(folder: Path, sigma: float) -> None:
+    """Blur a sequence folder's colour images in place (a Gaussian optics PSF of ``sigma`` px)."""
+    for path in sorted((folder / "rgb").glob("*.png")):
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        cv2.imwrite(str(path), cv2.GaussianBlur(image, (0, 0), sigma))
 
 
 def distort_sequence(src: Path, dst: Path, K, d, write_yaml: bool) -> Path:
@@ -129,11 +137,14 @@ def distort_sequence(src: Path, dst: Path, K, d, write_yaml: bool) -> Path:
         shutil.copy(src / name, dst / name)
     for folder in ("rgb", "depth"):
         (dst / folder).mkdir()
+    source = None
     for rgb_path in sorted((src / "rgb").glob("*.png")):
         depth_path = src / "depth" / rgb_path.name
         rgb = cv2.imread(str(rgb_path), cv2.IMREAD_UNCHANGED)
         depth = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
-        colour, raw = distort_frame(rgb, depth, K, d)
+        if source is None:
+            source = undistorted_source(K, d, depth.shape[1], depth.shape[0])
+        colour, raw = distort_frame(rgb, depth, K, d, source)
         cv2.imwrite(str(dst / "rgb" / rgb_path.name), colour)
         cv2.imwrite(str(dst / "depth" / rgb_path.name), raw)
     if write_yaml:

@@ -35,8 +35,12 @@ def test_open_tum_sequence_associates_and_loads_lazily(make_sequence, tum_frame)
         depth_stamps=(1.005, 1.0383, 1.0617, 1.3),
     )
     seq = open_sequence(root)
-    assert seq.intrinsics == Intrinsics.for_tum(1)
-    assert seq.intrinsics.distortion == (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)
+    # fr1 is stored distorted: the frames are undistorted on load and report the same K
+    # without distortion; the stored calibration is kept beside it.
+    assert seq.stored_intrinsics == Intrinsics.for_tum(1)
+    assert seq.stored_intrinsics.distortion == (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)
+    assert seq.intrinsics == Intrinsics.for_tum(1).undistorted()
+    assert seq.intrinsics.distortion is None and seq[0].intrinsics == seq.intrinsics
     # 1.2 has no depth within 0.02 s; the others pair with the nearest depth.
     assert len(seq) == 3
     assert [f.timestamp for f in seq] == [1.0, 1.0333, 1.0667]
@@ -76,7 +80,7 @@ def test_intrinsics_from_folder_names_and_yaml_override(make_sequence):
     assert open_sequence(make_sequence("rgbd_dataset_freiburg2_desk")).intrinsics.fx == 520.9
     fr3 = open_sequence(make_sequence("rgbd_dataset_freiburg3_walking_xyz")).intrinsics
     assert (fr3.fx, fr3.fy, fr3.cx, fr3.cy, fr3.distortion) == (535.4, 539.2, 320.1, 247.6, None)
-    bonn = open_sequence(make_sequence("rgbd_bonn_balloon")).intrinsics
+    bonn = open_sequence(make_sequence("rgbd_bonn_balloon")).stored_intrinsics
     assert bonn == Intrinsics.for_bonn() and bonn.fx == 542.822841
     root = make_sequence("rgbd_dataset_freiburg1_override")
     custom = Intrinsics(600.0, 601.0, 320.0, 240.0, 640, 480, 1000.0)

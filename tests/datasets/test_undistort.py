@@ -31,6 +31,11 @@ REPO = Path(__file__).resolve().parents[2]
 FRAMES = 30
 SIZE = (320, 240)
 MARGIN = 16  # "away from borders": the fr1 border without source is ~5 px at 320x240
+# The synth renders point samples of pixel-scale textures; any bilinear resampling of such
+# content (the reference's and ours: they agree to 2e-5 grey levels) loses ~4 grey levels on
+# average. A camera's optics band-limit the image; we model that with a Gaussian PSF of
+# sigma 1.2 px applied to the rendered colour before distorting (measured mean error 0.6-0.8).
+BLUR_SIGMA = 1.2
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +43,7 @@ def fr1_pair(tmp_path_factory):
     """(original, distorted) synth folders, 320x240, distorted with TUM fr1's coefficients."""
     root = tmp_path_factory.mktemp("undistort_fr1")
     original = generate("static", root / "original", frames=FRAMES, size=SIZE, seed=3)
+    ref.band_limit(original, BLUR_SIGMA)
     K = _yaml_k(original)
     distorted = ref.distort_sequence(original, root / "distorted", K, ref.TUM_FR1, True)
     return original, distorted
@@ -51,6 +57,7 @@ def bonn_pair(tmp_path_factory):
     fx, fy, cx, cy = ref.BONN_K
     original = generate("static", root / "original", frames=3, size=(640, 480), seed=5,
                         fx=fx, fy=fy, cx=cx, cy=cy)
+    ref.band_limit(original, BLUR_SIGMA)
     distorted = ref.distort_sequence(original, root / "rgbd_bonn_synthetic", ref.BONN_K,
                                      ref.BONN, False)
     return original, distorted
@@ -98,7 +105,8 @@ def _compare(original: Path, distorted: Path, K, d, frames):
     pu, pv = ref.pixel_grid(width, height)
     # Skip pixels whose source lies within 1e-3 px of a rounding boundary (float32 table).
     unambiguous = (np.abs((su + 0.5) % 1 - 0.5) < 0.499) & (np.abs((sv + 0.5) % 1 - 0.5) < 0.499)
-    same = covered & unambiguous & (back_u == pu) & (back_v == pv)
+    back_inside = ref.inside(ru[qv, qu], rv[qv, qu], width, height)
+    same = covered & unambiguous & back_inside & (back_u == pu) & (back_v == pv)
     assert same.mean() > 0.5, same.mean()
     inner = np.zeros((height, width), bool)
     inner[MARGIN:-MARGIN, MARGIN:-MARGIN] = True

@@ -461,20 +461,22 @@ def test_folding_distortion_refused(root):
     write_yaml(distortion="[-5.0, 0, 0, 0, 0]")(root)
     with pytest.raises(DatasetError) as info:
         open_sequence(root)
+    # At the corner r^2 = (320.1/535.4)^2 + (247.6/539.2)^2 = 0.5683: 1 - 5 r^2 = -1.842.
     assert str(info.value) == (
         f"{root}/intrinsics.yaml: invalid distortion: coefficients [-5.0, 0.0, 0.0, 0.0, 0.0] "
-        "fold the image at pixel (0, 0) (Jacobian determinant -5.306e0); they cannot describe "
+        "fold the image at pixel (0, 0) (radial factor -1.842e0 <= 0); they cannot describe "
         "this 640x480 camera"
     )
 
 
-def test_distorted_intrinsics_argument_refused_with_its_source(root):
+def test_out_of_frame_distortion_argument_refused_with_its_source(root):
     bad = Intrinsics(535.4, 539.2, 320.1, 247.6, 640, 480, distortion=(1e30, 0, 0, 0, 1e30))
     with pytest.raises(DatasetError) as info:
         open_sequence(root, intrinsics=bad)
-    assert str(info.value).startswith(
+    assert str(info.value) == (
         f"{root}: intrinsics argument: invalid distortion: coefficients [1e30, 0.0, 0.0, 0.0, "
-        "1e30] fold the image at pixel (0, 0)"
+        "1e30] leave 100 % of the undistorted 640x480 image without a source pixel (at most "
+        "50 % allowed); they cannot describe this camera"
     )
 
 

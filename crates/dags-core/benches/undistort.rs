@@ -15,7 +15,13 @@ fn bench_undistort(c: &mut Criterion) {
     let pixels = 640 * 480;
     let rgb: Vec<u8> = (0..pixels * 3).map(|i| (i * 31 % 251) as u8).collect();
     let depth: Vec<f32> = (0..pixels)
-        .map(|i| if i % 17 == 0 { 0.0 } else { 0.5 + (i % 4000) as f32 * 1e-3 })
+        .map(|i| {
+            if i % 17 == 0 {
+                0.0
+            } else {
+                0.5 + (i % 4000) as f32 * 1e-3
+            }
+        })
         .collect();
     let mut group = c.benchmark_group("undistort_640x480");
     group

@@ -59,8 +59,7 @@ impl PyUndistorter {
     fn check_shape(&self, name: &str, shape: &[usize], channels: bool) -> PyResult<()> {
         let (h, w) = self.size();
         let ok = if channels {
-            shape.len() == 3 && shape[0] == h && shape[1] == w && shape[2] >= 1
-                || shape == [h, w]
+            shape.len() == 3 && shape[0] == h && shape[1] == w && shape[2] >= 1 || shape == [h, w]
         } else {
             shape == [h, w]
         };

@@ -236,7 +236,9 @@ class Intrinsics:
         distortion = data.get("distortion")
         if distortion is not None:
             if not isinstance(distortion, list) or len(distortion) != 5:
-                count = f"{len(distortion)} entries" if isinstance(distortion, list) else "not a list"
+                count = (
+                    f"{len(distortion)} entries" if isinstance(distortion, list) else "not a list"
+                )
                 raise DatasetError(
                     f"{path}: distortion must be a list of 5 numbers [k1, k2, p1, p2, k3], "
                     f"got {count}: {distortion!r}"

@@ -21,9 +21,14 @@
 //! depth 0 (invalid). Depth is sampled nearest, so no value is ever interpolated across a depth
 //! edge and an invalid (0) source stays invalid.
 //!
-//! The table is only built for coefficients that do not fold the image: the Jacobian of the
-//! distortion must have a positive determinant at every output pixel, otherwise two output
-//! pixels could show the same scene point and the coefficients cannot describe a real lens.
+//! The table is only built for coefficients that do not fold the image: at every output pixel
+//! the radial factor 1 + k1 r² + k2 r⁴ + k3 r⁶ must be positive (no point is sent through the
+//! centre) and the Jacobian of the distortion must have a positive determinant, otherwise two
+//! output pixels could show the same scene point and the coefficients cannot describe a real
+//! lens.
+//! At least half of the output pixels must have a source inside the stored image (TUM fr1:
+//! about 98 %), so coefficients that push the picture out of frame are refused rather than
+//! producing blank frames.
 
 use nalgebra::Matrix2;
 use rayon::prelude::*;
@@ -64,16 +69,15 @@ impl BrownConrady {
 
     /// Validated constructor from a slice that must hold exactly five coefficients.
     pub fn from_slice(coefficients: &[f64]) -> CoreResult<Self> {
-        let array: [f64; 5] =
-            coefficients
-                .try_into()
-                .map_err(|_| CoreError::InvalidParameter {
-                    what: "distortion".into(),
-                    reason: format!(
-                        "expected 5 coefficients [k1, k2, p1, p2, k3], got {}",
-                        coefficients.len()
-                    ),
-                })?;
+        let array: [f64; 5] = coefficients
+            .try_into()
+            .map_err(|_| CoreError::InvalidParameter {
+                what: "distortion".into(),
+                reason: format!(
+                    "expected 5 coefficients [k1, k2, p1, p2, k3], got {}",
+                    coefficients.len()
+                ),
+            })?;
         Self::new(array)
     }
 
@@ -85,6 +89,12 @@ impl BrownConrady {
     /// True when every coefficient is zero (the model is the identity).
     pub fn is_identity(&self) -> bool {
         self.coefficients().iter().all(|&c| c == 0.0)
+    }
+
+    /// The radial factor 1 + k1 r² + k2 r⁴ + k3 r⁶ at (x, y).
+    pub fn radial_factor(&self, x: f64, y: f64) -> f64 {
+        let r2 = x * x + y * y;
+        1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
     }
 
     /// Distorted normalised coordinates of undistorted normalised coordinates (x, y).
@@ -194,24 +204,35 @@ impl UndistortMap {
         let mut source_x = vec![0f32; pixels];
         let mut source_y = vec![0f32; pixels];
         let cam = *camera;
-        source_x
+        // Rows in parallel; the first failing row in row-major order is reported, so the
+        // message does not depend on thread scheduling.
+        let rows: Vec<CoreResult<()>> = source_x
             .par_chunks_mut(width)
             .zip(source_y.par_chunks_mut(width))
             .enumerate()
-            .try_for_each(|(v, (row_x, row_y))| -> CoreResult<()> {
+            .map(|(v, (row_x, row_y))| -> CoreResult<()> {
                 let y = (v as f64 - cam.cy) / cam.fy;
                 for (u, (sx, sy)) in row_x.iter_mut().zip(row_y.iter_mut()).enumerate() {
                     let x = (u as f64 - cam.cx) / cam.fx;
                     let (xd, yd) = distortion.distort(x, y);
                     let (su, sv) = (cam.fx * xd + cam.cx, cam.fy * yd + cam.cy);
                     let det = distortion.distort_jacobian(x, y).determinant();
-                    if !(su.is_finite() && sv.is_finite() && det > 0.0) {
+                    let radial = distortion.radial_factor(x, y);
+                    let problem = if !(su.is_finite() && sv.is_finite()) {
+                        Some("non-finite source".to_string())
+                    } else if !(radial > 0.0) {
+                        Some(format!("radial factor {radial:.3e} <= 0"))
+                    } else if !(det > 0.0) {
+                        Some(format!("Jacobian determinant {det:.3e} <= 0"))
+                    } else {
+                        None
+                    };
+                    if let Some(problem) = problem {
                         return Err(CoreError::InvalidParameter {
                             what: "distortion".into(),
                             reason: format!(
                                 "coefficients {:?} fold the image at pixel ({u}, {v}) \
-                                 (Jacobian determinant {det:.3e}); they cannot describe this \
-                                 {}x{} camera",
+                                 ({problem}); they cannot describe this {}x{} camera",
                                 distortion.coefficients(),
                                 cam.width,
                                 cam.height
@@ -222,8 +243,24 @@ impl UndistortMap {
                     *sy = sv as f32;
                 }
                 Ok(())
-            })?;
+            })
+            .collect();
+        rows.into_iter().collect::<CoreResult<Vec<()>>>()?;
         let (bilinear, nearest) = taps(&source_x, &source_y, width, height);
+        let covered = nearest.iter().filter(|&&i| i != OUTSIDE).count();
+        if covered * 2 < pixels {
+            return Err(CoreError::InvalidParameter {
+                what: "distortion".into(),
+                reason: format!(
+                    "coefficients {:?} leave {:.0} % of the undistorted {}x{} image without a \
+                     source pixel (at most 50 % allowed); they cannot describe this camera",
+                    distortion.coefficients(),
+                    100.0 * (pixels - covered) as f64 / pixels as f64,
+                    cam.width,
+                    cam.height
+                ),
+            });
+        }
         Ok(Self {
             camera: cam,
             distortion,
@@ -293,7 +330,8 @@ impl UndistortMap {
                     let (wx, wy) = (tap.weight_x, tap.weight_y);
                     for (c, value) in pixel.iter_mut().enumerate() {
                         let i = i00 + c;
-                        let top = f32::from(image[i]) * (1.0 - wx) + f32::from(image[i + step_x]) * wx;
+                        let top =
+                            f32::from(image[i]) * (1.0 - wx) + f32::from(image[i + step_x]) * wx;
                         let bottom = f32::from(image[i + step_y]) * (1.0 - wx)
                             + f32::from(image[i + step_y + step_x]) * wx;
                         let v = top * (1.0 - wy) + bottom * wy;
@@ -410,8 +448,8 @@ mod tests {
     #[test]
     fn zero_coefficients_are_the_identity() {
         let cam = fr1_camera(64, 48);
-        let map = UndistortMap::new(&cam, BrownConrady::new([0.0; 5]).expect("finite"))
-            .expect("table");
+        let map =
+            UndistortMap::new(&cam, BrownConrady::new([0.0; 5]).expect("finite")).expect("table");
         let (sx, sy) = map.source_coordinates();
         for v in 0..48usize {
             for u in 0..64usize {
@@ -432,8 +470,11 @@ mod tests {
         // With only k1 the source of output pixel (u, v) is c + f (1 + k1 r²) (x, y).
         let cam = PinholeCamera::new(100.0, 110.0, 40.0, 30.0, 80, 60).expect("camera");
         let k1 = -0.2;
-        let map = UndistortMap::new(&cam, BrownConrady::new([k1, 0.0, 0.0, 0.0, 0.0]).expect("ok"))
-            .expect("table");
+        let map = UndistortMap::new(
+            &cam,
+            BrownConrady::new([k1, 0.0, 0.0, 0.0, 0.0]).expect("ok"),
+        )
+        .expect("table");
         let (sx, sy) = map.source_coordinates();
         for (u, v) in [(0usize, 0usize), (79, 59), (40, 30), (10, 50), (70, 5)] {
             let x = (u as f64 - 40.0) / 100.0;
@@ -526,7 +567,9 @@ mod tests {
         let map = UndistortMap::new(&cam, BrownConrady::new(FR1).expect("ok")).expect("table");
         // Every input depth is unique, so each output identifies its source pixel.
         let mut depth: Vec<f32> = (0..w * h).map(|i| 1.0 + i as f32 * 1e-3).collect();
-        depth[(20 * w)..(20 * w + w)].iter_mut().for_each(|d| *d = 0.0);
+        depth[(20 * w)..(20 * w + w)]
+            .iter_mut()
+            .for_each(|d| *d = 0.0);
         let out = map.remap_depth(&depth).expect("depth");
         let (sx, sy) = map.source_coordinates();
         for i in 0..w * h {
@@ -558,27 +601,53 @@ mod tests {
         assert!(err.to_string().contains("fold the image"), "{err}");
         let huge = BrownConrady::new([1e300, 1e300, 0.0, 0.0, 1e300]).expect("finite");
         assert!(UndistortMap::new(&cam, huge).is_err());
+        // Monotone but pushing nearly every pixel out of frame: refused, not blank frames.
+        let out_of_frame = BrownConrady::new([1e30, 0.0, 0.0, 0.0, 1e30]).expect("finite");
+        let err = UndistortMap::new(&cam, out_of_frame).expect_err("coverage");
+        assert!(err.to_string().contains("without a source pixel"), "{err}");
+        // The reported fold pixel is the first in row-major order, whatever the threads do.
+        let first = UndistortMap::new(&cam, folding)
+            .expect_err("fold")
+            .to_string();
+        assert!(first.contains("at pixel (0, 0)"), "{first}");
         let map = UndistortMap::new(&fr1_camera(64, 48), BrownConrady::new(FR1).expect("ok"))
             .expect("table");
         let err = map.remap_colour(&[0u8; 10], 3).expect_err("size");
-        assert!(err.to_string().contains("colour image: expected 9216 values"), "{err}");
+        assert!(
+            err.to_string()
+                .contains("colour image: expected 9216 values"),
+            "{err}"
+        );
         let mut depth = vec![1.0f32; 64 * 48];
         depth[65] = f32::NAN;
         let err = map.remap_depth(&depth).expect_err("nan depth");
         assert_eq!(err.to_string(), "depth image: non-finite value at index 65");
         depth[65] = -1.0;
         let err = map.remap_depth(&depth).expect_err("negative depth");
-        assert!(err.to_string().contains("negative depth -1 at pixel (1, 1)"), "{err}");
+        assert!(
+            err.to_string()
+                .contains("negative depth -1 at pixel (1, 1)"),
+            "{err}"
+        );
         assert!(map.remap_colour(&[], 0).is_err());
         assert!(map.remap_labels(&[0u16; 3]).is_err());
     }
 
     #[test]
-    fn undistort_reports_non_convergence() {
-        let model = BrownConrady::new([-5.0, 0.0, 0.0, 0.0, 0.0]).expect("finite");
-        // r (1 − 5 r²) peaks at r ≈ 0.258 with value ≈ 0.172: a distorted radius of 0.5 has no
-        // undistorted preimage.
-        assert!(model.undistort(0.5, 0.0).is_err());
+    fn undistort_reports_a_stationary_start_instead_of_looping() {
+        // k1 = −1/3: r (1 − r²/3) is stationary at r = 1, where Newton starts for x_d = 1; the
+        // step is singular (or overflows), which is reported.
+        let model = BrownConrady::new([-1.0 / 3.0, 0.0, 0.0, 0.0, 0.0]).expect("finite");
+        let err = model.undistort(1.0, 0.0).expect_err("stationary");
+        assert!(
+            err.to_string().contains("cannot be inverted at (1, 0)"),
+            "{err}"
+        );
         assert!(model.undistort(f64::NAN, 0.0).is_err());
+        // A regular point still inverts.
+        let (x, y) = model.undistort(0.3, -0.1).expect("regular");
+        let (xd, yd) = model.distort(x, y);
+        assert_relative_eq!(xd, 0.3, epsilon = 1e-12);
+        assert_relative_eq!(yd, -0.1, epsilon = 1e-12);
     }
 }
