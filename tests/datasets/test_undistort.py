@@ -162,6 +162,6 @@ def test_fr1_track_ate_close_to_the_undistorted_original(fr1_pair, tmp_path):
     original, distorted = fr1_pair
     base = _track(original, tmp_path / "original.txt")
     undistorted = _track(distorted, tmp_path / "distorted.txt")
-    # 30 frames of a static scene track to a few millimetres; the 10 % rule of the issue is
-    # checked on full-length sequences in benches/undistort_ate.py. Here: within 10 % or 1 mm.
-    assert undistorted <= max(1.10 * base, base + 1e-3), (base, undistorted)
+    # The issue's rule: within 10 % of the undistorted original (measured here: 0.348 cm
+    # original, 0.309 cm distorted + undistorted). Full length: benches/undistort_ate.py.
+    assert undistorted <= 1.10 * base, (base, undistorted)

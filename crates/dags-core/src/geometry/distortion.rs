@@ -220,9 +220,9 @@ impl UndistortMap {
                     let radial = distortion.radial_factor(x, y);
                     let problem = if !(su.is_finite() && sv.is_finite()) {
                         Some("non-finite source".to_string())
-                    } else if !(radial > 0.0) {
+                    } else if radial.is_nan() || radial <= 0.0 {
                         Some(format!("radial factor {radial:.3e} <= 0"))
-                    } else if !(det > 0.0) {
+                    } else if det.is_nan() || det <= 0.0 {
                         Some(format!("Jacobian determinant {det:.3e} <= 0"))
                     } else {
                         None
@@ -584,7 +584,7 @@ mod tests {
             assert_eq!(out[i], depth[ny * w + nx], "pixel {i}");
         }
         // Outputs sourced from the zero row are zero, and no value is a blend.
-        assert!(out.iter().any(|&d| d == 0.0));
+        assert!(out.contains(&0.0));
         assert!(out.iter().all(|d| *d == 0.0 || depth.contains(d)));
     }
 
