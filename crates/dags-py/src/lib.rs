@@ -12,6 +12,7 @@ mod geometry;
 mod mp;
 mod raster;
 mod tracking;
+mod undistort;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -21,5 +22,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     mp::register(m)?;
     raster::register(m)?;
     tracking::register(m)?;
+    undistort::register(m)?;
     Ok(())
 }
