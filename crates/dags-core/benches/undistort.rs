@@ -2,6 +2,8 @@
 //! calibration: building the table (once per sequence), and remapping one colour frame
 //! (bilinear, RGB) and one depth frame (nearest).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Benchmark binary: a failed set-up aborts it.
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use dags_core::geometry::camera::PinholeCamera;
 use dags_core::geometry::distortion::{BrownConrady, UndistortMap};
