@@ -8,6 +8,7 @@ dictionary by stamp): the real fr2/desk and fr3/walking_static ground truths rep
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Tuple, Union
 
@@ -38,7 +39,7 @@ def read_trajectory(path: PathLike) -> Tuple[np.ndarray, np.ndarray]:
                 f"got {len(fields)}"
             )
         row = [parse_float(path, line, f, name) for f, name in zip(fields, _FIELDS)]
-        if np.linalg.norm(row[4:]) < 1e-6:
+        if math.hypot(*row[4:]) < 1e-6:  # hypot scales: no overflow for huge components
             raise DatasetError(f"{path}:{line}: quaternion has zero length")
         stamps.append(row[0])
         values.append(row[1:])
