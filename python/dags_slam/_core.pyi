@@ -6,29 +6,47 @@ import numpy.typing as npt
 __version__: str
 
 def so3_exp(phi: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """Rotation matrix (3, 3) exp(phi) of a rotation vector phi (3,)."""
+    """Rotation matrix (3, 3) exp(phi) of a rotation vector phi (3,), any finite phi.
+
+    ValueError (naming ``phi``) on NaN/Inf or a wrong shape; TypeError on a non-float64 array.
+    """
 
 def so3_log(rotation: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """Rotation vector (3,) log(R), with norm in [0, pi], of a rotation matrix (3, 3)."""
+    """Rotation vector (3,) log(R), with norm in [0, pi] (theta = pi included), of a rotation
+    matrix (3, 3).
+
+    ``rotation`` must be finite with max |R^T R - I| <= 1e-4 and |det R - 1| <= 1e-4
+    (``dags_core::geometry::ROTATION_TOLERANCE``); otherwise ValueError naming ``rotation`` and
+    the failed property (a reflection such as -I reports its determinant). No iterative fit.
+    """
 
 def se3_exp(xi: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """Transform (4, 4) exp(xi) of a twist xi = (rho, phi) (6,), translation first."""
+    """Transform (4, 4) exp(xi) of a twist xi = (rho, phi) (6,), translation first.
+
+    ValueError naming ``xi`` on NaN/Inf or when the translation overflows float64.
+    """
 
 def se3_log(transform: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """Twist (6,) log(T), translation first, of a rigid transform (4, 4)."""
+    """Twist (6,) log(T), translation first, of a rigid transform (4, 4).
+
+    ``transform`` is validated like ``so3_log``'s rotation, with last row [0, 0, 0, 1]; errors
+    name ``transform``.
+    """
 
 def umeyama(
     src: npt.NDArray[np.float64], dst: npt.NDArray[np.float64], with_scale: bool = False
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float]:
     """Least-squares (R, t, s) with dst ~ s R src + t; src, dst are (N, 3), N >= 3.
 
-    Raises ValueError on mismatched shapes, NaN/Inf, coincident or collinear points.
+    Raises ValueError on mismatched shapes, NaN/Inf, |coordinates| > 1e150, coincident or
+    collinear points; TypeError on non-float64 arrays.
     """
 
 def project_points(
     points_camera: npt.NDArray[np.float64], fx: float, fy: float, cx: float, cy: float
 ) -> npt.NDArray[np.float64]:
-    """Pixels (N, 2) of camera-frame points (N, 3); NaN rows for points with z <= 0."""
+    """Pixels (N, 2) of camera-frame points (N, 3); NaN rows for points with z <= 0 or whose
+    pixel position overflows float64. ValueError on NaN/Inf points or invalid intrinsics."""
 
 def backproject_depth(
     depth: npt.NDArray[np.float32],
@@ -39,7 +57,8 @@ def backproject_depth(
     min_depth: float = 0.0,
     max_depth: float = ...,
 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]]:
-    """Camera-frame points (N, 3) and flat pixel indices (N,) of valid depths (H, W) in metres."""
+    """Camera-frame points (N, 3) and flat pixel indices (N,) of valid depths (H, W) in metres
+    (0 or NaN = missing). ``min_depth`` must be finite and >= 0, ``max_depth`` >= min_depth."""
 
 # --- tracking ---------------------------------------------------------------------------------
 
@@ -71,6 +90,10 @@ class Tracker:
     ) -> dict[str, object]:
         """Track one frame (rgb (H, W, 3), depth (H, W) metres, prior (H, W) in [0, 1]).
 
+        Wrong dtypes raise TypeError naming the argument and the expected dtype (rgb uint8,
+        depth and motion_prior float32); a negative depth or a prior outside [0, 1] raises
+        ValueError naming it, its flat index and value.
+
         Returns timestamp, camera_from_world / world_from_camera (4, 4), state
         ('initialised' | 'tracking' | 'recovered' | 'relocalised' | 'lost'), is_keyframe,
         n_features, n_projected, n_matches, n_inliers, inlier_support (sum of 1 - MP over the
@@ -96,7 +119,8 @@ class Tracker:
 def fundamental_from_pose(
     fx: float, fy: float, cx: float, cy: float, camera2_from_camera1: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.float64]:
-    """F = K^-T [t]x R K^-1 (3, 3) for (R, t) = camera2_from_camera1 (4, 4)."""
+    """F = K^-T [t]x R K^-1 (3, 3) for (R, t) = camera2_from_camera1 (4, 4), validated like
+    ``se3_log``'s transform (errors name ``camera2_from_camera1``)."""
 
 def fundamental_ransac(
     uv1: npt.NDArray[np.float64],
@@ -105,7 +129,10 @@ def fundamental_ransac(
     iterations: int = 200,
     seed: int = 0,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]] | None:
-    """RANSAC normalised 8-point F (unit norm) and inlier mask, or None with < 8 matches."""
+    """RANSAC normalised 8-point F (unit norm) and inlier mask, or None with < 8 matches.
+
+    ``iterations`` >= 1 and ``seed`` >= 0 (ValueError naming them otherwise).
+    """
 
 def epipolar_verify(
     fx: float,
@@ -177,7 +204,8 @@ class MpEngine:
         visible, observed, visible_dynamic, flip_ratio, feature_mp."""
     def __len__(self) -> int: ...
     def extend(self, n: int, motion_prob: float) -> None:
-        """Appends n Gaussians with the given M."""
+        """Appends n >= 0 Gaussians with M = motion_prob in [0, 1] (ValueError naming the
+        argument otherwise; nothing is appended)."""
     def retain(self, keep: npt.NDArray[np.bool_]) -> None:
         """Keeps the Gaussians where keep is True."""
     motion_prob: npt.NDArray[np.float32]
@@ -197,7 +225,11 @@ class MpScheduler:
 
     def __init__(self, config: MpConfig) -> None: ...
     def decide(self, keyframe: int, u_bar: float | None, r_t: float) -> dict[str, Any]:
-        """Decision dict: keyframe, score, u_bar, r_t, keyframes_since_refresh, segment, reason."""
+        """Decision dict: keyframe, score, u_bar, r_t, keyframes_since_refresh, segment, reason.
+
+        ``u_bar`` (or None) and ``r_t`` must lie in [0, 1] and ``keyframe`` >= 0: ValueError
+        naming the argument otherwise, and nothing is recorded.
+        """
     @property
     def calls(self) -> int: ...
     def decisions(self) -> list[dict[str, Any]]: ...
@@ -209,7 +241,9 @@ def raster_render(
     backend: str = "auto",
 ) -> dict[str, npt.NDArray[np.float32]]:
     """Render float32 Gaussians; keys color (H,W,3), depth, alpha, static_weight (H,W),
-    gaussian_weight (N,). Use dags_slam.raster.render, which converts dtypes."""
+    gaussian_weight (N,). Use dags_slam.raster.render, which converts dtypes. Input bounds
+    (ValueError naming the field and Gaussian index beyond them): log_scales <= 20,
+    |means|, |sh| <= 1e15, |fx|, |fy|, |cx|, |cy| <= 1e8, camera translation <= 1e15 m."""
 
 def raster_render_backward(
     gaussians: dict[str, npt.NDArray[np.float32]],
@@ -218,7 +252,7 @@ def raster_render_backward(
     backend: str = "auto",
 ) -> dict[str, npt.NDArray[np.float32]]:
     """Parameter gradients (keyed like gaussians, plus means2d (N,2) and pose (6,)) given
-    output gradients color/depth/alpha (missing = zero)."""
+    output gradients color/depth/alpha (missing = zero, |value| <= 1e10 else ValueError)."""
 
 def raster_backend_name(backend: str = "auto") -> str:
     """The backend a choice resolves to: "cpu" or "wgpu"."""

@@ -29,6 +29,15 @@ pub enum CoreError {
     /// An invalid parameter value (camera intrinsics, config field...).
     #[error("invalid {what}: {reason}")]
     InvalidParameter { what: String, reason: String },
+    /// An entry of an input array lies outside its valid range (negative depth, a probability
+    /// outside [0, 1]...). `expected` says what is valid.
+    #[error("{what}[{index}] = {value}: {expected}")]
+    OutOfRange {
+        what: String,
+        index: usize,
+        value: f64,
+        expected: String,
+    },
     /// A requested compute backend cannot be used (not built in, no adapter...).
     #[error("{backend} backend unavailable: {reason}")]
     BackendUnavailable { backend: String, reason: String },

@@ -1,39 +1,86 @@
 //! Geometry bindings: SO(3)/SE(3) maps, Umeyama alignment, pinhole projection and depth
 //! back-projection.
 
-use dags_core::geometry::{align, camera::PinholeCamera, se3, so3};
-use nalgebra::{Matrix4, Vector3, Vector6};
-use numpy::ndarray::{Array1, Array2};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use dags_core::geometry::{align, camera::PinholeCamera, se3, so3, validate};
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
+use numpy::ndarray::{Array1, Array2, Ix1, Ix2};
+use numpy::{IntoPyArray, PyArray1, PyArray2};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use crate::errors::{shape_error, to_py};
+use crate::errors::{array_arg, float_arg, shape_error, to_py};
 
-fn vec3(name: &str, a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vector3<f64>> {
+/// A finite float64 vector of length `N` from argument `name`.
+fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; N]> {
+    let a = array_arg::<f64, Ix1>(obj, name, &format!("({N},)"))?;
     let v = a.as_array();
-    if v.len() != 3 {
-        return Err(shape_error(name, "(3,)", v.shape()));
+    if v.len() != N {
+        return Err(shape_error(name, &format!("({N},)"), v.shape()));
     }
-    Ok(Vector3::new(v[0], v[1], v[2]))
+    let out: [f64; N] = std::array::from_fn(|i| v[i]);
+    validate::check_finite(name, &out).map_err(to_py)?;
+    Ok(out)
 }
 
-fn mat4(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Matrix4<f64>> {
+/// A float64 (R, C) matrix from argument `name`, row-major (finiteness is checked by the
+/// validators it goes to).
+fn matrix<const R: usize, const C: usize>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+) -> PyResult<nalgebra::SMatrix<f64, R, C>> {
+    let a = array_arg::<f64, Ix2>(obj, name, &format!("({R}, {C})"))?;
     let m = a.as_array();
-    if m.shape() != [4, 4] {
-        return Err(shape_error(name, "(4, 4)", m.shape()));
+    if m.shape() != [R, C] {
+        return Err(shape_error(name, &format!("({R}, {C})"), m.shape()));
     }
-    Ok(Matrix4::from_fn(|r, c| m[[r, c]]))
+    Ok(nalgebra::SMatrix::<f64, R, C>::from_fn(|r, c| m[[r, c]]))
 }
 
-fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector3<f64>>> {
+/// Finite (N, 3) float64 points from argument `name`.
+fn points(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Vector3<f64>>> {
+    let a = array_arg::<f64, Ix2>(obj, name, "(N, 3)")?;
     let m = a.as_array();
     if m.ncols() != 3 {
         return Err(shape_error(name, "(N, 3)", m.shape()));
     }
+    let flat: Vec<f64> = m.iter().copied().collect();
+    validate::check_finite(name, &flat).map_err(to_py)?;
     Ok(m.rows()
         .into_iter()
         .map(|r| Vector3::new(r[0], r[1], r[2]))
         .collect())
+}
+
+/// Intrinsics from four float arguments, validated (positive finite focal lengths, finite
+/// principal point).
+fn intrinsics(
+    fx: &Bound<'_, PyAny>,
+    fy: &Bound<'_, PyAny>,
+    cx: &Bound<'_, PyAny>,
+    cy: &Bound<'_, PyAny>,
+    width: u32,
+    height: u32,
+) -> PyResult<PinholeCamera> {
+    PinholeCamera::new(
+        float_arg(fx, "fx")?,
+        float_arg(fy, "fy")?,
+        float_arg(cx, "cx")?,
+        float_arg(cy, "cy")?,
+        width,
+        height,
+    )
+    .map_err(to_py)
+}
+
+/// `ValueError` when a computed result overflowed f64 (finite but extreme input).
+fn finite_result(name: &str, values: &[f64]) -> PyResult<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{name}: too large, the result overflows float64"
+        )))
+    }
 }
 
 type AlignmentResult<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, f64);
@@ -43,57 +90,47 @@ fn to_array2<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -
     Array2::from_shape_fn((R, C), |(r, c)| m[(r, c)])
 }
 
-/// Rotation matrix exp(φ) of a rotation vector φ (3,).
+/// Rotation matrix exp(φ) of a rotation vector φ (3,), any finite φ.
 #[pyfunction]
-fn so3_exp<'py>(
-    py: Python<'py>,
-    phi: PyReadonlyArray1<'py, f64>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let phi = vec3("phi", &phi)?;
+fn so3_exp<'py>(py: Python<'py>, phi: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let phi = Vector3::from(vector::<3>(phi, "phi")?);
     Ok(to_array2(so3::exp(&phi).matrix()).into_pyarray(py))
 }
 
-/// Rotation vector log(R) of a 3×3 rotation matrix.
+/// Rotation vector log(R) (3,), ‖φ‖ ∈ [0, π], of a 3×3 rotation matrix (validated: finite,
+/// orthonormal and det +1 within `ROTATION_TOLERANCE`).
 #[pyfunction]
 fn so3_log<'py>(
     py: Python<'py>,
-    rotation: PyReadonlyArray2<'py, f64>,
+    rotation: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let m = rotation.as_array();
-    if m.shape() != [3, 3] {
-        return Err(shape_error("rotation", "(3, 3)", m.shape()));
-    }
-    let r = nalgebra::Matrix3::from_fn(|i, j| m[[i, j]]);
-    let rot = nalgebra::Rotation3::from_matrix(&r);
+    let m: Matrix3<f64> = matrix::<3, 3>(rotation, "rotation")?;
+    let rot = validate::rotation_from_matrix("rotation", &m).map_err(to_py)?;
     let phi = so3::log(&rot);
     Ok(Array1::from_vec(phi.iter().copied().collect()).into_pyarray(py))
 }
 
 /// 4×4 transform exp(ξ) of a twist ξ = (ρ, φ) (6,), translation first.
 #[pyfunction]
-fn se3_exp<'py>(
-    py: Python<'py>,
-    xi: PyReadonlyArray1<'py, f64>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let v = xi.as_array();
-    if v.len() != 6 {
-        return Err(shape_error("xi", "(6,)", v.shape()));
-    }
-    let xi = Vector6::from_iterator(v.iter().copied());
-    Ok(to_array2(&se3::exp(&xi).to_homogeneous()).into_pyarray(py))
+fn se3_exp<'py>(py: Python<'py>, xi: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let xi = Vector6::from(vector::<6>(xi, "xi")?);
+    let m = se3::exp(&xi).to_homogeneous();
+    finite_result("xi", m.as_slice())?;
+    Ok(to_array2(&m).into_pyarray(py))
 }
 
-/// Twist log(T) (6,), translation first, of a 4×4 rigid transform.
+/// Twist log(T) (6,), translation first, of a 4×4 rigid transform (validated like
+/// `so3_log`, last row [0, 0, 0, 1]).
 #[pyfunction]
 fn se3_log<'py>(
     py: Python<'py>,
-    transform: PyReadonlyArray2<'py, f64>,
+    transform: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let m = mat4("transform", &transform)?;
-    let r = m.fixed_view::<3, 3>(0, 0).into_owned();
-    let t = m.fixed_view::<3, 1>(0, 3).into_owned();
-    let pose = se3::from_rt(&nalgebra::Rotation3::from_matrix(&r).into_inner(), &t);
-    Ok(Array1::from_vec(se3::log(&pose).iter().copied().collect()).into_pyarray(py))
+    let m: Matrix4<f64> = matrix::<4, 4>(transform, "transform")?;
+    let pose = validate::pose_from_matrix("transform", &m).map_err(to_py)?;
+    let xi = se3::log(&pose);
+    finite_result("transform", xi.as_slice())?;
+    Ok(Array1::from_vec(xi.iter().copied().collect()).into_pyarray(py))
 }
 
 /// Umeyama alignment: returns (R (3,3), t (3,), s) with dst ≈ s R src + t.
@@ -101,12 +138,12 @@ fn se3_log<'py>(
 #[pyo3(signature = (src, dst, with_scale = false))]
 fn umeyama<'py>(
     py: Python<'py>,
-    src: PyReadonlyArray2<'py, f64>,
-    dst: PyReadonlyArray2<'py, f64>,
+    src: &Bound<'py, PyAny>,
+    dst: &Bound<'py, PyAny>,
     with_scale: bool,
 ) -> PyResult<AlignmentResult<'py>> {
-    let src = points("src", &src)?;
-    let dst = points("dst", &dst)?;
+    let src = points(src, "src")?;
+    let dst = points(dst, "dst")?;
     let sim = py
         .detach(|| align::umeyama(&src, &dst, with_scale))
         .map_err(to_py)?;
@@ -117,18 +154,19 @@ fn umeyama<'py>(
     ))
 }
 
-/// Projects camera-frame points (N, 3) to pixels (N, 2); points with z ≤ 0 give NaN.
+/// Projects camera-frame points (N, 3) to pixels (N, 2); points behind the camera (z ≤ 0) or
+/// whose pixel position overflows float64 give NaN rows.
 #[pyfunction]
 fn project_points<'py>(
     py: Python<'py>,
-    points_camera: PyReadonlyArray2<'py, f64>,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
+    points_camera: &Bound<'py, PyAny>,
+    fx: &Bound<'py, PyAny>,
+    fy: &Bound<'py, PyAny>,
+    cx: &Bound<'py, PyAny>,
+    cy: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let pts = points("points_camera", &points_camera)?;
-    let cam = PinholeCamera::new(fx, fy, cx, cy, 1, 1).map_err(to_py)?;
+    let pts = points(points_camera, "points_camera")?;
+    let cam = intrinsics(fx, fy, cx, cy, 1, 1)?;
     let mut out = Array2::from_elem((pts.len(), 2), f64::NAN);
     for (i, p) in pts.iter().enumerate() {
         if let Some(uv) = cam.project(p) {
@@ -140,26 +178,35 @@ fn project_points<'py>(
 }
 
 /// Back-projects a depth image (H, W) float32 metres to camera-frame points (N, 3) float32 and
-/// their flat pixel indices (N,), keeping depths in [min_depth, max_depth].
+/// their flat pixel indices (N,), keeping depths in [min_depth, max_depth] (0 or NaN = missing).
 #[pyfunction]
-#[pyo3(signature = (depth, fx, fy, cx, cy, min_depth = 0.0, max_depth = f32::INFINITY))]
+#[pyo3(signature = (depth, fx, fy, cx, cy, min_depth = 0.0, max_depth = f64::INFINITY))]
 #[allow(clippy::too_many_arguments)]
 fn backproject_depth<'py>(
     py: Python<'py>,
-    depth: PyReadonlyArray2<'py, f32>,
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    min_depth: f32,
-    max_depth: f32,
+    depth: &Bound<'py, PyAny>,
+    fx: &Bound<'py, PyAny>,
+    fy: &Bound<'py, PyAny>,
+    cx: &Bound<'py, PyAny>,
+    cy: &Bound<'py, PyAny>,
+    min_depth: f64,
+    max_depth: f64,
 ) -> PyResult<CloudResult<'py>> {
+    let depth = array_arg::<f32, Ix2>(depth, "depth", "(H, W)")?;
     let d = depth.as_array();
     let (h, w) = (d.nrows(), d.ncols());
-    let cam = PinholeCamera::new(fx, fy, cx, cy, w as u32, h as u32).map_err(to_py)?;
+    let size = |n: usize, what: &str| {
+        u32::try_from(n)
+            .ok()
+            .filter(|&v| v > 0)
+            .ok_or_else(|| shape_error("depth", &format!("(H, W) with {what} in 1..=2^32-1"), d.shape()))
+    };
+    let (w32, h32) = (size(w, "W")?, size(h, "H")?);
+    let cam = intrinsics(fx, fy, cx, cy, w32, h32)?;
     let flat: Vec<f32> = d.iter().copied().collect();
+    let (lo, hi) = (min_depth as f32, max_depth as f32);
     let pts = py
-        .detach(|| cam.backproject_depth(&flat, min_depth, max_depth))
+        .detach(|| cam.backproject_depth(&flat, lo, hi))
         .map_err(to_py)?;
     let mut xyz = Array2::zeros((pts.len(), 3));
     let mut idx = Array1::zeros(pts.len());

@@ -6,13 +6,14 @@ use dags_core::mp::{
     self, FeatureObservation, GaussianViews, InstanceInfo, InstancePrior, KeyframeInput, MpConfig,
     MpState, MpWorkspace, Scheduler,
 };
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::ndarray::{Ix1, Ix2};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyKeyError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use serde_norway::Value;
 
-use crate::errors::{shape_error, to_py};
+use crate::errors::{array_arg, optional_array_arg, shape_error, to_py, u32_arg, usize_arg};
 
 /// Configuration of the MP engine and scheduler (SPEC defaults; `configs/mp.yaml`).
 #[pyclass(name = "MpConfig", module = "dags_slam._core", from_py_object)]
@@ -180,7 +181,8 @@ pub struct PyMpEngine {
     workspace: MpWorkspace,
 }
 
-fn f32_pairs(name: &str, a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<[f32; 2]>> {
+fn f32_pairs(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f32; 2]>> {
+    let a: PyReadonlyArray2<'_, f32> = array_arg::<f32, Ix2>(obj, name, "(N, 2)")?;
     let v = a.as_array();
     if v.ncols() != 2 {
         return Err(shape_error(name, "(N, 2)", v.shape()));
@@ -192,13 +194,14 @@ fn f32_pairs(name: &str, a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<[f32; 2]
 impl PyMpEngine {
     /// State for `num_gaussians` Gaussians at M = `temporal.initial_motion_prob`.
     #[new]
-    fn new(config: PyMpConfig, num_gaussians: usize) -> Self {
-        let state = MpState::new(num_gaussians, config.inner.temporal.initial_motion_prob);
-        Self {
+    fn new(config: PyMpConfig, num_gaussians: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let n = usize_arg(num_gaussians, "num_gaussians", 0)?;
+        let state = MpState::new(n, config.inner.temporal.initial_motion_prob).map_err(to_py)?;
+        Ok(Self {
             config: config.inner,
             state,
             workspace: MpWorkspace::new(),
-        }
+        })
     }
 
     /// One keyframe's MP update. `gaussian_uv` (N, 2) float32 level-0 pixels, `visible` (N,)
@@ -213,20 +216,30 @@ impl PyMpEngine {
     fn update<'py>(
         &mut self,
         py: Python<'py>,
-        gaussian_uv: PyReadonlyArray2<'py, f32>,
-        visible: PyReadonlyArray1<'py, bool>,
-        feature_uv: PyReadonlyArray2<'py, f32>,
-        feature_level: PyReadonlyArray1<'py, u8>,
-        feature_error: PyReadonlyArray1<'py, f32>,
-        image_width: usize,
-        image_height: usize,
-        instance_ids: Option<PyReadonlyArray2<'py, u16>>,
+        gaussian_uv: &Bound<'py, PyAny>,
+        visible: &Bound<'py, PyAny>,
+        feature_uv: &Bound<'py, PyAny>,
+        feature_level: &Bound<'py, PyAny>,
+        feature_error: &Bound<'py, PyAny>,
+        image_width: &Bound<'py, PyAny>,
+        image_height: &Bound<'py, PyAny>,
+        instance_ids: Option<&Bound<'py, PyAny>>,
         instances: Option<std::collections::BTreeMap<u16, (i32, f32)>>,
         prior_refreshed: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let uv = f32_pairs("gaussian_uv", &gaussian_uv)?;
+        let image_width = usize_arg(image_width, "image_width", 1)?;
+        let image_height = usize_arg(image_height, "image_height", 1)?;
+        let uv = f32_pairs("gaussian_uv", gaussian_uv)?;
+        let visible = array_arg::<bool, Ix1>(visible, "visible", "(N,)")?;
         let visible: Vec<bool> = visible.as_array().iter().copied().collect();
-        let fuv = f32_pairs("feature_uv", &feature_uv)?;
+        let fuv = f32_pairs("feature_uv", feature_uv)?;
+        let feature_level = array_arg::<u8, Ix1>(feature_level, "feature_level", "(F,)")?;
+        let feature_error = array_arg::<f32, Ix1>(feature_error, "feature_error", "(F,)")?;
+        let instance_ids = optional_array_arg::<u16, Ix2>(
+            instance_ids,
+            "instance_ids",
+            &format!("({image_height}, {image_width})"),
+        )?;
         let levels = feature_level.as_array();
         let errors = feature_error.as_array();
         if levels.len() != fuv.len() || errors.len() != fuv.len() {
@@ -321,13 +334,21 @@ impl PyMpEngine {
         self.state.len()
     }
 
-    /// Appends `n` Gaussians with M = `motion_prob` (mapping densified).
-    fn extend(&mut self, n: usize, motion_prob: f32) {
-        self.state.extend(n, motion_prob);
+    /// Appends `n` Gaussians with M = `motion_prob` in [0, 1] (mapping densified).
+    fn extend(&mut self, n: &Bound<'_, PyAny>, motion_prob: f64) -> PyResult<()> {
+        let n = usize_arg(n, "n", 0)?;
+        if !(0.0..=1.0).contains(&motion_prob) {
+            // Checked in f64 too: a value that rounds into [0, 1] as f32 is still refused.
+            return Err(PyValueError::new_err(format!(
+                "invalid motion_prob: a probability must lie in [0, 1], got {motion_prob}"
+            )));
+        }
+        self.state.extend(n, motion_prob as f32).map_err(to_py)
     }
 
     /// Keeps the Gaussians where `keep` (N,) bool is true (mapping pruned).
-    fn retain(&mut self, keep: PyReadonlyArray1<'_, bool>) -> PyResult<()> {
+    fn retain(&mut self, keep: &Bound<'_, PyAny>) -> PyResult<()> {
+        let keep = array_arg::<bool, Ix1>(keep, "keep", "(N,)")?;
         let keep: Vec<bool> = keep.as_array().iter().copied().collect();
         self.state.retain(&keep).map_err(to_py)
     }
@@ -340,7 +361,8 @@ impl PyMpEngine {
 
     /// Replaces M; values must lie in [0, 1].
     #[setter]
-    fn set_motion_prob(&mut self, values: PyReadonlyArray1<'_, f32>) -> PyResult<()> {
+    fn set_motion_prob(&mut self, values: &Bound<'_, PyAny>) -> PyResult<()> {
+        let values = array_arg::<f32, Ix1>(values, "motion_prob", "(N,)")?;
         let v = values.as_array();
         if v.len() != self.state.len() {
             return Err(shape_error(
@@ -427,11 +449,15 @@ impl PyMpScheduler {
     fn decide<'py>(
         &mut self,
         py: Python<'py>,
-        keyframe: u32,
-        u_bar: Option<f32>,
-        r_t: f32,
+        keyframe: &Bound<'py, PyAny>,
+        u_bar: Option<f64>,
+        r_t: f64,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let d = self.inner.decide(keyframe, u_bar, r_t);
+        let keyframe = u32_arg(keyframe, "keyframe", 0)?;
+        let d = self
+            .inner
+            .decide(keyframe, u_bar.map(|u| u as f32), r_t as f32)
+            .map_err(to_py)?;
         decision_dict(py, &d)
     }
 

@@ -7,13 +7,13 @@
 use std::collections::HashMap;
 use std::sync::{Mutex, OnceLock};
 
-use dags_core::geometry::{camera::PinholeCamera, se3};
+use dags_core::geometry::{camera::PinholeCamera, validate};
 use dags_core::raster::{
     create_rasterizer, BackendChoice, Gaussians, OutputGrads, ParamGrads, Rasterizer, RenderCamera,
     RenderOptions, RenderOutput,
 };
 use dags_core::CoreError;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Matrix4;
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{IntoPyArray, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -217,24 +217,9 @@ fn camera_from_dict(d: &Bound<'_, PyDict>) -> PyResult<RenderCamera> {
         "(4, 4)",
     )?;
     let a = m.as_array();
-    let get = |r: usize, c: usize| a[[r, c]];
-    if a.iter().any(|v| !v.is_finite()) {
-        return Err(value_error(
-            "camera['world_from_camera']: non-finite value".into(),
-        ));
-    }
-    let r = Matrix3::from_fn(get);
-    let t = Vector3::new(get(0, 3), get(1, 3), get(2, 3));
-    let orth = (r.transpose() * r - Matrix3::identity()).abs().max();
-    let bottom = [get(3, 0), get(3, 1), get(3, 2), get(3, 3)];
-    if orth > 1e-4 || r.determinant() < 0.0 || bottom != [0.0, 0.0, 0.0, 1.0] {
-        return Err(value_error(
-            "camera['world_from_camera']: not a rigid transform (rotation must be orthonormal \
-             with det +1, last row [0, 0, 0, 1])"
-                .into(),
-        ));
-    }
-    let world_from_camera = se3::from_rt(&r, &t);
+    let matrix = Matrix4::from_fn(|r, c| a[[r, c]]);
+    let world_from_camera =
+        validate::pose_from_matrix("camera['world_from_camera']", &matrix).map_err(to_py)?;
     Ok(RenderCamera::from_world_from_camera(k, &world_from_camera))
 }
 

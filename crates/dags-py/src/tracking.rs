@@ -11,16 +11,15 @@ use dags_core::tracking::epipolar::{
 };
 use dags_core::tracking::{FrameInput, Tracker, TrackingConfig};
 use nalgebra::{Matrix3, Matrix4, Vector2};
-use numpy::ndarray::{Array1, Array2};
+use numpy::ndarray::{Array1, Array2, Ix2, Ix3};
 use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
-    PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::errors::{shape_error, to_py};
+use crate::errors::{array_arg, optional_array_arg, shape_error, to_py, u32_arg, u64_arg, usize_arg};
 
 fn pose_to_array(pose: &Pose) -> Array2<f64> {
     let m = pose.to_homogeneous();
@@ -33,18 +32,7 @@ fn pose_from_array(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Pose> 
         return Err(shape_error(name, "(4, 4)", m.shape()));
     }
     let m = Matrix4::from_fn(|r, c| m[[r, c]]);
-    if !m.iter().all(|v| v.is_finite()) {
-        return Err(PyValueError::new_err(format!("{name}: non-finite entries")));
-    }
-    let r = m.fixed_view::<3, 3>(0, 0).into_owned();
-    let rot = nalgebra::Rotation3::from_matrix(&r);
-    if (rot.matrix() - r).norm() > 1e-6 {
-        return Err(PyValueError::new_err(format!(
-            "{name}: the 3x3 block is not a rotation"
-        )));
-    }
-    let t = m.fixed_view::<3, 1>(0, 3).into_owned();
-    Ok(dags_core::geometry::se3::from_rt(rot.matrix(), &t))
+    dags_core::geometry::validate::pose_from_matrix(name, &m).map_err(to_py)
 }
 
 fn uv_rows(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector2<f64>>> {
@@ -82,10 +70,11 @@ impl PyTracker {
         fy: f64,
         cx: f64,
         cy: f64,
-        width: u32,
-        height: u32,
+        width: &Bound<'_, PyAny>,
+        height: &Bound<'_, PyAny>,
         config: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let (width, height) = (u32_arg(width, "width", 1)?, u32_arg(height, "height", 1)?);
         let cam = camera(fx, fy, cx, cy, width, height)?;
         let mut cfg = TrackingConfig::default();
         if let Some(d) = config {
@@ -124,11 +113,15 @@ impl PyTracker {
         &mut self,
         py: Python<'py>,
         timestamp: f64,
-        rgb: PyReadonlyArray3<'py, u8>,
-        depth: PyReadonlyArray2<'py, f32>,
-        motion_prior: Option<PyReadonlyArray2<'py, f32>>,
+        rgb: &Bound<'py, PyAny>,
+        depth: &Bound<'py, PyAny>,
+        motion_prior: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (w, h) = (self.width, self.height);
+        let rgb = array_arg::<u8, Ix3>(rgb, "rgb", &format!("({h}, {w}, 3)"))?;
+        let depth = array_arg::<f32, Ix2>(depth, "depth", &format!("({h}, {w})"))?;
+        let motion_prior =
+            optional_array_arg::<f32, Ix2>(motion_prior, "motion_prior", &format!("({h}, {w})"))?;
         if rgb.shape() != [h, w, 3] {
             return Err(shape_error("rgb", &format!("({h}, {w}, 3)"), rgb.shape()));
         }
@@ -274,15 +267,18 @@ type RansacF<'py> = Option<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>
 
 /// RANSAC 8-point F from matches uv1, uv2 (N, 2): (F (3, 3), inliers (N,)) or None.
 #[pyfunction]
-#[pyo3(signature = (uv1, uv2, threshold_px = 1.0, iterations = 200, seed = 0))]
+#[pyo3(signature = (uv1, uv2, threshold_px = 1.0, iterations = None, seed = None))]
 fn fundamental_ransac<'py>(
     py: Python<'py>,
     uv1: PyReadonlyArray2<'py, f64>,
     uv2: PyReadonlyArray2<'py, f64>,
     threshold_px: f64,
-    iterations: usize,
-    seed: u64,
+    iterations: Option<&Bound<'py, PyAny>>,
+    seed: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<RansacF<'py>> {
+    // Defaults 200 and 0 (taken as objects so that a negative value is a named ValueError).
+    let iterations = iterations.map_or(Ok(200), |v| usize_arg(v, "iterations", 1))?;
+    let seed = seed.map_or(Ok(0), |v| u64_arg(v, "seed"))?;
     let p1 = uv_rows("uv1", &uv1)?;
     let p2 = uv_rows("uv2", &uv2)?;
     let cfg = EpipolarConfig {

@@ -47,6 +47,7 @@ impl GpuContext {
 
     /// Opens the adapter with explicit options.
     pub fn with_options(options: ContextOptions) -> WgpuResult<Arc<Self>> {
+        ensure_runtime_dir();
         let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
         descriptor.backends = wgpu::Backends::VULKAN;
         let instance = wgpu::Instance::new(descriptor);
@@ -139,6 +140,51 @@ impl GpuContext {
                 stage: "device poll".into(),
                 message: e.to_string(),
             })
+    }
+}
+
+/// Points `XDG_RUNTIME_DIR` at a private directory when it is unset or not an absolute path to
+/// a directory, once per process and before the first Vulkan instance exists.
+///
+/// The Vulkan loader brings in Mesa's window-system code, whose libwayland prints "error:
+/// XDG_RUNTIME_DIR is invalid or not set in the environment." to stderr on every instance it
+/// creates without one (headless servers, containers, CI). Nothing here uses a display; the
+/// directory only silences that. It is `$TMPDIR/dags-slam-runtime-<uid>`, mode 0700.
+pub fn ensure_runtime_dir() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let usable = std::env::var_os("XDG_RUNTIME_DIR")
+            .map(std::path::PathBuf::from)
+            .is_some_and(|p| p.is_absolute() && p.is_dir());
+        if usable {
+            return;
+        }
+        if let Some(dir) = private_runtime_dir() {
+            std::env::set_var("XDG_RUNTIME_DIR", dir);
+        }
+    });
+}
+
+/// Creates (or reuses) the per-user private directory of [`ensure_runtime_dir`].
+fn private_runtime_dir() -> Option<std::path::PathBuf> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+        let uid = std::fs::metadata("/proc/self").map(|m| m.uid()).ok()?;
+        let dir = std::env::temp_dir().join(format!("dags-slam-runtime-{uid}"));
+        match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+            Err(_) => return None,
+        }
+        // Only a directory of ours that nobody else can write.
+        let meta = std::fs::symlink_metadata(&dir).ok()?;
+        let private = meta.is_dir() && meta.uid() == uid && meta.permissions().mode() & 0o077 == 0;
+        private.then_some(dir)
+    }
+    #[cfg(not(unix))]
+    {
+        None
     }
 }
 

@@ -804,8 +804,11 @@ impl Rasterizer for WgpuRasterizer {
         camera: &RenderCamera,
         options: &RenderOptions,
     ) -> CoreResult<RenderOutput> {
-        self.render(gaussians, camera, options)
-            .map_err(to_core_error)
+        let out = self
+            .render(gaussians, camera, options)
+            .map_err(to_core_error)?;
+        out.check_finite()?;
+        Ok(out)
     }
 
     fn backward(
@@ -815,7 +818,10 @@ impl Rasterizer for WgpuRasterizer {
         options: &RenderOptions,
         grads: &OutputGrads,
     ) -> CoreResult<ParamGrads> {
-        self.render_backward(gaussians, camera, options, grads)
-            .map_err(to_core_error)
+        let out = self
+            .render_backward(gaussians, camera, options, grads)
+            .map_err(to_core_error)?;
+        out.check_finite()?;
+        Ok(out)
     }
 }

@@ -453,6 +453,71 @@ fn degenerate_and_image_sized_gaussians_agree() {
 }
 
 #[test]
+fn huge_gaussians_cover_the_image_on_both_backends() {
+    // log-scales up to the documented bound, near the camera: Σ' = J Σ Jᵀ is ~1e26 px², so
+    // det Σ' overflows f32. Both backends form the conic from the scaled matrix and agree; the
+    // Gaussian covers the image with α = opacity (no drop, no NaN). Beyond the bound both
+    // refuse the input naming the Gaussian.
+    let Some(ctx) = default_context_for_test() else {
+        return;
+    };
+    let mut gpu = gpu_for(ctx);
+    let k = dags_core::geometry::camera::PinholeCamera::new(20.0, 20.0, 8.0, 6.0, 16, 12).unwrap();
+    let camera = RenderCamera::new(k, dags_core::geometry::Pose::identity());
+    for log_scale in [10.0f32, 15.0, 19.9] {
+        let g = Gaussians {
+            means: vec![[0.0, 0.0, 0.5]],
+            log_scales: vec![[log_scale; 3]],
+            quats: vec![[1.0, 0.0, 0.0, 0.0]],
+            opacity_logits: vec![0.0],
+            sh: vec![[0.0; 3]],
+            motion_prob: vec![0.0],
+        };
+        let options = RenderOptions::default();
+        let c = CpuRasterizer::new().forward(&g, &camera, &options).unwrap();
+        let o = gpu.forward(&g, &camera, &options).unwrap();
+        for out in [&c, &o] {
+            assert!(
+                out.alpha.iter().all(|&a| (a - 0.5).abs() < 1e-4),
+                "log_scale {log_scale}: alpha {:?}",
+                &out.alpha[..4]
+            );
+        }
+        assert_forward_agrees(&o, &c);
+        let grads = random_output_grads(9, camera.pixel_count());
+        let gc = CpuRasterizer::new().backward(&g, &camera, &options, &grads).unwrap();
+        let gg = gpu.backward(&g, &camera, &options, &grads).unwrap();
+        for grads in [&gc, &gg] {
+            assert!(grads.means.iter().flatten().all(|v| v.is_finite()));
+            assert!(grads.log_scales.iter().flatten().all(|v| v.is_finite()));
+        }
+        assert_close("opacity grad", &gg.opacity_logits, &gc.opacity_logits, 1e-4, 1e-3);
+    }
+    let mut g = Gaussians {
+        means: vec![[0.0, 0.0, 0.5]],
+        log_scales: vec![[30.0; 3]],
+        quats: vec![[1.0, 0.0, 0.0, 0.0]],
+        opacity_logits: vec![0.0],
+        sh: vec![[0.0; 3]],
+        motion_prob: vec![0.0],
+    };
+    let options = RenderOptions::default();
+    let ec = CpuRasterizer::new().forward(&g, &camera, &options).unwrap_err();
+    let eg = gpu.forward(&g, &camera, &options).unwrap_err();
+    assert_eq!(ec, eg);
+    assert!(ec.to_string().contains("gaussians.log_scales[0]"), "{ec}");
+    g.log_scales = vec![[0.0; 3]];
+    let huge = OutputGrads {
+        color: vec![[3e38; 3]; camera.pixel_count()],
+        ..Default::default()
+    };
+    let ec = CpuRasterizer::new().backward(&g, &camera, &options, &huge).unwrap_err();
+    let eg = gpu.backward(&g, &camera, &options, &huge).unwrap_err();
+    assert_eq!(ec, eg);
+    assert!(ec.to_string().contains("grads.color[0]"), "{ec}");
+}
+
+#[test]
 fn intersection_buffers_grow_instead_of_overflowing() {
     let Some(ctx) = default_context_for_test() else {
         return;

@@ -68,7 +68,7 @@ pub fn gaussians(
         use rand::seq::SliceRandom;
         uv.shuffle(rng);
     }
-    let mut state = MpState::new(n, cfg.temporal.initial_motion_prob);
+    let mut state = MpState::new(n, cfg.temporal.initial_motion_prob).expect("validated config");
     for m in state.motion_prob.iter_mut() {
         *m = rng.random_range(0.0..1.0);
     }

@@ -9,6 +9,12 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use crate::error::{CoreError, CoreResult};
 
+/// Iteration cap of the 3×3 SVD (it converges in a handful; the cap only bounds bad input).
+const SVD_MAX_ITERATIONS: usize = 1000;
+
+/// Coordinates up to this magnitude keep the covariance finite in f64.
+pub const MAX_COORDINATE: f64 = 1e150;
+
 /// dst ≈ scale · rotation · src + translation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Similarity3 {
@@ -52,6 +58,14 @@ pub fn umeyama(
             });
         }
     }
+    for (name, set) in [("src", src), ("dst", dst)] {
+        if let Some(i) = set.iter().position(|p| p.amax() > MAX_COORDINATE) {
+            return Err(CoreError::InvalidParameter {
+                what: format!("umeyama {name}[{i}]"),
+                reason: format!("|coordinate| must not exceed {MAX_COORDINATE:e}"),
+            });
+        }
+    }
     let n = src.len() as f64;
     let mean_src = src.iter().fold(Vector3::zeros(), |a, p| a + p) / n;
     let mean_dst = dst.iter().fold(Vector3::zeros(), |a, p| a + p) / n;
@@ -71,18 +85,24 @@ pub fn umeyama(
             reason: "all points coincide".into(),
         });
     }
-    let svd = cov.svd(true, true);
-    let (u, v_t) = match (svd.u, svd.v_t) {
-        (Some(u), Some(v_t)) => (u, v_t),
-        _ => {
-            return Err(CoreError::Degenerate {
-                what: "umeyama".into(),
-                reason: "SVD did not converge".into(),
-            })
-        }
+    if !(var_src.is_finite() && cov.iter().all(|v| v.is_finite())) {
+        return Err(CoreError::InvalidParameter {
+            what: "umeyama src/dst".into(),
+            reason: format!(
+                "coordinates too large: their covariance overflows f64 (|coordinate| must stay \
+                 below {MAX_COORDINATE:e})"
+            ),
+        });
+    }
+    // An iteration cap: nalgebra's plain `svd` iterates until convergence without one.
+    let svd = cov.try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS);
+    let Some((Some(u), Some(v_t), mut sv)) = svd.map(|s| (s.u, s.v_t, s.singular_values)) else {
+        return Err(CoreError::Degenerate {
+            what: "umeyama".into(),
+            reason: "SVD did not converge".into(),
+        });
     };
     // Rank below 2 leaves the rotation undetermined (collinear points).
-    let mut sv = svd.singular_values;
     let max_sv = sv.max();
     if sv
         .iter()

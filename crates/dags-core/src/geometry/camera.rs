@@ -61,13 +61,15 @@ impl PinholeCamera {
         Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
     }
 
-    /// Projects a camera-frame point; `None` when it is not in front of the camera (z ≤ 0).
+    /// Projects a camera-frame point; `None` when it is not in front of the camera (z ≤ 0), is
+    /// not finite, or its pixel position overflows f64.
     pub fn project(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
         if p.z > 0.0 && p.iter().all(|v| v.is_finite()) {
-            Some(Vector2::new(
-                self.fx * p.x / p.z + self.cx,
-                self.fy * p.y / p.z + self.cy,
-            ))
+            let uv = Vector2::new(
+                self.fx * (p.x / p.z) + self.cx,
+                self.fy * (p.y / p.z) + self.cy,
+            );
+            uv.iter().all(|v| v.is_finite()).then_some(uv)
         } else {
             None
         }
@@ -141,6 +143,18 @@ impl PinholeCamera {
                 got: format!("{} pixels", depth.len()),
             });
         }
+        if !(min_depth.is_finite() && min_depth >= 0.0) {
+            return Err(CoreError::InvalidParameter {
+                what: "min_depth".into(),
+                reason: format!("must be finite and >= 0, got {min_depth}"),
+            });
+        }
+        if !(max_depth >= min_depth) {
+            return Err(CoreError::InvalidParameter {
+                what: "max_depth".into(),
+                reason: format!("must be >= min_depth ({min_depth}), got {max_depth}"),
+            });
+        }
         let w = self.width as usize;
         let (fx, fy, cx, cy) = (
             self.fx as f32,
@@ -148,7 +162,7 @@ impl PinholeCamera {
             self.cx as f32,
             self.cy as f32,
         );
-        Ok(depth
+        let points: Vec<(usize, Vector3<f32>)> = depth
             .iter()
             .enumerate()
             .filter(|(_, &z)| z.is_finite() && z > 0.0 && z >= min_depth && z <= max_depth)
@@ -156,7 +170,22 @@ impl PinholeCamera {
                 let (u, v) = ((i % w) as f32, (i / w) as f32);
                 (i, Vector3::new((u - cx) / fx * z, (v - cy) / fy * z, z))
             })
-            .collect())
+            .collect();
+        // Extreme intrinsics (fx below f32's range, |cx| near f32::MAX) overflow f32.
+        if let Some((i, _)) = points
+            .iter()
+            .find(|(_, p)| !p.iter().all(|v| v.is_finite()))
+        {
+            return Err(CoreError::InvalidParameter {
+                what: "camera intrinsics".into(),
+                reason: format!(
+                    "back-projecting pixel {i} (depth {}) overflows f32: fx = {}, fy = {}, \
+                     cx = {}, cy = {}",
+                    depth[*i], self.fx, self.fy, self.cx, self.cy
+                ),
+            });
+        }
+        Ok(points)
     }
 }
 

@@ -8,7 +8,12 @@ pub mod align;
 pub mod camera;
 pub mod se3;
 pub mod so3;
+pub mod validate;
 
 pub use align::{umeyama, Similarity3};
 pub use camera::PinholeCamera;
 pub use se3::{Pose, Twist};
+pub use validate::{pose_from_matrix, rotation_from_matrix, ROTATION_TOLERANCE};
+
+#[cfg(test)]
+mod proptests;

@@ -15,7 +15,8 @@ pub type Pose = Isometry3<f64>;
 /// A twist ξ = (ρ, φ), translation first.
 pub type Twist = Vector6<f64>;
 
-/// Builds a pose from a rotation matrix (assumed orthonormal) and a translation.
+/// Builds a pose from a rotation matrix (assumed orthonormal: engine-made rotations only; user
+/// matrices go through [`super::validate::pose_from_matrix`]) and a translation.
 pub fn from_rt(rotation: &Matrix3<f64>, translation: &Vector3<f64>) -> Pose {
     let r = nalgebra::Rotation3::from_matrix_unchecked(*rotation);
     Isometry3::from_parts(
@@ -36,7 +37,8 @@ pub fn exp(xi: &Twist) -> Pose {
     )
 }
 
-/// log: SE(3) → se(3), the inverse of [`exp`] for rotations of angle < π.
+/// log: SE(3) → se(3), the inverse of [`exp`] for rotations of angle < π (at θ = π it returns
+/// one of the two equivalent twists).
 pub fn log(pose: &Pose) -> Twist {
     let phi = so3::log(&pose.rotation.to_rotation_matrix());
     let rho = so3::left_jacobian_inverse(&phi) * pose.translation.vector;

@@ -563,7 +563,7 @@ mod tests {
         let features = [feat(30.0, 10.0, Some(0.5))];
         let uv = [[30.0, 11.0], [5.0, 5.0], [20.0, 5.0], [30.0, 10.0]];
         let visible = [true, true, true, false];
-        let mut state = MpState::new(4, 0.2);
+        let mut state = MpState::new(4, 0.2).unwrap();
         let prior = person_prior();
         let r = update(
             &cfg,
@@ -617,7 +617,7 @@ mod tests {
         let features = [feat(30.0, 10.0, Some(0.5))];
         let uv = [[30.0, 10.0]];
         let run = |cfg: &MpConfig, refreshed: bool| {
-            let mut state = MpState::new(1, 0.2);
+            let mut state = MpState::new(1, 0.2).unwrap();
             update(
                 cfg,
                 &mut state,
@@ -657,7 +657,7 @@ mod tests {
         cfg.temporal.uncertainty_norm = UncertaintyNorm::FrameMinmax;
         // Two visible Gaussians without features or prior: U = H(M) only; M = 0.5 → max, 0.1 →
         // min: Ũ = 1 and 0.
-        let mut state = MpState::new(2, 0.0);
+        let mut state = MpState::new(2, 0.0).unwrap();
         state.motion_prob = vec![0.5, 0.1];
         let uv = [[1.0, 1.0], [2.0, 2.0]];
         let r = update(
@@ -688,7 +688,7 @@ mod tests {
         // Ũ = H(0.3)/U_max = 0.647685, α = 0.05 + 0.55·0.352315 = 0.243773, M = 0.470641 (static,
         // τ = 0.5). Update 2: Ũ = H(0.470641)/U_max = 0.733099, α = 0.196796,
         // M = 0.574817 > τ = 0.5 → G0, G1 flip: ratio 2/4.
-        let mut state = MpState::new(4, 0.0);
+        let mut state = MpState::new(4, 0.0).unwrap();
         state.motion_prob = vec![0.3, 0.3, 0.1, 0.1];
         let uv = [[2.0, 2.0], [3.0, 3.0], [30.0, 3.0], [31.0, 3.0]];
         let input = KeyframeInput {
@@ -749,7 +749,7 @@ mod tests {
                 })
                 .collect();
             let visible: Vec<bool> = (0..n).map(|_| rng.random_bool(0.9)).collect();
-            let mut fresh = MpState::new(n, 0.2);
+            let mut fresh = MpState::new(n, 0.2).unwrap();
             for m in fresh.motion_prob.iter_mut() {
                 *m = rng.random_range(0.0..1.0);
             }
@@ -787,7 +787,7 @@ mod tests {
     #[test]
     fn wrong_sizes_and_nan_are_errors() {
         let cfg = MpConfig::default();
-        let mut state = MpState::new(2, 0.05);
+        let mut state = MpState::new(2, 0.05).unwrap();
         let uv = [[1.0, 1.0], [f32::NAN, 0.0]];
         let mut input = KeyframeInput {
             image_width: 40,

@@ -99,7 +99,7 @@ proptest! {
     ) {
         let uv: Vec<[f32; 2]> = gauss.iter().map(|((u, v), _, _)| [*u, *v]).collect();
         let visible: Vec<bool> = gauss.iter().map(|(_, v, _)| *v).collect();
-        let mut state = MpState::new(gauss.len(), 0.05);
+        let mut state = MpState::new(gauss.len(), 0.05).unwrap();
         state.motion_prob = gauss.iter().map(|(_, _, m)| *m).collect();
         for &r in &refreshed {
             let rep = update(&cfg, &mut state, &KeyframeInput {

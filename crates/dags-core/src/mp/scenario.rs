@@ -156,7 +156,7 @@ fn simulate_scene(cfg: &MpConfig, seed: u64, poster_detected: bool) -> RunResult
     let noise = Normal::new(0.0f32, 0.4).unwrap();
     let g = make_gaussians();
     let n = g.surface.len();
-    let mut state = MpState::new(n, cfg.temporal.initial_motion_prob);
+    let mut state = MpState::new(n, cfg.temporal.initial_motion_prob).unwrap();
     let mut scheduler = Scheduler::new(cfg.scheduler.clone());
     let mut world = World {
         person_x: 40.0,
@@ -247,7 +247,7 @@ fn simulate_scene(cfg: &MpConfig, seed: u64, poster_detected: bool) -> RunResult
         let r_t = inconsistency_score(err_sum / err_n as f32, cfg.scheduler.e_ref_px);
 
         // Scheduler → simulated segmenter.
-        let decision = scheduler.decide(t, last_u_bar, r_t);
+        let decision = scheduler.decide(t, last_u_bar, r_t).unwrap();
         if decision.segment {
             prior = Some(segment(&world, &mut rng, poster_detected));
         }

@@ -10,6 +10,7 @@
 use serde::Serialize;
 
 use super::config::{SchedulerConfig, SchedulerPolicy};
+use crate::error::{CoreError, CoreResult};
 use super::equations::trigger_score;
 
 /// Why a keyframe did or did not segment.
@@ -69,20 +70,21 @@ impl Scheduler {
     }
 
     /// Decides for keyframe `keyframe`; `u_bar` is Ū of the last MP update (None without MP),
-    /// `r_t` the tracker's inconsistency in [0, 1] (non-finite values count as 1).
-    pub fn decide(&mut self, keyframe: u32, u_bar: Option<f32>, r_t: f32) -> Decision {
-        let r_t = if r_t.is_finite() {
-            r_t.clamp(0.0, 1.0)
-        } else {
-            1.0
-        };
-        let u_bar = u_bar.map(|u| {
-            if u.is_finite() {
-                u.clamp(0.0, 1.0)
+    /// `r_t` the tracker's inconsistency. Both are in [0, 1]; a NaN or out-of-range value is an
+    /// error naming the argument (and nothing is recorded).
+    pub fn decide(&mut self, keyframe: u32, u_bar: Option<f32>, r_t: f32) -> CoreResult<Decision> {
+        let unit = |what: &str, v: f32| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(v)
             } else {
-                1.0
+                Err(CoreError::InvalidParameter {
+                    what: what.into(),
+                    reason: format!("must lie in [0, 1], got {v}"),
+                })
             }
-        });
+        };
+        let r_t = unit("r_t", r_t)?;
+        let u_bar = u_bar.map(|u| unit("u_bar", u)).transpose()?;
         let score = match u_bar {
             Some(u) => trigger_score(u, r_t, self.cfg.w_u, self.cfg.w_r),
             None => r_t,
@@ -118,7 +120,7 @@ impl Scheduler {
             self.since_refresh = dt;
         }
         self.decisions.push(decision);
-        decision
+        Ok(decision)
     }
 
     /// Segmentation calls so far.
@@ -145,17 +147,17 @@ mod tests {
     #[test]
     fn s_threshold_and_n_max_rule() {
         let mut s = Scheduler::new(cfg(SchedulerPolicy::OnDemand));
-        assert_eq!(s.decide(0, None, 0.0).reason, DecisionReason::Initial);
+        assert_eq!(s.decide(0, None, 0.0).unwrap().reason, DecisionReason::Initial);
         // S = 0.5·0.2 + 0.5·0.3 = 0.25 ≤ 0.35: skip.
-        let d = s.decide(1, Some(0.2), 0.3);
+        let d = s.decide(1, Some(0.2), 0.3).unwrap();
         assert!((d.score - 0.25).abs() < 1e-6 && !d.segment);
         // S = 0.5·0.4 + 0.5·0.4 = 0.4 > 0.35: segment.
-        assert_eq!(s.decide(2, Some(0.4), 0.4).reason, DecisionReason::Score);
+        assert_eq!(s.decide(2, Some(0.4), 0.4).unwrap().reason, DecisionReason::Score);
         // Then 9 skips (Δt = 1..9) and the 10th keyframe forced by N_max = 10.
         for k in 3..12 {
-            assert!(!s.decide(k, Some(0.0), 0.0).segment, "keyframe {k}");
+            assert!(!s.decide(k, Some(0.0), 0.0).unwrap().segment, "keyframe {k}");
         }
-        let d = s.decide(12, Some(0.0), 0.0);
+        let d = s.decide(12, Some(0.0), 0.0).unwrap();
         assert_eq!(
             (d.reason, d.keyframes_since_refresh),
             (DecisionReason::MaxInterval, Some(10))
@@ -169,8 +171,8 @@ mod tests {
         let mut a = Scheduler::new(cfg(SchedulerPolicy::Always));
         let mut f = Scheduler::new(cfg(SchedulerPolicy::FixedN));
         for k in 0..31 {
-            a.decide(k, Some(1.0), 1.0);
-            f.decide(k, Some(1.0), 1.0);
+            a.decide(k, Some(1.0), 1.0).unwrap();
+            f.decide(k, Some(1.0), 1.0).unwrap();
         }
         assert_eq!(a.calls(), 31);
         // Keyframes 0, 10, 20, 30.
@@ -181,10 +183,20 @@ mod tests {
     #[test]
     fn without_mp_the_score_is_r_t() {
         let mut s = Scheduler::new(cfg(SchedulerPolicy::OnDemand));
-        s.decide(0, None, 0.0);
-        let d = s.decide(1, None, 0.36);
+        s.decide(0, None, 0.0).unwrap();
+        let d = s.decide(1, None, 0.36).unwrap();
         assert!(d.segment && (d.score - 0.36).abs() < 1e-7);
-        let d = s.decide(2, Some(f32::NAN), f32::NAN);
-        assert_eq!(d.score, 1.0);
+        for (u_bar, r_t, name) in [
+            (Some(f32::NAN), 0.5, "u_bar"),
+            (Some(1.5), 0.5, "u_bar"),
+            (Some(-0.1), 0.5, "u_bar"),
+            (None, f32::NAN, "r_t"),
+            (None, f32::INFINITY, "r_t"),
+            (Some(0.5), -1.0, "r_t"),
+        ] {
+            let e = s.decide(2, u_bar, r_t).unwrap_err().to_string();
+            assert!(e.contains(name) && e.contains("[0, 1]"), "{e}");
+        }
+        assert_eq!(s.decisions().len(), 2, "refused decisions are not recorded");
     }
 }

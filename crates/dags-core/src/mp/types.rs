@@ -174,8 +174,8 @@ pub struct MpState {
 }
 
 impl MpState {
-    /// State for `n` Gaussians, all with M = `initial_motion_prob`.
-    pub fn new(n: usize, initial_motion_prob: f32) -> Self {
+    /// State for `n` Gaussians, all with M = `initial_motion_prob` (which must lie in [0, 1]).
+    pub fn new(n: usize, initial_motion_prob: f32) -> CoreResult<Self> {
         let mut s = Self {
             motion_prob: Vec::new(),
             last_observation: Vec::new(),
@@ -186,8 +186,8 @@ impl MpState {
             visible_prev: Vec::new(),
             keyframes: 0,
         };
-        s.extend(n, initial_motion_prob);
-        s
+        s.extend(n, initial_motion_prob)?;
+        Ok(s)
     }
 
     pub fn len(&self) -> usize {
@@ -199,9 +199,18 @@ impl MpState {
     }
 
     /// Appends `n` new Gaussians (mapping densified) with M = `motion_prob`.
-    pub fn extend(&mut self, n: usize, motion_prob: f32) {
-        let m = motion_prob.clamp(0.0, 1.0);
-        let len = self.len() + n;
+    pub fn extend(&mut self, n: usize, motion_prob: f32) -> CoreResult<()> {
+        if !(0.0..=1.0).contains(&motion_prob) {
+            return Err(CoreError::InvalidParameter {
+                what: "motion_prob".into(),
+                reason: format!("a probability must lie in [0, 1], got {motion_prob}"),
+            });
+        }
+        let m = motion_prob;
+        let len = self.len().checked_add(n).ok_or_else(|| CoreError::InvalidParameter {
+            what: "n".into(),
+            reason: format!("{n} more Gaussians overflow the count"),
+        })?;
         self.motion_prob.resize(len, m);
         self.last_observation.resize(len, f32::NAN);
         self.last_observed_keyframe.resize(len, u32::MAX);
@@ -209,6 +218,7 @@ impl MpState {
         self.alpha.resize(len, 0.0);
         self.dynamic.resize(len, false);
         self.visible_prev.resize(len, false);
+        Ok(())
     }
 
     /// Keeps the Gaussians with `keep[i]` (mapping pruned), preserving order.
@@ -268,12 +278,18 @@ mod tests {
 
     #[test]
     fn state_extend_and_retain() {
-        let mut s = MpState::new(3, 0.05);
+        let mut s = MpState::new(3, 0.05).unwrap();
         s.motion_prob[1] = 0.7;
-        s.extend(2, 0.5);
+        s.extend(2, 0.5).unwrap();
         assert_eq!(s.len(), 5);
         s.retain(&[false, true, true, false, true]).unwrap();
         assert_eq!(s.motion_prob, vec![0.7, 0.05, 0.5]);
         assert!(s.retain(&[true]).is_err());
+        for bad in [f32::NAN, -0.1, 1.5, f32::INFINITY] {
+            let e = s.extend(1, bad).unwrap_err().to_string();
+            assert!(e.contains("motion_prob") && e.contains("[0, 1]"), "{e}");
+            assert!(MpState::new(1, bad).is_err());
+        }
+        assert_eq!(s.len(), 3, "a refused extend adds nothing");
     }
 }

@@ -172,6 +172,7 @@ impl<T: Real> CpuRenderer<T> {
             .iter()
             .map(|&px| pixel_contributors(&self.projected, &self.bins, options, px))
             .collect();
+        out.check_finite()?;
         Ok(out)
     }
 
@@ -247,6 +248,7 @@ impl<T: Real> CpuRenderer<T> {
             }
         }
         out.pose = pose;
+        out.check_finite()?;
         Ok(out)
     }
 }

@@ -38,5 +38,5 @@ pub use real::Real;
 pub use tiles::TileBins;
 pub use types::{
     sh_coeff_count, Gaussians, OutputGrads, ParamGrads, PixelContributors, RenderCamera,
-    RenderOptions, RenderOutput,
+    RenderOptions, RenderOutput, GRAD_ABS_MAX, INTRINSICS_ABS_MAX, LOG_SCALE_MAX, PARAM_ABS_MAX,
 };

@@ -292,6 +292,33 @@ pub fn power_floor<T: Real>(opacity: T, options: &RenderOptions) -> T {
     }
 }
 
+/// The conic Σ'⁻¹ = (c, −b, a) / det of Σ' = [a b; b c], or `None` when Σ' is not finite and
+/// positive definite. When a·c overflows (a Gaussian far larger than the image) the determinant
+/// is formed from Σ' / max(a, c) instead, so large Gaussians cover the image rather than being
+/// dropped (the wgpu kernel `project.wgsl` does the same).
+#[inline(always)]
+pub fn conic_of<T: Real>(a: T, b: T, c: T) -> Option<[T; 3]> {
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return None;
+    }
+    let det = a * c - b * b;
+    if det.is_finite() {
+        if !(det > T::ZERO) {
+            return None;
+        }
+        let inv_det = T::ONE / det;
+        return Some([c * inv_det, -b * inv_det, a * inv_det]);
+    }
+    let s = a.max(c);
+    let (an, bn, cn) = (a / s, b / s, c / s);
+    let det_n = an * cn - bn * bn;
+    if !(det_n > T::ZERO) {
+        return None;
+    }
+    let k = T::ONE / (det_n * s);
+    Some([cn * k, -bn * k, an * k])
+}
+
 /// Projects Gaussian `i`; a culled Gaussian comes back with an empty tile rectangle.
 pub fn project_one<T: Real>(
     g: &Gaussians<T>,
@@ -305,10 +332,9 @@ pub fn project_one<T: Real>(
         return culled;
     };
     let [a, b, c] = geo.cov2d;
-    let det = a * c - b * b;
-    if !(det > T::ZERO) || !det.is_finite() || !a.is_finite() || !c.is_finite() {
+    let Some(conic) = conic_of(a, b, c) else {
         return culled;
-    }
+    };
     let opacity = sigmoid(g.opacity_logits[i]);
     if opacity.to_f64() < options.alpha_min {
         return culled;
@@ -349,11 +375,10 @@ pub fn project_one<T: Real>(
     let coeffs = &g.sh[i * kcoef..(i + 1) * kcoef];
     let dir = [0, 1, 2].map(|d| g.means[i][d] - cam.center[d]);
     let (color, _) = sh_color(coeffs, dir);
-    let inv_det = T::ONE / det;
     ProjectedGaussian {
         mean2d,
         cov2d: geo.cov2d,
-        conic: [c * inv_det, -b * inv_det, a * inv_det],
+        conic,
         power_floor: floor,
         depth: t[2],
         opacity,

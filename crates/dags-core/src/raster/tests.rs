@@ -622,7 +622,14 @@ fn gaussians_behind_or_at_the_camera_are_culled() {
 #[test]
 fn degenerate_scales_give_finite_images() {
     let cam = camera(32, 24, 30.0, Pose::identity());
-    for log_scale in [-80.0f32, -30.0, 30.0, 80.0] {
+    // Beyond LOG_SCALE_MAX the input is refused (it used to be silently dropped).
+    for log_scale in [30.0f32, 80.0] {
+        let err = CpuRasterizer::new()
+            .forward(&one_gaussian([0.0, 0.0, 2.0], log_scale), &cam, &RenderOptions::default())
+            .unwrap_err();
+        assert!(err.to_string().contains("gaussians.log_scales[0]"), "{err}");
+    }
+    for log_scale in [-80.0f32, -30.0, 19.0, types::LOG_SCALE_MAX as f32] {
         let mut g = one_gaussian([0.0, 0.0, 2.0], log_scale);
         // Flat Gaussian: one axis collapsed.
         g.means.push([0.1, 0.0, 2.0]);
@@ -887,4 +894,101 @@ fn backend_choice_parses_and_factory_falls_back() {
             "cpu"
         );
     }
+}
+
+#[test]
+fn conic_of_matches_f64_inverse_including_overflowing_determinants() {
+    use super::project::conic_of;
+    // Σ' = [a b; b c] with a·c beyond f32::MAX: the scaled path still inverts it.
+    for (a, b, c) in [
+        (2.0f32, 0.5, 3.0),
+        (1e20, 3e19, 2e20),
+        (3e30, -1e30, 1e30),
+        (1e36, 0.0, 0.3),
+    ] {
+        let conic = conic_of(a, b, c).unwrap();
+        let m = Matrix2::new(f64::from(a), f64::from(b), f64::from(b), f64::from(c));
+        let inv = m.try_inverse().unwrap();
+        for (got, want) in conic.iter().zip([inv[(0, 0)], inv[(0, 1)], inv[(1, 1)]]) {
+            let scale = inv.abs().max();
+            assert!(
+                (f64::from(*got) - want).abs() <= 1e-5 * scale,
+                "({a}, {b}, {c}): {got} vs {want}"
+            );
+        }
+    }
+    assert!(conic_of(1.0f32, 2.0, 1.0).is_none(), "indefinite");
+    assert!(conic_of(f32::INFINITY, 0.0, 1.0).is_none());
+    assert!(conic_of(3e38f32, 3e38, 3e38).is_none(), "singular after scaling");
+}
+
+#[test]
+fn large_log_scales_cover_the_image_and_beyond_the_bound_are_refused() {
+    let k = PinholeCamera::new(20.0, 20.0, 8.0, 6.0, 16, 12).unwrap();
+    let camera = RenderCamera::new(k, Pose::identity());
+    let scene = |log_scale: f32| Gaussians {
+        means: vec![[0.0, 0.0, 0.5]],
+        log_scales: vec![[log_scale; 3]],
+        quats: vec![[1.0, 0.0, 0.0, 0.0]],
+        opacity_logits: vec![0.0],
+        sh: vec![[0.0; 3]],
+        motion_prob: vec![0.0],
+    };
+    let options = RenderOptions::default();
+    // σ from 22 km to the bound: α = sigmoid(0) = 0.5 on every pixel, as the limit of the
+    // Gaussian's falloff (exp(−½ dᵀΣ'⁻¹d) → 1) says.
+    for log_scale in [10.0, 15.0, 19.0, types::LOG_SCALE_MAX as f32] {
+        let out = CpuRasterizer::new()
+            .forward(&scene(log_scale), &camera, &options)
+            .unwrap();
+        assert!(
+            out.alpha.iter().all(|&a| (a - 0.5).abs() < 1e-5),
+            "log_scale {log_scale}"
+        );
+    }
+    let err = CpuRasterizer::new()
+        .forward(&scene(30.0), &camera, &options)
+        .unwrap_err();
+    assert!(
+        matches!(&err, CoreError::InvalidParameter { what, .. } if what == "gaussians.log_scales[0]"),
+        "{err}"
+    );
+    // Tiny scales are the low-pass: rendered, finite.
+    let out = CpuRasterizer::new()
+        .forward(&scene(-80.0), &camera, &options)
+        .unwrap();
+    assert!(out.alpha.iter().all(|a| a.is_finite()) && out.alpha.iter().any(|&a| a > 0.0));
+}
+
+#[test]
+fn upstream_gradients_beyond_the_bound_are_refused_and_finite_ones_give_finite_output() {
+    let k = PinholeCamera::new(20.0, 20.0, 8.0, 6.0, 16, 12).unwrap();
+    let camera = RenderCamera::new(k, Pose::identity());
+    let g = Gaussians {
+        means: vec![[0.1, -0.1, 1.0], [0.0, 0.0, 2.0]],
+        log_scales: vec![[-1.5; 3], [-1.0; 3]],
+        quats: vec![[1.0, 0.1, 0.0, 0.0]; 2],
+        opacity_logits: vec![1.0, 0.5],
+        sh: vec![[0.3; 3]; 2],
+        motion_prob: vec![0.0; 2],
+    };
+    let options = RenderOptions::default();
+    let pixels = camera.pixel_count();
+    let at_bound = OutputGrads {
+        color: vec![[types::GRAD_ABS_MAX as f32; 3]; pixels],
+        depth: vec![-(types::GRAD_ABS_MAX as f32); pixels],
+        alpha: vec![types::GRAD_ABS_MAX as f32; pixels],
+    };
+    let mut cpu = CpuRasterizer::new();
+    cpu.forward(&g, &camera, &options).unwrap();
+    let out = cpu.backward(&g, &camera, &options, &at_bound).unwrap();
+    assert!(out.means.iter().flatten().all(|v| v.is_finite()));
+    assert!(out.pose.iter().all(|v| v.is_finite()));
+    let mut beyond = at_bound.clone();
+    beyond.depth[7] = 3e38;
+    let err = cpu.backward(&g, &camera, &options, &beyond).unwrap_err();
+    assert!(
+        matches!(&err, CoreError::InvalidParameter { what, .. } if what == "grads.depth[7]"),
+        "{err}"
+    );
 }

@@ -17,6 +17,22 @@ pub const fn sh_coeff_count(degree: u32) -> usize {
     ((degree + 1) * (degree + 1)) as usize
 }
 
+/// Largest accepted log-scale: σ ≤ e²⁰ ≈ 4.9e8 m. Beyond it the screen covariance of a
+/// Gaussian near the camera overflows f32, which the rasteriser could only drop; such inputs
+/// are refused naming the Gaussian (there is no lower bound: tiny scales fall to the low-pass).
+pub const LOG_SCALE_MAX: f64 = 20.0;
+
+/// Largest accepted magnitude of a Gaussian mean, an SH coefficient and the camera
+/// translation (metres / colour units): keeps every f32 intermediate finite.
+pub const PARAM_ABS_MAX: f64 = 1e15;
+
+/// Largest accepted magnitude of fx, fy, cx, cy of a render camera, pixels.
+pub const INTRINSICS_ABS_MAX: f64 = 1e8;
+
+/// Largest accepted magnitude of an upstream gradient (∂L/∂colour, depth, alpha per pixel):
+/// larger ones would overflow f32 in the backward pass.
+pub const GRAD_ABS_MAX: f64 = 1e10;
+
 /// Gaussian parameters, structure of arrays (SPEC, Conventions).
 ///
 /// `sh` holds `len() * K` RGB triples, Gaussian-major (`sh[i * K + k]` is coefficient `k` of
@@ -105,6 +121,12 @@ impl<T: Real> Gaussians<T> {
             && self.motion_prob.par_chunks(SCAN_CHUNK).all(|c| {
                 c.iter()
                     .fold(true, |ok, &m| ok & (m >= T::ZERO) & (m <= T::ONE))
+            })
+            && all_at_most(self.means.as_flattened(), PARAM_ABS_MAX)
+            && all_at_most(self.sh.as_flattened(), PARAM_ABS_MAX)
+            && self.log_scales.as_flattened().par_chunks(SCAN_CHUNK).all(|c| {
+                c.iter()
+                    .fold(true, |ok, s| ok & (s.to_f64() <= LOG_SCALE_MAX))
             });
         if clean {
             return Ok(degree);
@@ -132,6 +154,19 @@ impl<T: Real> Gaussians<T> {
                 return Err(CoreError::InvalidParameter {
                     what: format!("gaussians.motion_prob[{i}]"),
                     reason: format!("must lie in [0, 1], got {m:?}"),
+                });
+            }
+        }
+        check_at_most("gaussians.means", self.means.iter().map(|v| v.as_slice()), PARAM_ABS_MAX)?;
+        check_at_most("gaussians.sh", self.sh.iter().map(|v| v.as_slice()), PARAM_ABS_MAX)?;
+        for (i, s) in self.log_scales.iter().enumerate() {
+            if let Some(v) = s.iter().find(|v| v.to_f64() > LOG_SCALE_MAX) {
+                return Err(CoreError::InvalidParameter {
+                    what: format!("gaussians.log_scales[{i}]"),
+                    reason: format!(
+                        "{v:?} exceeds the largest accepted log-scale {LOG_SCALE_MAX} \
+                         (σ = e^{LOG_SCALE_MAX} ≈ 4.9e8 m)"
+                    ),
                 });
             }
         }
@@ -172,6 +207,30 @@ fn all_finite<T: Real>(values: &[T]) -> bool {
     values
         .par_chunks(SCAN_CHUNK)
         .all(|c| c.iter().fold(true, |ok, v| ok & v.is_finite()))
+}
+
+/// Whether every |value| ≤ `max` (parallel, branch-free within chunks).
+fn all_at_most<T: Real>(values: &[T], max: f64) -> bool {
+    values
+        .par_chunks(SCAN_CHUNK)
+        .all(|c| c.iter().fold(true, |ok, v| ok & (v.to_f64().abs() <= max)))
+}
+
+/// Errors naming the first row (`what[i]`) holding a value with |value| > `max`.
+fn check_at_most<'a, T: Real, I: Iterator<Item = &'a [T]>>(
+    what: &str,
+    rows: I,
+    max: f64,
+) -> CoreResult<()> {
+    for (i, row) in rows.enumerate() {
+        if let Some(v) = row.iter().find(|v| !(v.to_f64().abs() <= max)) {
+            return Err(CoreError::InvalidParameter {
+                what: format!("{what}[{i}]"),
+                reason: format!("|{v:?}| exceeds the largest accepted magnitude {max:e}"),
+            });
+        }
+    }
+    Ok(())
 }
 
 fn check_finite<'a, T: Real, I: Iterator<Item = &'a [T]>>(what: &str, rows: I) -> CoreResult<()> {
@@ -223,16 +282,34 @@ impl RenderCamera {
         self.intrinsics.width as usize * self.intrinsics.height as usize
     }
 
-    /// Checks that the pose is finite (the intrinsics are validated by `PinholeCamera::new`,
-    /// but its fields are public).
+    /// Checks the intrinsics (`PinholeCamera::new`, its fields are public, and
+    /// |fx|, |fy|, |cx|, |cy| ≤ [`INTRINSICS_ABS_MAX`]) and that the pose is finite with a
+    /// translation of at most [`PARAM_ABS_MAX`] metres.
     pub fn validate(&self) -> CoreResult<()> {
         let k = &self.intrinsics;
         PinholeCamera::new(k.fx, k.fy, k.cx, k.cy, k.width, k.height)?;
+        for (name, v) in [("fx", k.fx), ("fy", k.fy), ("cx", k.cx), ("cy", k.cy)] {
+            if v.abs() > INTRINSICS_ABS_MAX {
+                return Err(CoreError::InvalidParameter {
+                    what: format!("camera {name}"),
+                    reason: format!(
+                        "|{v}| exceeds the largest accepted value {INTRINSICS_ABS_MAX:e} pixels"
+                    ),
+                });
+            }
+        }
         let m = self.camera_from_world.to_homogeneous();
-        if m.iter().any(|v| !v.is_finite()) {
+        if let Some(index) = m.transpose().iter().position(|v| !v.is_finite()) {
             return Err(CoreError::NonFinite {
                 what: "camera.camera_from_world".into(),
-                index: 0,
+                index,
+            });
+        }
+        let far = self.world_from_camera().translation.vector.amax();
+        if far > PARAM_ABS_MAX {
+            return Err(CoreError::InvalidParameter {
+                what: "camera.world_from_camera translation".into(),
+                reason: format!("|{far}| exceeds the largest accepted {PARAM_ABS_MAX:e} m"),
             });
         }
         Ok(())
@@ -372,6 +449,35 @@ pub struct RenderOutput<T: Real = f32> {
     pub contributors: Vec<PixelContributors<T>>,
 }
 
+impl<T: Real> RenderOutput<T> {
+    /// Errors when an output buffer holds a non-finite value. Inputs within the documented
+    /// bounds never trigger it; it guarantees that no backend returns NaN or Inf silently.
+    pub fn check_finite(&self) -> CoreResult<()> {
+        let buffers: [(&str, &[T]); 5] = [
+            ("render output color", self.color.as_flattened()),
+            ("render output depth", &self.depth),
+            ("render output alpha", &self.alpha),
+            ("render output static_weight", &self.static_weight),
+            ("render output gaussian_weight", &self.gaussian_weight),
+        ];
+        check_outputs(&buffers)
+    }
+}
+
+/// The first non-finite entry of any buffer, as an error naming the buffer (f32 overflow).
+fn check_outputs<T: Real>(buffers: &[(&str, &[T])]) -> CoreResult<()> {
+    for (what, values) in buffers {
+        if !all_finite(values) {
+            let index = values.iter().position(|v| !v.is_finite()).unwrap_or(0);
+            return Err(CoreError::Degenerate {
+                what: format!("{what}[{index}]"),
+                reason: "the value overflowed f32; reduce the magnitude of the inputs".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Gradients of a scalar loss with respect to the forward outputs. An empty buffer means zero;
 /// otherwise each must have one entry per pixel. `static_weight` has no gradient (SPEC).
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -398,15 +504,22 @@ impl<T: Real> OutputGrads<T> {
                 });
             }
         }
-        if all_finite(self.color.as_flattened())
-            && all_finite(&self.depth)
-            && all_finite(&self.alpha)
+        if all_at_most(self.color.as_flattened(), GRAD_ABS_MAX)
+            && all_at_most(&self.depth, GRAD_ABS_MAX)
+            && all_at_most(&self.alpha, GRAD_ABS_MAX)
         {
             return Ok(());
         }
         check_finite("grads.color", self.color.iter().map(|v| v.as_slice()))?;
         check_finite("grads.depth", self.depth.chunks(1))?;
         check_finite("grads.alpha", self.alpha.chunks(1))?;
+        check_at_most(
+            "grads.color",
+            self.color.iter().map(|v| v.as_slice()),
+            GRAD_ABS_MAX,
+        )?;
+        check_at_most("grads.depth", self.depth.chunks(1), GRAD_ABS_MAX)?;
+        check_at_most("grads.alpha", self.alpha.chunks(1), GRAD_ABS_MAX)?;
         Ok(())
     }
 }
@@ -429,6 +542,20 @@ pub struct ParamGrads<T: Real = f32> {
 }
 
 impl<T: Real> ParamGrads<T> {
+    /// Errors when a gradient overflowed f32 (see [`RenderOutput::check_finite`]).
+    pub fn check_finite(&self) -> CoreResult<()> {
+        let buffers: [(&str, &[T]); 7] = [
+            ("gradient means", self.means.as_flattened()),
+            ("gradient log_scales", self.log_scales.as_flattened()),
+            ("gradient quats", self.quats.as_flattened()),
+            ("gradient opacity_logits", &self.opacity_logits),
+            ("gradient sh", self.sh.as_flattened()),
+            ("gradient means2d", self.means2d.as_flattened()),
+            ("gradient pose", &self.pose),
+        ];
+        check_outputs(&buffers)
+    }
+
     /// All-zero gradients for `n` Gaussians with `k` SH coefficients each.
     pub fn zeros(n: usize, k: usize) -> Self {
         Self {

@@ -44,6 +44,34 @@ impl Default for EpipolarConfig {
     }
 }
 
+/// Rejects NaN, negative or infinite thresholds (each must be finite and > 0, the baseline
+/// finite and ≥ 0), naming the field, so that no comparison silently fails.
+fn check_thresholds(config: &EpipolarConfig) -> CoreResult<()> {
+    for (what, v, zero_ok) in [
+        ("epipolar threshold_px", config.threshold_px, false),
+        ("epipolar ransac_threshold_px", config.ransac_threshold_px, false),
+        ("epipolar min_baseline_m", config.min_baseline_m, true),
+    ] {
+        let ok = v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
+        if !ok {
+            return Err(CoreError::InvalidParameter {
+                what: what.into(),
+                reason: format!(
+                    "must be finite and {}, got {v}",
+                    if zero_ok { ">= 0" } else { "> 0" }
+                ),
+            });
+        }
+    }
+    if config.ransac_iterations == 0 {
+        return Err(CoreError::InvalidParameter {
+            what: "epipolar ransac_iterations".into(),
+            reason: "must be at least 1".into(),
+        });
+    }
+    Ok(())
+}
+
 /// F = K₂⁻ᵀ [t]ₓ R K₁⁻¹ for (R, t) = camera2_from_camera1; p₂ᵀ F p₁ = 0 for true matches.
 pub fn fundamental_from_pose(
     camera1: &PinholeCamera,
@@ -99,6 +127,9 @@ pub fn transfer_error(
     camera.project(&x2.coords).map(|uv| (uv - p2).norm())
 }
 
+/// Iteration cap of the SVDs (they converge in tens; the cap only bounds bad input).
+const SVD_MAX_ITERATIONS: usize = 10_000;
+
 /// Similarity that centres points and scales their mean distance to √2 (Hartley).
 fn normalisation(points: &[Vector2<f64>]) -> Matrix3<f64> {
     let n = points.len() as f64;
@@ -149,7 +180,20 @@ pub fn eight_point(p1: &[Vector2<f64>], p2: &[Vector2<f64>]) -> CoreResult<Matri
             }
         }
     }
-    let svd = a.svd(false, true);
+    // Finite matches can still overflow the normalisation (|uv| near f64::MAX); nalgebra's
+    // SVD would then iterate forever, so check and cap the iterations.
+    if !a.iter().all(|v| v.is_finite()) {
+        return Err(CoreError::Degenerate {
+            what: "eight_point matches".into(),
+            reason: "coordinates too large: the normalised system overflows f64".into(),
+        });
+    }
+    let svd = a
+        .try_svd(false, true, f64::EPSILON, SVD_MAX_ITERATIONS)
+        .ok_or_else(|| CoreError::Degenerate {
+            what: "eight_point".into(),
+            reason: "SVD did not converge".into(),
+        })?;
     let v_t = svd.v_t.ok_or_else(|| CoreError::Degenerate {
         what: "eight_point".into(),
         reason: "SVD failed".into(),
@@ -165,7 +209,12 @@ pub fn eight_point(p1: &[Vector2<f64>], p2: &[Vector2<f64>]) -> CoreResult<Matri
             reason: "no singular values".into(),
         })?;
     let f_norm = Matrix3::from_fn(|r, c| v_t[(k, 3 * r + c)]);
-    let svd3 = f_norm.svd(true, true);
+    let Some(svd3) = f_norm.try_svd(true, true, f64::EPSILON, SVD_MAX_ITERATIONS) else {
+        return Err(CoreError::Degenerate {
+            what: "eight_point".into(),
+            reason: "rank-2 projection did not converge".into(),
+        });
+    };
     let (Some(u), Some(vt)) = (svd3.u, svd3.v_t) else {
         return Err(CoreError::Degenerate {
             what: "eight_point".into(),
@@ -195,6 +244,7 @@ pub fn ransac_fundamental(
     config: &EpipolarConfig,
     seed: u64,
 ) -> CoreResult<Option<(Matrix3<f64>, Vec<bool>)>> {
+    check_thresholds(config)?;
     if p1.len() != p2.len() {
         return Err(CoreError::Shape {
             what: "ransac_fundamental p2".into(),
@@ -318,6 +368,11 @@ pub fn verify_gaussians(
     fundamental: Option<&Matrix3<f64>>,
     config: &EpipolarConfig,
 ) -> CoreResult<Verification> {
+    check_thresholds(config)?;
+    if let Some(f) = fundamental {
+        let row_major: Vec<f64> = f.transpose().iter().copied().collect();
+        crate::geometry::validate::check_finite("fundamental", &row_major)?;
+    }
     for (i, o) in observations.iter().enumerate() {
         if !(o.uv1.iter().chain(o.uv2.iter()).all(|v| v.is_finite())) {
             return Err(CoreError::NonFinite {

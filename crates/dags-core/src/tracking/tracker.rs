@@ -273,10 +273,18 @@ impl Tracker {
         };
         check("rgb", frame.rgb.len(), 3)?;
         check("depth", frame.depth.len(), 1)?;
-        if let Some(i) = frame.depth.iter().position(|d| !d.is_finite() || *d < 0.0) {
+        if let Some(i) = frame.depth.iter().position(|d| !d.is_finite()) {
             return Err(CoreError::NonFinite {
-                what: "depth (negative or non-finite)".into(),
+                what: "depth".into(),
                 index: i,
+            });
+        }
+        if let Some(i) = frame.depth.iter().position(|d| *d < 0.0) {
+            return Err(CoreError::OutOfRange {
+                what: "depth".into(),
+                index: i,
+                value: f64::from(frame.depth[i]),
+                expected: "depth must be >= 0 metres (0 = missing)".into(),
             });
         }
         if let Some(prior) = frame.motion_prior {
@@ -285,9 +293,11 @@ impl Tracker {
                 .iter()
                 .position(|m| !(m.is_finite() && (0.0..=1.0).contains(m)))
             {
-                return Err(CoreError::NonFinite {
-                    what: "motion prior (outside [0, 1])".into(),
+                return Err(CoreError::OutOfRange {
+                    what: "motion prior".into(),
                     index: i,
+                    value: f64::from(prior[i]),
+                    expected: "a probability must lie in [0, 1]".into(),
                 });
             }
         }

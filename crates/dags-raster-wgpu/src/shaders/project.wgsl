@@ -42,10 +42,33 @@ fn project(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let a = geo.cov2d.x;
     let b = geo.cov2d.y;
     let c = geo.cov2d.z;
-    let det = a * c - b * b;
-    if !(det > 0.0) || !is_finite(det) || !is_finite(a) || !is_finite(c) {
+    // Conic as the CPU reference's `conic_of`: when a·c overflows (a Gaussian far larger than
+    // the image) the determinant is formed from Σ' / max(a, c), so it covers the image.
+    if !is_finite(a) || !is_finite(b) || !is_finite(c) {
         write_culled(i);
         return;
+    }
+    var conic = vec3<f32>(0.0);
+    let det = a * c - b * b;
+    if is_finite(det) {
+        if !(det > 0.0) {
+            write_culled(i);
+            return;
+        }
+        let inv_det = 1.0 / det;
+        conic = vec3<f32>(c * inv_det, -b * inv_det, a * inv_det);
+    } else {
+        let s = max(a, c);
+        let an = a / s;
+        let bn = b / s;
+        let cn = c / s;
+        let det_n = an * cn - bn * bn;
+        if !(det_n > 0.0) {
+            write_culled(i);
+            return;
+        }
+        let k = 1.0 / (det_n * s);
+        conic = vec3<f32>(cn * k, -bn * k, an * k);
     }
     let g = i * 12u;
     let opacity = 1.0 / (1.0 + exp(-gaussians[g + 10u]));
@@ -80,13 +103,12 @@ fn project(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let tiles = (rect.z / TILE + 1u - rect.x / TILE) * (rect.w / TILE + 1u - rect.y / TILE);
     let mean = vec3<f32>(gaussians[g], gaussians[g + 1u], gaussians[g + 2u]);
     let color = sh_color(i, mean - params.center.xyz);
-    let inv_det = 1.0 / det;
     let base = i * PROJ_STRIDE;
     projected[base] = mean2d.x;
     projected[base + 1u] = mean2d.y;
-    projected[base + 2u] = c * inv_det;
-    projected[base + 3u] = -b * inv_det;
-    projected[base + 4u] = a * inv_det;
+    projected[base + 2u] = conic.x;
+    projected[base + 3u] = conic.y;
+    projected[base + 4u] = conic.z;
     projected[base + 5u] = t.z;
     projected[base + 6u] = opacity;
     projected[base + 7u] = color.x;
