@@ -19,6 +19,8 @@ from __future__ import annotations
 import contextlib
 import faulthandler
 import functools
+import os
+import sys
 
 import numpy as np
 import pytest
@@ -27,6 +29,9 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from dags_slam import _core, raster
+
+# Casting the drawn float64 extremes to float32 overflows on purpose (Inf inputs).
+pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")
 
 #: Seconds one example may take before the watchdog ends the run.
 EXAMPLE_TIMEOUT_S = 20.0
@@ -40,9 +45,26 @@ FUZZ = settings(
 SLOW_FUZZ = settings(FUZZ, max_examples=40)
 
 
+#: Where the watchdog writes: the terminal's stderr, not pytest's capture (which is lost when
+#: the watchdog ends the process).
+_WATCHDOG_STREAM: dict[str, object] = {}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _uncaptured_stderr(pytestconfig):
+    capman = pytestconfig.pluginmanager.getplugin("capturemanager")
+    with capman.global_and_fixture_disabled() if capman else contextlib.nullcontext():
+        stream = os.fdopen(os.dup(2), "w")
+    _WATCHDOG_STREAM["file"] = stream
+    yield
+    _WATCHDOG_STREAM.clear()
+    stream.close()
+
+
 @contextlib.contextmanager
 def watchdog():
-    faulthandler.dump_traceback_later(EXAMPLE_TIMEOUT_S, exit=True)
+    stream = _WATCHDOG_STREAM.get("file", sys.stderr)
+    faulthandler.dump_traceback_later(EXAMPLE_TIMEOUT_S, exit=True, file=stream)
     try:
         yield
     finally:
@@ -92,12 +114,25 @@ def is_finite(*arrays) -> bool:
     return all(np.all(np.isfinite(np.asarray(a, dtype=np.float64))) for a in arrays)
 
 
+REFUSED = None
+
+
 def call(fn, *args, **kwargs):
-    """The result, or None when the binding refused the input with ValueError/TypeError."""
+    """The result, or ``REFUSED`` (None) when the binding refused the input with
+    ValueError/TypeError."""
     try:
         return fn(*args, **kwargs)
     except (ValueError, TypeError):
-        return None
+        return REFUSED
+
+
+def accepted(fn, *args, **kwargs) -> bool:
+    """Whether a call returning None on success went through (False: ValueError/TypeError)."""
+    try:
+        fn(*args, **kwargs)
+    except (ValueError, TypeError):
+        return False
+    return True
 
 
 def rotation(axis, angle):
@@ -306,13 +341,14 @@ def test_mp_engine(n, m, extend_n, uv, features, image):
         assert n < 0 or n >= 1000
         return
     before = len(engine)
-    if call(engine.extend, extend_n if extend_n < 1000 else 2, m) is None:
-        assert len(engine) == before
+    count = extend_n if extend_n < 1000 else 2
+    if accepted(engine.extend, count, m):
+        assert 0.0 <= m <= 1.0 and len(engine) == before + count
     else:
-        assert 0.0 <= m <= 1.0
+        assert len(engine) == before
     assert is_finite(engine.motion_prob)
     k = len(engine)
-    gaussian_uv = np.resize(uv, (k, 2)).astype(np.float32) if len(uv) else np.zeros((k, 2), np.float32)
+    gaussian_uv = np.resize(uv, (k, 2)) if len(uv) else np.zeros((k, 2), np.float32)
     w, h = image
     report = call(
         engine.update, gaussian_uv, np.ones(k, bool), features[:, :2].copy(),
@@ -450,8 +486,16 @@ def frames(draw, w, h):
     return rgb, depth, prior
 
 
+#: Image sizes for the tracker: small, zero, negative or beyond u32 (never a huge allocation).
+tracker_sizes = st.one_of(st.integers(-3, 40), st.sampled_from([0, -1, -(2**63), 2**70]))
+
+
 @settings(FUZZ, max_examples=30)
-@given(size=st.tuples(sizes, sizes), intrinsics=st.tuples(values, values), data=st.data())
+@given(
+    size=st.tuples(tracker_sizes, tracker_sizes),
+    intrinsics=st.tuples(values, values),
+    data=st.data(),
+)
 @guarded
 def test_tracker_track(size, intrinsics, data):
     w, h = size

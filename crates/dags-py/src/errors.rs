@@ -147,13 +147,14 @@ pub fn float_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
     })
 }
 
-/// `ValueError` unless `value` is finite, naming the argument.
-pub fn finite_arg(name: &str, value: f64) -> PyResult<f64> {
-    if value.is_finite() {
+/// `ValueError` unless `value` lies in [0, 1] (a probability, a normalised score), checked in
+/// f64 before any narrowing to f32 (which could round 1 + 1e-12 into range).
+pub fn unit_interval_arg(name: &str, value: f64) -> PyResult<f64> {
+    if (0.0..=1.0).contains(&value) {
         Ok(value)
     } else {
         Err(PyValueError::new_err(format!(
-            "{name}: must be finite, got {value}"
+            "invalid {name}: must lie in [0, 1], got {value}"
         )))
     }
 }

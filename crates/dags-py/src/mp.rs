@@ -13,7 +13,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use serde_norway::Value;
 
-use crate::errors::{array_arg, optional_array_arg, shape_error, to_py, u32_arg, usize_arg};
+use crate::errors::{
+    array_arg, optional_array_arg, shape_error, to_py, u32_arg, unit_interval_arg, usize_arg,
+};
 
 /// Configuration of the MP engine and scheduler (SPEC defaults; `configs/mp.yaml`).
 #[pyclass(name = "MpConfig", module = "dags_slam._core", from_py_object)]
@@ -337,13 +339,8 @@ impl PyMpEngine {
     /// Appends `n` Gaussians with M = `motion_prob` in [0, 1] (mapping densified).
     fn extend(&mut self, n: &Bound<'_, PyAny>, motion_prob: f64) -> PyResult<()> {
         let n = usize_arg(n, "n", 0)?;
-        if !(0.0..=1.0).contains(&motion_prob) {
-            // Checked in f64 too: a value that rounds into [0, 1] as f32 is still refused.
-            return Err(PyValueError::new_err(format!(
-                "invalid motion_prob: a probability must lie in [0, 1], got {motion_prob}"
-            )));
-        }
-        self.state.extend(n, motion_prob as f32).map_err(to_py)
+        let m = unit_interval_arg("motion_prob", motion_prob)?;
+        self.state.extend(n, m as f32).map_err(to_py)
     }
 
     /// Keeps the Gaussians where `keep` (N,) bool is true (mapping pruned).
@@ -454,6 +451,8 @@ impl PyMpScheduler {
         r_t: f64,
     ) -> PyResult<Bound<'py, PyDict>> {
         let keyframe = u32_arg(keyframe, "keyframe", 0)?;
+        let u_bar = u_bar.map(|u| unit_interval_arg("u_bar", u)).transpose()?;
+        let r_t = unit_interval_arg("r_t", r_t)?;
         let d = self
             .inner
             .decide(keyframe, u_bar.map(|u| u as f32), r_t as f32)

@@ -145,7 +145,10 @@ impl<T: Real> Gaussians<T> {
             if !(norm2.to_f64() > 1e-24) || !norm2.is_finite() {
                 return Err(CoreError::Degenerate {
                     what: format!("gaussians.quats[{i}]"),
-                    reason: "quaternion has zero norm".into(),
+                    reason: format!(
+                        "the quaternion's squared norm must be positive and finite in f32, got \
+                         {norm2:?}"
+                    ),
                 });
             }
         }

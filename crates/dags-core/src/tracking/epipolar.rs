@@ -98,7 +98,15 @@ pub fn fundamental_from_pose(
         .into_inner();
     let t = camera2_from_camera1.translation.vector;
     let essential = hat(&t) * r;
-    Ok(k2_inv.transpose() * essential * k1_inv)
+    let f = k2_inv.transpose() * essential * k1_inv;
+    // Finite but extreme intrinsics or translations (|fx| or |t| near f64::MAX) overflow.
+    if !f.iter().all(|v| v.is_finite()) {
+        return Err(CoreError::Degenerate {
+            what: "fundamental_from_pose".into(),
+            reason: "F overflows f64: intrinsics or translation too extreme".into(),
+        });
+    }
+    Ok(f)
 }
 
 /// Distance (pixels) of p₂ to the epipolar line F p₁; infinite when the line is undefined.
