@@ -196,10 +196,13 @@ fn backproject_depth<'py>(
     let d = depth.as_array();
     let (h, w) = (d.nrows(), d.ncols());
     let size = |n: usize, what: &str| {
-        u32::try_from(n)
-            .ok()
-            .filter(|&v| v > 0)
-            .ok_or_else(|| shape_error("depth", &format!("(H, W) with {what} in 1..=2^32-1"), d.shape()))
+        u32::try_from(n).ok().filter(|&v| v > 0).ok_or_else(|| {
+            shape_error(
+                "depth",
+                &format!("(H, W) with {what} in 1..=2^32-1"),
+                d.shape(),
+            )
+        })
     };
     let (w32, h32) = (size(w, "W")?, size(h, "H")?);
     let cam = intrinsics(fx, fy, cx, cy, w32, h32)?;

@@ -11,22 +11,23 @@ use dags_core::tracking::epipolar::{
 };
 use dags_core::tracking::{FrameInput, Tracker, TrackingConfig};
 use nalgebra::{Matrix3, Matrix4, Vector2};
-use numpy::ndarray::{Array1, Array2, Ix2, Ix3};
-use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
-};
+use numpy::ndarray::{Array1, Array2, Ix1, Ix2, Ix3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::errors::{array_arg, optional_array_arg, shape_error, to_py, u32_arg, u64_arg, usize_arg};
+use crate::errors::{
+    array_arg, optional_array_arg, shape_error, to_py, u32_arg, u64_arg, usize_arg,
+};
 
 fn pose_to_array(pose: &Pose) -> Array2<f64> {
     let m = pose.to_homogeneous();
     Array2::from_shape_fn((4, 4), |(r, c)| m[(r, c)])
 }
 
-fn pose_from_array(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Pose> {
+fn pose_from_array(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Pose> {
+    let a = array_arg::<f64, Ix2>(obj, name, "(4, 4)")?;
     let m = a.as_array();
     if m.shape() != [4, 4] {
         return Err(shape_error(name, "(4, 4)", m.shape()));
@@ -35,7 +36,8 @@ fn pose_from_array(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Pose> 
     dags_core::geometry::validate::pose_from_matrix(name, &m).map_err(to_py)
 }
 
-fn uv_rows(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<Vector2<f64>>> {
+fn uv_rows(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Vector2<f64>>> {
+    let a = array_arg::<f64, Ix2>(obj, name, "(N, 2)")?;
     let m = a.as_array();
     if m.ncols() != 2 {
         return Err(shape_error(name, "(N, 2)", m.shape()));
@@ -201,9 +203,11 @@ impl PyTracker {
     /// ids exist.
     fn set_motion_probabilities(
         &mut self,
-        ids: PyReadonlyArray1<'_, u64>,
-        motion_prob: PyReadonlyArray1<'_, f64>,
+        ids: &Bound<'_, PyAny>,
+        motion_prob: &Bound<'_, PyAny>,
     ) -> PyResult<usize> {
+        let ids = array_arg::<u64, Ix1>(ids, "ids", "(N,)")?;
+        let motion_prob = array_arg::<f64, Ix1>(motion_prob, "motion_prob", "(N,)")?;
         let ids = ids.as_array();
         let mp = motion_prob.as_array();
         if ids.len() != mp.len() {
@@ -255,10 +259,10 @@ fn fundamental_from_pose<'py>(
     fy: f64,
     cx: f64,
     cy: f64,
-    camera2_from_camera1: PyReadonlyArray2<'py, f64>,
+    camera2_from_camera1: &Bound<'py, PyAny>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let cam = camera(fx, fy, cx, cy, 1, 1)?;
-    let rel = pose_from_array("camera2_from_camera1", &camera2_from_camera1)?;
+    let rel = pose_from_array("camera2_from_camera1", camera2_from_camera1)?;
     let f = epipolar::fundamental_from_pose(&cam, &cam, &rel).map_err(to_py)?;
     Ok(Array2::from_shape_fn((3, 3), |(r, c)| f[(r, c)]).into_pyarray(py))
 }
@@ -270,8 +274,8 @@ type RansacF<'py> = Option<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>
 #[pyo3(signature = (uv1, uv2, threshold_px = 1.0, iterations = None, seed = None))]
 fn fundamental_ransac<'py>(
     py: Python<'py>,
-    uv1: PyReadonlyArray2<'py, f64>,
-    uv2: PyReadonlyArray2<'py, f64>,
+    uv1: &Bound<'py, PyAny>,
+    uv2: &Bound<'py, PyAny>,
     threshold_px: f64,
     iterations: Option<&Bound<'py, PyAny>>,
     seed: Option<&Bound<'py, PyAny>>,
@@ -279,8 +283,8 @@ fn fundamental_ransac<'py>(
     // Defaults 200 and 0 (taken as objects so that a negative value is a named ValueError).
     let iterations = iterations.map_or(Ok(200), |v| usize_arg(v, "iterations", 1))?;
     let seed = seed.map_or(Ok(0), |v| u64_arg(v, "seed"))?;
-    let p1 = uv_rows("uv1", &uv1)?;
-    let p2 = uv_rows("uv2", &uv2)?;
+    let p1 = uv_rows("uv1", uv1)?;
+    let p2 = uv_rows("uv2", uv2)?;
     let cfg = EpipolarConfig {
         ransac_threshold_px: threshold_px,
         ransac_iterations: iterations,
@@ -318,20 +322,23 @@ fn epipolar_verify<'py>(
     fy: f64,
     cx: f64,
     cy: f64,
-    camera2_from_camera1: PyReadonlyArray2<'py, f64>,
-    gaussian_ids: PyReadonlyArray1<'py, u64>,
-    uv1: PyReadonlyArray2<'py, f64>,
-    uv2: PyReadonlyArray2<'py, f64>,
-    depth1: Option<PyReadonlyArray1<'py, f64>>,
+    camera2_from_camera1: &Bound<'py, PyAny>,
+    gaussian_ids: &Bound<'py, PyAny>,
+    uv1: &Bound<'py, PyAny>,
+    uv2: &Bound<'py, PyAny>,
+    depth1: Option<&Bound<'py, PyAny>>,
     threshold_px: f64,
     min_baseline_m: f64,
-    fundamental: Option<PyReadonlyArray2<'py, f64>>,
+    fundamental: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Verdicts<'py>> {
     let cam = camera(fx, fy, cx, cy, 1, 1)?;
-    let rel = pose_from_array("camera2_from_camera1", &camera2_from_camera1)?;
+    let rel = pose_from_array("camera2_from_camera1", camera2_from_camera1)?;
+    let gaussian_ids = array_arg::<u64, Ix1>(gaussian_ids, "gaussian_ids", "(N,)")?;
     let ids = gaussian_ids.as_array();
-    let p1 = uv_rows("uv1", &uv1)?;
-    let p2 = uv_rows("uv2", &uv2)?;
+    let p1 = uv_rows("uv1", uv1)?;
+    let p2 = uv_rows("uv2", uv2)?;
+    let depth1 = optional_array_arg::<f64, Ix1>(depth1, "depth1", "(N,)")?;
+    let fundamental = optional_array_arg::<f64, Ix2>(fundamental, "fundamental", "(3, 3)")?;
     let n = ids.len();
     if p1.len() != n || p2.len() != n {
         return Err(PyValueError::new_err(format!(

@@ -485,13 +485,21 @@ fn huge_gaussians_cover_the_image_on_both_backends() {
         }
         assert_forward_agrees(&o, &c);
         let grads = random_output_grads(9, camera.pixel_count());
-        let gc = CpuRasterizer::new().backward(&g, &camera, &options, &grads).unwrap();
+        let gc = CpuRasterizer::new()
+            .backward(&g, &camera, &options, &grads)
+            .unwrap();
         let gg = gpu.backward(&g, &camera, &options, &grads).unwrap();
         for grads in [&gc, &gg] {
             assert!(grads.means.iter().flatten().all(|v| v.is_finite()));
             assert!(grads.log_scales.iter().flatten().all(|v| v.is_finite()));
         }
-        assert_close("opacity grad", &gg.opacity_logits, &gc.opacity_logits, 1e-4, 1e-3);
+        assert_close(
+            "opacity grad",
+            &gg.opacity_logits,
+            &gc.opacity_logits,
+            1e-4,
+            1e-3,
+        );
     }
     let mut g = Gaussians {
         means: vec![[0.0, 0.0, 0.5]],
@@ -502,7 +510,9 @@ fn huge_gaussians_cover_the_image_on_both_backends() {
         motion_prob: vec![0.0],
     };
     let options = RenderOptions::default();
-    let ec = CpuRasterizer::new().forward(&g, &camera, &options).unwrap_err();
+    let ec = CpuRasterizer::new()
+        .forward(&g, &camera, &options)
+        .unwrap_err();
     let eg = gpu.forward(&g, &camera, &options).unwrap_err();
     assert_eq!(ec, eg);
     assert!(ec.to_string().contains("gaussians.log_scales[0]"), "{ec}");
@@ -511,7 +521,9 @@ fn huge_gaussians_cover_the_image_on_both_backends() {
         color: vec![[3e38; 3]; camera.pixel_count()],
         ..Default::default()
     };
-    let ec = CpuRasterizer::new().backward(&g, &camera, &options, &huge).unwrap_err();
+    let ec = CpuRasterizer::new()
+        .backward(&g, &camera, &options, &huge)
+        .unwrap_err();
     let eg = gpu.backward(&g, &camera, &options, &huge).unwrap_err();
     assert_eq!(ec, eg);
     assert!(ec.to_string().contains("grads.color[0]"), "{ec}");

@@ -149,7 +149,7 @@ impl PinholeCamera {
                 reason: format!("must be finite and >= 0, got {min_depth}"),
             });
         }
-        if !(max_depth >= min_depth) {
+        if max_depth.is_nan() || max_depth < min_depth {
             return Err(CoreError::InvalidParameter {
                 what: "max_depth".into(),
                 reason: format!("must be >= min_depth ({min_depth}), got {max_depth}"),

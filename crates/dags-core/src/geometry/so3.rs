@@ -259,7 +259,10 @@ mod tests {
             max_relative = 1e-6
         );
         assert_eq!(stable_norm(&Vector3::zeros()), 0.0);
-        assert_eq!(stable_norm(&Vector3::new(f64::MAX, f64::MAX, 0.0)), f64::MAX);
+        assert_eq!(
+            stable_norm(&Vector3::new(f64::MAX, f64::MAX, 0.0)),
+            f64::MAX
+        );
     }
 
     #[test]

@@ -36,7 +36,7 @@ pub fn rotation_from_matrix(what: &str, m: &Matrix3<f64>) -> CoreResult<Rotation
     let row_major: Vec<f64> = m.transpose().iter().copied().collect();
     check_finite(what, &row_major)?;
     let orthonormality = (m.transpose() * m - Matrix3::identity()).abs().max();
-    if !(orthonormality <= ROTATION_TOLERANCE) {
+    if orthonormality.is_nan() || orthonormality > ROTATION_TOLERANCE {
         return Err(CoreError::InvalidParameter {
             what: what.into(),
             reason: format!(
@@ -46,7 +46,7 @@ pub fn rotation_from_matrix(what: &str, m: &Matrix3<f64>) -> CoreResult<Rotation
         });
     }
     let det = m.determinant();
-    if !((det - 1.0).abs() <= ROTATION_TOLERANCE) {
+    if det.is_nan() || (det - 1.0).abs() > ROTATION_TOLERANCE {
         return Err(CoreError::InvalidParameter {
             what: what.into(),
             reason: format!(
@@ -70,7 +70,7 @@ pub fn pose_from_matrix(what: &str, m: &Matrix4<f64>) -> CoreResult<Pose> {
     if bottom
         .iter()
         .zip(expected)
-        .any(|(v, e)| !((v - e).abs() <= ROTATION_TOLERANCE))
+        .any(|(v, e)| (v - e).abs() > ROTATION_TOLERANCE)
     {
         return Err(CoreError::InvalidParameter {
             what: what.into(),
@@ -125,7 +125,10 @@ mod tests {
     fn rejects_non_rotations_naming_the_argument() {
         let cases: [(Matrix3<f64>, &str); 5] = [
             (-Matrix3::identity(), "determinant"),
-            (Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0)), "determinant"),
+            (
+                Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0)),
+                "determinant",
+            ),
             (Matrix3::from_element(1.0), "RᵀR"),
             (Matrix3::zeros(), "RᵀR"),
             (Matrix3::identity() * 1.001, "RᵀR"),
@@ -150,11 +153,7 @@ mod tests {
     fn pose_checks_last_row_and_rotation() {
         let pose = se3::exp(&se3::Twist::new(0.1, 0.2, 0.3, -0.4, 0.5, 0.6));
         let got = pose_from_matrix("T", &pose.to_homogeneous()).unwrap();
-        assert_relative_eq!(
-            got.to_homogeneous(),
-            pose.to_homogeneous(),
-            epsilon = 1e-12
-        );
+        assert_relative_eq!(got.to_homogeneous(), pose.to_homogeneous(), epsilon = 1e-12);
         let mut m = pose.to_homogeneous();
         m[(3, 0)] = 0.5;
         assert!(pose_from_matrix("T", &m)

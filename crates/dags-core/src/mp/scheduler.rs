@@ -10,8 +10,8 @@
 use serde::Serialize;
 
 use super::config::{SchedulerConfig, SchedulerPolicy};
-use crate::error::{CoreError, CoreResult};
 use super::equations::trigger_score;
+use crate::error::{CoreError, CoreResult};
 
 /// Why a keyframe did or did not segment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -147,15 +147,24 @@ mod tests {
     #[test]
     fn s_threshold_and_n_max_rule() {
         let mut s = Scheduler::new(cfg(SchedulerPolicy::OnDemand));
-        assert_eq!(s.decide(0, None, 0.0).unwrap().reason, DecisionReason::Initial);
+        assert_eq!(
+            s.decide(0, None, 0.0).unwrap().reason,
+            DecisionReason::Initial
+        );
         // S = 0.5·0.2 + 0.5·0.3 = 0.25 ≤ 0.35: skip.
         let d = s.decide(1, Some(0.2), 0.3).unwrap();
         assert!((d.score - 0.25).abs() < 1e-6 && !d.segment);
         // S = 0.5·0.4 + 0.5·0.4 = 0.4 > 0.35: segment.
-        assert_eq!(s.decide(2, Some(0.4), 0.4).unwrap().reason, DecisionReason::Score);
+        assert_eq!(
+            s.decide(2, Some(0.4), 0.4).unwrap().reason,
+            DecisionReason::Score
+        );
         // Then 9 skips (Δt = 1..9) and the 10th keyframe forced by N_max = 10.
         for k in 3..12 {
-            assert!(!s.decide(k, Some(0.0), 0.0).unwrap().segment, "keyframe {k}");
+            assert!(
+                !s.decide(k, Some(0.0), 0.0).unwrap().segment,
+                "keyframe {k}"
+            );
         }
         let d = s.decide(12, Some(0.0), 0.0).unwrap();
         assert_eq!(

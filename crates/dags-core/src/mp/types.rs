@@ -207,10 +207,13 @@ impl MpState {
             });
         }
         let m = motion_prob;
-        let len = self.len().checked_add(n).ok_or_else(|| CoreError::InvalidParameter {
-            what: "n".into(),
-            reason: format!("{n} more Gaussians overflow the count"),
-        })?;
+        let len = self
+            .len()
+            .checked_add(n)
+            .ok_or_else(|| CoreError::InvalidParameter {
+                what: "n".into(),
+                reason: format!("{n} more Gaussians overflow the count"),
+            })?;
         self.motion_prob.resize(len, m);
         self.last_observation.resize(len, f32::NAN);
         self.last_observed_keyframe.resize(len, u32::MAX);

@@ -625,7 +625,11 @@ fn degenerate_scales_give_finite_images() {
     // Beyond LOG_SCALE_MAX the input is refused (it used to be silently dropped).
     for log_scale in [30.0f32, 80.0] {
         let err = CpuRasterizer::new()
-            .forward(&one_gaussian([0.0, 0.0, 2.0], log_scale), &cam, &RenderOptions::default())
+            .forward(
+                &one_gaussian([0.0, 0.0, 2.0], log_scale),
+                &cam,
+                &RenderOptions::default(),
+            )
             .unwrap_err();
         assert!(err.to_string().contains("gaussians.log_scales[0]"), "{err}");
     }
@@ -919,7 +923,10 @@ fn conic_of_matches_f64_inverse_including_overflowing_determinants() {
     }
     assert!(conic_of(1.0f32, 2.0, 1.0).is_none(), "indefinite");
     assert!(conic_of(f32::INFINITY, 0.0, 1.0).is_none());
-    assert!(conic_of(3e38f32, 3e38, 3e38).is_none(), "singular after scaling");
+    assert!(
+        conic_of(3e38f32, 3e38, 3e38).is_none(),
+        "singular after scaling"
+    );
 }
 
 #[test]

@@ -124,10 +124,14 @@ impl<T: Real> Gaussians<T> {
             })
             && all_at_most(self.means.as_flattened(), PARAM_ABS_MAX)
             && all_at_most(self.sh.as_flattened(), PARAM_ABS_MAX)
-            && self.log_scales.as_flattened().par_chunks(SCAN_CHUNK).all(|c| {
-                c.iter()
-                    .fold(true, |ok, s| ok & (s.to_f64() <= LOG_SCALE_MAX))
-            });
+            && self
+                .log_scales
+                .as_flattened()
+                .par_chunks(SCAN_CHUNK)
+                .all(|c| {
+                    c.iter()
+                        .fold(true, |ok, s| ok & (s.to_f64() <= LOG_SCALE_MAX))
+                });
         if clean {
             return Ok(degree);
         }
@@ -160,8 +164,16 @@ impl<T: Real> Gaussians<T> {
                 });
             }
         }
-        check_at_most("gaussians.means", self.means.iter().map(|v| v.as_slice()), PARAM_ABS_MAX)?;
-        check_at_most("gaussians.sh", self.sh.iter().map(|v| v.as_slice()), PARAM_ABS_MAX)?;
+        check_at_most(
+            "gaussians.means",
+            self.means.iter().map(|v| v.as_slice()),
+            PARAM_ABS_MAX,
+        )?;
+        check_at_most(
+            "gaussians.sh",
+            self.sh.iter().map(|v| v.as_slice()),
+            PARAM_ABS_MAX,
+        )?;
         for (i, s) in self.log_scales.iter().enumerate() {
             if let Some(v) = s.iter().find(|v| v.to_f64() > LOG_SCALE_MAX) {
                 return Err(CoreError::InvalidParameter {

@@ -49,7 +49,11 @@ impl Default for EpipolarConfig {
 fn check_thresholds(config: &EpipolarConfig) -> CoreResult<()> {
     for (what, v, zero_ok) in [
         ("epipolar threshold_px", config.threshold_px, false),
-        ("epipolar ransac_threshold_px", config.ransac_threshold_px, false),
+        (
+            "epipolar ransac_threshold_px",
+            config.ransac_threshold_px,
+            false,
+        ),
         ("epipolar min_baseline_m", config.min_baseline_m, true),
     ] {
         let ok = v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0));
