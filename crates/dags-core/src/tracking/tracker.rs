@@ -198,10 +198,31 @@ fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
 
+/// A tracked image has its principal point inside it: a point far outside (e.g. `cx = 1e12`)
+/// is a unit or typing mistake, and would "track" with every ray nearly parallel.
+fn check_principal_point(camera: &PinholeCamera) -> CoreResult<()> {
+    let inside = |c: f64, size: u32| (0.0..=f64::from(size)).contains(&c);
+    for (name, value, size) in [
+        ("cx", camera.cx, camera.width),
+        ("cy", camera.cy, camera.height),
+    ] {
+        if !inside(value, size) {
+            return Err(CoreError::InvalidParameter {
+                what: format!("camera {name}"),
+                reason: format!(
+                    "the principal point must lie inside the image, in [0, {size}], got {value}"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl Tracker {
     /// Builds a tracker; validates the configuration.
     pub fn new(camera: PinholeCamera, config: TrackingConfig) -> CoreResult<Self> {
         config.validate()?;
+        check_principal_point(&camera)?;
         let extractor = OrbExtractor::new(config.orb.clone())?;
         Ok(Self {
             camera,
@@ -273,10 +294,18 @@ impl Tracker {
         };
         check("rgb", frame.rgb.len(), 3)?;
         check("depth", frame.depth.len(), 1)?;
-        if let Some(i) = frame.depth.iter().position(|d| !d.is_finite() || *d < 0.0) {
+        if let Some(i) = frame.depth.iter().position(|d| !d.is_finite()) {
             return Err(CoreError::NonFinite {
-                what: "depth (negative or non-finite)".into(),
+                what: "depth".into(),
                 index: i,
+            });
+        }
+        if let Some(i) = frame.depth.iter().position(|d| *d < 0.0) {
+            return Err(CoreError::OutOfRange {
+                what: "depth".into(),
+                index: i,
+                value: f64::from(frame.depth[i]),
+                expected: "depth must be >= 0 metres (0 = missing)".into(),
             });
         }
         if let Some(prior) = frame.motion_prior {
@@ -285,9 +314,11 @@ impl Tracker {
                 .iter()
                 .position(|m| !(m.is_finite() && (0.0..=1.0).contains(m)))
             {
-                return Err(CoreError::NonFinite {
-                    what: "motion prior (outside [0, 1])".into(),
+                return Err(CoreError::OutOfRange {
+                    what: "motion prior".into(),
                     index: i,
+                    value: f64::from(prior[i]),
+                    expected: "a probability must lie in [0, 1]".into(),
                 });
             }
         }
@@ -870,6 +901,24 @@ mod tests {
         let mut c = TrackingConfig::default();
         c.orb.n_features = 600;
         c
+    }
+
+    #[test]
+    fn principal_point_outside_the_image_is_refused_naming_it() {
+        for (cx, cy, name) in [
+            (1.0e12, 239.5, "cx"),
+            (319.5, -3.0, "cy"),
+            (640.5, 239.5, "cx"),
+        ] {
+            let camera = PinholeCamera::new(525.0, 525.0, cx, cy, 640, 480).unwrap();
+            let err = Tracker::new(camera, TrackingConfig::default())
+                .err()
+                .unwrap();
+            assert!(err.to_string().contains(&format!("camera {name}")), "{err}");
+        }
+        // The image border itself is inside (a cropped image may put it there).
+        let edge = PinholeCamera::new(525.0, 525.0, 640.0, 0.0, 640, 480).unwrap();
+        assert!(Tracker::new(edge, TrackingConfig::default()).is_ok());
     }
 
     #[test]
