@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -165,3 +166,34 @@ def test_fr1_track_ate_close_to_the_undistorted_original(fr1_pair, tmp_path):
     # The issue's rule: within 10 % of the undistorted original (measured here: 0.348 cm
     # original, 0.309 cm distorted + undistorted). Full length: benches/undistort_ate.py.
     assert undistorted <= 1.10 * base, (base, undistorted)
+
+
+def test_mask_folders_of_a_distorted_sequence_are_undistorted_like_its_frames(fr1_pair, tmp_path):
+    """``--gt-masks`` / ``--masks`` on a distorted sequence: the masks are stored in the raw
+    (distorted) geometry; the prior the tracker gets must match the frame's own undistorted
+    ``instance_mask`` (the loader's path), not the raw file."""
+    import json
+    import shutil
+
+    from dags_slam.semantics.factory import make_segmenter
+
+    _, distorted = fr1_pair
+    folder = tmp_path / "distorted_with_masks"
+    shutil.copytree(distorted, folder)
+    (folder / "masks").mkdir()
+    seq = open_sequence(folder)
+    h, w = seq.intrinsics.height, seq.intrinsics.width
+    raw = np.zeros((h, w), np.uint16)
+    raw[: h // 3, : w // 3] = 1  # a person in the top-left corner, where fr1 warps most
+    raw[h // 2 :, w // 2 :] = 2  # a chair
+    for frame in seq:
+        cv2.imwrite(str(folder / "masks" / f"{frame.stem}.png"), raw)
+    (folder / "masks" / "classes.json").write_text(json.dumps({"1": 0, "2": 56}))
+    seq = open_sequence(folder)
+    for kwargs in ({"gt_masks": True, "sequence_dir": folder}, {"masks": folder / "masks"}):
+        segmenter = make_segmenter(frames=seq, **kwargs)
+        result = segmenter.segment_frame(seq[0], index=0)
+        ids = {inst.class_id: inst.mask for inst in result.instances}
+        expected = seq[0].instance_mask
+        assert np.array_equal(ids[0], expected == 1) and np.array_equal(ids[56], expected == 2)
+        assert not np.array_equal(ids[0], raw == 1)  # the corner moved: the remap was applied

@@ -113,18 +113,27 @@ def make_segmenter(
     elif masks is not None:
         from dags_slam.semantics.mask_folder import MaskFolderSegmenter
 
-        segmenter = MaskFolderSegmenter(masks)
+        segmenter = MaskFolderSegmenter(masks, undistort_labels=_label_remap(frames))
     else:
         if sequence_dir is None:
             raise DagsError("--gt-masks needs a sequence folder")
         from dags_slam.semantics.mask_folder import GroundTruthSegmenter
 
-        segmenter = GroundTruthSegmenter(sequence_dir)
+        segmenter = GroundTruthSegmenter(sequence_dir, undistort_labels=_label_remap(frames))
     if corruption is not None and corruption.delay and frames is None and sequence_dir:
         from dags_slam.datasets import open_sequence
 
         frames = open_sequence(sequence_dir)
     return corrupt(segmenter, corruption, frames)
+
+
+def _label_remap(frames):
+    """The label undistortion of a distorted sequence's frames (None when undistorted or when
+    no sequence is given): mask folders hold masks in the stored images' geometry."""
+    if frames is None or len(frames) == 0:
+        return None
+    undistorter = getattr(frames[0], "undistorter", None)
+    return None if undistorter is None else undistorter.labels
 
 
 def add_prior_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 import cv2
 import numpy as np
@@ -116,8 +116,17 @@ class MaskFolderSegmenter(Segmenter):
 
     name = "masks"
 
-    def __init__(self, mask_dir, min_class: Optional[int] = None, missing: str = "error"):
+    def __init__(
+        self,
+        mask_dir,
+        min_class: Optional[int] = None,
+        missing: str = "error",
+        undistort_labels: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+    ):
+        """``undistort_labels``: for a distorted sequence, the sequence's label remap (masks are
+        stored in the geometry of the stored images, and are undistorted like them)."""
         self.mask_dir = Path(mask_dir)
+        self.undistort_labels = undistort_labels
         if not self.mask_dir.is_dir():
             raise DatasetError(f"mask folder not found: {self.mask_dir}")
         if missing not in MISSING_POLICIES:
@@ -139,6 +148,8 @@ class MaskFolderSegmenter(Segmenter):
         ids = read_id_image(path)
         if ids.shape != (h, w):
             raise DatasetError(f"{path}: mask size {ids.shape} differs from the frame {(h, w)}")
+        if self.undistort_labels is not None:
+            ids = self.undistort_labels(ids)
         instances = []
         for ident in np.unique(ids):
             ident = int(ident)
@@ -166,7 +177,7 @@ class GroundTruthSegmenter(MaskFolderSegmenter):
 
     name = "gt-masks"
 
-    def __init__(self, sequence_dir, missing: str = "error"):
+    def __init__(self, sequence_dir, missing: str = "error", undistort_labels=None):
         sequence_dir = Path(sequence_dir)
         mask_dir = sequence_dir / "masks"
         if not mask_dir.is_dir():
@@ -174,7 +185,9 @@ class GroundTruthSegmenter(MaskFolderSegmenter):
                 f"--gt-masks: sequence {sequence_dir} has no masks/ folder (only synthetic "
                 "sequences carry ground-truth instance masks)"
             )
-        super().__init__(mask_dir, min_class=0, missing=missing)
+        super().__init__(
+            mask_dir, min_class=0, missing=missing, undistort_labels=undistort_labels
+        )
 
 
 class MaskFolderWriter:
