@@ -17,10 +17,15 @@ import cv2
 import numpy as np
 import pytest
 
+import dags_slam
 from dags_slam import _core
 from dags_slam.datasets import Intrinsics, open_sequence
 from dags_slam.eval import ate_from_files
 from dags_slam.synth import generate
+
+# Subprocesses import the package this test imports (site-packages in CI, python/ with PYTHONPATH).
+PACKAGE_PATH = str(Path(dags_slam.__file__).resolve().parents[1])
+
 
 _spec = importlib.util.spec_from_file_location(
     "distort_reference", Path(__file__).with_name("distort_reference.py")
@@ -149,7 +154,7 @@ def test_bonn_named_folder_round_trip(bonn_pair):
 def _track(folder: Path, out: Path) -> float:
     proc = subprocess.run(
         [sys.executable, "-m", "dags_slam", "track", str(folder), "--out", str(out)],
-        capture_output=True, text=True, cwd=REPO, env={"PYTHONPATH": str(REPO / "python"),
+        capture_output=True, text=True, cwd=REPO, env={"PYTHONPATH": PACKAGE_PATH,
                                                      "PATH": "/usr/bin:/bin"},
     )
     assert proc.returncode == 0, proc.stderr

@@ -12,7 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import dags_slam
 from dags_slam import raster
+
+# Subprocesses import the package this test imports (site-packages in CI, python/ with PYTHONPATH).
+PACKAGE_PATH = str(Path(dags_slam.__file__).resolve().parents[1])
+
 
 REPO = Path(__file__).resolve().parents[2]
 W, H = 16, 12
@@ -87,7 +92,7 @@ def test_wgpu_prints_nothing_without_a_usable_runtime_dir(xdg):
     env = {k: v for k, v in os.environ.items() if k != "XDG_RUNTIME_DIR"}
     if xdg is not None:
         env["XDG_RUNTIME_DIR"] = xdg
-    env["PYTHONPATH"] = str(REPO / "python") + os.pathsep + env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = PACKAGE_PATH + os.pathsep + env.get("PYTHONPATH", "")
     lists = {k: v.tolist() for k, v in one_gaussian(-1.0).items()}
     script = (
         "import numpy as np\n"

@@ -21,10 +21,15 @@ import cv2
 import numpy as np
 import pytest
 
+import dags_slam
 from dags_slam.cli import main
 from dags_slam.datasets import open_sequence, read_trajectory, write_trajectory
 from dags_slam.frames import read_frames_tsv
 from dags_slam.synth import generate
+
+# Subprocesses import the package this test imports (site-packages in CI, python/ with PYTHONPATH).
+PACKAGE_PATH = str(Path(dags_slam.__file__).resolve().parents[1])
+
 
 FRAMES = 10
 SIZE = (160, 120)
@@ -425,7 +430,7 @@ def test_eval_into_a_closed_pipe_exits_quietly(tmp_path):
     poses[:, 2, 3] = np.cos(np.arange(40) / 5)
     path = tmp_path / "t.txt"
     write_trajectory(path, stamps, poses)
-    env = {**os.environ, "PYTHONPATH": str(REPO / "python")}
+    env = {**os.environ, "PYTHONPATH": PACKAGE_PATH}
     proc = subprocess.run(
         f"{sys.executable} -m dags_slam eval --gt {path} --est {path} | true; "
         "echo status=${PIPESTATUS[0]}",

@@ -18,8 +18,13 @@ import cv2
 import numpy as np
 import pytest
 
+import dags_slam
 from dags_slam.datasets import Intrinsics, open_sequence, read_trajectory
 from dags_slam.errors import DatasetError
+
+# Subprocesses import the package this test imports (site-packages in CI, python/ with PYTHONPATH).
+PACKAGE_PATH = str(Path(dags_slam.__file__).resolve().parents[1])
+
 
 REPO = Path(__file__).resolve().parents[2]
 STAMPS = ("1.000000", "1.033300", "1.066700")
@@ -570,7 +575,7 @@ def _cli(*args):
     return subprocess.run(
         [sys.executable, "-m", "dags_slam", *map(str, args)],
         capture_output=True, text=True, cwd=REPO,
-        env={"PYTHONPATH": str(REPO / "python"), "PATH": "/usr/bin:/bin"},
+        env={"PYTHONPATH": PACKAGE_PATH, "PATH": "/usr/bin:/bin"},
     )
 
 
