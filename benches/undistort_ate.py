@@ -44,14 +44,19 @@ CAMERAS = {
 }
 
 
-def prepare(data: Path, camera: str, frames: int, seed: int) -> tuple[Path, Path]:
+def prepare(
+    data: Path, camera: str, frames: int, seed: int, psf_sigma: float = 0.0
+) -> tuple[Path, Path]:
     K, d, prefix = CAMERAS[camera]
-    original = data / f"{camera}_static_{frames}_s{seed}"
-    distorted = data / f"{prefix}_static_{frames}_s{seed}"
+    tag = f"_psf{psf_sigma:g}" if psf_sigma > 0 else ""
+    original = data / f"{camera}_static_{frames}_s{seed}{tag}"
+    distorted = data / f"{prefix}_static_{frames}_s{seed}{tag}"
     if not (original / "groundtruth.txt").is_file():
         t0 = time.perf_counter()
         fx, fy, cx, cy = K
         generate("static", original, frames=frames, seed=seed, fx=fx, fy=fy, cx=cx, cy=cy)
+        if psf_sigma > 0:
+            ref.band_limit(original, psf_sigma)  # camera optics: as tests/datasets does
         print(f"generated {original} in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     if not (distorted / "groundtruth.txt").is_file():
         if distorted.exists():
@@ -90,12 +95,15 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--only", choices=sorted(CAMERAS), default=None)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--psf-sigma", type=float, default=0.0,
+                        help="band-limit the rendered colour with a Gaussian PSF of this sigma "
+                        "(px) before distorting, as a camera's optics do (0: raw render)")
     args = parser.parse_args(argv)
     rows = []
     for camera in CAMERAS:
         if args.only and camera != args.only:
             continue
-        original, distorted = prepare(args.data, camera, args.frames, args.seed)
+        original, distorted = prepare(args.data, camera, args.frames, args.seed, args.psf_sigma)
         base = track(original, args.data / f"{original.name}.traj.txt")
         undist = track(distorted, args.data / f"{distorted.name}.traj.txt")
         ratio = undist["ate_cm"] / base["ate_cm"]
