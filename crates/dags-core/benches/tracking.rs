@@ -102,6 +102,7 @@ fn bench(c: &mut Criterion) {
 
     c.bench_function("track_frame_640x480", |b| {
         let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
+                let mut map = dags_core::map::SlamMap::new(dags_core::map::MapConfig::default()).unwrap();
         let mut i = 0usize;
         b.iter(|| {
             // Forward and back along the rendered path so the motion stays smooth.
@@ -109,12 +110,7 @@ fn bench(c: &mut Criterion) {
             let f = &frames[if k < 8 { k } else { 14 - k }];
             i += 1;
             tracker
-                .track(&FrameInput {
-                    timestamp: i as f64,
-                    rgb: &f.rgb,
-                    depth: &f.depth,
-                    motion_prior: None,
-                })
+                .track(&mut map, &FrameInput::new(i as f64, &f.rgb, &f.depth))
                 .unwrap()
         })
     });

@@ -6,7 +6,9 @@
 
 pub mod error;
 pub mod geometry;
+pub mod map;
 pub mod mp;
+pub mod pipeline;
 pub mod raster;
 pub mod tracking;
 

@@ -19,7 +19,8 @@ pub mod subpixel;
 pub mod tracker;
 
 pub use config::{KeyframeConfig, TrackingConfig};
-pub use tracker::{FrameInput, FrameResult, MapPoint, Tracker, TrackingState};
+pub use crate::map::MapPoint;
+pub use tracker::{FrameInput, FrameResult, Tracker, TrackingState};
 
 /// Procedural RGB-D test scene (tests and benches only).
 #[doc(hidden)]

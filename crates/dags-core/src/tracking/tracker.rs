@@ -7,25 +7,28 @@
 //! every later frame first tries to relocalise against the stored keyframes. Nothing here
 //! panics on bad input: errors come back as [`CoreError`].
 //!
-//! Guided correspondences are refined below the pyramid grid by aligning each map point's
-//! reference patch ([`super::subpixel`]); keyframes fuse matched points with their new
-//! observation by inverse depth variance.
+//! The tracker keeps only front-end state (camera, ORB extractor, motion model, keyframe
+//! decision). Keyframes and map points live in the [`SlamMap`] passed to [`Tracker::track`]:
+//! its [`crate::map::KeyframeStore`] fuses, creates and retires points; at each keyframe the
+//! result carries a [`KeyframePacket`] (features with e(p) against t*) for the MP engine.
 //!
-//! Motion probability: every map point carries an MP. It starts from the per-pixel MP prior
-//! image of the keyframe that created it (e.g. instance masks: movable class → high MP); at each
-//! later keyframe with a prior, a point whose correspondence agrees with the pose takes the
-//! prior at that observation; the MP engine overwrites it through
-//! [`Tracker::set_motion_probabilities`] (called after the keyframe, it has the last word). A
-//! correspondence's MP is the larger of its map point's MP and the current frame's prior at the
-//! keypoint.
+//! Guided correspondences are refined below the pyramid grid by aligning each map point's
+//! reference patch ([`super::subpixel`]).
+//!
+//! Motion probability of a correspondence, by the map's `feature_mp` source:
+//! - `map`: the map point's links to the Gaussian map, Σ w·M / Σ w (SPEC's Feature-MP rule,
+//!   the links set at the point's latest keyframe by the MP loop), read live from M;
+//! - `prior`: the per-pixel prior image: the point's MP starts from the prior of the keyframe
+//!   that created it, takes the prior at each later verified keyframe observation, and the
+//!   correspondence takes the larger of it and the current frame's prior at the keypoint.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
-use nalgebra::{Point3, Vector2, Vector3};
+use nalgebra::{Point3, Vector2};
 
 use super::config::TrackingConfig;
-use super::features::{rgb_to_gray, Descriptor, Features, OrbExtractor};
+use super::features::{rgb_to_gray, Features, OrbExtractor};
 use super::matching::{match_brute_force, match_guided, Projection};
 use super::pose::{
     ransac_pose, refine_pose, renormalised, reprojection_error, view_consistent_support,
@@ -35,6 +38,10 @@ use super::subpixel::{align_patch, extract_patch, predicted_warp, GrayView};
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
+use crate::map::keyframes::{FeatureInsert, KeyframeImages, PointRetention};
+use crate::map::packet::{covisible_errors, covisible_keyframe};
+use crate::map::{FeatureMpSource, KeyframePacket, MapPoint, PacketMatch, PatchReference, SlamMap};
+use crate::mp::{FeatureObservation, InstancePrior};
 
 /// Tracking state reported with every frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -64,44 +71,6 @@ impl TrackingState {
     }
 }
 
-/// A 3D point of the map with its descriptor and motion probability.
-#[derive(Debug, Clone, PartialEq)]
-pub struct MapPoint {
-    pub id: u64,
-    pub position_world: Vector3<f64>,
-    pub descriptor: Descriptor,
-    pub octave: u8,
-    /// Motion probability in [0, 1].
-    pub motion_prob: f64,
-    /// Index (in creation order) of the last keyframe that observed it.
-    pub last_keyframe: usize,
-    /// Sum of the inverse-variance weights of the keyframe observations fused into
-    /// `position_world`.
-    pub fusion_weight: f64,
-    /// Grey patch and viewpoint of the keypoint that created the point, for sub-pixel
-    /// alignment (kept while the point is in the local window).
-    pub reference: Option<PatchReference>,
-}
-
-/// Where a map point was first seen: the reference of its sub-pixel alignment.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PatchReference {
-    pub camera_from_world: Pose,
-    /// Keypoint (level-0 px) and its sensor depth (m) in that view.
-    pub uv: [f64; 2],
-    pub depth: f64,
-    /// `subpixel::PATCH_LEN` grey values around `uv`.
-    pub patch: Box<[f32]>,
-}
-
-/// A keyframe kept for relocalisation: its pose and the map points it observed.
-#[derive(Debug, Clone)]
-struct Keyframe {
-    camera_from_world: Pose,
-    descriptors: Vec<Descriptor>,
-    point_ids: Vec<u64>,
-}
-
 /// Input of one frame (row-major buffers).
 pub struct FrameInput<'a> {
     pub timestamp: f64,
@@ -109,8 +78,27 @@ pub struct FrameInput<'a> {
     pub rgb: &'a [u8],
     /// H×W depth, metres, 0 = missing.
     pub depth: &'a [f32],
-    /// H×W per-pixel MP prior in [0, 1], if any.
+    /// H×W per-pixel MP prior in [0, 1], if any (the `prior` feature-MP source).
     pub motion_prior: Option<&'a [f32]>,
+    /// The instance prior in force (refreshed at this frame or reused), stored with the
+    /// keyframe for the MP engine.
+    pub instance_prior: Option<&'a InstancePrior>,
+    /// Whether segmentation ran for this frame.
+    pub prior_refreshed: bool,
+}
+
+impl<'a> FrameInput<'a> {
+    /// A frame without any prior.
+    pub fn new(timestamp: f64, rgb: &'a [u8], depth: &'a [f32]) -> Self {
+        Self {
+            timestamp,
+            rgb,
+            depth,
+            motion_prior: None,
+            instance_prior: None,
+            prior_refreshed: false,
+        }
+    }
 }
 
 /// Per-frame output.
@@ -142,6 +130,8 @@ pub struct FrameResult {
     /// sub-pixel alignment), and whether each ended as a pose inlier (empty when lost).
     pub correspondence_uv: Vec<[f32; 2]>,
     pub correspondence_inlier: Vec<bool>,
+    /// Set when the frame became a keyframe: what the MP engine and mapping consume.
+    pub keyframe: Option<KeyframePacket>,
 }
 
 fn correspondence_uvs(corrs: &[Correspondence]) -> Vec<[f32; 2]> {
@@ -151,16 +141,12 @@ fn correspondence_uvs(corrs: &[Correspondence]) -> Vec<[f32; 2]> {
         .collect()
 }
 
-/// The tracker: camera, configuration, map and motion state.
+/// The tracker's front-end state: camera, configuration, extractor and motion model. The map
+/// it tracks against is the [`SlamMap`] passed to [`Tracker::track`].
 pub struct Tracker {
     camera: PinholeCamera,
     config: TrackingConfig,
     extractor: OrbExtractor,
-    /// Ordered by id so that runs are reproducible (projection order breaks matching ties).
-    points: BTreeMap<u64, MapPoint>,
-    next_point_id: u64,
-    keyframes: Vec<Keyframe>,
-    keyframe_count: usize,
     last_keyframe_pose: Pose,
     /// Map points the last keyframe observed (covisibility reference).
     last_keyframe_points: usize,
@@ -228,10 +214,6 @@ impl Tracker {
             camera,
             config,
             extractor,
-            points: BTreeMap::new(),
-            next_point_id: 0,
-            keyframes: Vec::new(),
-            keyframe_count: 0,
             last_keyframe_pose: Pose::identity(),
             last_keyframe_points: 0,
             frames_since_keyframe: 0,
@@ -247,36 +229,17 @@ impl Tracker {
         &self.config
     }
 
-    /// Current map points (the local map and older ones not yet retired).
-    pub fn map_points(&self) -> impl Iterator<Item = &MapPoint> {
-        self.points.values()
+    /// The camera tracked with.
+    pub fn camera(&self) -> &PinholeCamera {
+        &self.camera
     }
 
-    /// Number of keyframes created so far.
-    pub fn keyframe_count(&self) -> usize {
-        self.keyframe_count
-    }
-
-    /// MP engine interface: overwrites the MP of map points by id; returns how many ids were
-    /// found. Values outside [0, 1] or non-finite are an error (nothing is changed then).
-    pub fn set_motion_probabilities(&mut self, updates: &[(u64, f64)]) -> CoreResult<usize> {
-        if let Some(i) = updates
-            .iter()
-            .position(|(_, m)| !(m.is_finite() && (0.0..=1.0).contains(m)))
-        {
-            return Err(CoreError::InvalidParameter {
-                what: format!("motion probability #{i}"),
-                reason: format!("{} is not in [0, 1]", updates[i].1),
-            });
+    /// Relocalisation and point-retention parameters the store applies.
+    fn point_retention(&self) -> PointRetention {
+        PointRetention {
+            local_window: self.config.keyframe.local_window,
+            relocalisation_keyframes: self.config.keyframe.max_keyframes,
         }
-        let mut found = 0;
-        for (id, m) in updates {
-            if let Some(p) = self.points.get_mut(id) {
-                p.motion_prob = *m;
-                found += 1;
-            }
-        }
-        Ok(found)
     }
 
     fn check_input(&self, frame: &FrameInput<'_>) -> CoreResult<()> {
@@ -307,6 +270,15 @@ impl Tracker {
                 value: f64::from(frame.depth[i]),
                 expected: "depth must be >= 0 metres (0 = missing)".into(),
             });
+        }
+        if let Some(prior) = frame.instance_prior {
+            if (prior.width(), prior.height()) != (w, h) {
+                return Err(CoreError::Shape {
+                    what: "instance prior".into(),
+                    expected: format!("{h}x{w}"),
+                    got: format!("{}x{}", prior.height(), prior.width()),
+                });
+            }
         }
         if let Some(prior) = frame.motion_prior {
             check("motion prior", prior.len(), 1)?;
@@ -364,18 +336,18 @@ impl Tracker {
         m
     }
 
-    /// Tracks one frame.
-    pub fn track(&mut self, frame: &FrameInput<'_>) -> CoreResult<FrameResult> {
+    /// Tracks one frame against `map` (which it extends at keyframes).
+    pub fn track(&mut self, map: &mut SlamMap, frame: &FrameInput<'_>) -> CoreResult<FrameResult> {
         let t_start = Instant::now();
         self.check_input(frame)?;
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
-        let gray = rgb_to_gray(frame.rgb, w, h)?;
-        let features = self.extractor.extract(&gray, w, h)?;
+        let gray_buf = rgb_to_gray(frame.rgb, w, h)?;
+        let features = self.extractor.extract(&gray_buf, w, h)?;
         // `rgb_to_gray` returned exactly w·h bytes.
-        let gray = GrayView::new(&gray, w, h).ok_or_else(|| CoreError::Shape {
+        let gray = GrayView::new(&gray_buf, w, h).ok_or_else(|| CoreError::Shape {
             what: "grey image".into(),
             expected: format!("{h}x{w}"),
-            got: format!("{} bytes", gray.len()),
+            got: format!("{} bytes", gray_buf.len()),
         })?;
         let features_ms = ms(t_start);
         self.frame_index += 1;
@@ -401,12 +373,22 @@ impl Tracker {
             keypoints: features.keypoints.clone(),
             correspondence_uv: Vec::new(),
             correspondence_inlier: Vec::new(),
+            keyframe: None,
         };
 
         let Some(last_pose) = self.last_pose else {
             // First frame: it defines the world frame.
             let pose = Pose::identity();
-            self.insert_keyframe(&pose, &features, frame, &gray, &HashMap::new());
+            let keyframe = KeyframeContext {
+                features: &features,
+                gray: &gray,
+                gray_buf: &gray_buf,
+                matched: &Matched::new(),
+                correspondences: None,
+                inconsistency: 0.0,
+                mean_verified_error_px: 0.0,
+            };
+            result.keyframe = Some(self.insert_keyframe(map, &pose, frame, &keyframe));
             self.last_pose = Some(pose);
             result.is_keyframe = true;
             result.total_ms = ms(t_start);
@@ -415,8 +397,9 @@ impl Tracker {
 
         let predicted = renormalised(&(self.velocity * last_pose));
         let mut matched = Matched::new();
-        // The guided correspondences the pose came from (for the keyframe's MP update).
-        let mut guided: Option<(Vec<Correspondence>, Vec<MatchOwner>)> = None;
+        // The correspondences the pose came from (keyframe MP update and packet).
+        let mut used: Option<(Vec<Correspondence>, Vec<MatchOwner>)> = None;
+        let mut guided = false;
         let mut estimate: Option<PoseEstimate> = None;
         let mut state = TrackingState::Tracking;
 
@@ -424,8 +407,14 @@ impl Tracker {
             // Guided matching at the normal window, then at a 3× wider one (fast turns).
             for radius_scale in [1.0, 3.0] {
                 let t_match = Instant::now();
-                let (corrs, owners, n_projected) =
-                    self.guided_correspondences(&predicted, &features, frame, &gray, radius_scale);
+                let (corrs, owners, n_projected) = self.guided_correspondences(
+                    map,
+                    &predicted,
+                    &features,
+                    frame,
+                    &gray,
+                    radius_scale,
+                );
                 result.n_projected = n_projected;
                 result.matching_ms += ms(t_match);
                 let t_pose = Instant::now();
@@ -439,7 +428,8 @@ impl Tracker {
                             result.correspondence_inlier = est.inliers.clone();
                             matched = inlier_map(&owners, &corrs, &est);
                             estimate = Some(est);
-                            guided = Some((corrs, owners));
+                            used = Some((corrs, owners));
+                            guided = true;
                         }
                     }
                 }
@@ -450,19 +440,27 @@ impl Tracker {
             }
             if estimate.is_none() {
                 // Fall back: descriptor matching against the last keyframe, RANSAC + LM.
-                if let Some((est, m, n)) = self.relocalise(&features, frame, 1, &mut result)? {
-                    result.n_matches = n;
-                    matched = m;
+                if let Some((est, corrs, owners)) =
+                    self.relocalise(map, &features, frame, 1, &mut result)?
+                {
+                    result.n_matches = corrs.len();
+                    matched = inlier_map(&owners, &corrs, &est);
                     estimate = Some(est);
+                    used = Some((corrs, owners));
                     state = TrackingState::Recovered;
                 }
             }
-        } else if let Some((est, m, n)) =
-            self.relocalise(&features, frame, self.keyframes.len(), &mut result)?
-        {
-            result.n_matches = n;
-            matched = m;
+        } else if let Some((est, corrs, owners)) = self.relocalise(
+            map,
+            &features,
+            frame,
+            self.config.keyframe.max_keyframes,
+            &mut result,
+        )? {
+            result.n_matches = corrs.len();
+            matched = inlier_map(&owners, &corrs, &est);
             estimate = Some(est);
+            used = Some((corrs, owners));
             state = TrackingState::Relocalised;
         }
 
@@ -486,17 +484,28 @@ impl Tracker {
                 self.lost = false;
                 self.frames_since_keyframe += 1;
                 if self.needs_keyframe(&pose, matched.len()) {
-                    // MP updates are counted in keyframes (SPEC): a point takes the prior of
-                    // its latest geometrically verified observation.
-                    if let Some((corrs, owners)) = &guided {
+                    // MP updates are counted in keyframes (SPEC): under the prior source a
+                    // point takes the prior of its latest geometrically verified observation.
+                    if let (true, Some((corrs, owners)), FeatureMpSource::Prior) =
+                        (guided, &used, map.config().feature_mp)
+                    {
                         let observed = self.observed_priors(corrs, owners, &est, &features, frame);
                         for (id, mp) in observed {
-                            if let Some(p) = self.points.get_mut(&id) {
+                            if let Some(p) = map.keyframes.point_mut(id) {
                                 p.motion_prob = mp;
                             }
                         }
                     }
-                    self.insert_keyframe(&pose, &features, frame, &gray, &matched);
+                    let keyframe = KeyframeContext {
+                        features: &features,
+                        gray: &gray,
+                        gray_buf: &gray_buf,
+                        matched: &matched,
+                        correspondences: used.as_ref().map(|(c, o)| (c.as_slice(), o.as_slice(), &est.inliers[..])),
+                        inconsistency: est.inconsistency,
+                        mean_verified_error_px: est.mean_verified_error_px,
+                    };
+                    result.keyframe = Some(self.insert_keyframe(map, &pose, frame, &keyframe));
                     result.is_keyframe = true;
                 }
             }
@@ -518,18 +527,20 @@ impl Tracker {
     /// point id and feature index behind each, and how many points projected into the image.
     fn guided_correspondences(
         &self,
+        map: &SlamMap,
         pose: &Pose,
         features: &Features,
         frame: &FrameInput<'_>,
         gray: &GrayView<'_>,
         radius_scale: f32,
     ) -> (Vec<Correspondence>, Vec<(u64, usize)>, usize) {
-        let oldest = self
-            .keyframe_count
+        let oldest = map
+            .keyframes
+            .len()
             .saturating_sub(self.config.keyframe.local_window);
         let mut ids = Vec::new();
         let mut projections = Vec::new();
-        for p in self.points.values() {
+        for p in map.keyframes.points() {
             if p.last_keyframe < oldest {
                 continue;
             }
@@ -560,11 +571,10 @@ impl Tracker {
         let mut owners = Vec::with_capacity(matches.len());
         for (pi, fi, _) in matches {
             let id = ids[pi];
-            let Some(point) = self.points.get(&id) else {
+            let Some(point) = map.keyframes.point(id) else {
                 continue;
             };
-            let mut corr =
-                self.correspondence(point.position_world, point.motion_prob, features, fi, frame);
+            let mut corr = self.correspondence(map, point, features, fi, frame);
             if let Some(uv) = self.aligned_keypoint(point, &corr, pose, gray) {
                 corr.uv = uv;
                 corr.aligned = true;
@@ -601,20 +611,27 @@ impl Tracker {
 
     fn correspondence(
         &self,
-        position_world: Vector3<f64>,
-        point_mp: f64,
+        map: &SlamMap,
+        point: &MapPoint,
         features: &Features,
         fi: usize,
         frame: &FrameInput<'_>,
     ) -> Correspondence {
         let kp = features.keypoints[fi];
+        let point_mp = map.point_motion_prob(point);
+        let motion_prob = match map.config().feature_mp {
+            FeatureMpSource::Prior => {
+                point_mp.max(self.prior_at(frame.motion_prior, kp, features.octaves[fi]))
+            }
+            FeatureMpSource::Map => point_mp,
+        };
         Correspondence {
-            point_world: position_world,
+            point_world: point.position_world,
             uv: Vector2::new(kp[0] as f64, kp[1] as f64),
             depth: self.depth_at(frame.depth, kp),
             octave: features.octaves[fi],
             aligned: false,
-            motion_prob: point_mp.max(self.prior_at(frame.motion_prior, kp, features.octaves[fi])),
+            motion_prob,
         }
     }
 
@@ -657,32 +674,29 @@ impl Tracker {
     #[allow(clippy::type_complexity)]
     fn relocalise(
         &self,
+        map: &SlamMap,
         features: &Features,
         frame: &FrameInput<'_>,
         max_keyframes: usize,
         result: &mut FrameResult,
-    ) -> CoreResult<Option<(PoseEstimate, Matched, usize)>> {
-        for kf in self.keyframes.iter().rev().take(max_keyframes) {
+    ) -> CoreResult<Option<(PoseEstimate, Vec<Correspondence>, Vec<MatchOwner>)>> {
+        for kf in map.keyframes.newest(max_keyframes) {
             let t_match = Instant::now();
-            let matches = match_brute_force(
-                &features.descriptors,
-                &kf.descriptors,
-                &self.config.matching,
-            );
+            let (descriptors, point_ids): (Vec<_>, Vec<_>) = kf
+                .features
+                .iter()
+                .filter_map(|f| f.point_id.map(|id| (f.descriptor, id)))
+                .unzip();
+            let matches =
+                match_brute_force(&features.descriptors, &descriptors, &self.config.matching);
             let mut corrs = Vec::new();
             let mut owners = Vec::new();
             for (fi, ki, _) in matches {
-                let id = kf.point_ids[ki];
-                let Some(p) = self.points.get(&id) else {
+                let id = point_ids[ki];
+                let Some(p) = map.keyframes.point(id) else {
                     continue;
                 };
-                corrs.push(self.correspondence(
-                    p.position_world,
-                    p.motion_prob,
-                    features,
-                    fi,
-                    frame,
-                ));
+                corrs.push(self.correspondence(map, p, features, fi, frame));
                 owners.push((id, fi));
             }
             result.matching_ms += ms(t_match);
@@ -713,10 +727,9 @@ impl Tracker {
             result.pose_ms += ms(t_pose);
             match attempt {
                 Ok(Some(est)) => {
-                    let m = inlier_map(&owners, &corrs, &est);
                     result.correspondence_uv = correspondence_uvs(&corrs);
                     result.correspondence_inlier = est.inliers.clone();
-                    return Ok(Some((est, m, corrs.len())));
+                    return Ok(Some((est, corrs, owners)));
                 }
                 Ok(None) | Err(CoreError::TooFewSamples { .. }) => continue,
                 Err(e) => return Err(e),
@@ -741,116 +754,143 @@ impl Tracker {
         moved || turned || thin || self.frames_since_keyframe >= kc.max_frames
     }
 
-    /// Makes the frame a keyframe: refreshes matched points, creates map points for the
-    /// unmatched features with valid depth, retires points that left the window.
+    /// Makes the frame a keyframe: hands the store what each feature observed (fusion of
+    /// matched points, new points for unmatched features with depth, retirement happen there),
+    /// and returns the keyframe packet with e(p) against t* (chosen before this keyframe joins
+    /// the store).
     fn insert_keyframe(
         &mut self,
+        map: &mut SlamMap,
         pose: &Pose,
-        features: &Features,
         frame: &FrameInput<'_>,
-        gray: &GrayView<'_>,
-        matched: &Matched,
-    ) {
-        let kf_index = self.keyframe_count;
+        kf: &KeyframeContext<'_>,
+    ) -> KeyframePacket {
+        let features = kf.features;
         let world_from_camera = pose.inverse();
-        let mut descriptors = Vec::new();
-        let mut point_ids = Vec::new();
+        // e(p) against t* for every correspondence the pose came from.
+        let mut errors: HashMap<usize, Option<f32>> = HashMap::new();
+        let mut matches = Vec::new();
+        let mut covisible = None;
+        if let Some((corrs, owners, inliers)) = kf.correspondences {
+            let ids: HashSet<u64> = owners.iter().map(|(id, _)| *id).collect();
+            covisible = covisible_keyframe(
+                &map.keyframes,
+                pose,
+                &ids,
+                self.config.keyframe.max_keyframes,
+                map.config().covisible_min_baseline_m,
+            );
+            let pairs: Vec<([f32; 2], u64)> = owners
+                .iter()
+                .map(|&(id, fi)| (features.keypoints[fi], id))
+                .collect();
+            let e = covisible.map_or_else(
+                || vec![None; pairs.len()],
+                |t| covisible_errors(&self.camera, &map.keyframes, t, pose, &pairs),
+            );
+            for (k, (&(id, fi), _)) in owners.iter().zip(corrs).enumerate() {
+                errors.insert(fi, e[k]);
+                matches.push(PacketMatch {
+                    feature: fi,
+                    point_id: id,
+                    inlier: inliers.get(k).copied().unwrap_or(false),
+                });
+            }
+        }
+        let mut inserts = Vec::with_capacity(features.len());
+        let mut observations = Vec::with_capacity(features.len());
         for fi in 0..features.len() {
             let kp = features.keypoints[fi];
-            if let Some(&MatchedObservation {
-                point_id: id,
-                uv,
+            let octave = features.octaves[fi];
+            let depth = self.depth_at(frame.depth, kp);
+            let prior_mp = self.prior_at(frame.motion_prior, kp, octave);
+            let mut insert = FeatureInsert {
+                uv: kp,
+                octave,
+                descriptor: features.descriptors[fi],
                 depth,
-            }) = matched.get(&fi)
-            {
+                prior_mp,
+                matched: None,
+                created: None,
+            };
+            if let Some(m) = kf.matched.get(&fi) {
                 // The observation at the correspondence's (sub-pixel aligned) position.
-                let observed = depth.map(|z| {
-                    let pc = self.camera.unproject(uv.x, uv.y, z);
+                let observed = m.depth.map(|z| {
+                    let pc = self.camera.unproject(m.uv.x, m.uv.y, z);
                     (
                         (world_from_camera * Point3::from(pc)).coords,
                         self.observation_weight(z),
                     )
                 });
-                if let Some(p) = self.points.get_mut(&id) {
-                    if let Some((position, weight)) = observed {
-                        let total = p.fusion_weight + weight;
-                        if total > 0.0 && total.is_finite() {
-                            p.position_world =
-                                (p.position_world * p.fusion_weight + position * weight) / total;
-                            p.fusion_weight = total;
-                        }
+                insert.matched = Some((m.point_id, observed));
+            } else if let Some(z) = depth {
+                let pc = self.camera.unproject(kp[0] as f64, kp[1] as f64, z);
+                let reference = extract_patch(kf.gray, [kp[0] as f64, kp[1] as f64]).map(|patch| {
+                    PatchReference {
+                        camera_from_world: *pose,
+                        uv: [kp[0] as f64, kp[1] as f64],
+                        depth: z,
+                        patch,
                     }
-                    p.last_keyframe = kf_index;
-                    descriptors.push(features.descriptors[fi]);
-                    point_ids.push(id);
-                }
-                continue;
+                });
+                insert.created = Some((
+                    (world_from_camera * Point3::from(pc)).coords,
+                    self.observation_weight(z),
+                    reference,
+                ));
             }
-            let Some(z) = self.depth_at(frame.depth, kp) else {
-                continue;
-            };
-            let pc = self.camera.unproject(kp[0] as f64, kp[1] as f64, z);
-            let id = self.next_point_id;
-            self.next_point_id += 1;
-            self.points.insert(
-                id,
-                MapPoint {
-                    id,
-                    position_world: (world_from_camera * Point3::from(pc)).coords,
-                    descriptor: features.descriptors[fi],
-                    octave: features.octaves[fi],
-                    motion_prob: self.prior_at(frame.motion_prior, kp, features.octaves[fi]),
-                    last_keyframe: kf_index,
-                    fusion_weight: self.observation_weight(z),
-                    reference: extract_patch(gray, [kp[0] as f64, kp[1] as f64]).map(|patch| {
-                        PatchReference {
-                            camera_from_world: *pose,
-                            uv: [kp[0] as f64, kp[1] as f64],
-                            depth: z,
-                            patch,
-                        }
-                    }),
-                },
-            );
-            descriptors.push(features.descriptors[fi]);
-            point_ids.push(id);
+            inserts.push(insert);
+            observations.push(FeatureObservation {
+                uv: kp,
+                level: octave,
+                reprojection_error: errors.get(&fi).copied().flatten(),
+            });
         }
-        self.keyframes.push(Keyframe {
-            camera_from_world: *pose,
-            descriptors,
-            point_ids,
-        });
-        if self.keyframes.len() > self.config.keyframe.max_keyframes {
-            self.keyframes.remove(0);
-        }
-        self.keyframe_count += 1;
-        // Only the local map is aligned; older points give their patches back.
-        let oldest = self
-            .keyframe_count
-            .saturating_sub(self.config.keyframe.local_window);
-        for p in self.points.values_mut() {
-            if p.last_keyframe < oldest {
-                p.reference = None;
-            }
-        }
-        // Points no stored keyframe refers to are gone for good.
-        if self.keyframe_count.is_multiple_of(10) {
-            let alive: std::collections::HashSet<u64> = self
-                .keyframes
-                .iter()
-                .flat_map(|k| k.point_ids.iter().copied())
-                .collect();
-            self.points.retain(|id, _| alive.contains(id));
-        }
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let images = KeyframeImages {
+            width: w,
+            height: h,
+            rgb: frame.rgb.to_vec(),
+            gray: kf.gray_buf.to_vec(),
+            depth: frame.depth.to_vec(),
+        };
+        let id = map.keyframes.insert(
+            frame.timestamp,
+            *pose,
+            &inserts,
+            frame.instance_prior.cloned(),
+            frame.prior_refreshed,
+            Some(images),
+            self.point_retention(),
+        );
         self.last_keyframe_pose = *pose;
-        self.last_keyframe_points = self.keyframes.last().map_or(0, |k| k.point_ids.len());
+        self.last_keyframe_points = map.keyframes.last().map_or(0, |k| {
+            k.features.iter().filter(|f| f.point_id.is_some()).count()
+        });
         self.frames_since_keyframe = 0;
+        KeyframePacket {
+            keyframe: id,
+            timestamp: frame.timestamp,
+            camera_from_world: *pose,
+            covisible_keyframe: covisible,
+            features: observations,
+            matches,
+            inconsistency: kf.inconsistency,
+            mean_verified_error_px: kf.mean_verified_error_px,
+        }
     }
+}
 
-    /// Pose of the most recent keyframe (camera_from_world), if any.
-    pub fn last_keyframe_pose(&self) -> Option<Pose> {
-        self.keyframes.last().map(|k| k.camera_from_world)
-    }
+/// What a new keyframe's insertion reads besides the frame.
+struct KeyframeContext<'a> {
+    features: &'a Features,
+    gray: &'a GrayView<'a>,
+    gray_buf: &'a [u8],
+    matched: &'a Matched,
+    /// The correspondences, their owners and pose-inlier flags (`None` for the first frame).
+    correspondences: Option<(&'a [Correspondence], &'a [MatchOwner], &'a [bool])>,
+    inconsistency: f64,
+    mean_verified_error_px: f64,
 }
 
 fn inlier_map(owners: &[(u64, usize)], corrs: &[Correspondence], est: &PoseEstimate) -> Matched {
@@ -875,9 +915,19 @@ fn inlier_map(owners: &[(u64, usize)], corrs: &[Correspondence], est: &PoseEstim
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
     use crate::geometry::se3;
     use crate::geometry::so3;
     use crate::tracking::test_scene::{render, Actor};
+
+    /// A map under the prior feature-MP source (what these tests were written against).
+    fn prior_map() -> SlamMap {
+        SlamMap::new(crate::map::MapConfig {
+            feature_mp: FeatureMpSource::Prior,
+            ..crate::map::MapConfig::default()
+        })
+        .unwrap()
+    }
 
     fn camera() -> PinholeCamera {
         PinholeCamera::new(320.0, 320.0, 159.5, 119.5, 320, 240).unwrap()
@@ -966,6 +1016,8 @@ mod tests {
             rgb: &r.rgb,
             depth: &r.depth,
             motion_prior: prior,
+            instance_prior: None,
+            prior_refreshed: false,
         }
     }
 
@@ -973,11 +1025,12 @@ mod tests {
     fn tracks_a_textured_room_sequence() {
         let cam = vga_camera();
         let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
+        let mut map = prior_map();
         let world_from_first = path(0).inverse();
         let mut worst = (0.0f64, 0.0f64);
         for i in 0..25 {
             let r = render(&cam, &path(i), None);
-            let res = tracker.track(&input(&r, None, i as f64)).unwrap();
+            let res = tracker.track(&mut map, &input(&r, None, i as f64)).unwrap();
             if i == 0 {
                 assert_eq!(res.state, TrackingState::Initialised);
                 continue;
@@ -995,7 +1048,7 @@ mod tests {
             );
         }
         assert!(worst.0 < 0.3 && worst.1 < 0.01, "worst {worst:?} (deg, m)");
-        assert!(tracker.keyframe_count() >= 2);
+        assert!(map.keyframes.len() >= 2);
     }
 
     /// At frame `i`: a box 1.5–1.9 m in front of the camera, `width` m wide, from y = −0.3 m
@@ -1013,6 +1066,7 @@ mod tests {
         let cam = camera();
         let still = path(0);
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
         let mut worst = (0.0f64, 0.0f64, usize::MAX);
         for i in 0..12 {
             // A box a third of the view.
@@ -1023,7 +1077,7 @@ mod tests {
                 .map(|&m| if m { 1.0 } else { 0.05 })
                 .collect();
             let prior = with_prior.then_some(prior.as_slice());
-            let res = tracker.track(&input(&r, prior, i as f64)).unwrap();
+            let res = tracker.track(&mut map, &input(&r, prior, i as f64)).unwrap();
             if i > 0 {
                 assert_ne!(res.state, TrackingState::Lost, "frame {i}");
                 let (r_err, t_err) = errors(&res.camera_from_world, &Pose::identity());
@@ -1056,10 +1110,11 @@ mod tests {
         // Regression: without renormalisation the quaternion norm error triples per frame.
         let cam = camera();
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
         let frames: Vec<_> = (0..3).map(|i| render(&cam, &path(i), None)).collect();
         for i in 0..80 {
             let k = [0, 1, 2, 1][i % 4];
-            let res = tracker.track(&input(&frames[k], None, i as f64)).unwrap();
+            let res = tracker.track(&mut map, &input(&frames[k], None, i as f64)).unwrap();
             let norm = res.camera_from_world.rotation.into_inner().norm();
             assert!((norm - 1.0).abs() < 1e-12, "frame {i}: |q| = {norm}");
             if i > 0 {
@@ -1072,26 +1127,29 @@ mod tests {
     fn loses_track_on_a_blank_frame_and_relocalises() {
         let cam = camera();
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
         let world_from_first = path(0).inverse();
         for i in 0..4 {
             let r = render(&cam, &path(i), None);
-            tracker.track(&input(&r, None, i as f64)).unwrap();
+            tracker.track(&mut map, &input(&r, None, i as f64)).unwrap();
         }
         let (w, h) = (cam.width as usize, cam.height as usize);
         let blank_rgb = vec![128u8; w * h * 3];
         let blank_depth = vec![0f32; w * h];
         let lost = tracker
-            .track(&FrameInput {
+            .track(&mut map, &FrameInput {
                 timestamp: 4.0,
                 rgb: &blank_rgb,
                 depth: &blank_depth,
                 motion_prior: None,
+                instance_prior: None,
+                prior_refreshed: false,
             })
             .unwrap();
         assert_eq!(lost.state, TrackingState::Lost);
         assert!(lost.inconsistency == 1.0);
         let r = render(&cam, &path(3), None);
-        let back = tracker.track(&input(&r, None, 5.0)).unwrap();
+        let back = tracker.track(&mut map, &input(&r, None, 5.0)).unwrap();
         assert_eq!(back.state, TrackingState::Relocalised);
         let (r_err, t_err) = errors(&back.camera_from_world, &(path(3) * world_from_first));
         // 320×240 with walls 4 m away: one pixel is 1.25 cm there.
@@ -1102,52 +1160,58 @@ mod tests {
     fn bad_frames_are_errors() {
         let cam = camera();
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
         let r = render(&cam, &path(0), None);
         let short = &r.rgb[..100];
         let e = tracker
-            .track(&FrameInput {
+            .track(&mut map, &FrameInput {
                 timestamp: 0.0,
                 rgb: short,
                 depth: &r.depth,
                 motion_prior: None,
+                instance_prior: None,
+                prior_refreshed: false,
             })
             .unwrap_err();
         assert!(e.to_string().contains("rgb"), "{e}");
         let mut nan_depth = r.depth.clone();
         nan_depth[7] = f32::NAN;
-        assert!(tracker.track(&input(&r, None, f64::NAN)).is_err());
+        assert!(tracker.track(&mut map, &input(&r, None, f64::NAN)).is_err());
         let e = tracker
-            .track(&FrameInput {
+            .track(&mut map, &FrameInput {
                 timestamp: 0.0,
                 rgb: &r.rgb,
                 depth: &nan_depth,
                 motion_prior: None,
+                instance_prior: None,
+                prior_refreshed: false,
             })
             .unwrap_err();
         assert!(matches!(e, CoreError::NonFinite { index: 7, .. }), "{e}");
         let prior = vec![2.0f32; r.depth.len()];
-        assert!(tracker.track(&input(&r, Some(&prior), 0.0)).is_err());
-        assert!(tracker.set_motion_probabilities(&[(0, 1.5)]).is_err());
+        assert!(tracker.track(&mut map, &input(&r, Some(&prior), 0.0)).is_err());
+        assert!(map.keyframes.set_point_motion_probabilities(&[(0, 1.5)]).is_err());
     }
 
     #[test]
     fn motion_probabilities_from_the_mp_engine_reach_map_points() {
         let cam = camera();
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
         let r = render(&cam, &path(0), None);
-        tracker.track(&input(&r, None, 0.0)).unwrap();
-        let ids: Vec<u64> = tracker.map_points().map(|p| p.id).take(10).collect();
+        tracker.track(&mut map, &input(&r, None, 0.0)).unwrap();
+        let ids: Vec<u64> = map.keyframes.points().map(|p| p.id).take(10).collect();
         assert_eq!(ids.len(), 10);
         let updates: Vec<(u64, f64)> = ids.iter().map(|&id| (id, 0.9)).collect();
-        assert_eq!(tracker.set_motion_probabilities(&updates).unwrap(), 10);
-        let n_high = tracker
-            .map_points()
+        assert_eq!(map.keyframes.set_point_motion_probabilities(&updates).unwrap(), 10);
+        let n_high = map.keyframes
+            .points()
             .filter(|p| p.motion_prob == 0.9)
             .count();
         assert_eq!(n_high, 10);
         assert_eq!(
-            tracker
-                .set_motion_probabilities(&[(u64::MAX, 0.5)])
+            map.keyframes
+                .set_point_motion_probabilities(&[(u64::MAX, 0.5)])
                 .unwrap(),
             0
         );
@@ -1159,15 +1223,16 @@ mod tests {
     fn stale_prior_run(frames: usize, later_prior_left: bool) -> (f64, usize, usize) {
         let cam = camera();
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
         let (w, h) = (cam.width as usize, cam.height as usize);
         let left_half: Vec<f32> = (0..w * h)
             .map(|i| if i % w < w / 2 { 1.0 } else { 0.05 })
             .collect();
         let background = vec![0.05f32; w * h];
         let r = render(&cam, &path(0), None);
-        tracker.track(&input(&r, Some(&left_half), 0.0)).unwrap();
-        let first: Vec<u64> = tracker
-            .map_points()
+        tracker.track(&mut map, &input(&r, Some(&left_half), 0.0)).unwrap();
+        let first: Vec<u64> = map.keyframes
+            .points()
             .filter(|p| p.motion_prob == 1.0)
             .map(|p| p.id)
             .collect();
@@ -1179,22 +1244,21 @@ mod tests {
             } else {
                 &background
             };
-            let res = tracker.track(&input(&r, Some(later), i as f64)).unwrap();
+            let res = tracker.track(&mut map, &input(&r, Some(later), i as f64)).unwrap();
             assert_eq!(res.state, TrackingState::Tracking, "frame {i}");
         }
         let relabelled = first
             .iter()
             .filter(|id| {
-                tracker
-                    .points
-                    .get(id)
+                map.keyframes
+                    .point(**id)
                     .is_some_and(|p| (p.motion_prob - 0.05).abs() < 1e-6)
             })
             .count();
         (
             relabelled as f64 / first.len() as f64,
             first.len(),
-            tracker.keyframe_count(),
+            map.keyframes.len(),
         )
     }
 
@@ -1219,6 +1283,7 @@ mod tests {
         let cam = camera();
         let still = path(0);
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
         let mut box_ids = Vec::new();
         for i in 0..12 {
             let r = render(&cam, &still, Some(&sliding_box(i, 0.3, 0.3)));
@@ -1227,10 +1292,10 @@ mod tests {
                 .iter()
                 .map(|&m| if m && i == 0 { 1.0 } else { 0.05 })
                 .collect();
-            let res = tracker.track(&input(&r, Some(&prior), i as f64)).unwrap();
+            let res = tracker.track(&mut map, &input(&r, Some(&prior), i as f64)).unwrap();
             if i == 0 {
-                box_ids = tracker
-                    .map_points()
+                box_ids = map.keyframes
+                    .points()
                     .filter(|p| p.motion_prob == 1.0)
                     .map(|p| p.id)
                     .collect();
@@ -1238,11 +1303,11 @@ mod tests {
                 assert_ne!(res.state, TrackingState::Lost, "frame {i}");
             }
         }
-        assert!(tracker.keyframe_count() >= 2);
+        assert!(map.keyframes.len() >= 2);
         assert!(box_ids.len() > 20, "{} box points", box_ids.len());
         let kept = box_ids
             .iter()
-            .filter(|id| tracker.points.get(id).is_some_and(|p| p.motion_prob == 1.0))
+            .filter(|id| map.keyframes.point(**id).is_some_and(|p| p.motion_prob == 1.0))
             .count();
         eprintln!("{kept} of {} box points kept MP 1", box_ids.len());
         assert!(
@@ -1256,6 +1321,7 @@ mod tests {
     fn keyframes_fuse_a_point_by_inverse_depth_variance() {
         let cam = camera();
         let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
         let (w, h) = (cam.width as usize, cam.height as usize);
         let grey = vec![128u8; w * h];
         let gray = GrayView::new(&grey, w, h).unwrap();
@@ -1273,9 +1339,21 @@ mod tests {
             rgb: &rgb,
             depth: &d1,
             motion_prior: None,
+            instance_prior: None,
+            prior_refreshed: false,
         };
-        tracker.insert_keyframe(&Pose::identity(), &features, &f1, &gray, &HashMap::new());
-        let id = tracker.map_points().next().unwrap().id;
+        let context = |matched| KeyframeContext {
+            features: &features,
+            gray: &gray,
+            gray_buf: &grey,
+            matched,
+            correspondences: None,
+            inconsistency: 0.0,
+            mean_verified_error_px: 0.0,
+        };
+        let nothing = Matched::new();
+        tracker.insert_keyframe(&mut map, &Pose::identity(), &f1, &context(&nothing));
+        let id = map.keyframes.points().next().unwrap().id;
         let first = cam.unproject(100.0, 80.0, 1.0);
         // Second keyframe: moved and turned, sees the point at its true (sub-pixel) projection
         // but 0.8 m too deep.
@@ -1292,6 +1370,8 @@ mod tests {
             rgb: &rgb,
             depth: &d2,
             motion_prior: None,
+            instance_prior: None,
+            prior_refreshed: false,
         };
         // As the correspondence carries it: the sensor depth at uv2 (stored as f32).
         let observation = MatchedObservation {
@@ -1300,8 +1380,8 @@ mod tests {
             depth: tracker.depth_at(&d2, [uv2.x as f32, uv2.y as f32]),
         };
         let matched: Matched = [(0usize, observation)].into_iter().collect();
-        tracker.insert_keyframe(&pose2, &features, &f2, &gray, &matched);
-        let p = tracker.points.get(&id).unwrap();
+        tracker.insert_keyframe(&mut map, &pose2, &f2, &context(&matched));
+        let p = map.keyframes.point(id).unwrap();
         // σ_z = max(0.0025 z², 5 mm): inverse-variance mean of the two world positions.
         let weight = |z: f64| 1.0 / (0.0025 * z * z).max(0.005).powi(2);
         let z2_stored = z2 as f32 as f64;

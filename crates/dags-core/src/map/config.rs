@@ -1,0 +1,218 @@
+//! Configuration of the map model (`configs/map.yaml`): which keyframes keep their images, where
+//! tracking reads feature MP from, the co-visible keyframe rule for e(p) and the seeding of
+//! Gaussians from keyframe depth (used until the mapping back-end inserts them).
+//!
+//! YAML through `serde_norway` like the other subsystem configs: unknown fields are errors and
+//! every error names the source and the field.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{CoreError, CoreResult};
+
+/// Where tracking takes a correspondence's MP from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureMpSource {
+    /// SPEC's Feature-MP rule: the map point's links to the Gaussian map (association-weighted
+    /// M, or 1 − w(u) at the keypoint where no Gaussian is associated), refreshed at keyframes.
+    Map,
+    /// The tracker before the map model: the per-pixel prior image (map point's prior at its
+    /// latest verified keyframe, max the frame's prior at the keypoint). Byte-identical to it.
+    Prior,
+}
+
+/// Which keyframes keep rgb, grey and depth images.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImageRetention {
+    /// The newest keyframes, all kept (the mapping window).
+    pub window: usize,
+    /// Older keyframes kept besides, a uniform random sample of all older ones (reservoir
+    /// sampling; mapping replays them against forgetting).
+    pub sampled_older: usize,
+    /// Seed of the reservoir sampling (runs are reproducible).
+    pub seed: u64,
+}
+
+impl Default for ImageRetention {
+    fn default() -> Self {
+        Self {
+            window: 10,
+            sampled_older: 10,
+            seed: 0,
+        }
+    }
+}
+
+/// Gaussians created from a keyframe's depth where the map does not explain it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SeedingConfig {
+    /// One Gaussian per `stride`-th pixel in each direction.
+    pub stride: usize,
+    /// A pixel is explained when the rendered alpha reaches this ...
+    pub min_alpha: f32,
+    /// ... and the sensor depth lies no more than this far in front of the rendered depth (m).
+    pub max_depth_gap_m: f32,
+    /// Opacity of a new Gaussian.
+    pub opacity: f32,
+    /// Isotropic σ = `scale_factor` · stride · z / f (the footprint of one seeding cell).
+    pub scale_factor: f32,
+    /// Depth range seeded from (m).
+    pub depth_min_m: f32,
+    pub depth_max_m: f32,
+}
+
+impl Default for SeedingConfig {
+    fn default() -> Self {
+        Self {
+            stride: 4,
+            min_alpha: 0.5,
+            max_depth_gap_m: 0.1,
+            opacity: 0.9,
+            scale_factor: 0.5,
+            depth_min_m: 0.1,
+            depth_max_m: 8.0,
+        }
+    }
+}
+
+/// Everything the map model reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapConfig {
+    pub feature_mp: FeatureMpSource,
+    /// t* (SPEC, e(p)): the keyframe with most shared matches among those at least this far
+    /// from the current camera (m); the previous keyframe when none is.
+    pub covisible_min_baseline_m: f64,
+    pub images: ImageRetention,
+    pub seeding: SeedingConfig,
+}
+
+impl Default for MapConfig {
+    fn default() -> Self {
+        Self {
+            feature_mp: FeatureMpSource::Map,
+            covisible_min_baseline_m: 0.05,
+            images: ImageRetention::default(),
+            seeding: SeedingConfig::default(),
+        }
+    }
+}
+
+fn invalid(field: &str, reason: String) -> CoreError {
+    CoreError::InvalidParameter {
+        what: format!("map config field `{field}`"),
+        reason,
+    }
+}
+
+impl MapConfig {
+    /// Checks every value's range; errors name the field.
+    pub fn validate(&self) -> CoreResult<()> {
+        let s = &self.seeding;
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(field, format!("must be positive and finite, got {v}")))
+            }
+        };
+        if !(self.covisible_min_baseline_m.is_finite() && self.covisible_min_baseline_m >= 0.0) {
+            return Err(invalid(
+                "covisible_min_baseline_m",
+                format!("must be >= 0, got {}", self.covisible_min_baseline_m),
+            ));
+        }
+        if self.images.window == 0 {
+            return Err(invalid("images.window", "must be at least 1".into()));
+        }
+        if s.stride == 0 || s.stride > 64 {
+            return Err(invalid(
+                "seeding.stride",
+                format!("must be in 1..=64, got {}", s.stride),
+            ));
+        }
+        if !(0.0..=1.0).contains(&s.min_alpha) {
+            return Err(invalid(
+                "seeding.min_alpha",
+                format!("must be in [0, 1], got {}", s.min_alpha),
+            ));
+        }
+        if !(s.opacity > 0.0 && s.opacity < 1.0) {
+            return Err(invalid(
+                "seeding.opacity",
+                format!("must be in (0, 1), got {}", s.opacity),
+            ));
+        }
+        positive("seeding.max_depth_gap_m", f64::from(s.max_depth_gap_m))?;
+        positive("seeding.scale_factor", f64::from(s.scale_factor))?;
+        positive("seeding.depth_min_m", f64::from(s.depth_min_m))?;
+        positive("seeding.depth_max_m", f64::from(s.depth_max_m))?;
+        if s.depth_max_m <= s.depth_min_m {
+            return Err(invalid(
+                "seeding.depth_max_m",
+                format!("must exceed depth_min_m = {}", s.depth_min_m),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Parses YAML text (missing fields keep the defaults) and validates it; `origin` names
+    /// the source in errors.
+    pub fn from_yaml_str(text: &str, origin: &str) -> CoreResult<Self> {
+        let cfg: MapConfig =
+            serde_norway::from_str(text).map_err(|e| CoreError::InvalidParameter {
+                what: format!("map config {origin}"),
+                reason: e.to_string(),
+            })?;
+        cfg.validate().map_err(|e| CoreError::InvalidParameter {
+            what: format!("map config {origin}"),
+            reason: e.to_string(),
+        })?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates a YAML file such as `configs/map.yaml`.
+    pub fn from_yaml_file(path: impl AsRef<Path>) -> CoreResult<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| CoreError::InvalidParameter {
+            what: format!("map config file {}", path.display()),
+            reason: e.to_string(),
+        })?;
+        Self::from_yaml_str(&text, &path.display().to_string())
+    }
+
+    /// The configuration as YAML text (all fields).
+    pub fn to_yaml_string(&self) -> CoreResult<String> {
+        serde_norway::to_string(self).map_err(|e| CoreError::InvalidParameter {
+            what: "map config".into(),
+            reason: e.to_string(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_yaml_equals_the_defaults() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/map.yaml");
+        assert_eq!(MapConfig::from_yaml_file(path).unwrap(), MapConfig::default());
+    }
+
+    #[test]
+    fn errors_name_the_source_and_field() {
+        let e = MapConfig::from_yaml_str("seeding:\n  stride: 0\n", "x.yaml").unwrap_err();
+        let s = e.to_string();
+        assert!(s.contains("x.yaml") && s.contains("seeding.stride"), "{s}");
+        let e = MapConfig::from_yaml_str("imagez: {}\n", "y.yaml").unwrap_err();
+        assert!(e.to_string().contains("imagez"), "{e}");
+        let e = MapConfig::from_yaml_str("feature_mp: both\n", "z.yaml").unwrap_err();
+        assert!(e.to_string().contains("both"), "{e}");
+        assert!(MapConfig::from_yaml_str("images: {window: 0}\n", "w").is_err());
+    }
+}

@@ -1,0 +1,81 @@
+//! The map model shared by tracking, the MP engine and mapping (SPEC, Architecture: Gaussian
+//! map + MP state):
+//!
+//! ```text
+//! dataset ──frame──▶ tracking ──KeyframePacket──▶ MP engine ──M──▶ GaussianMap
+//!                      ▲  │                          (mp::update)     │
+//!                      │  └─ KeyframeStore ◀── pose write-back ─ mapping
+//!                      └──── feature MP = links of map points to the Gaussians' M ◀┘
+//! ```
+//!
+//! - [`keyframes`]: [`KeyframeStore`], every keyframe (pose, features, prior, images while
+//!   retained) and the sparse map points; fusion, retirement, pose refinement.
+//! - [`gaussians`]: [`GaussianMap`], the one owner of the Gaussian parameters, M (the
+//!   `MpState`), optimiser moments and densification statistics; `extend` / `retain` / `reorder`.
+//! - [`packet`]: [`KeyframePacket`], what tracking hands on at each keyframe, with e(p) against t*.
+//! - [`views`]: projected means, visibility and the feature ↔ Gaussian links (feature MP).
+//! - [`seeding`]: Gaussians from keyframe depth where the map does not explain the frame.
+//! - [`config`]: [`MapConfig`] (`configs/map.yaml`).
+
+pub mod config;
+pub mod gaussians;
+pub mod keyframes;
+pub mod packet;
+pub mod points;
+pub mod seeding;
+pub mod views;
+
+pub use config::{FeatureMpSource, ImageRetention, MapConfig, SeedingConfig};
+pub use gaussians::{GaussianMap, GaussianOrigin, Permutation};
+pub use keyframes::{Keyframe, KeyframeFeature, KeyframeImages, KeyframeStore};
+pub use packet::{KeyframePacket, PacketMatch};
+pub use points::{GaussianLink, MapPoint, PatchReference};
+
+use crate::error::CoreResult;
+
+/// Keyframes, sparse points and Gaussians of one run.
+#[derive(Debug, Clone)]
+pub struct SlamMap {
+    config: MapConfig,
+    pub keyframes: KeyframeStore,
+    pub gaussians: GaussianMap,
+}
+
+impl SlamMap {
+    /// An empty map (Gaussians with SH degree 0); validates the config.
+    pub fn new(config: MapConfig) -> CoreResult<Self> {
+        config.validate()?;
+        Ok(Self {
+            keyframes: KeyframeStore::new(config.images.clone()),
+            gaussians: GaussianMap::new(0)?,
+            config,
+        })
+    }
+
+    pub fn config(&self) -> &MapConfig {
+        &self.config
+    }
+
+    /// Sorts the Gaussians spatially and remaps every index holder (map point links); returns
+    /// the permutation for holders outside the map (e.g. Python views taken before).
+    pub fn reorder_gaussians(&mut self) -> Permutation {
+        let perm = self.gaussians.reorder();
+        self.keyframes.remap_gaussians(&perm.as_remap());
+        perm
+    }
+
+    /// Keeps the Gaussians with `keep[i]` and remaps (or drops) the links to them.
+    pub fn retain_gaussians(&mut self, keep: &[bool]) -> CoreResult<Vec<Option<u32>>> {
+        let remap = self.gaussians.retain(keep)?;
+        self.keyframes.remap_gaussians(&remap);
+        Ok(remap)
+    }
+
+    /// MP of a map point as tracking uses it under the configured source.
+    pub fn point_motion_prob(&self, point: &MapPoint) -> f64 {
+        match self.config.feature_mp {
+            FeatureMpSource::Map => point.linked_motion_prob(self.gaussians.motion_prob()),
+            FeatureMpSource::Prior => point.motion_prob,
+        }
+    }
+}

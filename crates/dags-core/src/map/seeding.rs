@@ -1,0 +1,106 @@
+//! Gaussians seeded from a keyframe's RGB-D where the map does not explain it (the map model's
+//! stand-in for the mapping back-end's insertion): on a `stride` grid, pixels with sensor depth
+//! whose rendered alpha is below `min_alpha`, or whose sensor depth lies more than
+//! `max_depth_gap_m` in front of the rendered expected depth (something new in front of the
+//! map, e.g. a person walking in). Each new Gaussian: mean = the back-projected pixel, isotropic
+//! σ = scale_factor · stride · z / f, colour from RGB as the SH DC term (INRIA convention),
+//! opacity `opacity`, and an initial M given by the caller (the keyframe's observation).
+
+use nalgebra::Point3;
+
+use super::config::SeedingConfig;
+use super::gaussians::GaussianOrigin;
+use crate::geometry::camera::PinholeCamera;
+use crate::geometry::se3::Pose;
+use crate::raster::{sh::SH_C0, Gaussians, RenderOutput};
+
+/// New Gaussians for keyframe `keyframe` and where each came from. `render` is the map
+/// rendered at the keyframe pose (`None` when the map is empty: every pixel is unexplained).
+#[allow(clippy::too_many_arguments)]
+pub fn seed_from_depth(
+    cfg: &SeedingConfig,
+    camera: &PinholeCamera,
+    camera_from_world: &Pose,
+    keyframe: u32,
+    rgb: &[u8],
+    depth: &[f32],
+    render: Option<&RenderOutput>,
+    initial_motion_prob: impl Fn([f32; 2]) -> f32,
+) -> (Gaussians, Vec<GaussianOrigin>) {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let world_from_camera = camera_from_world.inverse();
+    let focal = 0.5 * (camera.fx + camera.fy);
+    let opacity_logit = (cfg.opacity / (1.0 - cfg.opacity)).ln();
+    let mut g = Gaussians::default();
+    let mut origin = Vec::new();
+    let offset = cfg.stride / 2;
+    for v in (offset..h).step_by(cfg.stride) {
+        for u in (offset..w).step_by(cfg.stride) {
+            let i = v * w + u;
+            let z = depth[i];
+            if !(z >= cfg.depth_min_m && z <= cfg.depth_max_m) {
+                continue;
+            }
+            if let Some(r) = render {
+                let a = r.alpha[i];
+                let explained = a >= cfg.min_alpha
+                    && z + cfg.max_depth_gap_m >= r.depth[i] / a.max(f32::MIN_POSITIVE);
+                if explained {
+                    continue;
+                }
+            }
+            let pc = camera.unproject(u as f64, v as f64, f64::from(z));
+            let pw = world_from_camera * Point3::from(pc);
+            g.means.push([pw.x as f32, pw.y as f32, pw.z as f32]);
+            let sigma = f64::from(cfg.scale_factor) * cfg.stride as f64 * f64::from(z) / focal;
+            g.log_scales.push([sigma.ln() as f32; 3]);
+            g.quats.push([1.0, 0.0, 0.0, 0.0]);
+            g.opacity_logits.push(opacity_logit);
+            let c = |k: usize| (f32::from(rgb[3 * i + k]) / 255.0 - 0.5) / SH_C0 as f32;
+            g.sh.push([c(0), c(1), c(2)]);
+            g.motion_prob.push(initial_motion_prob([u as f32, v as f32]).clamp(0.0, 1.0));
+            origin.push(GaussianOrigin {
+                keyframe,
+                pixel: [u as u16, v as u16],
+            });
+        }
+    }
+    (g, origin)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_unexplained_pixels_with_back_projected_means() {
+        let k = PinholeCamera::new(100.0, 100.0, 7.5, 7.5, 16, 16).unwrap();
+        let cfg = SeedingConfig {
+            stride: 4,
+            ..SeedingConfig::default()
+        };
+        let rgb = vec![255u8; 16 * 16 * 3];
+        let mut depth = vec![2.0f32; 256];
+        depth[2 * 16 + 2] = 0.0; // missing: not seeded
+        let (g, origin) = seed_from_depth(&cfg, &k, &Pose::identity(), 3, &rgb, &depth, None, |_| 0.25);
+        assert_eq!(g.len(), 15);
+        assert_eq!(origin[0], GaussianOrigin { keyframe: 3, pixel: [6, 2] });
+        let m = g.means[0];
+        assert!((m[0] - (6.0 - 7.5) / 100.0 * 2.0).abs() < 1e-6 && (m[2] - 2.0).abs() < 1e-6);
+        assert!((g.log_scales[0][0] - (0.5f32 * 4.0 * 2.0 / 100.0).ln()).abs() < 1e-6);
+        assert!((0.5 + SH_C0 as f32 * g.sh[0][1] - 1.0).abs() < 1e-6);
+        assert!(g.motion_prob.iter().all(|&m| m == 0.25));
+        // A render that explains everything but one pixel, which has something 0.5 m in front.
+        let mut r = RenderOutput {
+            width: 16,
+            height: 16,
+            alpha: vec![1.0; 256],
+            depth: vec![2.0; 256],
+            ..RenderOutput::default()
+        };
+        r.depth[10 * 16 + 10] = 2.5;
+        let (g, origin) = seed_from_depth(&cfg, &k, &Pose::identity(), 3, &rgb, &depth, Some(&r), |_| 0.0);
+        assert_eq!(g.len(), 1);
+        assert_eq!(origin[0].pixel, [10, 10]);
+    }
+}

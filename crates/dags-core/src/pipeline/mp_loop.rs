@@ -1,0 +1,202 @@
+//! The MP loop at one keyframe (SPEC, Data flow: "MP flows back to tracking"):
+//!
+//! 1. render the Gaussian map at the keyframe pose (the one full render per keyframe), with
+//!    the blending contributors recorded at the keyframe's keypoints;
+//! 2. projected means and SPEC's visibility (summed blending weight > 0.5);
+//! 3. the MP engine's update from the tracker's [`KeyframePacket`] as it is, with the instance
+//!    prior stored in the keyframe ([`mp::update_with_workspace`]);
+//! 4. Gaussians seeded from the keyframe's depth where the map does not explain it (until the
+//!    mapping back-end exists), initial M = the keyframe's observation at the pixel: the
+//!    association-weighted M_p of the features within r_s, else MP_ins of the covering
+//!    instance, else μ(bg) (the engine's own observation rule);
+//! 5. each map point seen by the keyframe is linked to its Gaussians (association weights, or
+//!    the blend weights at the keypoint: [`crate::map::views::feature_links`]); tracking reads
+//!    its MP live from M through those links until the point's next keyframe.
+
+use std::time::Instant;
+
+use crate::error::{CoreError, CoreResult};
+use crate::geometry::camera::PinholeCamera;
+use crate::map::seeding::seed_from_depth;
+use crate::map::views::{feature_links, project_views};
+use crate::map::{KeyframePacket, SlamMap};
+use crate::mp::association::FeatureGrid;
+use crate::mp::{self, GaussianViews, KeyframeInput, MpConfig, MpWorkspace, UpdateReport};
+use crate::raster::{Rasterizer, RenderCamera, RenderOptions};
+
+/// What one keyframe's loop step did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeyframeReport {
+    pub update: UpdateReport,
+    /// Gaussians before seeding, and how many were seeded.
+    pub gaussians_before: usize,
+    pub seeded: usize,
+    /// Map points whose links were refreshed, and how many of them found no Gaussian.
+    pub linked_points: usize,
+    pub unlinked_points: usize,
+    pub render_ms: f64,
+    pub mp_ms: f64,
+    pub seed_ms: f64,
+    pub link_ms: f64,
+}
+
+/// The loop's state across keyframes: MP config, the engine's scratch memory and a rasteriser.
+pub struct MpLoop {
+    config: MpConfig,
+    workspace: MpWorkspace,
+    rasterizer: Box<dyn Rasterizer>,
+    options: RenderOptions,
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl MpLoop {
+    /// Validates the MP config.
+    pub fn new(config: MpConfig, rasterizer: Box<dyn Rasterizer>) -> CoreResult<Self> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            workspace: MpWorkspace::new(),
+            rasterizer,
+            options: RenderOptions::default(),
+        })
+    }
+
+    pub fn config(&self) -> &MpConfig {
+        &self.config
+    }
+
+    /// Runs steps 1–5 (module header) for `packet`, a keyframe of `map` that still holds its
+    /// images (the newest always does).
+    pub fn on_keyframe(
+        &mut self,
+        map: &mut SlamMap,
+        camera: &PinholeCamera,
+        packet: &KeyframePacket,
+    ) -> CoreResult<KeyframeReport> {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let kf = map
+            .keyframes
+            .get(packet.keyframe)
+            .ok_or_else(|| CoreError::InvalidParameter {
+                what: "keyframe packet".into(),
+                reason: format!("keyframe {} is not in the store", packet.keyframe),
+            })?;
+        let images = kf.images.as_ref().ok_or_else(|| CoreError::InvalidParameter {
+            what: format!("keyframe {}", packet.keyframe),
+            reason: "its images were already dropped by the retention rule".into(),
+        })?;
+        if (images.width, images.height) != (w, h) {
+            return Err(CoreError::Shape {
+                what: format!("keyframe {} images", packet.keyframe),
+                expected: format!("{h}x{w}"),
+                got: format!("{}x{}", images.height, images.width),
+            });
+        }
+
+        // 1. Render, recording contributors at the keypoints.
+        let t = Instant::now();
+        let keypoints: Vec<([f32; 2], u8)> =
+            packet.features.iter().map(|f| (f.uv, f.level)).collect();
+        self.options.contributor_pixels = keypoints
+            .iter()
+            .map(|(uv, _)| {
+                let px = |x: f32, n: u32| (x.round().max(0.0) as u32).min(n - 1);
+                [px(uv[0], camera.width), px(uv[1], camera.height)]
+            })
+            .collect();
+        let render_camera = RenderCamera::new(*camera, packet.camera_from_world);
+        let render = if map.gaussians.is_empty() {
+            None
+        } else {
+            Some(map.gaussians.render(&mut *self.rasterizer, &render_camera, &self.options)?)
+        };
+        let render_ms = ms(t);
+
+        // 2–3. Views and the MP update.
+        let t = Instant::now();
+        let mut views = project_views(
+            camera,
+            &packet.camera_from_world,
+            &map.gaussians.params().means,
+            render.as_ref().map(|r| r.gaussian_weight.as_slice()),
+            self.options.near,
+        );
+        let prior = kf.prior.as_ref();
+        let input = KeyframeInput {
+            image_width: w,
+            image_height: h,
+            features: &packet.features,
+            prior,
+            prior_refreshed: kf.prior_refreshed,
+            gaussians: GaussianViews {
+                uv: &views.uv,
+                visible: &views.visible,
+            },
+        };
+        let update =
+            mp::update_with_workspace(&self.config, map.gaussians.mp_mut(), &input, &mut self.workspace)?;
+        let mp_ms = ms(t);
+
+        // 4. Seeding with the keyframe's observation as initial M.
+        let t = Instant::now();
+        let grid = FeatureGrid::build(&self.config, w, h, &packet.features, &update.features);
+        let semantic = &self.config.semantic;
+        let initial = |uv: [f32; 2]| {
+            grid.associate(uv).observation().unwrap_or_else(|| {
+                prior
+                    .and_then(|p| p.instance_at(uv).map(|k| p.instances()[k].1.class_id))
+                    .map_or(semantic.background, |class| semantic.class_prior(class))
+            })
+        };
+        let (seeded, origin) = seed_from_depth(
+            &map.config().seeding,
+            camera,
+            &packet.camera_from_world,
+            packet.keyframe as u32,
+            &images.rgb,
+            &images.depth,
+            render.as_ref(),
+            initial,
+        );
+        let gaussians_before = map.gaussians.len();
+        let n_seeded = seeded.len();
+        for o in &origin {
+            views.uv.push([f32::from(o.pixel[0]), f32::from(o.pixel[1])]);
+            views.visible.push(true);
+        }
+        map.gaussians.extend(seeded, &origin)?;
+        let seed_ms = ms(t);
+
+        // 5. Links of the keyframe's map points.
+        let t = Instant::now();
+        let contributors = render.as_ref().map_or(&[][..], |r| r.contributors.as_slice());
+        let links = feature_links(&self.config, &views, w, h, &keypoints, contributors);
+        let point_ids: Vec<Option<u64>> = map
+            .keyframes
+            .get(packet.keyframe)
+            .map_or_else(Vec::new, |k| k.features.iter().map(|f| f.point_id).collect());
+        let (mut linked, mut unlinked) = (0, 0);
+        for (id, links) in point_ids.iter().zip(links) {
+            let Some(p) = id.and_then(|id| map.keyframes.point_mut(id)) else {
+                continue;
+            };
+            linked += 1;
+            unlinked += usize::from(links.is_empty());
+            p.gaussian_links = links;
+        }
+        Ok(KeyframeReport {
+            update,
+            gaussians_before,
+            seeded: n_seeded,
+            linked_points: linked,
+            unlinked_points: unlinked,
+            render_ms,
+            mp_ms,
+            seed_ms,
+            link_ms: ms(t),
+        })
+    }
+}
