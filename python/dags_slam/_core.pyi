@@ -102,10 +102,90 @@ class TrackingConfig:
         """A top-level field or section (a dict copy): ``config.min_inliers``, ``config.pose``."""
     def __eq__(self, other: object) -> bool: ...
 
+class MapConfig:
+    """Map-model configuration (``configs/map.yaml``): ``feature_mp`` ('map' | 'prior'),
+    ``covisible_min_baseline_m`` (t* for e(p)), ``images`` (window, sampled_older, seed: which
+    keyframes keep their images) and ``seeding`` (Gaussians from keyframe depth)."""
+
+    def __init__(self) -> None: ...
+    @staticmethod
+    def from_yaml(path: str | os.PathLike[str]) -> MapConfig: ...
+    @staticmethod
+    def from_yaml_str(text: str, origin: str = "<string>") -> MapConfig: ...
+    def to_yaml(self) -> str: ...
+    def get(self, key: str) -> object:
+        """The value at a dotted path, e.g. ``"images.window"``."""
+    def set(self, key: str, value: object) -> None:
+        """Set and validate a dotted path (ValueError naming the field, KeyError if unknown)."""
+
+class Keyframe:
+    """A snapshot of one keyframe of the store."""
+
+    id: int
+    timestamp: float
+    had_prior: bool
+    @property
+    def camera_from_world(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def world_from_camera(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def feature_uv(self) -> npt.NDArray[np.float32]:
+        """(F, 2) keypoints, level-0 pixels."""
+    @property
+    def feature_point_ids(self) -> npt.NDArray[np.int64]:
+        """(F,) map point per feature, -1 for none."""
+    @property
+    def has_images(self) -> bool: ...
+    @property
+    def rgb(self) -> npt.NDArray[np.uint8] | None:
+        """(H, W, 3), None once the retention rule dropped it."""
+    @property
+    def gray(self) -> npt.NDArray[np.uint8] | None: ...
+    @property
+    def depth(self) -> npt.NDArray[np.float32] | None: ...
+
+class GaussianMapView:
+    """A snapshot of the Gaussian map (numpy copies)."""
+
+    def __len__(self) -> int: ...
+    @property
+    def means(self) -> npt.NDArray[np.float32]:
+        """(N, 3) world means."""
+    @property
+    def log_scales(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def quats(self) -> npt.NDArray[np.float32]:
+        """(N, 4) (w, x, y, z)."""
+    @property
+    def opacity_logits(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def sh(self) -> npt.NDArray[np.float32]:
+        """(N, K, 3) SH coefficients."""
+    @property
+    def motion_prob(self) -> npt.NDArray[np.float32]:
+        """(N,) M in [0, 1] (the one store of M)."""
+    @property
+    def dynamic(self) -> npt.NDArray[np.bool_]:
+        """(N,) labels M > tau after the last MP update."""
+    @property
+    def uncertainty(self) -> npt.NDArray[np.float32]: ...
+    @property
+    def origin_keyframe(self) -> npt.NDArray[np.uint32]:
+        """(N,) keyframe each Gaussian was created at."""
+    @property
+    def origin_pixel(self) -> npt.NDArray[np.uint16]:
+        """(N, 2) pixel (u, v) it was seeded from."""
+
 class Tracker:
     """Frame-to-map RGB-D tracker: ORB (8 levels, 1.2), guided matching under a constant-velocity
     prediction, MP-weighted Levenberg-Marquardt pose, keyframes, relocalisation. The world frame
     is the first camera. ``config`` is a :class:`TrackingConfig` (None = the defaults).
+
+    The tracker works on a map model (keyframe store, sparse points, Gaussian map). Under
+    ``map_config.feature_mp == 'map'`` every keyframe runs the MP loop: render,
+    MP update from the keyframe packet with ``mp_config``, Gaussians seeded from depth, feature
+    links; correspondences then take their MP from M. ``'prior'`` (the default) keeps the
+    prior-only tracker.
     """
 
     def __init__(
@@ -117,18 +197,26 @@ class Tracker:
         width: int,
         height: int,
         config: TrackingConfig | None = None,
+        map_config: MapConfig | None = None,
+        mp_config: MpConfig | None = None,
     ) -> None: ...
     @property
     def config(self) -> TrackingConfig:
         """The configuration in use (a copy)."""
+    @property
+    def map_config(self) -> MapConfig: ...
     def track(
         self,
         timestamp: float,
         rgb: npt.NDArray[np.uint8],
         depth: npt.NDArray[np.float32],
         motion_prior: npt.NDArray[np.float32] | None = None,
+        instance_ids: npt.NDArray[np.uint16] | None = None,
+        instances: dict[int, tuple[int, float]] | None = None,
+        prior_refreshed: bool = True,
     ) -> dict[str, object]:
-        """Track one frame (rgb (H, W, 3), depth (H, W) metres, prior (H, W) in [0, 1]).
+        """Track one frame (rgb (H, W, 3), depth (H, W) metres, prior (H, W) in [0, 1];
+        instance_ids (H, W) with instances {id: (COCO class, confidence)} for the MP engine).
 
         Wrong dtypes raise TypeError naming the argument and the expected dtype (rgb uint8,
         depth and motion_prior float32); a negative depth or a prior outside [0, 1] raises
@@ -142,19 +230,39 @@ class Tracker:
         keypoints (N, 2) float32 level-0 (u, v) of the frame's ORB keypoints, correspondence_uv
         (M, 2) float32 image positions of the correspondences the pose came from (keypoints
         after sub-pixel alignment) and
-        correspondence_inlier (M,) bool (both empty when lost).
+        correspondence_inlier (M,) bool (both empty when lost). At keyframes also keyframe_id,
+        covisible_keyframe (t*, None for the first), feature_errors (F,) float32 e(p) per
+        keypoint (NaN without), and under the MP loop ``mp``: keyframe, tau,
+        median_uncertainty, visible, observed, visible_dynamic, flip_ratio, gaussians_before,
+        seeded, linked_points, unlinked_points, render_ms, mp_ms, seed_ms, link_ms.
         Raises ValueError on wrong shapes, NaN depth or a prior outside [0, 1].
         """
     def set_motion_probabilities(
         self, ids: npt.NDArray[np.uint64], motion_prob: npt.NDArray[np.float64]
     ) -> int:
-        """MP engine interface: set map points' MP by id; returns how many ids exist."""
+        """Set map points' prior-source MP by id; returns how many ids exist."""
     def map_points(
         self,
     ) -> tuple[npt.NDArray[np.uint64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-        """(ids (N,), positions_world (N, 3), motion_prob (N,)) of the current map points."""
+        """(ids (N,), positions_world (N, 3), motion_prob (N,)) of the current map points; the
+        MP is what tracking uses under the configured feature-MP source."""
     @property
     def keyframe_count(self) -> int: ...
+    def keyframes(self) -> list[Keyframe]:
+        """Snapshots of every keyframe (images only where the retention rule kept them)."""
+    @property
+    def keyframe_image_bytes(self) -> int:
+        """Bytes held by keyframe images (bounded by the retention rule)."""
+    @property
+    def keyframes_with_images(self) -> int: ...
+    def gaussian_map(self) -> GaussianMapView:
+        """A snapshot of the Gaussian map, M included."""
+    def set_keyframe_pose(
+        self, keyframe_id: int, camera_from_world: npt.NDArray[np.float64]
+    ) -> int:
+        """Write back a refined keyframe pose; the points it created move with it."""
+    def reorder_gaussians(self) -> npt.NDArray[np.uint32]:
+        """Morton-sort the Gaussians; returns old -> new indices (links are remapped)."""
 
 def fundamental_from_pose(
     fx: float, fy: float, cx: float, cy: float, camera2_from_camera1: npt.NDArray[np.float64]

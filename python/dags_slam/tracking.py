@@ -7,6 +7,9 @@
 * :func:`motion_prior_image` turns instances (mask + COCO class) into the per-pixel MP prior
   the tracker uses until the MP engine supplies per-point MP (SPEC, Motion probability: μ per
   class group, background and class −1 at 0.05);
+* under ``map.feature_mp: map`` (``configs/map.yaml``) every keyframe also runs the MP loop
+  (the MP engine driven by the tracker's keyframe packets, Gaussians seeded from keyframe depth,
+  feature MP read back from M); ``prior`` keeps the tracker's prior-only behaviour;
 * :func:`track_sequence` runs :class:`dags_slam._core.Tracker` over an opened sequence into a
   :class:`TrackingRun`: one status per input frame (``frames.tsv``, :mod:`dags_slam.frames`),
   poses for tracked frames only; a bad frame stops the run (or is skipped), and a run in which
@@ -29,12 +32,13 @@ from dags_slam.errors import DagsError
 from dags_slam.frames import FrameRecord, status_counts, write_run
 
 if TYPE_CHECKING:
-    from dags_slam._core import MpConfig, TrackingConfig
+    from dags_slam._core import MapConfig, MpConfig, TrackingConfig
 
 PathLike = Union[str, Path]
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "configs" / "tracking.yaml"
 DEFAULT_MP_CONFIG = Path(__file__).resolve().parent / "configs" / "mp.yaml"
+DEFAULT_MAP_CONFIG = Path(__file__).resolve().parent / "configs" / "map.yaml"
 
 
 def _default_tracking() -> TrackingConfig:
@@ -49,13 +53,22 @@ def _default_mp() -> MpConfig:
     return MpConfig()
 
 
+def _default_map() -> MapConfig:
+    from dags_slam._core import MapConfig
+
+    return MapConfig()
+
+
 @dataclass
 class TrackingSettings:
-    """The tracker's :class:`TrackingConfig` and the :class:`MpConfig` giving μ per class for
-    the per-pixel prior. Change a tracking field with ``settings.tracking.set(...)``."""
+    """The tracker's :class:`TrackingConfig`, the :class:`MpConfig` (μ per class for the
+    per-pixel prior, and the MP engine of the MP loop) and the :class:`MapConfig` (feature-MP
+    source, keyframe image retention, seeding). Change a field with ``settings.tracking.set``,
+    ``settings.map.set("feature_mp", "prior")`` and so on."""
 
     tracking: TrackingConfig = field(default_factory=_default_tracking)
     mp: MpConfig = field(default_factory=_default_mp)
+    map: MapConfig = field(default_factory=_default_map)
 
     def class_motion_prior(self, class_id: int) -> float:
         """μ(class) from ``mp``'s ``semantic`` section (``semantic.unknown_class`` for class −1
@@ -69,18 +82,21 @@ class TrackingSettings:
 
 
 def load_config(path: Optional[PathLike] = None,
-                mp_path: Optional[PathLike] = None) -> TrackingSettings:
-    """Read a tracking YAML (default ``configs/tracking.yaml``) and the MP config whose
-    ``semantic`` section gives μ per class (default ``configs/mp.yaml``). A missing file, a
+                mp_path: Optional[PathLike] = None,
+                map_path: Optional[PathLike] = None) -> TrackingSettings:
+    """Read a tracking YAML (default ``configs/tracking.yaml``), the MP config (default
+    ``configs/mp.yaml``) and the map config (default ``configs/map.yaml``). A missing file, a
     YAML error, an unknown field, a wrong type or an out-of-range value raises
     :class:`DagsError` naming the file and the field."""
-    from dags_slam._core import MpConfig, TrackingConfig
+    from dags_slam._core import MapConfig, MpConfig, TrackingConfig
 
     tracking_path = Path(path) if path is not None else DEFAULT_CONFIG
     mp_source = Path(mp_path) if mp_path is not None else DEFAULT_MP_CONFIG
+    map_source = Path(map_path) if map_path is not None else DEFAULT_MAP_CONFIG
     try:
         return TrackingSettings(
-            TrackingConfig.from_yaml(tracking_path), MpConfig.from_yaml(mp_source)
+            TrackingConfig.from_yaml(tracking_path), MpConfig.from_yaml(mp_source),
+            MapConfig.from_yaml(map_source),
         )
     except ValueError as exc:
         raise DagsError(str(exc)) from exc
@@ -104,19 +120,40 @@ def motion_prior_image(
     return prior
 
 
-PriorSource = Callable[[object, int], Optional[np.ndarray]]
+@dataclass
+class FramePrior:
+    """A frame's instance prior in both forms the engine takes: the per-pixel MP image (the
+    ``prior`` feature-MP source) and the instance-id image with its table
+    ``{id: (COCO class, confidence)}`` (the MP engine's MP_ins, stored with keyframes)."""
+
+    motion_prior: np.ndarray
+    instance_ids: np.ndarray
+    instances: Dict[int, Tuple[int, float]]
+    refreshed: bool = True
+
+
+PriorSource = Callable[[object, int], Union[None, np.ndarray, FramePrior]]
+
+
+def frame_prior(result, settings: Optional[TrackingSettings] = None) -> FramePrior:
+    """:class:`FramePrior` of a :class:`dags_slam.semantics.SegmentationResult`."""
+    ids, classes, scores = result.to_arrays()
+    return FramePrior(
+        motion_prior_image(
+            (result.height, result.width),
+            ((inst.mask, inst.class_id) for inst in result.instances),
+            settings,
+        ),
+        ids,
+        {k + 1: (int(c), float(s)) for k, (c, s) in enumerate(zip(classes, scores))},
+    )
 
 
 def prior_from_segmenter(segmenter, settings: TrackingSettings) -> PriorSource:
     """A per-frame prior function from a :mod:`dags_slam.semantics` segmenter."""
 
-    def prior(frame, index: int) -> Optional[np.ndarray]:
-        result = segmenter.segment_frame(frame, index=index)
-        return motion_prior_image(
-            (result.height, result.width),
-            ((inst.mask, inst.class_id) for inst in result.instances),
-            settings,
-        )
+    def prior(frame, index: int) -> FramePrior:
+        return frame_prior(segmenter.segment_frame(frame, index=index), settings)
 
     return prior
 
@@ -146,12 +183,14 @@ class TrackingRun:
     recovered / relocalised / lost / skipped); ``stats`` one engine result dict per tracker call
     (lost frames included, skipped ones not; ``frame_index`` says which frame).
     ``timestamps`` / ``world_from_camera`` are the **tracked frames only**: a lost frame's pose
-    is the tracker's guess and is never reported as a pose.
+    is the tracker's guess and is never reported as a pose. ``tracker`` is the engine object
+    after the run (its ``keyframes()`` and ``gaussian_map()`` are the notebook views).
     """
 
     frames: List[FrameRecord] = field(default_factory=list)
     stats: List[dict] = field(default_factory=list)
     wall_s: float = 0.0
+    tracker: object = None
 
     @property
     def tracked(self) -> List[FrameRecord]:
@@ -227,6 +266,8 @@ def make_tracker(intrinsics, settings: Optional[TrackingSettings] = None):
             int(intrinsics.width),
             int(intrinsics.height),
             settings.tracking,
+            settings.map,
+            settings.mp,
         )
     except ValueError as exc:
         raise DagsError(str(exc)) from exc
@@ -282,6 +323,7 @@ def track_sequence(
         raise DagsError(f"{sequence.path}: no frames to track")
     run = run if run is not None else TrackingRun()
     tracker = make_tracker(sequence.intrinsics, settings)
+    run.tracker = tracker
     count = len(sequence) if limit is None else min(limit, len(sequence))
     first_depth: Optional[np.ndarray] = None
     start = time.perf_counter()
@@ -290,11 +332,16 @@ def track_sequence(
         for index in range(count):
             frame = sequence[index]
             try:
-                mp = prior(frame, index) if prior is not None else None
+                given = prior(frame, index) if prior is not None else None
                 depth = np.ascontiguousarray(frame.depth, np.float32)
                 rgb = np.ascontiguousarray(frame.rgb, np.uint8)
                 try:
-                    result = tracker.track(frame.timestamp, rgb, depth, mp)
+                    if isinstance(given, FramePrior):
+                        result = tracker.track(frame.timestamp, rgb, depth, given.motion_prior,
+                                               given.instance_ids, given.instances,
+                                               given.refreshed)
+                    else:
+                        result = tracker.track(frame.timestamp, rgb, depth, given)
                 except ValueError as exc:
                     raise DagsError(f"{frame.rgb_path}: {exc}") from exc
             except (DagsError, ValueError) as exc:

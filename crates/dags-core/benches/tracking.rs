@@ -102,7 +102,7 @@ fn bench(c: &mut Criterion) {
 
     c.bench_function("track_frame_640x480", |b| {
         let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
-                let mut map = dags_core::map::SlamMap::new(dags_core::map::MapConfig::default()).unwrap();
+        let mut map = dags_core::map::SlamMap::new(dags_core::map::MapConfig::default()).unwrap();
         let mut i = 0usize;
         b.iter(|| {
             // Forward and back along the rendered path so the motion stays smooth.

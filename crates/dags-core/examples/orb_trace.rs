@@ -74,13 +74,16 @@ fn main() {
     };
     let frames: Vec<_> = (0..6).map(|i| render(&cam, &path(i), None)).collect();
     let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
-            let mut map = dags_core::map::SlamMap::new(dags_core::map::MapConfig::default()).unwrap();
+    let mut map = dags_core::map::SlamMap::new(dags_core::map::MapConfig::default()).unwrap();
     let (c0, t0) = (cpu_ms(), std::time::Instant::now());
     let mut split = [0.0f64; 3];
     for i in 0..n {
         let k = [0, 1, 2, 3, 4, 5, 4, 3, 2, 1][i % 10];
         let r = tracker
-            .track(&mut map, &FrameInput::new(i as f64, &frames[k].rgb, &frames[k].depth))
+            .track(
+                &mut map,
+                &FrameInput::new(i as f64, &frames[k].rgb, &frames[k].depth),
+            )
             .unwrap();
         split[0] += r.features_ms;
         split[1] += r.matching_ms;

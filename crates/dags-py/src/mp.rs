@@ -91,6 +91,56 @@ impl PyMpConfig {
     }
 }
 
+/// Instance table as Python passes it: instance id → (COCO class id, confidence).
+pub type InstanceTable = std::collections::BTreeMap<u16, (i32, f32)>;
+
+/// An [`InstancePrior`] from an (H, W) uint16 id image and its table (both or neither).
+pub fn instance_prior_arg(
+    instance_ids: Option<&Bound<'_, PyAny>>,
+    instances: Option<InstanceTable>,
+    width: usize,
+    height: usize,
+) -> PyResult<Option<InstancePrior>> {
+    let instance_ids = optional_array_arg::<u16, Ix2>(
+        instance_ids,
+        "instance_ids",
+        &format!("({height}, {width})"),
+    )?;
+    match (instance_ids, instances) {
+        (None, None) => Ok(None),
+        (Some(ids), table) => {
+            let a = ids.as_array();
+            if a.shape() != [height, width] {
+                return Err(shape_error(
+                    "instance_ids",
+                    &format!("({height}, {width})"),
+                    a.shape(),
+                ));
+            }
+            let flat: Vec<u16> = a.iter().copied().collect();
+            let table: Vec<(u16, InstanceInfo)> = table
+                .unwrap_or_default()
+                .into_iter()
+                .map(|(id, (class_id, confidence))| {
+                    (
+                        id,
+                        InstanceInfo {
+                            class_id,
+                            confidence,
+                        },
+                    )
+                })
+                .collect();
+            Ok(Some(
+                InstancePrior::new(width, height, &flat, &table).map_err(to_py)?,
+            ))
+        }
+        (None, Some(_)) => Err(PyValueError::new_err(
+            "instances given without instance_ids",
+        )),
+    }
+}
+
 /// Per-Gaussian MP state and the per-keyframe update.
 #[pyclass(name = "MpEngine", module = "dags_slam._core")]
 pub struct PyMpEngine {
@@ -143,7 +193,7 @@ impl PyMpEngine {
         image_width: &Bound<'py, PyAny>,
         image_height: &Bound<'py, PyAny>,
         instance_ids: Option<&Bound<'py, PyAny>>,
-        instances: Option<std::collections::BTreeMap<u16, (i32, f32)>>,
+        instances: Option<InstanceTable>,
         prior_refreshed: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
         let image_width = usize_arg(image_width, "image_width", 1)?;
@@ -154,11 +204,6 @@ impl PyMpEngine {
         let fuv = f32_pairs("feature_uv", feature_uv)?;
         let feature_level = array_arg::<u8, Ix1>(feature_level, "feature_level", "(F,)")?;
         let feature_error = array_arg::<f32, Ix1>(feature_error, "feature_error", "(F,)")?;
-        let instance_ids = optional_array_arg::<u16, Ix2>(
-            instance_ids,
-            "instance_ids",
-            &format!("({image_height}, {image_width})"),
-        )?;
         let levels = feature_level.as_array();
         let errors = feature_error.as_array();
         if levels.len() != fuv.len() || errors.len() != fuv.len() {
@@ -179,39 +224,7 @@ impl PyMpEngine {
                 reprojection_error: (!e.is_nan()).then_some(e),
             })
             .collect();
-        let prior = match (instance_ids, instances) {
-            (None, None) => None,
-            (Some(ids), table) => {
-                let a = ids.as_array();
-                if a.shape() != [image_height, image_width] {
-                    return Err(shape_error(
-                        "instance_ids",
-                        &format!("({image_height}, {image_width})"),
-                        a.shape(),
-                    ));
-                }
-                let flat: Vec<u16> = a.iter().copied().collect();
-                let table: Vec<(u16, InstanceInfo)> = table
-                    .unwrap_or_default()
-                    .into_iter()
-                    .map(|(id, (class_id, confidence))| {
-                        (
-                            id,
-                            InstanceInfo {
-                                class_id,
-                                confidence,
-                            },
-                        )
-                    })
-                    .collect();
-                Some(InstancePrior::new(image_width, image_height, &flat, &table).map_err(to_py)?)
-            }
-            (None, Some(_)) => {
-                return Err(PyValueError::new_err(
-                    "instances given without instance_ids",
-                ))
-            }
-        };
+        let prior = instance_prior_arg(instance_ids, instances, image_width, image_height)?;
         let config = &self.config;
         let state = &mut self.state;
         let workspace = &mut self.workspace;

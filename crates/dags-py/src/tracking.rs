@@ -7,6 +7,9 @@ use std::borrow::Cow;
 
 use dags_core::geometry::camera::PinholeCamera;
 use dags_core::geometry::se3::Pose;
+use dags_core::map::{FeatureMpSource, MapConfig, SlamMap};
+use dags_core::pipeline::MpLoop;
+use dags_core::raster::CpuRasterizer;
 use dags_core::tracking::epipolar::{
     self, EpipolarConfig, GaussianObservation, VerificationMethod,
 };
@@ -22,6 +25,7 @@ use crate::config_tree;
 use crate::errors::{
     array_arg, optional_array_arg, shape_error, to_py, u32_arg, u64_arg, usize_arg,
 };
+use crate::mp::{instance_prior_arg, InstanceTable, PyMpConfig};
 
 fn pose_to_array(pose: &Pose) -> Array2<f64> {
     let m = pose.to_homogeneous();
@@ -135,18 +139,32 @@ impl PyTrackingConfig {
 }
 
 /// Frame-to-map RGB-D tracker (ORB, guided matching, MP-weighted LM pose, keyframes,
-/// relocalisation) with a `TrackingConfig` (the defaults when None).
+/// relocalisation) with a `TrackingConfig` (the defaults when None), over the map model
+/// (keyframe store, sparse points, Gaussian map). Under `map_config.feature_mp = "map"` every
+/// keyframe also runs the MP loop (render → MP update from the keyframe packet → Gaussians
+/// seeded from depth → feature links) with `mp_config`.
 #[pyclass(name = "Tracker", module = "dags_slam._core")]
 pub struct PyTracker {
     inner: Tracker,
+    map: SlamMap,
+    /// In a Mutex only so the class is Sync (a rasteriser need not be); `&mut self` calls
+    /// reach it through `get_mut` without locking.
+    mp_loop: Option<std::sync::Mutex<MpLoop>>,
     width: usize,
     height: usize,
+}
+
+fn cow<T: Copy + numpy::Element, D: numpy::ndarray::Dimension>(
+    a: &numpy::PyReadonlyArray<'_, T, D>,
+) -> Cow<'static, [T]> {
+    Cow::Owned(a.as_array().iter().copied().collect())
 }
 
 #[pymethods]
 impl PyTracker {
     #[new]
-    #[pyo3(signature = (fx, fy, cx, cy, width, height, config = None))]
+    #[pyo3(signature = (fx, fy, cx, cy, width, height, config = None, map_config = None,
+        mp_config = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         fx: f64,
@@ -156,13 +174,28 @@ impl PyTracker {
         width: &Bound<'_, PyAny>,
         height: &Bound<'_, PyAny>,
         config: Option<PyTrackingConfig>,
+        map_config: Option<PyMapConfig>,
+        mp_config: Option<PyMpConfig>,
     ) -> PyResult<Self> {
         let (width, height) = (u32_arg(width, "width", 1)?, u32_arg(height, "height", 1)?);
         let cam = camera(fx, fy, cx, cy, width, height)?;
         let cfg = config.map(|c| c.inner).unwrap_or_default();
         let inner = Tracker::new(cam, cfg).map_err(to_py)?;
+        let map = SlamMap::new(map_config.map(|c| c.inner).unwrap_or_default()).map_err(to_py)?;
+        let mp_loop = match map.config().feature_mp {
+            FeatureMpSource::Map => Some(std::sync::Mutex::new(
+                MpLoop::new(
+                    mp_config.map(|c| c.inner).unwrap_or_default(),
+                    Box::new(CpuRasterizer::new()),
+                )
+                .map_err(to_py)?,
+            )),
+            FeatureMpSource::Prior => None,
+        };
         Ok(Self {
             inner,
+            map,
+            mp_loop,
             width: width as usize,
             height: height as usize,
         })
@@ -176,9 +209,24 @@ impl PyTracker {
         }
     }
 
+    /// The map configuration in use (a copy).
+    #[getter]
+    fn map_config(&self) -> PyMapConfig {
+        PyMapConfig {
+            inner: self.map.config().clone(),
+        }
+    }
+
     /// Tracks one frame: rgb (H, W, 3) uint8, depth (H, W) float32 metres (0 = missing),
-    /// motion_prior (H, W) float32 in [0, 1] or None. Returns a dict of per-frame results.
-    #[pyo3(signature = (timestamp, rgb, depth, motion_prior = None))]
+    /// motion_prior (H, W) float32 in [0, 1] or None (the `prior` feature-MP source);
+    /// instance_ids (H, W) uint16 with instances {id: (COCO class, confidence)} (the MP
+    /// engine's instance prior, stored with the keyframe), prior_refreshed whether
+    /// segmentation ran for this frame. Returns a dict of per-frame results; at keyframes
+    /// also `keyframe_id`, `covisible_keyframe`, `feature_errors` (F,) float32 e(p) (NaN
+    /// without) and, when the MP loop runs, `mp` (a dict of the keyframe's MP update).
+    #[pyo3(signature = (timestamp, rgb, depth, motion_prior = None, instance_ids = None,
+        instances = None, prior_refreshed = true))]
+    #[allow(clippy::too_many_arguments)]
     fn track<'py>(
         &mut self,
         py: Python<'py>,
@@ -186,6 +234,9 @@ impl PyTracker {
         rgb: &Bound<'py, PyAny>,
         depth: &Bound<'py, PyAny>,
         motion_prior: Option<&Bound<'py, PyAny>>,
+        instance_ids: Option<&Bound<'py, PyAny>>,
+        instances: Option<InstanceTable>,
+        prior_refreshed: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (w, h) = (self.width, self.height);
         let rgb = array_arg::<u8, Ix3>(rgb, "rgb", &format!("({h}, {w}, 3)"))?;
@@ -207,27 +258,45 @@ impl PyTracker {
                 ));
             }
         }
+        let instance_prior = instance_prior_arg(instance_ids, instances, w, h)?;
         let rgb: Cow<[u8]> = match rgb.as_slice() {
             Ok(s) => Cow::Borrowed(s),
-            Err(_) => Cow::Owned(rgb.as_array().iter().copied().collect()),
+            Err(_) => cow(&rgb),
         };
         let depth: Cow<[f32]> = match depth.as_slice() {
             Ok(s) => Cow::Borrowed(s),
-            Err(_) => Cow::Owned(depth.as_array().iter().copied().collect()),
+            Err(_) => cow(&depth),
         };
         let prior: Option<Cow<[f32]>> = motion_prior.as_ref().map(|p| match p.as_slice() {
             Ok(s) => Cow::Borrowed(s),
-            Err(_) => Cow::Owned(p.as_array().iter().copied().collect()),
+            Err(_) => cow(p),
         });
         let tracker = &mut self.inner;
-        let result = py
-            .detach(|| {
-                tracker.track(&FrameInput {
-                    timestamp,
-                    rgb: &rgb,
-                    depth: &depth,
-                    motion_prior: prior.as_deref(),
-                })
+        let map = &mut self.map;
+        let mp_loop = &mut self.mp_loop;
+        let (result, report) = py
+            .detach(|| -> dags_core::CoreResult<_> {
+                let result = tracker.track(
+                    map,
+                    &FrameInput {
+                        timestamp,
+                        rgb: &rgb,
+                        depth: &depth,
+                        motion_prior: prior.as_deref(),
+                        instance_prior: instance_prior.as_ref(),
+                        prior_refreshed: prior_refreshed && instance_prior.is_some(),
+                    },
+                )?;
+                let report = match (&result.keyframe, mp_loop.as_mut()) {
+                    (Some(packet), Some(l)) => {
+                        let l = l
+                            .get_mut()
+                            .unwrap_or_else(std::sync::PoisonError::into_inner);
+                        Some(l.on_keyframe(map, tracker.camera(), packet)?)
+                    }
+                    _ => None,
+                };
+                Ok((result, report))
             })
             .map_err(to_py)?;
         let d = PyDict::new(py);
@@ -264,11 +333,40 @@ impl PyTracker {
             "correspondence_inlier",
             result.correspondence_inlier.clone().into_pyarray(py),
         )?;
+        if let Some(packet) = &result.keyframe {
+            d.set_item("keyframe_id", packet.keyframe)?;
+            d.set_item("covisible_keyframe", packet.covisible_keyframe)?;
+            let e: Vec<f32> = packet
+                .features
+                .iter()
+                .map(|f| f.reprojection_error.unwrap_or(f32::NAN))
+                .collect();
+            d.set_item("feature_errors", e.into_pyarray(py))?;
+        }
+        if let Some(r) = report {
+            let m = PyDict::new(py);
+            m.set_item("keyframe", r.update.keyframe)?;
+            m.set_item("tau", r.update.tau)?;
+            m.set_item("median_uncertainty", r.update.median_uncertainty)?;
+            m.set_item("visible", r.update.visible)?;
+            m.set_item("observed", r.update.observed)?;
+            m.set_item("visible_dynamic", r.update.visible_dynamic)?;
+            m.set_item("flip_ratio", r.update.flip_ratio)?;
+            m.set_item("gaussians_before", r.gaussians_before)?;
+            m.set_item("seeded", r.seeded)?;
+            m.set_item("linked_points", r.linked_points)?;
+            m.set_item("unlinked_points", r.unlinked_points)?;
+            m.set_item("render_ms", r.render_ms)?;
+            m.set_item("mp_ms", r.mp_ms)?;
+            m.set_item("seed_ms", r.seed_ms)?;
+            m.set_item("link_ms", r.link_ms)?;
+            d.set_item("mp", m)?;
+        }
         Ok(d)
     }
 
-    /// MP engine interface: sets the motion probability of map points by id; returns how many
-    /// ids exist.
+    /// Prior-source MP of map points by id (an external MP source); returns how many ids
+    /// exist.
     fn set_motion_probabilities(
         &mut self,
         ids: &Bound<'_, PyAny>,
@@ -286,10 +384,14 @@ impl PyTracker {
             ));
         }
         let updates: Vec<(u64, f64)> = ids.iter().copied().zip(mp.iter().copied()).collect();
-        self.inner.set_motion_probabilities(&updates).map_err(to_py)
+        self.map
+            .keyframes
+            .set_point_motion_probabilities(&updates)
+            .map_err(to_py)
     }
 
-    /// Map points as (ids (N,) uint64, positions_world (N, 3) float64, motion_prob (N,)).
+    /// Map points as (ids (N,) uint64, positions_world (N, 3) float64, motion_prob (N,)): the
+    /// MP tracking uses under the configured feature-MP source.
     #[allow(clippy::type_complexity)]
     fn map_points<'py>(
         &self,
@@ -299,11 +401,10 @@ impl PyTracker {
         Bound<'py, PyArray2<f64>>,
         Bound<'py, PyArray1<f64>>,
     ) {
-        let mut pts: Vec<_> = self.inner.map_points().collect();
-        pts.sort_by_key(|p| p.id);
+        let pts: Vec<_> = self.map.keyframes.points().collect();
         let ids = Array1::from_iter(pts.iter().map(|p| p.id));
         let pos = Array2::from_shape_fn((pts.len(), 3), |(i, c)| pts[i].position_world[c]);
-        let mp = Array1::from_iter(pts.iter().map(|p| p.motion_prob));
+        let mp = Array1::from_iter(pts.iter().map(|p| self.map.point_motion_prob(p)));
         (
             ids.into_pyarray(py),
             pos.into_pyarray(py),
@@ -314,7 +415,335 @@ impl PyTracker {
     /// Number of keyframes created so far.
     #[getter]
     fn keyframe_count(&self) -> usize {
-        self.inner.keyframe_count()
+        self.map.keyframes.len()
+    }
+
+    /// The keyframes (snapshots: pose, features, images where still kept).
+    fn keyframes(&self) -> Vec<PyKeyframe> {
+        self.map
+            .keyframes
+            .keyframes()
+            .iter()
+            .map(PyKeyframe::from_core)
+            .collect()
+    }
+
+    /// Bytes held by keyframe images, and how many keyframes hold them.
+    #[getter]
+    fn keyframe_image_bytes(&self) -> usize {
+        self.map.keyframes.image_bytes()
+    }
+
+    #[getter]
+    fn keyframes_with_images(&self) -> usize {
+        self.map.keyframes.keyframes_with_images()
+    }
+
+    /// A snapshot of the Gaussian map (numpy copies; M included).
+    fn gaussian_map(&self) -> PyGaussianMapView {
+        PyGaussianMapView::from_core(&self.map.gaussians)
+    }
+
+    /// Mapping's write-back of a refined keyframe pose (4, 4) camera_from_world; the points
+    /// the keyframe created move with it. Returns how many moved.
+    fn set_keyframe_pose(
+        &mut self,
+        keyframe_id: usize,
+        camera_from_world: &Bound<'_, PyAny>,
+    ) -> PyResult<usize> {
+        let pose = pose_from_array("camera_from_world", camera_from_world)?;
+        self.map
+            .keyframes
+            .set_pose(keyframe_id, pose)
+            .map_err(to_py)
+    }
+
+    /// Sorts the Gaussians by Morton order of their means and remaps the map points' links;
+    /// returns old → new indices (N,) uint32 for indices held outside.
+    fn reorder_gaussians<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        self.map.reorder_gaussians().old_to_new.into_pyarray(py)
+    }
+}
+
+/// One keyframe of the store (a snapshot).
+#[pyclass(name = "Keyframe", module = "dags_slam._core", frozen)]
+pub struct PyKeyframe {
+    #[pyo3(get)]
+    id: usize,
+    #[pyo3(get)]
+    timestamp: f64,
+    pose: Pose,
+    feature_uv: Vec<[f32; 2]>,
+    feature_point_ids: Vec<i64>,
+    images: Option<dags_core::map::KeyframeImages>,
+    #[pyo3(get)]
+    had_prior: bool,
+}
+
+impl PyKeyframe {
+    fn from_core(k: &dags_core::map::Keyframe) -> Self {
+        Self {
+            id: k.id,
+            timestamp: k.timestamp,
+            pose: k.camera_from_world,
+            feature_uv: k.features.iter().map(|f| f.uv).collect(),
+            feature_point_ids: k
+                .features
+                .iter()
+                .map(|f| f.point_id.map_or(-1, |id| id as i64))
+                .collect(),
+            images: k.images.clone(),
+            had_prior: k.had_prior,
+        }
+    }
+}
+
+#[pymethods]
+impl PyKeyframe {
+    #[getter]
+    fn camera_from_world<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        pose_to_array(&self.pose).into_pyarray(py)
+    }
+
+    #[getter]
+    fn world_from_camera<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        pose_to_array(&self.pose.inverse()).into_pyarray(py)
+    }
+
+    /// (F, 2) float32 keypoints, level-0 pixels.
+    #[getter]
+    fn feature_uv<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        let r = &self.feature_uv;
+        Array2::from_shape_fn((r.len(), 2), |(i, j)| r[i][j]).into_pyarray(py)
+    }
+
+    /// (F,) int64 map point per feature, −1 for none.
+    #[getter]
+    fn feature_point_ids<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        self.feature_point_ids.clone().into_pyarray(py)
+    }
+
+    #[getter]
+    fn has_images(&self) -> bool {
+        self.images.is_some()
+    }
+
+    /// (H, W, 3) uint8, or None once dropped by the retention rule.
+    #[getter]
+    fn rgb<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, numpy::PyArray3<u8>>>> {
+        self.images
+            .as_ref()
+            .map(|i| {
+                numpy::ndarray::Array3::from_shape_vec((i.height, i.width, 3), i.rgb.clone())
+                    .map(|a| a.into_pyarray(py))
+                    .map_err(|e| PyValueError::new_err(e.to_string()))
+            })
+            .transpose()
+    }
+
+    /// (H, W) uint8 grey, or None.
+    #[getter]
+    fn gray<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<u8>>>> {
+        self.images
+            .as_ref()
+            .map(|i| {
+                Array2::from_shape_vec((i.height, i.width), i.gray.clone())
+                    .map(|a| a.into_pyarray(py))
+                    .map_err(|e| PyValueError::new_err(e.to_string()))
+            })
+            .transpose()
+    }
+
+    /// (H, W) float32 metres, or None.
+    #[getter]
+    fn depth<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f32>>>> {
+        self.images
+            .as_ref()
+            .map(|i| {
+                Array2::from_shape_vec((i.height, i.width), i.depth.clone())
+                    .map(|a| a.into_pyarray(py))
+                    .map_err(|e| PyValueError::new_err(e.to_string()))
+            })
+            .transpose()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Keyframe(id={}, timestamp={}, features={}, images={})",
+            self.id,
+            self.timestamp,
+            self.feature_uv.len(),
+            self.images.is_some()
+        )
+    }
+}
+
+/// A snapshot of the Gaussian map: parameters, M and MP state, origins.
+#[pyclass(name = "GaussianMapView", module = "dags_slam._core", frozen)]
+pub struct PyGaussianMapView {
+    params: dags_core::raster::Gaussians,
+    motion_prob: Vec<f32>,
+    dynamic: Vec<bool>,
+    uncertainty: Vec<f32>,
+    origin_keyframe: Vec<u32>,
+    origin_pixel: Vec<[u16; 2]>,
+}
+
+impl PyGaussianMapView {
+    fn from_core(g: &dags_core::map::GaussianMap) -> Self {
+        Self {
+            params: g.params().clone(),
+            motion_prob: g.motion_prob().to_vec(),
+            dynamic: g.mp().dynamic.clone(),
+            uncertainty: g.mp().uncertainty.clone(),
+            origin_keyframe: g.origin().iter().map(|o| o.keyframe).collect(),
+            origin_pixel: g.origin().iter().map(|o| o.pixel).collect(),
+        }
+    }
+}
+
+fn rows<'py, const N: usize, T: Copy + numpy::Element>(
+    py: Python<'py>,
+    v: &[[T; N]],
+) -> Bound<'py, PyArray2<T>> {
+    Array2::from_shape_fn((v.len(), N), |(i, j)| v[i][j]).into_pyarray(py)
+}
+
+#[pymethods]
+impl PyGaussianMapView {
+    fn __len__(&self) -> usize {
+        self.params.means.len()
+    }
+
+    /// (N, 3) float32 world means.
+    #[getter]
+    fn means<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        rows(py, &self.params.means)
+    }
+
+    #[getter]
+    fn log_scales<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        rows(py, &self.params.log_scales)
+    }
+
+    /// (N, 4) float32 (w, x, y, z).
+    #[getter]
+    fn quats<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        rows(py, &self.params.quats)
+    }
+
+    #[getter]
+    fn opacity_logits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        self.params.opacity_logits.clone().into_pyarray(py)
+    }
+
+    /// (N, K, 3) float32 SH coefficients (K = 1 at degree 0).
+    #[getter]
+    fn sh<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray3<f32>>> {
+        let n = self.params.means.len();
+        let k = if n == 0 { 1 } else { self.params.sh.len() / n };
+        let flat: Vec<f32> = self.params.sh.iter().flatten().copied().collect();
+        numpy::ndarray::Array3::from_shape_vec((n, k, 3), flat)
+            .map(|a| a.into_pyarray(py))
+            .map_err(|e| PyValueError::new_err(e.to_string()))
+    }
+
+    /// (N,) float32 M ∈ [0, 1].
+    #[getter]
+    fn motion_prob<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        self.motion_prob.clone().into_pyarray(py)
+    }
+
+    /// (N,) bool dynamic labels (M > τ) after the last MP update.
+    #[getter]
+    fn dynamic<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        self.dynamic.clone().into_pyarray(py)
+    }
+
+    #[getter]
+    fn uncertainty<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        self.uncertainty.clone().into_pyarray(py)
+    }
+
+    /// (N,) uint32 keyframe each Gaussian was created at.
+    #[getter]
+    fn origin_keyframe<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        self.origin_keyframe.clone().into_pyarray(py)
+    }
+
+    /// (N, 2) uint16 pixel (u, v) it was seeded from.
+    #[getter]
+    fn origin_pixel<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<u16>> {
+        rows(py, &self.origin_pixel)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("GaussianMapView({} Gaussians)", self.params.means.len())
+    }
+}
+
+/// Map-model configuration (`configs/map.yaml`): feature-MP source, t* baseline, keyframe
+/// image retention, seeding.
+#[pyclass(name = "MapConfig", module = "dags_slam._core", from_py_object)]
+#[derive(Clone)]
+pub struct PyMapConfig {
+    pub inner: MapConfig,
+}
+
+#[pymethods]
+impl PyMapConfig {
+    /// The defaults (identical to `configs/map.yaml`).
+    #[new]
+    fn new() -> Self {
+        Self {
+            inner: MapConfig::default(),
+        }
+    }
+
+    /// Reads and validates a YAML file (errors name the file and the field).
+    #[staticmethod]
+    fn from_yaml(path: std::path::PathBuf) -> PyResult<Self> {
+        Ok(Self {
+            inner: MapConfig::from_yaml_file(&path).map_err(to_py)?,
+        })
+    }
+
+    #[staticmethod]
+    #[pyo3(signature = (text, origin = "<string>"))]
+    fn from_yaml_str(text: &str, origin: &str) -> PyResult<Self> {
+        Ok(Self {
+            inner: MapConfig::from_yaml_str(text, origin).map_err(to_py)?,
+        })
+    }
+
+    fn to_yaml(&self) -> PyResult<String> {
+        self.inner.to_yaml_string().map_err(to_py)
+    }
+
+    /// The value at a dotted path, e.g. `"feature_mp"` or `"images.window"`.
+    fn get(&self, py: Python<'_>, key: &str) -> PyResult<Py<PyAny>> {
+        config_tree::get_path(py, &self.inner, "map config", key)
+    }
+
+    /// Sets the value at a dotted path; the result is validated.
+    fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.inner = config_tree::set_path(
+            &self.inner,
+            "map config",
+            key,
+            value,
+            None,
+            |c: &MapConfig| c.validate().map_err(to_py),
+        )?;
+        Ok(())
+    }
+
+    fn __eq__(&self, other: &Self) -> bool {
+        self.inner == other.inner
+    }
+
+    fn __repr__(&self) -> String {
+        format!("MapConfig({:?})", self.inner)
     }
 }
 
@@ -469,6 +898,9 @@ fn epipolar_verify<'py>(
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTrackingConfig>()?;
     m.add_class::<PyTracker>()?;
+    m.add_class::<PyMapConfig>()?;
+    m.add_class::<PyKeyframe>()?;
+    m.add_class::<PyGaussianMapView>()?;
     m.add_function(wrap_pyfunction!(fundamental_from_pose, m)?)?;
     m.add_function(wrap_pyfunction!(fundamental_ransac, m)?)?;
     m.add_function(wrap_pyfunction!(epipolar_verify, m)?)?;

@@ -94,7 +94,7 @@ pub struct MapConfig {
 impl Default for MapConfig {
     fn default() -> Self {
         Self {
-            feature_mp: FeatureMpSource::Map,
+            feature_mp: FeatureMpSource::Prior,
             covisible_min_baseline_m: 0.05,
             images: ImageRetention::default(),
             seeding: SeedingConfig::default(),
@@ -117,7 +117,10 @@ impl MapConfig {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(invalid(field, format!("must be positive and finite, got {v}")))
+                Err(invalid(
+                    field,
+                    format!("must be positive and finite, got {v}"),
+                ))
             }
         };
         if !(self.covisible_min_baseline_m.is_finite() && self.covisible_min_baseline_m >= 0.0) {
@@ -201,7 +204,10 @@ mod tests {
     #[test]
     fn shipped_yaml_equals_the_defaults() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/map.yaml");
-        assert_eq!(MapConfig::from_yaml_file(path).unwrap(), MapConfig::default());
+        assert_eq!(
+            MapConfig::from_yaml_file(path).unwrap(),
+            MapConfig::default()
+        );
     }
 
     #[test]

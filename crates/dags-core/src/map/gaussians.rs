@@ -268,7 +268,9 @@ impl GaussianMap {
         self.params.means.extend_from_slice(&new.means);
         self.params.log_scales.extend_from_slice(&new.log_scales);
         self.params.quats.extend_from_slice(&new.quats);
-        self.params.opacity_logits.extend_from_slice(&new.opacity_logits);
+        self.params
+            .opacity_logits
+            .extend_from_slice(&new.opacity_logits);
         self.params.sh.extend_from_slice(&new.sh);
         for m in self.moments.groups_mut() {
             m.resize(total);
@@ -384,7 +386,10 @@ impl GaussianMap {
     pub fn apply_permutation(&mut self, order: &[usize]) -> CoreResult<Permutation> {
         let n = self.len();
         let mut seen = vec![false; n];
-        if order.len() != n || order.iter().any(|&i| i >= n || std::mem::replace(&mut seen[i], true))
+        if order.len() != n
+            || order
+                .iter()
+                .any(|&i| i >= n || std::mem::replace(&mut seen[i], true))
         {
             return Err(CoreError::InvalidParameter {
                 what: "permutation".into(),
@@ -428,7 +433,11 @@ mod tests {
         let mut origin = Vec::new();
         for i in 0..n {
             let x = offset + i as f32 * 0.37 % 1.0;
-            g.means.push([x, (i as f32 * 0.61) % 1.0 - 0.5, 2.0 + (i as f32 * 0.13) % 1.0]);
+            g.means.push([
+                x,
+                (i as f32 * 0.61) % 1.0 - 0.5,
+                2.0 + (i as f32 * 0.13) % 1.0,
+            ]);
             g.log_scales.push([-3.0 - i as f32 * 0.01; 3]);
             g.quats.push([1.0, 0.0, 0.0, 0.0]);
             g.opacity_logits.push(i as f32 * 0.1);
@@ -511,11 +520,20 @@ mod tests {
                 hi[a] = hi[a].max(m[a]);
             }
         }
-        let codes: Vec<u64> = map.params().means.iter().map(|m| morton_code(*m, lo, hi)).collect();
+        let codes: Vec<u64> = map
+            .params()
+            .means
+            .iter()
+            .map(|m| morton_code(*m, lo, hi))
+            .collect();
         assert!(codes.windows(2).all(|w| w[0] <= w[1]));
         // A second reorder is the identity.
         let again = map.reorder();
-        assert!(again.old_to_new.iter().enumerate().all(|(i, &n)| i as u32 == n));
+        assert!(again
+            .old_to_new
+            .iter()
+            .enumerate()
+            .all(|(i, &n)| i as u32 == n));
     }
 
     #[test]
@@ -569,15 +587,27 @@ mod tests {
         g.opacity_logits.push(3.0);
         g.sh.push([0.0; 3]);
         g.motion_prob.push(0.0);
-        map.extend(g, &[GaussianOrigin { keyframe: 0, pixel: [0, 0] }]).unwrap();
-        let k = crate::geometry::camera::PinholeCamera::new(50.0, 50.0, 15.5, 15.5, 32, 32).unwrap();
+        map.extend(
+            g,
+            &[GaussianOrigin {
+                keyframe: 0,
+                pixel: [0, 0],
+            }],
+        )
+        .unwrap();
+        let k =
+            crate::geometry::camera::PinholeCamera::new(50.0, 50.0, 15.5, 15.5, 32, 32).unwrap();
         let cam = RenderCamera::new(k, crate::geometry::Pose::identity());
         let mut cpu = CpuRasterizer::new();
         let centre = 15 * 32 + 15;
-        let out = map.render(&mut cpu, &cam, &RenderOptions::default()).unwrap();
+        let out = map
+            .render(&mut cpu, &cam, &RenderOptions::default())
+            .unwrap();
         assert!((out.static_weight[centre] - 1.0).abs() < 1e-6);
         map.mp_mut().motion_prob[0] = 0.75;
-        let out = map.render(&mut cpu, &cam, &RenderOptions::default()).unwrap();
+        let out = map
+            .render(&mut cpu, &cam, &RenderOptions::default())
+            .unwrap();
         assert!((out.static_weight[centre] - 0.25).abs() < 1e-6);
         assert_eq!(map.motion_prob(), [0.75]);
         assert!(map.params().motion_prob.is_empty());

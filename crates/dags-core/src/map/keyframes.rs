@@ -475,7 +475,15 @@ mod tests {
         let one = images(8).bytes();
         let mut kept_older = std::collections::BTreeMap::<usize, usize>::new();
         for i in 0..500 {
-            store.insert(i as f64, Pose::identity(), &[], None, false, Some(images(8)), RETAIN);
+            store.insert(
+                i as f64,
+                Pose::identity(),
+                &[],
+                None,
+                false,
+                Some(images(8)),
+                RETAIN,
+            );
             assert!(store.keyframes_with_images() <= 7, "frame {i}");
             assert!(store.image_bytes() <= 7 * one);
         }
@@ -502,7 +510,15 @@ mod tests {
                 seed,
             });
             for i in 0..=n {
-                store.insert(i as f64, Pose::identity(), &[], None, false, Some(images(1)), RETAIN);
+                store.insert(
+                    i as f64,
+                    Pose::identity(),
+                    &[],
+                    None,
+                    false,
+                    Some(images(1)),
+                    RETAIN,
+                );
             }
             for kf in &store.keyframes()[..n] {
                 hits[kf.id] += u32::from(kf.images.is_some());
@@ -511,7 +527,10 @@ mod tests {
         let expected = seeds as f64 * k as f64 / n as f64; // 300
         for (i, h) in hits.iter().enumerate() {
             // 5 binomial standard deviations (σ ≈ 16.4).
-            assert!((f64::from(*h) - expected).abs() < 82.0, "keyframe {i}: {h} vs {expected}");
+            assert!(
+                (f64::from(*h) - expected).abs() < 82.0,
+                "keyframe {i}: {h} vs {expected}"
+            );
         }
     }
 
@@ -519,10 +538,26 @@ mod tests {
     fn refined_pose_moves_the_points_it_anchors() {
         let mut store = KeyframeStore::new(ImageRetention::default());
         let p0 = Vector3::new(0.3, -0.2, 2.0);
-        store.insert(0.0, Pose::identity(), &[feature(Some(p0), None)], None, false, None, RETAIN);
+        store.insert(
+            0.0,
+            Pose::identity(),
+            &[feature(Some(p0), None)],
+            None,
+            false,
+            None,
+            RETAIN,
+        );
         let cam1 = se3::exp(&Twist::new(0.1, 0.0, 0.0, 0.0, 0.05, 0.0));
         let p1 = Vector3::new(-0.4, 0.1, 3.0);
-        store.insert(1.0, cam1, &[feature(Some(p1), None), feature(None, Some(0))], None, false, None, RETAIN);
+        store.insert(
+            1.0,
+            cam1,
+            &[feature(Some(p1), None), feature(None, Some(0))],
+            None,
+            false,
+            None,
+            RETAIN,
+        );
         let seen_in_1 = (cam1 * Point3::from(p1)).coords;
         // Refine keyframe 1: its point keeps its camera-frame coordinates, keyframe 0's stays.
         let refined = se3::exp(&Twist::new(0.02, -0.01, 0.03, 0.01, 0.0, -0.02)) * cam1;
@@ -539,15 +574,32 @@ mod tests {
     fn remap_follows_the_permutation_and_drops_removed() {
         use super::super::points::GaussianLink;
         let mut store = KeyframeStore::new(ImageRetention::default());
-        store.insert(0.0, Pose::identity(), &[feature(Some(Vector3::z()), None)], None, false, None, RETAIN);
+        store.insert(
+            0.0,
+            Pose::identity(),
+            &[feature(Some(Vector3::z()), None)],
+            None,
+            false,
+            None,
+            RETAIN,
+        );
         store.point_mut(0).unwrap().gaussian_links = vec![
-            GaussianLink { gaussian: 0, weight: 1.0 },
-            GaussianLink { gaussian: 2, weight: 2.0 },
+            GaussianLink {
+                gaussian: 0,
+                weight: 1.0,
+            },
+            GaussianLink {
+                gaussian: 2,
+                weight: 2.0,
+            },
         ];
         store.remap_gaussians(&[None, Some(0), Some(5)]);
         assert_eq!(
             store.point(0).unwrap().gaussian_links,
-            vec![GaussianLink { gaussian: 5, weight: 2.0 }]
+            vec![GaussianLink {
+                gaussian: 5,
+                weight: 2.0
+            }]
         );
     }
 }

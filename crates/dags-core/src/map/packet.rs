@@ -9,7 +9,13 @@
 //! point's fused position stands in (the packet is built before association, so the sparse
 //! point plays the associated Gaussian's part). t* = the keyframe sharing most matched map
 //! points among those whose centre is at least `covisible_min_baseline_m` away, else the
-//! previous keyframe. Features with no match, or whose point t* did not observe, get `None`.
+//! previous keyframe.
+//!
+//! Features without a correspondence the pose used (movers, mostly: guided matching searches
+//! where static points would be) are matched to t*'s features with depth by descriptor
+//! (Hamming, ratio and mutual checks), and take e(p) from that match when it lies within
+//! `window_px` of the transferred position; features left unmatched, or whose point t* did not
+//! observe, get `None`.
 
 use std::collections::{HashMap, HashSet};
 
@@ -19,6 +25,8 @@ use super::keyframes::KeyframeStore;
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
 use crate::mp::FeatureObservation;
+use crate::tracking::features::Descriptor;
+use crate::tracking::matching::{match_brute_force, MatchConfig};
 
 /// A correspondence of the keyframe: feature index, map point, whether it was a pose inlier.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -71,7 +79,8 @@ pub fn covisible_keyframe(
             best = Some((kf.id, shared));
         }
     }
-    best.map(|(id, _)| id).or_else(|| store.last().map(|k| k.id))
+    best.map(|(id, _)| id)
+        .or_else(|| store.last().map(|k| k.id))
 }
 
 /// e(p) for each correspondence (`(feature uv, map point id)`) against keyframe `tstar`.
@@ -110,4 +119,43 @@ pub fn covisible_errors(
             Some((du * du + dv * dv).sqrt() as f32)
         })
         .collect()
+}
+
+/// e(p) of features by descriptor match against t*'s features with depth (see the module
+/// header): `features` are (uv, descriptor); a match counts when the transferred t* point
+/// lands within `window_px` of the feature.
+pub fn descriptor_errors(
+    camera: &PinholeCamera,
+    store: &KeyframeStore,
+    tstar: usize,
+    camera_from_world: &Pose,
+    features: &[([f32; 2], Descriptor)],
+    matching: &MatchConfig,
+    window_px: f64,
+) -> Vec<Option<f32>> {
+    let mut out = vec![None; features.len()];
+    let Some(kf) = store.get(tstar) else {
+        return out;
+    };
+    let now_from_tstar = camera_from_world * kf.camera_from_world.inverse();
+    let mut transferred = Vec::new();
+    let mut descriptors = Vec::new();
+    for f in &kf.features {
+        let Some(z) = f.depth else { continue };
+        let pc = camera.unproject(f64::from(f.uv[0]), f64::from(f.uv[1]), f64::from(z));
+        if let Some(uv) = camera.project(&(now_from_tstar * Point3::from(pc)).coords) {
+            transferred.push(uv);
+            descriptors.push(f.descriptor);
+        }
+    }
+    let query: Vec<Descriptor> = features.iter().map(|f| f.1).collect();
+    for (qi, ti, _) in match_brute_force(&query, &descriptors, matching) {
+        let uv = features[qi].0;
+        let t = transferred[ti];
+        let e = ((t.x - f64::from(uv[0])).powi(2) + (t.y - f64::from(uv[1])).powi(2)).sqrt();
+        if e <= window_px {
+            out[qi] = Some(e as f32);
+        }
+    }
+    out
 }

@@ -99,9 +99,18 @@ mod tests {
         let m = [0.2f32, 0.8, 1.0];
         assert_eq!(p.linked_motion_prob(&m), 0.0);
         p.gaussian_links = vec![
-            GaussianLink { gaussian: 0, weight: 1.0 },
-            GaussianLink { gaussian: 1, weight: 3.0 },
-            GaussianLink { gaussian: 7, weight: 5.0 },
+            GaussianLink {
+                gaussian: 0,
+                weight: 1.0,
+            },
+            GaussianLink {
+                gaussian: 1,
+                weight: 3.0,
+            },
+            GaussianLink {
+                gaussian: 7,
+                weight: 5.0,
+            },
         ];
         let expected = (0.2 * 1.0 + 0.8 * 3.0) / 4.0;
         assert!((p.linked_motion_prob(&m) - expected).abs() < 1e-7);

@@ -58,7 +58,8 @@ pub fn seed_from_depth(
             g.opacity_logits.push(opacity_logit);
             let c = |k: usize| (f32::from(rgb[3 * i + k]) / 255.0 - 0.5) / SH_C0 as f32;
             g.sh.push([c(0), c(1), c(2)]);
-            g.motion_prob.push(initial_motion_prob([u as f32, v as f32]).clamp(0.0, 1.0));
+            g.motion_prob
+                .push(initial_motion_prob([u as f32, v as f32]).clamp(0.0, 1.0));
             origin.push(GaussianOrigin {
                 keyframe,
                 pixel: [u as u16, v as u16],
@@ -82,9 +83,16 @@ mod tests {
         let rgb = vec![255u8; 16 * 16 * 3];
         let mut depth = vec![2.0f32; 256];
         depth[2 * 16 + 2] = 0.0; // missing: not seeded
-        let (g, origin) = seed_from_depth(&cfg, &k, &Pose::identity(), 3, &rgb, &depth, None, |_| 0.25);
+        let (g, origin) =
+            seed_from_depth(&cfg, &k, &Pose::identity(), 3, &rgb, &depth, None, |_| 0.25);
         assert_eq!(g.len(), 15);
-        assert_eq!(origin[0], GaussianOrigin { keyframe: 3, pixel: [6, 2] });
+        assert_eq!(
+            origin[0],
+            GaussianOrigin {
+                keyframe: 3,
+                pixel: [6, 2]
+            }
+        );
         let m = g.means[0];
         assert!((m[0] - (6.0 - 7.5) / 100.0 * 2.0).abs() < 1e-6 && (m[2] - 2.0).abs() < 1e-6);
         assert!((g.log_scales[0][0] - (0.5f32 * 4.0 * 2.0 / 100.0).ln()).abs() < 1e-6);
@@ -99,7 +107,16 @@ mod tests {
             ..RenderOutput::default()
         };
         r.depth[10 * 16 + 10] = 2.5;
-        let (g, origin) = seed_from_depth(&cfg, &k, &Pose::identity(), 3, &rgb, &depth, Some(&r), |_| 0.0);
+        let (g, origin) = seed_from_depth(
+            &cfg,
+            &k,
+            &Pose::identity(),
+            3,
+            &rgb,
+            &depth,
+            Some(&r),
+            |_| 0.0,
+        );
         assert_eq!(g.len(), 1);
         assert_eq!(origin[0].pixel, [10, 10]);
     }

@@ -46,13 +46,21 @@ pub fn project_views(
         let p = nalgebra::Vector3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
         let pc = r * p + t;
         let (u, v) = if pc.z > near {
-            (camera.fx * pc.x / pc.z + camera.cx, camera.fy * pc.y / pc.z + camera.cy)
+            (
+                camera.fx * pc.x / pc.z + camera.cx,
+                camera.fy * pc.y / pc.z + camera.cy,
+            )
         } else {
             (f64::NAN, f64::NAN)
         };
         let inside = u > -0.5 && v > -0.5 && u < w - 0.5 && v < h - 0.5;
-        let weighted = gaussian_weight.is_none_or(|gw| gw.get(i).is_some_and(|&x| x > VISIBLE_WEIGHT));
-        out.uv.push(if inside { [u as f32, v as f32] } else { [-1.0, -1.0] });
+        let weighted =
+            gaussian_weight.is_none_or(|gw| gw.get(i).is_some_and(|&x| x > VISIBLE_WEIGHT));
+        out.uv.push(if inside {
+            [u as f32, v as f32]
+        } else {
+            [-1.0, -1.0]
+        });
         out.visible.push(inside && weighted);
     }
     out
@@ -144,7 +152,10 @@ pub fn feature_links(
         .iter()
         .enumerate()
         .map(|(i, &(uv, level))| {
-            let (r, sigma) = radii.get(usize::from(level)).copied().unwrap_or((max_r, max_r / 2.0));
+            let (r, sigma) = radii
+                .get(usize::from(level))
+                .copied()
+                .unwrap_or((max_r, max_r / 2.0));
             near.clear();
             grid.within(views, uv, r, &mut near);
             if !near.is_empty() {
@@ -160,7 +171,10 @@ pub fn feature_links(
                         .iter()
                         .zip(&c.weights)
                         .filter(|(_, w)| **w > 0.0)
-                        .map(|(&g, &w)| GaussianLink { gaussian: g, weight: w })
+                        .map(|(&g, &w)| GaussianLink {
+                            gaussian: g,
+                            weight: w,
+                        })
                         .collect()
                 })
             }
@@ -178,7 +192,12 @@ mod tests {
 
     #[test]
     fn visibility_needs_front_inside_and_weight() {
-        let means = [[0.0, 0.0, 2.0], [0.0, 0.0, -2.0], [5.0, 0.0, 1.0], [0.1, 0.0, 2.0]];
+        let means = [
+            [0.0, 0.0, 2.0],
+            [0.0, 0.0, -2.0],
+            [5.0, 0.0, 1.0],
+            [0.1, 0.0, 2.0],
+        ];
         let weight = [0.6, 1.0, 1.0, 0.4];
         let v = project_views(&camera(), &Pose::identity(), &means, Some(&weight), 0.01);
         assert_eq!(v.visible, [true, false, false, false]);
@@ -196,10 +215,25 @@ mod tests {
             visible: vec![true, true, true, false],
         };
         let contributors = vec![
-            PixelContributors { pixel: [10, 10], ids: vec![9], weights: vec![0.5] },
-            PixelContributors { pixel: [50, 5], ids: vec![2, 1], weights: vec![0.6, 0.2] },
+            PixelContributors {
+                pixel: [10, 10],
+                ids: vec![9],
+                weights: vec![0.5],
+            },
+            PixelContributors {
+                pixel: [50, 5],
+                ids: vec![2, 1],
+                weights: vec![0.6, 0.2],
+            },
         ];
-        let links = feature_links(&cfg, &views, 64, 48, &[([10.0, 10.0], 0), ([50.0, 5.0], 0)], &contributors);
+        let links = feature_links(
+            &cfg,
+            &views,
+            64,
+            48,
+            &[([10.0, 10.0], 0), ([50.0, 5.0], 0)],
+            &contributors,
+        );
         // Keypoint 0: r_0 = 3 px, σ = 1.5: Gaussian 0 at d = 0, Gaussian 1 at d = 2; 3 is hidden.
         let mut first: Vec<_> = links[0].iter().map(|l| (l.gaussian, l.weight)).collect();
         first.sort_by_key(|l| l.0);
@@ -207,9 +241,18 @@ mod tests {
         assert_eq!(first[0], (0, 1.0));
         assert!((first[1].1 - (-4.0f32 / (2.0 * 2.25)).exp()).abs() < 1e-6);
         // Keypoint 1 has none within r_0: the blend weights at its pixel.
-        assert_eq!(links[1], vec![
-            GaussianLink { gaussian: 2, weight: 0.6 },
-            GaussianLink { gaussian: 1, weight: 0.2 },
-        ]);
+        assert_eq!(
+            links[1],
+            vec![
+                GaussianLink {
+                    gaussian: 2,
+                    weight: 0.6
+                },
+                GaussianLink {
+                    gaussian: 1,
+                    weight: 0.2
+                },
+            ]
+        );
     }
 }

@@ -84,10 +84,13 @@ impl MpLoop {
                 what: "keyframe packet".into(),
                 reason: format!("keyframe {} is not in the store", packet.keyframe),
             })?;
-        let images = kf.images.as_ref().ok_or_else(|| CoreError::InvalidParameter {
-            what: format!("keyframe {}", packet.keyframe),
-            reason: "its images were already dropped by the retention rule".into(),
-        })?;
+        let images = kf
+            .images
+            .as_ref()
+            .ok_or_else(|| CoreError::InvalidParameter {
+                what: format!("keyframe {}", packet.keyframe),
+                reason: "its images were already dropped by the retention rule".into(),
+            })?;
         if (images.width, images.height) != (w, h) {
             return Err(CoreError::Shape {
                 what: format!("keyframe {} images", packet.keyframe),
@@ -111,7 +114,10 @@ impl MpLoop {
         let render = if map.gaussians.is_empty() {
             None
         } else {
-            Some(map.gaussians.render(&mut *self.rasterizer, &render_camera, &self.options)?)
+            Some(
+                map.gaussians
+                    .render(&mut *self.rasterizer, &render_camera, &self.options)?,
+            )
         };
         let render_ms = ms(t);
 
@@ -136,8 +142,12 @@ impl MpLoop {
                 visible: &views.visible,
             },
         };
-        let update =
-            mp::update_with_workspace(&self.config, map.gaussians.mp_mut(), &input, &mut self.workspace)?;
+        let update = mp::update_with_workspace(
+            &self.config,
+            map.gaussians.mp_mut(),
+            &input,
+            &mut self.workspace,
+        )?;
         let mp_ms = ms(t);
 
         // 4. Seeding with the keyframe's observation as initial M.
@@ -164,7 +174,9 @@ impl MpLoop {
         let gaussians_before = map.gaussians.len();
         let n_seeded = seeded.len();
         for o in &origin {
-            views.uv.push([f32::from(o.pixel[0]), f32::from(o.pixel[1])]);
+            views
+                .uv
+                .push([f32::from(o.pixel[0]), f32::from(o.pixel[1])]);
             views.visible.push(true);
         }
         map.gaussians.extend(seeded, &origin)?;
@@ -172,12 +184,16 @@ impl MpLoop {
 
         // 5. Links of the keyframe's map points.
         let t = Instant::now();
-        let contributors = render.as_ref().map_or(&[][..], |r| r.contributors.as_slice());
+        let contributors = render
+            .as_ref()
+            .map_or(&[][..], |r| r.contributors.as_slice());
         let links = feature_links(&self.config, &views, w, h, &keypoints, contributors);
         let point_ids: Vec<Option<u64>> = map
             .keyframes
             .get(packet.keyframe)
-            .map_or_else(Vec::new, |k| k.features.iter().map(|f| f.point_id).collect());
+            .map_or_else(Vec::new, |k| {
+                k.features.iter().map(|f| f.point_id).collect()
+            });
         let (mut linked, mut unlinked) = (0, 0);
         for (id, links) in point_ids.iter().zip(links) {
             let Some(p) = id.and_then(|id| map.keyframes.point_mut(id)) else {

@@ -18,8 +18,8 @@ pub mod pose;
 pub mod subpixel;
 pub mod tracker;
 
-pub use config::{KeyframeConfig, TrackingConfig};
 pub use crate::map::MapPoint;
+pub use config::{KeyframeConfig, TrackingConfig};
 pub use tracker::{FrameInput, FrameResult, Tracker, TrackingState};
 
 /// Procedural RGB-D test scene (tests and benches only).

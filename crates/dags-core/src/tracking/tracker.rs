@@ -39,7 +39,7 @@ use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
 use crate::map::keyframes::{FeatureInsert, KeyframeImages, PointRetention};
-use crate::map::packet::{covisible_errors, covisible_keyframe};
+use crate::map::packet::{covisible_errors, covisible_keyframe, descriptor_errors};
 use crate::map::{FeatureMpSource, KeyframePacket, MapPoint, PacketMatch, PatchReference, SlamMap};
 use crate::mp::{FeatureObservation, InstancePrior};
 
@@ -70,6 +70,10 @@ impl TrackingState {
         }
     }
 }
+
+/// How far (level-0 px) a descriptor match of an unused feature may lie from where t*'s point
+/// transfers to and still give e(p): a person at 1 m/s, 2 m away, across a 0.3 s keyframe gap.
+const DESCRIPTOR_MATCH_WINDOW_PX: f64 = 100.0;
 
 /// Input of one frame (row-major buffers).
 pub struct FrameInput<'a> {
@@ -501,7 +505,9 @@ impl Tracker {
                         gray: &gray,
                         gray_buf: &gray_buf,
                         matched: &matched,
-                        correspondences: used.as_ref().map(|(c, o)| (c.as_slice(), o.as_slice(), &est.inliers[..])),
+                        correspondences: used
+                            .as_ref()
+                            .map(|(c, o)| (c.as_slice(), o.as_slice(), &est.inliers[..])),
                         inconsistency: est.inconsistency,
                         mean_verified_error_px: est.mean_verified_error_px,
                     };
@@ -797,6 +803,30 @@ impl Tracker {
                 });
             }
         }
+        // Features the pose did not use: e(p) by descriptor match against t*.
+        if let Some(t) = covisible {
+            let unmatched: Vec<usize> = (0..features.len())
+                .filter(|fi| !errors.contains_key(fi))
+                .collect();
+            let query: Vec<([f32; 2], _)> = unmatched
+                .iter()
+                .map(|&fi| (features.keypoints[fi], features.descriptors[fi]))
+                .collect();
+            let e = descriptor_errors(
+                &self.camera,
+                &map.keyframes,
+                t,
+                pose,
+                &query,
+                &self.config.matching,
+                DESCRIPTOR_MATCH_WINDOW_PX,
+            );
+            for (fi, e) in unmatched.into_iter().zip(e) {
+                if e.is_some() {
+                    errors.insert(fi, e);
+                }
+            }
+        }
         let mut inserts = Vec::with_capacity(features.len());
         let mut observations = Vec::with_capacity(features.len());
         for fi in 0..features.len() {
@@ -915,10 +945,10 @@ fn inlier_map(owners: &[(u64, usize)], corrs: &[Correspondence], est: &PoseEstim
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector3;
     use crate::geometry::se3;
     use crate::geometry::so3;
     use crate::tracking::test_scene::{render, Actor};
+    use nalgebra::Vector3;
 
     /// A map under the prior feature-MP source (what these tests were written against).
     fn prior_map() -> SlamMap {
@@ -1077,7 +1107,9 @@ mod tests {
                 .map(|&m| if m { 1.0 } else { 0.05 })
                 .collect();
             let prior = with_prior.then_some(prior.as_slice());
-            let res = tracker.track(&mut map, &input(&r, prior, i as f64)).unwrap();
+            let res = tracker
+                .track(&mut map, &input(&r, prior, i as f64))
+                .unwrap();
             if i > 0 {
                 assert_ne!(res.state, TrackingState::Lost, "frame {i}");
                 let (r_err, t_err) = errors(&res.camera_from_world, &Pose::identity());
@@ -1114,7 +1146,9 @@ mod tests {
         let frames: Vec<_> = (0..3).map(|i| render(&cam, &path(i), None)).collect();
         for i in 0..80 {
             let k = [0, 1, 2, 1][i % 4];
-            let res = tracker.track(&mut map, &input(&frames[k], None, i as f64)).unwrap();
+            let res = tracker
+                .track(&mut map, &input(&frames[k], None, i as f64))
+                .unwrap();
             let norm = res.camera_from_world.rotation.into_inner().norm();
             assert!((norm - 1.0).abs() < 1e-12, "frame {i}: |q| = {norm}");
             if i > 0 {
@@ -1137,14 +1171,17 @@ mod tests {
         let blank_rgb = vec![128u8; w * h * 3];
         let blank_depth = vec![0f32; w * h];
         let lost = tracker
-            .track(&mut map, &FrameInput {
-                timestamp: 4.0,
-                rgb: &blank_rgb,
-                depth: &blank_depth,
-                motion_prior: None,
-                instance_prior: None,
-                prior_refreshed: false,
-            })
+            .track(
+                &mut map,
+                &FrameInput {
+                    timestamp: 4.0,
+                    rgb: &blank_rgb,
+                    depth: &blank_depth,
+                    motion_prior: None,
+                    instance_prior: None,
+                    prior_refreshed: false,
+                },
+            )
             .unwrap();
         assert_eq!(lost.state, TrackingState::Lost);
         assert!(lost.inconsistency == 1.0);
@@ -1164,33 +1201,44 @@ mod tests {
         let r = render(&cam, &path(0), None);
         let short = &r.rgb[..100];
         let e = tracker
-            .track(&mut map, &FrameInput {
-                timestamp: 0.0,
-                rgb: short,
-                depth: &r.depth,
-                motion_prior: None,
-                instance_prior: None,
-                prior_refreshed: false,
-            })
+            .track(
+                &mut map,
+                &FrameInput {
+                    timestamp: 0.0,
+                    rgb: short,
+                    depth: &r.depth,
+                    motion_prior: None,
+                    instance_prior: None,
+                    prior_refreshed: false,
+                },
+            )
             .unwrap_err();
         assert!(e.to_string().contains("rgb"), "{e}");
         let mut nan_depth = r.depth.clone();
         nan_depth[7] = f32::NAN;
         assert!(tracker.track(&mut map, &input(&r, None, f64::NAN)).is_err());
         let e = tracker
-            .track(&mut map, &FrameInput {
-                timestamp: 0.0,
-                rgb: &r.rgb,
-                depth: &nan_depth,
-                motion_prior: None,
-                instance_prior: None,
-                prior_refreshed: false,
-            })
+            .track(
+                &mut map,
+                &FrameInput {
+                    timestamp: 0.0,
+                    rgb: &r.rgb,
+                    depth: &nan_depth,
+                    motion_prior: None,
+                    instance_prior: None,
+                    prior_refreshed: false,
+                },
+            )
             .unwrap_err();
         assert!(matches!(e, CoreError::NonFinite { index: 7, .. }), "{e}");
         let prior = vec![2.0f32; r.depth.len()];
-        assert!(tracker.track(&mut map, &input(&r, Some(&prior), 0.0)).is_err());
-        assert!(map.keyframes.set_point_motion_probabilities(&[(0, 1.5)]).is_err());
+        assert!(tracker
+            .track(&mut map, &input(&r, Some(&prior), 0.0))
+            .is_err());
+        assert!(map
+            .keyframes
+            .set_point_motion_probabilities(&[(0, 1.5)])
+            .is_err());
     }
 
     #[test]
@@ -1203,8 +1251,14 @@ mod tests {
         let ids: Vec<u64> = map.keyframes.points().map(|p| p.id).take(10).collect();
         assert_eq!(ids.len(), 10);
         let updates: Vec<(u64, f64)> = ids.iter().map(|&id| (id, 0.9)).collect();
-        assert_eq!(map.keyframes.set_point_motion_probabilities(&updates).unwrap(), 10);
-        let n_high = map.keyframes
+        assert_eq!(
+            map.keyframes
+                .set_point_motion_probabilities(&updates)
+                .unwrap(),
+            10
+        );
+        let n_high = map
+            .keyframes
             .points()
             .filter(|p| p.motion_prob == 0.9)
             .count();
@@ -1230,8 +1284,11 @@ mod tests {
             .collect();
         let background = vec![0.05f32; w * h];
         let r = render(&cam, &path(0), None);
-        tracker.track(&mut map, &input(&r, Some(&left_half), 0.0)).unwrap();
-        let first: Vec<u64> = map.keyframes
+        tracker
+            .track(&mut map, &input(&r, Some(&left_half), 0.0))
+            .unwrap();
+        let first: Vec<u64> = map
+            .keyframes
             .points()
             .filter(|p| p.motion_prob == 1.0)
             .map(|p| p.id)
@@ -1244,7 +1301,9 @@ mod tests {
             } else {
                 &background
             };
-            let res = tracker.track(&mut map, &input(&r, Some(later), i as f64)).unwrap();
+            let res = tracker
+                .track(&mut map, &input(&r, Some(later), i as f64))
+                .unwrap();
             assert_eq!(res.state, TrackingState::Tracking, "frame {i}");
         }
         let relabelled = first
@@ -1292,9 +1351,12 @@ mod tests {
                 .iter()
                 .map(|&m| if m && i == 0 { 1.0 } else { 0.05 })
                 .collect();
-            let res = tracker.track(&mut map, &input(&r, Some(&prior), i as f64)).unwrap();
+            let res = tracker
+                .track(&mut map, &input(&r, Some(&prior), i as f64))
+                .unwrap();
             if i == 0 {
-                box_ids = map.keyframes
+                box_ids = map
+                    .keyframes
                     .points()
                     .filter(|p| p.motion_prob == 1.0)
                     .map(|p| p.id)
@@ -1307,7 +1369,11 @@ mod tests {
         assert!(box_ids.len() > 20, "{} box points", box_ids.len());
         let kept = box_ids
             .iter()
-            .filter(|id| map.keyframes.point(**id).is_some_and(|p| p.motion_prob == 1.0))
+            .filter(|id| {
+                map.keyframes
+                    .point(**id)
+                    .is_some_and(|p| p.motion_prob == 1.0)
+            })
             .count();
         eprintln!("{kept} of {} box points kept MP 1", box_ids.len());
         assert!(
@@ -1403,5 +1469,242 @@ mod tests {
         assert!(d_first < d_second && d_first > 0.0);
         // The reference patch stays the first view's.
         assert_eq!(p.reference.as_ref().map(|r| r.depth), Some(1.0));
+    }
+
+    /// e(p) and t* of every keyframe packet against an independent computation: t* from the
+    /// store's poses and shared points, e(p) by back-projecting t*'s keypoint with the
+    /// rendered depth of t*'s frame, moving it with the two keyframe poses and projecting.
+    #[test]
+    fn keyframe_packets_carry_e_against_the_covisible_keyframe() {
+        let cam = vga_camera();
+        let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
+        let mut map = prior_map();
+        let mut depth_of_frame = Vec::new();
+        let (mut checked, mut packets_with_t) = (0usize, 0usize);
+        let mut all_e = Vec::new();
+        for i in 0..24 {
+            let r = render(&cam, &path(i), None);
+            let res = tracker.track(&mut map, &input(&r, None, i as f64)).unwrap();
+            depth_of_frame.push(r.depth.clone());
+            let Some(packet) = res.keyframe else { continue };
+            assert_eq!(packet.features.len(), res.keypoints.len());
+            let Some(t) = packet.covisible_keyframe else {
+                assert_eq!(packet.keyframe, 0);
+                continue;
+            };
+            packets_with_t += 1;
+            // t*: most shared matched points among keyframes ≥ 5 cm away (newest wins ties),
+            // else the previous keyframe.
+            let matched: HashSet<u64> = packet.matches.iter().map(|m| m.point_id).collect();
+            let centre = |p: &Pose| p.inverse().translation.vector;
+            let now = centre(&packet.camera_from_world);
+            let mut best: Option<(usize, usize)> = None;
+            for k in map.keyframes.keyframes()[..packet.keyframe].iter().rev() {
+                let shared = k
+                    .features
+                    .iter()
+                    .filter(|f| f.point_id.is_some_and(|id| matched.contains(&id)))
+                    .count();
+                if (centre(&k.camera_from_world) - now).norm() >= 0.05
+                    && shared > 0
+                    && best.is_none_or(|b| shared > b.1)
+                {
+                    best = Some((k.id, shared));
+                }
+            }
+            assert_eq!(
+                t,
+                best.map_or(packet.keyframe - 1, |b| b.0),
+                "keyframe {}",
+                packet.keyframe
+            );
+            let tstar = map.keyframes.get(t).unwrap();
+            let frame_t = tstar.timestamp as usize;
+            let relative = packet.camera_from_world.to_homogeneous()
+                * tstar
+                    .camera_from_world
+                    .to_homogeneous()
+                    .try_inverse()
+                    .unwrap();
+            for m in &packet.matches {
+                let e = packet.features[m.feature].reprojection_error;
+                let seen = tstar
+                    .features
+                    .iter()
+                    .find(|f| f.point_id == Some(m.point_id));
+                let Some(f) = seen else {
+                    assert_eq!(e, None, "a point t* did not observe has no e");
+                    continue;
+                };
+                let (u, v) = (f64::from(f.uv[0]), f64::from(f.uv[1]));
+                let pixel = v.round() as usize * cam.width as usize + u.round() as usize;
+                let d = f64::from(depth_of_frame[frame_t][pixel]);
+                if d <= 0.0 {
+                    continue;
+                }
+                let x = nalgebra::Vector4::new(
+                    (u - cam.cx) / cam.fx * d,
+                    (v - cam.cy) / cam.fy * d,
+                    d,
+                    1.0,
+                );
+                let y = relative * x;
+                let (pu, pv) = (cam.fx * y.x / y.z + cam.cx, cam.fy * y.y / y.z + cam.cy);
+                let kp = res.keypoints[m.feature];
+                let expected =
+                    ((pu - f64::from(kp[0])).powi(2) + (pv - f64::from(kp[1])).powi(2)).sqrt();
+                let got = f64::from(e.expect("t* observed the point with depth"));
+                assert!((got - expected).abs() < 1e-3, "e {got} vs {expected}");
+                all_e.push(got);
+                checked += 1;
+            }
+        }
+        assert!(
+            packets_with_t >= 3 && checked > 500,
+            "{packets_with_t} packets, {checked} e(p)"
+        );
+        // A static scene: keypoints land where t* saw them (the ORB grid's spread).
+        all_e.sort_by(f64::total_cmp);
+        let median = all_e[all_e.len() / 2];
+        assert!(median < 1.0, "median e(p) {median} px");
+    }
+
+    /// One M: an MP update through the engine is seen by rendering (static weight) and by the
+    /// tracker's correspondences (their MP), with nothing copied between them.
+    #[test]
+    fn one_m_reaches_rendering_and_correspondences() {
+        use crate::map::views::project_views;
+        use crate::mp::{self, GaussianViews, InstanceInfo, KeyframeInput, MpConfig};
+        use crate::pipeline::MpLoop;
+        use crate::raster::{CpuRasterizer, RenderCamera, RenderOptions};
+
+        let cam = camera();
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = SlamMap::new(crate::map::MapConfig {
+            feature_mp: FeatureMpSource::Map,
+            ..crate::map::MapConfig::default()
+        })
+        .unwrap();
+        let mut mp_loop = MpLoop::new(MpConfig::default(), Box::new(CpuRasterizer::new())).unwrap();
+        let r = render(&cam, &path(0), None);
+        let res = tracker.track(&mut map, &input(&r, None, 0.0)).unwrap();
+        let packet = res.keyframe.unwrap();
+        let report = mp_loop
+            .on_keyframe(&mut map, tracker.camera(), &packet)
+            .unwrap();
+        assert!(
+            report.seeded > 100 && report.linked_points > 50,
+            "{report:?}"
+        );
+        let initial = MpConfig::default().semantic.background;
+        assert!(map
+            .gaussians
+            .motion_prob()
+            .iter()
+            .all(|&m| (m - initial).abs() < 1e-6));
+
+        // Through the engine: a person over the left half of the image.
+        let ids: Vec<u16> = (0..w * h).map(|i| u16::from(i % w < w / 2)).collect();
+        let info = InstanceInfo {
+            class_id: 0,
+            confidence: 1.0,
+        };
+        let prior = InstancePrior::new(w, h, &ids, &[(1, info)]).unwrap();
+        let views = project_views(
+            &cam,
+            &packet.camera_from_world,
+            &map.gaussians.params().means,
+            None,
+            0.01,
+        );
+        let input = KeyframeInput {
+            image_width: w,
+            image_height: h,
+            features: &packet.features,
+            prior: Some(&prior),
+            prior_refreshed: true,
+            gaussians: GaussianViews {
+                uv: &views.uv,
+                visible: &views.visible,
+            },
+        };
+        mp::update(&MpConfig::default(), map.gaussians.mp_mut(), &input).unwrap();
+        let m = map.gaussians.motion_prob().to_vec();
+        let left = |uv: [f32; 2]| uv[0] < (w / 2) as f32 - 3.0;
+        let risen = views
+            .uv
+            .iter()
+            .zip(&m)
+            .filter(|(uv, m)| left(**uv) && **m > 0.3)
+            .count();
+        assert!(risen > 50, "{risen} left Gaussians with M > 0.3");
+
+        // Rendering: w(u) = Σ ω (1 − M) at a left pixel, over every blended Gaussian.
+        let pixel = [(w / 4) as u32, (h / 2) as u32];
+        let options = RenderOptions {
+            contributor_pixels: vec![pixel],
+            top_k: 4096,
+            ..RenderOptions::default()
+        };
+        let out = map
+            .gaussians
+            .render(
+                &mut CpuRasterizer::new(),
+                &RenderCamera::new(cam, packet.camera_from_world),
+                &options,
+            )
+            .unwrap();
+        let c = &out.contributors[0];
+        let total: f32 = c.weights.iter().sum();
+        let expected: f32 = c
+            .ids
+            .iter()
+            .zip(&c.weights)
+            .map(|(&g, &wt)| wt * (1.0 - m[g as usize]))
+            .sum::<f32>()
+            / total;
+        let at = pixel[1] as usize * w + pixel[0] as usize;
+        assert!(
+            (out.static_weight[at] - expected).abs() < 1e-4,
+            "{} vs {expected}",
+            out.static_weight[at]
+        );
+        assert!(out.static_weight[at] < 0.8);
+
+        // Correspondences: a linked point's MP is Σ w M / Σ w over its links, read from M.
+        let mut seen = 0;
+        for point in map
+            .keyframes
+            .points()
+            .filter(|p| !p.gaussian_links.is_empty())
+        {
+            let (num, den) = point
+                .gaussian_links
+                .iter()
+                .fold((0.0f64, 0.0f64), |(n, d), l| {
+                    (
+                        n + f64::from(l.weight) * f64::from(m[l.gaussian as usize]),
+                        d + f64::from(l.weight),
+                    )
+                });
+            let features = Features {
+                keypoints: vec![[10.0, 10.0]],
+                angles: vec![0.0],
+                octaves: vec![0],
+                descriptors: vec![point.descriptor],
+            };
+            let corr = tracker.correspondence(&map, point, &features, 0, &input_of(&r));
+            assert!((corr.motion_prob - num / den).abs() < 1e-9);
+            seen += usize::from(corr.motion_prob > 0.3);
+        }
+        assert!(
+            seen > 10,
+            "{seen} correspondences with MP > 0.3 after the update"
+        );
+    }
+
+    fn input_of(r: &crate::tracking::test_scene::Rendered) -> FrameInput<'_> {
+        FrameInput::new(0.0, &r.rgb, &r.depth)
     }
 }

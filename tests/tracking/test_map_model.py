@@ -1,0 +1,133 @@
+"""The map model through Python (docs/map.md): the map config, the MP loop on a small
+`walking_xyz` sequence (keyframe views, the Gaussian map with its one M, e(p) per keyframe,
+bounded keyframe images, pose write-back, reorder) and the prior source's identity with the
+tracker's previous behaviour."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dags_slam import _core
+from dags_slam.datasets import open_sequence
+from dags_slam.semantics.factory import make_segmenter
+from dags_slam.synth import generate
+from dags_slam.tracking import load_config, prior_from_segmenter, track_sequence
+
+FRAMES = 30
+SIZE = (320, 240)
+
+
+@pytest.fixture(scope="module")
+def walking(tmp_path_factory):
+    return generate("walking_xyz", tmp_path_factory.mktemp("map_model") / "seq", frames=FRAMES,
+                    size=SIZE, seed=5)
+
+
+def settings_for(feature_mp: str, window: int = 3, sampled: int = 2):
+    s = load_config()
+    s.map.set("feature_mp", feature_mp)
+    s.map.set("images.window", window)
+    s.map.set("images.sampled_older", sampled)
+    return s
+
+
+def test_map_config_yaml_and_errors(tmp_path):
+    assert load_config().map == _core.MapConfig()
+    cfg = _core.MapConfig.from_yaml_str("feature_mp: map\nimages: {window: 4}\n")
+    assert cfg.get("feature_mp") == "map" and cfg.get("images.window") == 4
+    with pytest.raises(ValueError, match="seeding.stride"):
+        _core.MapConfig.from_yaml_str("seeding: {stride: 0}\n", "bad.yaml")
+    with pytest.raises(ValueError, match="nope"):
+        _core.MapConfig.from_yaml_str("nope: 1\n")
+    bad = tmp_path / "map.yaml"
+    bad.write_text("images: {window: 0}\n")
+    with pytest.raises(ValueError, match="map.yaml"):
+        _core.MapConfig.from_yaml(bad)
+
+
+@pytest.fixture(scope="module")
+def loop_run(walking):
+    seq = open_sequence(walking)
+    settings = settings_for("map")
+    prior = prior_from_segmenter(make_segmenter(gt_masks=True, sequence_dir=walking), settings)
+    return seq, track_sequence(seq, prior=prior, settings=settings)
+
+
+def test_mp_loop_fills_the_gaussian_map(loop_run):
+    seq, run = loop_run
+    assert len(run.tracked) == FRAMES
+    reports = [s["mp"] for s in run.stats if "mp" in s]
+    keyframes = [s for s in run.stats if s["is_keyframe"]]
+    assert len(reports) == len(keyframes) == run.tracker.keyframe_count >= 3
+    g = run.tracker.gaussian_map()
+    assert len(g) == sum(r["seeded"] for r in reports) > 1000
+    m = g.motion_prob
+    assert m.shape == (len(g),) and np.all((m >= 0) & (m <= 1))
+    # Gaussians seeded from the people (class 0 masks, mu = 1) carry a high M, the room a low
+    # one: some, but far from all, are above 0.5.
+    high = np.mean(m > 0.5)
+    assert 0.0 < high < 0.5
+    assert g.means.shape == (len(g), 3) and g.sh.shape == (len(g), 1, 3)
+    assert np.all(g.origin_keyframe < run.tracker.keyframe_count)
+    # e(p) at keyframes: NaN or a finite non-negative pixel error, some of each after the first.
+    e = keyframes[-1]["feature_errors"]
+    assert e.shape == (keyframes[-1]["n_features"],)
+    assert np.isfinite(e).any() and np.isnan(e).any() and np.all(e[np.isfinite(e)] >= 0)
+    assert keyframes[-1]["covisible_keyframe"] is not None
+
+
+def test_keyframe_views_and_bounded_images(loop_run):
+    seq, run = loop_run
+    kfs = run.tracker.keyframes()
+    assert [k.id for k in kfs] == list(range(len(kfs)))
+    with_images = [k for k in kfs if k.has_images]
+    assert len(with_images) == run.tracker.keyframes_with_images <= 3 + 2
+    assert all(k.has_images for k in kfs[-3:])
+    w, h = SIZE
+    assert run.tracker.keyframe_image_bytes == len(with_images) * w * h * (3 + 1 + 4)
+    k = with_images[-1]
+    assert k.rgb.shape == (h, w, 3) and k.gray.shape == (h, w) and k.depth.dtype == np.float32
+    dropped = [k for k in kfs if not k.has_images]
+    if dropped:
+        assert dropped[0].rgb is None and dropped[0].depth is None
+    # The keyframe's image is the frame it was made from.
+    frame = next(f for f in (seq[i] for i in range(len(seq))) if f.timestamp == k.timestamp)
+    np.testing.assert_array_equal(k.rgb, frame.rgb)
+    assert np.allclose(k.world_from_camera @ k.camera_from_world, np.eye(4))
+    assert k.feature_uv.shape == (len(k.feature_point_ids), 2)
+
+
+def test_pose_write_back_and_reorder(loop_run):
+    _, run = loop_run
+    tracker = run.tracker
+    before = tracker.gaussian_map()
+    perm = tracker.reorder_gaussians()
+    after = tracker.gaussian_map()
+    assert sorted(perm.tolist()) == list(range(len(before)))
+    np.testing.assert_array_equal(after.means[perm], before.means)
+    np.testing.assert_array_equal(after.motion_prob[perm], before.motion_prob)
+    np.testing.assert_array_equal(after.origin_pixel[perm], before.origin_pixel)
+    ids, pos, _ = tracker.map_points()
+    kf = tracker.keyframes()[1]
+    shift = np.eye(4)
+    shift[0, 3] = 0.05
+    moved = tracker.set_keyframe_pose(1, shift @ kf.camera_from_world)
+    assert moved > 0
+    ids2, pos2, _ = tracker.map_points()
+    common, a, b = np.intersect1d(ids, ids2, return_indices=True)
+    delta = pos2[b] - pos[a]
+    changed = np.linalg.norm(delta, axis=1) > 1e-9
+    assert changed.sum() == moved
+    with pytest.raises(ValueError, match="keyframe"):
+        tracker.set_keyframe_pose(10_000, np.eye(4))
+
+
+def test_prior_source_is_the_previous_tracker(walking):
+    """Under `prior` no Gaussian is made and the trajectory does not depend on the map
+    config's other sections (the tracker before the map model; benches compare bytes)."""
+    seq = open_sequence(walking)
+    runs = [track_sequence(seq, settings=settings_for("prior", window=w, sampled=s))
+            for w, s in ((3, 2), (10, 10))]
+    assert len(runs[0].tracker.gaussian_map()) == 0
+    np.testing.assert_array_equal(runs[0].world_from_camera, runs[1].world_from_camera)
