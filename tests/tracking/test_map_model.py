@@ -102,8 +102,15 @@ def test_pose_write_back_and_reorder(loop_run):
     _, run = loop_run
     tracker = run.tracker
     before = tracker.gaussian_map()
+    ids0, _, linked_mp = tracker.map_points()
+    assert np.any(linked_mp > 0), "map points read M through their links"
     perm = tracker.reorder_gaussians()
     after = tracker.gaussian_map()
+    # The links were remapped: every point still reads the same Gaussians' M.
+    ids1, _, linked_after = tracker.map_points()
+    np.testing.assert_array_equal(ids0, ids1)
+    np.testing.assert_allclose(linked_after, linked_mp, rtol=0, atol=1e-12)
+    assert not np.array_equal(perm, np.arange(len(perm))), "the seeded order was not Morton order"
     assert sorted(perm.tolist()) == list(range(len(before)))
     np.testing.assert_array_equal(after.means[perm], before.means)
     np.testing.assert_array_equal(after.motion_prob[perm], before.motion_prob)

@@ -4,6 +4,7 @@
 //! subsystems (Gaussian map, rasteriser, tracking, motion probability, scheduler, mapping) sit
 //! beside it as modules of their own.
 
+pub mod config_io;
 pub mod error;
 pub mod geometry;
 pub mod map;

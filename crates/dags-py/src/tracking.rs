@@ -641,7 +641,7 @@ impl PyGaussianMapView {
     #[getter]
     fn sh<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray3<f32>>> {
         let n = self.params.means.len();
-        let k = if n == 0 { 1 } else { self.params.sh.len() / n };
+        let k = self.params.sh.len().checked_div(n).unwrap_or(1);
         let flat: Vec<f32> = self.params.sh.iter().flatten().copied().collect();
         numpy::ndarray::Array3::from_shape_vec((n, k, 3), flat)
             .map(|a| a.into_pyarray(py))

@@ -166,11 +166,7 @@ impl MapConfig {
     /// Parses YAML text (missing fields keep the defaults) and validates it; `origin` names
     /// the source in errors.
     pub fn from_yaml_str(text: &str, origin: &str) -> CoreResult<Self> {
-        let cfg: MapConfig =
-            serde_norway::from_str(text).map_err(|e| CoreError::InvalidParameter {
-                what: format!("map config {origin}"),
-                reason: e.to_string(),
-            })?;
+        let cfg: MapConfig = crate::config_io::parse_yaml(text, "map config", origin)?;
         cfg.validate().map_err(|e| CoreError::InvalidParameter {
             what: format!("map config {origin}"),
             reason: e.to_string(),
@@ -180,20 +176,13 @@ impl MapConfig {
 
     /// Reads and validates a YAML file such as `configs/map.yaml`.
     pub fn from_yaml_file(path: impl AsRef<Path>) -> CoreResult<Self> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| CoreError::InvalidParameter {
-            what: format!("map config file {}", path.display()),
-            reason: e.to_string(),
-        })?;
-        Self::from_yaml_str(&text, &path.display().to_string())
+        let (text, origin) = crate::config_io::read_yaml_file(path.as_ref(), "map config")?;
+        Self::from_yaml_str(&text, &origin)
     }
 
     /// The configuration as YAML text (all fields).
     pub fn to_yaml_string(&self) -> CoreResult<String> {
-        serde_norway::to_string(self).map_err(|e| CoreError::InvalidParameter {
-            what: "map config".into(),
-            reason: e.to_string(),
-        })
+        crate::config_io::to_yaml(self, "map config")
     }
 }
 

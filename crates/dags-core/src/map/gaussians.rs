@@ -109,6 +109,15 @@ pub struct Permutation {
 }
 
 impl Permutation {
+    /// The permutation that puts old index `order[k]` at position k.
+    fn from_order(order: &[usize]) -> Self {
+        let mut old_to_new = vec![0u32; order.len()];
+        for (new, &old) in order.iter().enumerate() {
+            old_to_new[old] = new as u32;
+        }
+        Self { old_to_new }
+    }
+
     /// As the optional form [`super::KeyframeStore::remap_gaussians`] takes.
     pub fn as_remap(&self) -> Vec<Option<u32>> {
         self.old_to_new.iter().map(|&n| Some(n)).collect()
@@ -249,8 +258,7 @@ impl GaussianMap {
                 got: format!("{} / {}", new.motion_prob.len(), origin.len()),
             });
         }
-        if n > 0 {
-            let coeffs = new.sh.len() / n;
+        if let Some(coeffs) = new.sh.len().checked_div(n) {
             if coeffs != self.sh_coeffs || new.sh.len() != n * coeffs {
                 return Err(CoreError::Shape {
                     what: "GaussianMap::extend sh".into(),
@@ -347,11 +355,7 @@ impl GaussianMap {
         keyed.sort_unstable();
         let order: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
         self.apply_order(&order);
-        let mut old_to_new = vec![0u32; n];
-        for (new, &old) in order.iter().enumerate() {
-            old_to_new[old] = new as u32;
-        }
-        Permutation { old_to_new }
+        Permutation::from_order(&order)
     }
 
     /// Puts Gaussian `order[k]` at position k in every array.
@@ -397,11 +401,7 @@ impl GaussianMap {
             });
         }
         self.apply_order(order);
-        let mut old_to_new = vec![0u32; n];
-        for (new, &old) in order.iter().enumerate() {
-            old_to_new[old] = new as u32;
-        }
-        Ok(Permutation { old_to_new })
+        Ok(Permutation::from_order(order))
     }
 
     /// Renders through `rasterizer` with M lent to the rasteriser's `motion_prob` slot.

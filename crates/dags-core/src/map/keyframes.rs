@@ -80,6 +80,9 @@ impl Keyframe {
     }
 }
 
+/// A world position observed at a keyframe and its inverse-variance weight.
+pub type FusedObservation = (Vector3<f64>, f64);
+
 /// What tracking observed at a new keyframe, per feature (in feature order).
 #[derive(Debug, Clone)]
 pub struct FeatureInsert {
@@ -90,9 +93,9 @@ pub struct FeatureInsert {
     pub depth: Option<f64>,
     /// The per-pixel prior at the keypoint (0 without a prior).
     pub prior_mp: f64,
-    /// A pose inlier: its map point and the observation to fuse (world position, inverse
-    /// variance), `None` when the aligned position had no depth.
-    pub matched: Option<(u64, Option<(Vector3<f64>, f64)>)>,
+    /// A pose inlier: its map point and the observation to fuse, `None` when the aligned
+    /// position had no depth.
+    pub matched: Option<(u64, Option<FusedObservation>)>,
     /// For an unmatched feature with depth: the new point's world position, inverse-variance
     /// weight and patch reference.
     pub created: Option<(Vector3<f64>, f64, Option<PatchReference>)>,
@@ -459,6 +462,19 @@ mod tests {
         }
     }
 
+    /// A keyframe without features holding `n`×`n` images.
+    fn insert_empty(store: &mut KeyframeStore, i: usize, n: usize) {
+        store.insert(
+            i as f64,
+            Pose::identity(),
+            &[],
+            None,
+            false,
+            Some(images(n)),
+            RETAIN,
+        );
+    }
+
     const RETAIN: PointRetention = PointRetention {
         local_window: 6,
         relocalisation_keyframes: 200,
@@ -475,15 +491,7 @@ mod tests {
         let one = images(8).bytes();
         let mut kept_older = std::collections::BTreeMap::<usize, usize>::new();
         for i in 0..500 {
-            store.insert(
-                i as f64,
-                Pose::identity(),
-                &[],
-                None,
-                false,
-                Some(images(8)),
-                RETAIN,
-            );
+            insert_empty(&mut store, i, 8);
             assert!(store.keyframes_with_images() <= 7, "frame {i}");
             assert!(store.image_bytes() <= 7 * one);
         }
@@ -510,15 +518,7 @@ mod tests {
                 seed,
             });
             for i in 0..=n {
-                store.insert(
-                    i as f64,
-                    Pose::identity(),
-                    &[],
-                    None,
-                    false,
-                    Some(images(1)),
-                    RETAIN,
-                );
+                insert_empty(&mut store, i, 1);
             }
             for kf in &store.keyframes()[..n] {
                 hits[kf.id] += u32::from(kf.images.is_some());

@@ -331,11 +331,7 @@ impl MpConfig {
     /// Parses YAML text (a partial document keeps the defaults for missing fields) and
     /// validates it. `origin` names the source in error messages.
     pub fn from_yaml_str(text: &str, origin: &str) -> CoreResult<Self> {
-        let cfg: MpConfig =
-            serde_norway::from_str(text).map_err(|e| CoreError::InvalidParameter {
-                what: format!("mp config {origin}"),
-                reason: e.to_string(),
-            })?;
+        let cfg: MpConfig = crate::config_io::parse_yaml(text, "mp config", origin)?;
         // Range errors name the source too: `invalid mp config <origin>: field `x`: …`.
         cfg.validate().map_err(|e| match e {
             CoreError::InvalidParameter { what, reason } => CoreError::InvalidParameter {
@@ -349,20 +345,13 @@ impl MpConfig {
 
     /// Reads and validates a YAML file such as `configs/mp.yaml`.
     pub fn from_yaml_file(path: impl AsRef<Path>) -> CoreResult<Self> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| CoreError::InvalidParameter {
-            what: format!("mp config file {}", path.display()),
-            reason: e.to_string(),
-        })?;
-        Self::from_yaml_str(&text, &path.display().to_string())
+        let (text, origin) = crate::config_io::read_yaml_file(path.as_ref(), "mp config")?;
+        Self::from_yaml_str(&text, &origin)
     }
 
     /// The configuration as YAML text (all fields).
     pub fn to_yaml_string(&self) -> CoreResult<String> {
-        serde_norway::to_string(self).map_err(|e| CoreError::InvalidParameter {
-            what: "mp config".into(),
-            reason: e.to_string(),
-        })
+        crate::config_io::to_yaml(self, "mp config")
     }
 
     /// Checks every value's range; errors name the field.

@@ -171,11 +171,7 @@ impl TrackingConfig {
     /// Parses YAML text (a partial document keeps the defaults for missing fields) and
     /// validates it. `origin` (a file name) is named in every error.
     pub fn from_yaml_str(text: &str, origin: &str) -> CoreResult<Self> {
-        let cfg: TrackingConfig =
-            serde_norway::from_str(text).map_err(|e| CoreError::InvalidParameter {
-                what: format!("tracking config {origin}"),
-                reason: e.to_string(),
-            })?;
+        let cfg: TrackingConfig = crate::config_io::parse_yaml(text, "tracking config", origin)?;
         cfg.check().map_err(|e| CoreError::InvalidParameter {
             what: format!("tracking config {origin}"),
             reason: format!("field `{}`: {}", e.field, e.reason),
@@ -185,20 +181,13 @@ impl TrackingConfig {
 
     /// Reads and validates a YAML file such as `configs/tracking.yaml`.
     pub fn from_yaml_file(path: impl AsRef<Path>) -> CoreResult<Self> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| CoreError::InvalidParameter {
-            what: format!("tracking config file {}", path.display()),
-            reason: e.to_string(),
-        })?;
-        Self::from_yaml_str(&text, &path.display().to_string())
+        let (text, origin) = crate::config_io::read_yaml_file(path.as_ref(), "tracking config")?;
+        Self::from_yaml_str(&text, &origin)
     }
 
     /// The configuration as YAML text (all fields).
     pub fn to_yaml_string(&self) -> CoreResult<String> {
-        serde_norway::to_string(self).map_err(|e| CoreError::InvalidParameter {
-            what: "tracking config".into(),
-            reason: e.to_string(),
-        })
+        crate::config_io::to_yaml(self, "tracking config")
     }
 
     /// Checks every field's range; the error names the field (`tracking config field
