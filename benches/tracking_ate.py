@@ -11,7 +11,11 @@ Also, per frame, the share of the tracker's ORB keypoints, of its correspondence
 inliers that lie on dynamic pixels (``dynamic/<stem>.png``); mean and max are reported.
 
     PYTHONPATH=python python benches/tracking_ate.py [--frames 300] [--data /tmp/tracking_ate]
-        [--seeds 0 1 2] [--only walking_xyz] [--json results.json]
+        [--seeds 0 1 2] [--only walking_xyz] [--json results.json] [--trajectories DIR]
+
+``--trajectories DIR`` writes each run's TUM trajectory (and ``frames.tsv``) there, so that two
+builds can be compared byte for byte (``cmp``), as the map-model change was against the tracker
+before it.
 
 Sequences are generated into ``--data`` when missing (about 0.6 s per frame) and reused.
 """
@@ -80,11 +84,13 @@ def dynamic_shares(root: Path, seq, stats: list[dict]) -> dict:
     return out
 
 
-def run_one(root: Path, gt_masks: bool, settings) -> dict:
+def run_one(root: Path, gt_masks: bool, settings, trajectory: Path | None = None) -> dict:
     seq = open_sequence(root)
     segmenter = make_segmenter(gt_masks=True, sequence_dir=root) if gt_masks else None
     prior = prior_from_segmenter(segmenter, settings) if segmenter is not None else None
     run = track_sequence(seq, prior=prior, settings=settings)
+    if trajectory is not None:
+        run.write(trajectory)
     gt_t, gt_T = seq.groundtruth
     result = ate(gt_t, gt_T, run.timestamps, run.world_from_camera)
     states = run.states
@@ -117,6 +123,8 @@ def main() -> int:
     parser.add_argument("--config", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
     parser.add_argument("--only", default=None, help="comma-separated presets to run")
+    parser.add_argument("--trajectories", type=Path, default=None,
+                        help="write each run's TUM trajectory into this folder")
     args = parser.parse_args()
     settings = load_config(args.config)
     only = set(args.only.split(",")) if args.only else None
@@ -127,7 +135,12 @@ def main() -> int:
                 continue
             root = sequence_dir(args.data, preset, args.frames, seed)
             key = f"{preset} {'--gt-masks' if gt_masks else 'no prior'} seed {seed}"
-            results[key] = r = run_one(root, gt_masks, settings)
+            trajectory = None
+            if args.trajectories is not None:
+                args.trajectories.mkdir(parents=True, exist_ok=True)
+                trajectory = args.trajectories / (
+                    f"{preset}_s{seed}_{'gt_masks' if gt_masks else 'no_prior'}.txt")
+            results[key] = r = run_one(root, gt_masks, settings, trajectory)
             shares = ""
             if "dyn_keypoints_mean_pct" in r:
                 shares = "  on dynamic px (mean/max %):" + "".join(
