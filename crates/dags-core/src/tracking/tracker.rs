@@ -1707,4 +1707,47 @@ mod tests {
     fn input_of(r: &crate::tracking::test_scene::Rendered) -> FrameInput<'_> {
         FrameInput::new(0.0, &r.rgb, &r.depth)
     }
+
+    /// A box sliding 4 cm per frame in front of a moving camera: its features, which guided
+    /// matching does not pair, get e(p) from the descriptor match against t*, and e(p) separates
+    /// them from the room's.
+    #[test]
+    fn movers_get_large_e_from_the_descriptor_match() {
+        let cam = vga_camera();
+        let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
+        let mut map = prior_map();
+        let (mut on_box, mut on_room) = (Vec::new(), Vec::new());
+        for i in 0..24 {
+            let r = render(&cam, &path(i), Some(&sliding_box(i, 0.5, 0.4)));
+            let res = tracker.track(&mut map, &input(&r, None, i as f64)).unwrap();
+            let Some(packet) = res.keyframe else { continue };
+            let used: HashSet<usize> = packet.matches.iter().map(|m| m.feature).collect();
+            for (fi, f) in packet.features.iter().enumerate() {
+                let Some(e) = f.reprojection_error else {
+                    continue;
+                };
+                let px = f.uv[1].round() as usize * cam.width as usize + f.uv[0].round() as usize;
+                if r.actor_mask[px] {
+                    on_box.push((e, used.contains(&fi)));
+                } else {
+                    on_room.push(e);
+                }
+            }
+        }
+        let by_descriptor = on_box.iter().filter(|(_, used)| !used).count();
+        assert!(
+            by_descriptor >= 10,
+            "{by_descriptor} box features with e(p) by descriptor"
+        );
+        let median = |v: &mut Vec<f32>| {
+            v.sort_by(f32::total_cmp);
+            v[v.len() / 2]
+        };
+        let mut box_e: Vec<f32> = on_box.iter().map(|(e, _)| *e).collect();
+        let (b, r) = (median(&mut box_e), median(&mut on_room));
+        assert!(
+            b > 5.0 && r < 1.5 && b > 5.0 * r,
+            "median e(p): box {b} px, room {r} px"
+        );
+    }
 }
