@@ -69,8 +69,12 @@ def main() -> int:
                   f"{mib:7.1f}  Gaussians {gaussians:7d}  RSS MiB {rss:7.1f}", flush=True)
 
     track_sequence(seq, settings=settings, progress=progress, run=run)
+    if not rows:
+        print(f"{run.describe_share()}; fewer than 100 frames, nothing sampled")
+        return 1
     peak = max(r[3] for r in rows)
-    one = 640 * 480 * (3 + 1 + 4) / 2**20
+    k = seq.intrinsics
+    one = int(k.width) * int(k.height) * (3 + 1 + 4) / 2**20
     print(f"{run.describe_share()}; peak image memory {peak:.1f} MiB = "
           f"{peak / one:.1f} frames' worth (bound {window})")
     return 0 if peak <= window * one + 1e-6 else 1

@@ -360,6 +360,9 @@ def track_sequence(
                 continue
             if first_depth is None:
                 first_depth = depth
+            if "mp_error" in result:
+                warn(f"frame {index}: tracked, but the MP loop failed at its keyframe: "
+                     f"{result['mp_error']}")
             result["frame_index"] = index
             status = _STATUS_OF_STATE.get(result["state"], "lost")
             pose = result["world_from_camera"] if status != "lost" else None

@@ -5,6 +5,8 @@ tracker's previous behaviour."""
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pytest
 
@@ -130,9 +132,39 @@ def test_pose_write_back_and_reorder(loop_run):
         tracker.set_keyframe_pose(10_000, np.eye(4))
 
 
-def test_prior_source_is_the_previous_tracker(walking):
+# SHA-256 of the TUM trajectory files the tracker before the map model (commit f4b9555) wrote
+# for `golden_walking` without a prior and with --gt-masks. `feature_mp: prior` must reproduce
+# them byte for byte; a deliberate change of tracking updates them and says why in its commit.
+GOLDEN_TRAJECTORY_SHA256 = {
+    False: "ac5e36468b3805434df9506df60e9faf3179b0bf8c5a45aed19936f7d08baae3",
+    True: "cc3346797e32bba4440820268324cc695721331a6099223f5261f0a996d7923b",
+}
+
+
+@pytest.fixture(scope="module")
+def golden_walking(tmp_path_factory, shared):
+    trajectory = shared / "data" / "tum_gt" / "rgbd_dataset_freiburg3_walking_xyz-groundtruth.txt"
+    return generate("walking_xyz", tmp_path_factory.mktemp("golden") / "seq", frames=FRAMES,
+                    size=SIZE, seed=5, trajectory=trajectory)
+
+
+@pytest.mark.parametrize("gt_masks", [False, True])
+def test_prior_source_reproduces_the_previous_tracker_byte_for_byte(golden_walking, gt_masks,
+                                                                    tmp_path):
+    settings = load_config()
+    assert settings.map.get("feature_mp") == "prior"
+    seq = open_sequence(golden_walking)
+    prior = (prior_from_segmenter(make_segmenter(gt_masks=True, sequence_dir=golden_walking),
+                                  settings) if gt_masks else None)
+    run = track_sequence(seq, prior=prior, settings=settings)
+    path = tmp_path / "trajectory.txt"
+    run.write(path)
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == GOLDEN_TRAJECTORY_SHA256[gt_masks]
+
+
+def test_prior_source_makes_no_gaussians(walking):
     """Under `prior` no Gaussian is made and the trajectory does not depend on the map
-    config's other sections (the tracker before the map model; benches compare bytes)."""
+    config's image retention."""
     seq = open_sequence(walking)
     runs = [track_sequence(seq, settings=settings_for("prior", window=w, sampled=s))
             for w, s in ((3, 2), (10, 10))]

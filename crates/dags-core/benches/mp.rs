@@ -69,7 +69,7 @@ fn bench_update(c: &mut Criterion) {
     ];
     let mut map = GaussianMap::new(0).unwrap();
     map.extend(g, &origin).unwrap();
-    map.reorder();
+    map.reorder().unwrap();
     let views = project_views(&k, &Pose::identity(), &map.params().means, None, 0.01);
     let visible = vec![true; n];
     let mut workspace = MpWorkspace::new();

@@ -275,29 +275,31 @@ impl PyTracker {
         let map = &mut self.map;
         let mp_loop = &mut self.mp_loop;
         let (result, report) = py
-            .detach(|| -> dags_core::CoreResult<_> {
-                let result = tracker.track(
-                    map,
-                    &FrameInput {
-                        timestamp,
-                        rgb: &rgb,
-                        depth: &depth,
-                        motion_prior: prior.as_deref(),
-                        instance_prior: instance_prior.as_ref(),
-                        prior_refreshed: prior_refreshed && instance_prior.is_some(),
-                    },
-                )?;
-                let report = match (&result.keyframe, mp_loop.as_mut()) {
-                    (Some(packet), Some(l)) => {
-                        let l = l
-                            .get_mut()
-                            .unwrap_or_else(std::sync::PoisonError::into_inner);
-                        Some(l.on_keyframe(map, tracker.camera(), packet)?)
-                    }
-                    _ => None,
-                };
-                Ok((result, report))
-            })
+            .detach(
+                || -> dags_core::CoreResult<(_, Option<dags_core::CoreResult<_>>)> {
+                    let result = tracker.track(
+                        map,
+                        &FrameInput {
+                            timestamp,
+                            rgb: &rgb,
+                            depth: &depth,
+                            motion_prior: prior.as_deref(),
+                            instance_prior: instance_prior.as_ref(),
+                            prior_refreshed: prior_refreshed && instance_prior.is_some(),
+                        },
+                    )?;
+                    let report = match (&result.keyframe, mp_loop.as_mut()) {
+                        (Some(packet), Some(l)) => {
+                            let l = l
+                                .get_mut()
+                                .unwrap_or_else(std::sync::PoisonError::into_inner);
+                            Some(l.on_keyframe(map, tracker.camera(), packet))
+                        }
+                        _ => None,
+                    };
+                    Ok((result, report))
+                },
+            )
             .map_err(to_py)?;
         let d = PyDict::new(py);
         d.set_item("timestamp", result.timestamp)?;
@@ -343,6 +345,16 @@ impl PyTracker {
                 .collect();
             d.set_item("feature_errors", e.into_pyarray(py))?;
         }
+        // The frame is tracked and its keyframe stored whatever the MP loop did: a loop error
+        // is reported with the result (`mp_error`), not raised, so nothing tracked is lost.
+        let report = match report {
+            Some(Err(e)) => {
+                d.set_item("mp_error", e.to_string())?;
+                None
+            }
+            Some(Ok(r)) => Some(r),
+            None => None,
+        };
         if let Some(r) = report {
             let m = PyDict::new(py);
             m.set_item("keyframe", r.update.keyframe)?;
@@ -460,8 +472,13 @@ impl PyTracker {
 
     /// Sorts the Gaussians by Morton order of their means and remaps the map points' links;
     /// returns old → new indices (N,) uint32 for indices held outside.
-    fn reorder_gaussians<'py>(&mut self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        self.map.reorder_gaussians().old_to_new.into_pyarray(py)
+    fn reorder_gaussians<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u32>>> {
+        Ok(self
+            .map
+            .reorder_gaussians()
+            .map_err(to_py)?
+            .old_to_new
+            .into_pyarray(py))
     }
 }
 
@@ -586,7 +603,7 @@ pub struct PyGaussianMapView {
     dynamic: Vec<bool>,
     uncertainty: Vec<f32>,
     origin_keyframe: Vec<u32>,
-    origin_pixel: Vec<[u16; 2]>,
+    origin_pixel: Vec<[u32; 2]>,
 }
 
 impl PyGaussianMapView {
@@ -671,9 +688,9 @@ impl PyGaussianMapView {
         self.origin_keyframe.clone().into_pyarray(py)
     }
 
-    /// (N, 2) uint16 pixel (u, v) it was seeded from.
+    /// (N, 2) uint32 pixel (u, v) it was seeded from.
     #[getter]
-    fn origin_pixel<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<u16>> {
+    fn origin_pixel<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<u32>> {
         rows(py, &self.origin_pixel)
     }
 

@@ -87,7 +87,7 @@ pub struct GaussianOrigin {
     /// The keyframe it was created at.
     pub keyframe: u32,
     /// The pixel it was seeded from.
-    pub pixel: [u16; 2],
+    pub pixel: [u32; 2],
 }
 
 /// The Gaussian map.
@@ -268,6 +268,7 @@ impl GaussianMap {
             }
         }
         new.validate()?;
+        self.check_aligned()?;
         let initial = std::mem::take(&mut new.motion_prob);
         let total = self.len() + n;
         self.mp.extend(n, 0.0)?;
@@ -290,9 +291,70 @@ impl GaussianMap {
         Ok(())
     }
 
+    /// Errors when a caller changed an array's length through the `*_mut` accessors (the
+    /// per-Gaussian arrays must stay aligned for `retain` / `reorder` / `extend`).
+    fn check_aligned(&self) -> CoreResult<()> {
+        let n = self.len();
+        let c = self.sh_coeffs;
+        let p = &self.params;
+        let m = &self.moments;
+        let d = &self.densify;
+        let lengths = [
+            ("log_scales", p.log_scales.len(), n),
+            ("quats", p.quats.len(), n),
+            ("opacity_logits", p.opacity_logits.len(), n),
+            ("sh", p.sh.len(), n * c),
+            ("motion_prob", self.mp.len(), n),
+            (
+                "moments.means",
+                m.means.first.len().max(m.means.second.len()),
+                3 * n,
+            ),
+            (
+                "moments.log_scales",
+                m.log_scales.first.len().max(m.log_scales.second.len()),
+                3 * n,
+            ),
+            (
+                "moments.quats",
+                m.quats.first.len().max(m.quats.second.len()),
+                4 * n,
+            ),
+            (
+                "moments.opacity_logits",
+                m.opacity_logits
+                    .first
+                    .len()
+                    .max(m.opacity_logits.second.len()),
+                n,
+            ),
+            (
+                "moments.sh",
+                m.sh.first.len().max(m.sh.second.len()),
+                3 * c * n,
+            ),
+            ("densify.grad_accum", d.grad_accum.len(), n),
+            ("densify.views", d.views.len(), n),
+            ("densify.max_radius", d.max_radius.len(), n),
+            ("origin", self.origin.len(), n),
+        ];
+        for (what, got, expected) in lengths {
+            if got != expected {
+                return Err(CoreError::Shape {
+                    what: format!("gaussian map {what}"),
+                    expected: format!("{expected} values for {n} Gaussians"),
+                    got: got.to_string(),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Keeps the Gaussians with `keep[i]` (order preserved); returns old → new indices
-    /// (`None` for removed) for the index holders.
+    /// (`None` for removed), which every index holder must apply
+    /// ([`super::SlamMap::retain_gaussians`] does it for the map points' links).
     pub fn retain(&mut self, keep: &[bool]) -> CoreResult<Vec<Option<u32>>> {
+        self.check_aligned()?;
         if keep.len() != self.len() {
             return Err(CoreError::Shape {
                 what: "GaussianMap::retain mask".into(),
@@ -329,13 +391,15 @@ impl GaussianMap {
     }
 
     /// Sorts storage by the Morton code of the means (ties by old index); returns the
-    /// permutation for the index holders.
-    pub fn reorder(&mut self) -> Permutation {
+    /// permutation, which every index holder must apply ([`super::SlamMap::reorder_gaussians`]
+    /// does it for the map points' links).
+    pub fn reorder(&mut self) -> CoreResult<Permutation> {
+        self.check_aligned()?;
         let n = self.len();
         if n == 0 {
-            return Permutation {
+            return Ok(Permutation {
                 old_to_new: Vec::new(),
-            };
+            });
         }
         let mut lo = [f32::INFINITY; 3];
         let mut hi = [f32::NEG_INFINITY; 3];
@@ -355,7 +419,7 @@ impl GaussianMap {
         keyed.sort_unstable();
         let order: Vec<usize> = keyed.into_iter().map(|(_, i)| i).collect();
         self.apply_order(&order);
-        Permutation::from_order(&order)
+        Ok(Permutation::from_order(&order))
     }
 
     /// Puts Gaussian `order[k]` at position k in every array.
@@ -388,6 +452,7 @@ impl GaussianMap {
     /// Applies an arbitrary order (`order[k]` = old index placed at k); for tests and benches
     /// that need a shuffled map. Returns the permutation like [`Self::reorder`].
     pub fn apply_permutation(&mut self, order: &[usize]) -> CoreResult<Permutation> {
+        self.check_aligned()?;
         let n = self.len();
         let mut seen = vec![false; n];
         if order.len() != n
@@ -445,7 +510,7 @@ mod tests {
             g.motion_prob.push((i % 11) as f32 / 10.0);
             origin.push(GaussianOrigin {
                 keyframe: i as u32,
-                pixel: [i as u16, 0],
+                pixel: [i as u32, 0],
             });
         }
         (g, origin)
@@ -508,7 +573,7 @@ mod tests {
         let n = 257;
         let mut map = filled_map(n);
         let before: Vec<String> = (0..n).map(|i| row(&map, i)).collect();
-        let perm = map.reorder();
+        let perm = map.reorder().unwrap();
         for (old, &new) in perm.old_to_new.iter().enumerate() {
             assert_eq!(row(&map, new as usize), before[old]);
         }
@@ -528,7 +593,7 @@ mod tests {
             .collect();
         assert!(codes.windows(2).all(|w| w[0] <= w[1]));
         // A second reorder is the identity.
-        let again = map.reorder();
+        let again = map.reorder().unwrap();
         assert!(again
             .old_to_new
             .iter()
@@ -561,6 +626,42 @@ mod tests {
         bad.motion_prob[1] = 1.5;
         assert!(map.extend(bad, &o).is_err());
         assert_eq!(map.len(), 35, "a refused extend adds nothing");
+    }
+
+    #[test]
+    fn reorder_and_retain_move_every_sh_coefficient_with_its_gaussian() {
+        // Degree 2: 9 coefficients per Gaussian, SH moments 27 floats wide.
+        let n = 50;
+        let mut map = GaussianMap::new(2).unwrap();
+        let (mut g, o) = gaussians(n, 0.0);
+        g.sh = (0..n * 9).map(|k| [k as f32, -(k as f32), 0.5]).collect();
+        map.extend(g, &o).unwrap();
+        for (k, v) in map.moments.sh.first.iter_mut().enumerate() {
+            *v = k as f32;
+        }
+        let perm = map.reorder().unwrap();
+        for (old, &new) in perm.old_to_new.iter().enumerate() {
+            let new = new as usize;
+            for c in 0..9 {
+                assert_eq!(map.params().sh[new * 9 + c][0], (old * 9 + c) as f32);
+            }
+            for j in 0..27 {
+                assert_eq!(map.moments().sh.first[new * 27 + j], (old * 27 + j) as f32);
+            }
+        }
+        let keep: Vec<bool> = (0..n).map(|i| i % 3 == 0).collect();
+        let remap = map.retain(&keep).unwrap();
+        assert_eq!(map.params().sh.len(), map.len() * 9);
+        for (old, new) in remap.iter().enumerate() {
+            if let Some(new) = new {
+                let first = map.params().sh[*new as usize * 9][0] as usize;
+                assert_eq!(first % 9, 0);
+                assert!(keep[old]);
+            }
+        }
+        // A caller that breaks the alignment gets an error, not a panic.
+        map.densify_stats_mut().views.pop();
+        assert!(map.reorder().is_err() && map.retain(&vec![true; map.len()]).is_err());
     }
 
     #[test]

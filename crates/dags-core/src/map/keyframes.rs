@@ -6,7 +6,7 @@
 //! variance, creation of new points, retirement of points no relocalisation keyframe refers to,
 //! and the release of patch references outside the local window.
 //!
-//! Memory: features (~50 B each) are kept for every keyframe; images only for the newest
+//! Memory: features (~72 B each) are kept for every keyframe; images only for the newest
 //! `images.window` keyframes plus `images.sampled_older` drawn uniformly from the older ones
 //! (reservoir sampling), so image memory is bounded by (window + sampled_older) frames.
 
@@ -489,7 +489,6 @@ mod tests {
         };
         let mut store = KeyframeStore::new(retention);
         let one = images(8).bytes();
-        let mut kept_older = std::collections::BTreeMap::<usize, usize>::new();
         for i in 0..500 {
             insert_empty(&mut store, i, 8);
             assert!(store.keyframes_with_images() <= 7, "frame {i}");
@@ -498,12 +497,14 @@ mod tests {
         assert_eq!(store.keyframes_with_images(), 7);
         // The newest four always keep theirs.
         assert!(store.keyframes()[496..].iter().all(|k| k.images.is_some()));
-        for k in &store.keyframes()[..496] {
-            if k.images.is_some() {
-                *kept_older.entry(k.id / 100).or_default() += 1;
-            }
-        }
-        assert_eq!(kept_older.values().sum::<usize>(), 3);
+        let older = store.keyframes()[..496]
+            .iter()
+            .filter(|k| k.images.is_some())
+            .count();
+        assert_eq!(
+            older, 3,
+            "exactly `sampled_older` older keyframes keep images"
+        );
     }
 
     #[test]

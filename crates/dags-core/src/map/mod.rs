@@ -58,10 +58,10 @@ impl SlamMap {
 
     /// Sorts the Gaussians spatially and remaps every index holder (map point links); returns
     /// the permutation for holders outside the map (e.g. Python views taken before).
-    pub fn reorder_gaussians(&mut self) -> Permutation {
-        let perm = self.gaussians.reorder();
+    pub fn reorder_gaussians(&mut self) -> CoreResult<Permutation> {
+        let perm = self.gaussians.reorder()?;
         self.keyframes.remap_gaussians(&perm.as_remap());
-        perm
+        Ok(perm)
     }
 
     /// Keeps the Gaussians with `keep[i]` and remaps (or drops) the links to them.

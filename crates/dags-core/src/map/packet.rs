@@ -9,7 +9,8 @@
 //! point's fused position stands in (the packet is built before association, so the sparse
 //! point plays the associated Gaussian's part). t* = the keyframe sharing most matched map
 //! points among those whose centre is at least `covisible_min_baseline_m` away, else the
-//! previous keyframe.
+//! previous keyframe. Candidates are the newest `max_keyframes` (tracking's relocalisation
+//! window); "shared" counts every correspondence of the pose, outliers included.
 //!
 //! Features without a correspondence the pose used (movers, mostly: guided matching searches
 //! where static points would be) are matched to t*'s features with depth by descriptor

@@ -10,6 +10,7 @@ use nalgebra::Point3;
 
 use super::config::SeedingConfig;
 use super::gaussians::GaussianOrigin;
+use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
 use crate::raster::{sh::SH_C0, Gaussians, RenderOutput};
@@ -26,8 +27,37 @@ pub fn seed_from_depth(
     depth: &[f32],
     render: Option<&RenderOutput>,
     initial_motion_prob: impl Fn([f32; 2]) -> f32,
-) -> (Gaussians, Vec<GaussianOrigin>) {
+) -> CoreResult<(Gaussians, Vec<GaussianOrigin>)> {
     let (w, h) = (camera.width as usize, camera.height as usize);
+    let sizes = [
+        ("rgb", rgb.len(), 3 * w * h),
+        ("depth", depth.len(), w * h),
+        (
+            "rendered alpha",
+            render.map_or(w * h, |r| r.alpha.len()),
+            w * h,
+        ),
+        (
+            "rendered depth",
+            render.map_or(w * h, |r| r.depth.len()),
+            w * h,
+        ),
+    ];
+    for (what, got, expected) in sizes {
+        if got != expected {
+            return Err(CoreError::Shape {
+                what: format!("seeding {what}"),
+                expected: format!("{expected} values ({w}x{h})"),
+                got: got.to_string(),
+            });
+        }
+    }
+    if cfg.stride == 0 {
+        return Err(CoreError::InvalidParameter {
+            what: "seeding.stride".into(),
+            reason: "must be at least 1".into(),
+        });
+    }
     let world_from_camera = camera_from_world.inverse();
     let focal = 0.5 * (camera.fx + camera.fy);
     let opacity_logit = (cfg.opacity / (1.0 - cfg.opacity)).ln();
@@ -62,11 +92,11 @@ pub fn seed_from_depth(
                 .push(initial_motion_prob([u as f32, v as f32]).clamp(0.0, 1.0));
             origin.push(GaussianOrigin {
                 keyframe,
-                pixel: [u as u16, v as u16],
+                pixel: [u as u32, v as u32],
             });
         }
     }
-    (g, origin)
+    Ok((g, origin))
 }
 
 #[cfg(test)]
@@ -84,7 +114,7 @@ mod tests {
         let mut depth = vec![2.0f32; 256];
         depth[2 * 16 + 2] = 0.0; // missing: not seeded
         let (g, origin) =
-            seed_from_depth(&cfg, &k, &Pose::identity(), 3, &rgb, &depth, None, |_| 0.25);
+            seed_from_depth(&cfg, &k, &Pose::identity(), 3, &rgb, &depth, None, |_| 0.25).unwrap();
         assert_eq!(g.len(), 15);
         assert_eq!(
             origin[0],
@@ -116,8 +146,20 @@ mod tests {
             &depth,
             Some(&r),
             |_| 0.0,
-        );
+        )
+        .unwrap();
         assert_eq!(g.len(), 1);
         assert_eq!(origin[0].pixel, [10, 10]);
+        let short = seed_from_depth(
+            &cfg,
+            &k,
+            &Pose::identity(),
+            3,
+            &rgb[..10],
+            &depth,
+            None,
+            |_| 0.0,
+        );
+        assert!(short.unwrap_err().to_string().contains("rgb"));
     }
 }

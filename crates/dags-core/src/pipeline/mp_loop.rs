@@ -106,11 +106,13 @@ impl MpLoop {
         self.options.contributor_pixels = keypoints
             .iter()
             .map(|(uv, _)| {
-                let px = |x: f32, n: u32| (x.round().max(0.0) as u32).min(n - 1);
+                let px = |x: f32, n: u32| (x.round().max(0.0) as u32).min(n.saturating_sub(1));
                 [px(uv[0], camera.width), px(uv[1], camera.height)]
             })
             .collect();
-        let render_camera = RenderCamera::new(*camera, packet.camera_from_world);
+        // The store's pose: mapping may have refined it since the packet was made.
+        let pose = kf.camera_from_world;
+        let render_camera = RenderCamera::new(*camera, pose);
         let render = if map.gaussians.is_empty() {
             None
         } else {
@@ -125,7 +127,7 @@ impl MpLoop {
         let t = Instant::now();
         let mut views = project_views(
             camera,
-            &packet.camera_from_world,
+            &pose,
             &map.gaussians.params().means,
             render.as_ref().map(|r| r.gaussian_weight.as_slice()),
             self.options.near,
@@ -164,19 +166,17 @@ impl MpLoop {
         let (seeded, origin) = seed_from_depth(
             &map.config().seeding,
             camera,
-            &packet.camera_from_world,
+            &pose,
             packet.keyframe as u32,
             &images.rgb,
             &images.depth,
             render.as_ref(),
             initial,
-        );
+        )?;
         let gaussians_before = map.gaussians.len();
         let n_seeded = seeded.len();
         for o in &origin {
-            views
-                .uv
-                .push([f32::from(o.pixel[0]), f32::from(o.pixel[1])]);
+            views.uv.push([o.pixel[0] as f32, o.pixel[1] as f32]);
             views.visible.push(true);
         }
         map.gaussians.extend(seeded, &origin)?;

@@ -1734,6 +1734,12 @@ mod tests {
                 }
             }
         }
+        assert!(
+            on_box.len() > 20 && on_room.len() > 100,
+            "{} / {}",
+            on_box.len(),
+            on_room.len()
+        );
         let by_descriptor = on_box.iter().filter(|(_, used)| !used).count();
         assert!(
             by_descriptor >= 10,
