@@ -145,6 +145,7 @@ pub fn morton_code(p: [f32; 3], lo: [f32; 3], hi: [f32; 3]) -> u64 {
     spread_bits(q(0)) | (spread_bits(q(1)) << 1) | (spread_bits(q(2)) << 2)
 }
 
+/// `v` (rows of `width` values) reordered so that row k is old row `order[k]`.
 fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize], width: usize) {
     if v.is_empty() {
         return;
@@ -152,19 +153,6 @@ fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize], width: usize) {
     let mut out = Vec::with_capacity(v.len());
     for &i in order {
         out.extend_from_slice(&v[i * width..(i + 1) * width]);
-    }
-    *v = out;
-}
-
-fn filter<T: Copy>(v: &mut Vec<T>, keep: &[bool], width: usize) {
-    if v.is_empty() {
-        return;
-    }
-    let mut out = Vec::with_capacity(v.len());
-    for (i, k) in keep.iter().enumerate() {
-        if *k {
-            out.extend_from_slice(&v[i * width..(i + 1) * width]);
-        }
     }
     *v = out;
 }
@@ -362,22 +350,9 @@ impl GaussianMap {
                 got: keep.len().to_string(),
             });
         }
-        self.mp.retain(keep)?;
-        let c = self.sh_coeffs;
-        filter(&mut self.params.means, keep, 1);
-        filter(&mut self.params.log_scales, keep, 1);
-        filter(&mut self.params.quats, keep, 1);
-        filter(&mut self.params.opacity_logits, keep, 1);
-        filter(&mut self.params.sh, keep, c);
-        for m in self.moments.groups_mut() {
-            let w = m.width;
-            filter(&mut m.first, keep, w);
-            filter(&mut m.second, keep, w);
-        }
-        filter(&mut self.densify.grad_accum, keep, 1);
-        filter(&mut self.densify.views, keep, 1);
-        filter(&mut self.densify.max_radius, keep, 1);
-        filter(&mut self.origin, keep, 1);
+        // A selection is an order that skips the removed: one code path for every array.
+        let kept: Vec<usize> = (0..keep.len()).filter(|&i| keep[i]).collect();
+        self.apply_order(&kept);
         let mut next = 0u32;
         Ok(keep
             .iter()
@@ -422,7 +397,8 @@ impl GaussianMap {
         Ok(Permutation::from_order(&order))
     }
 
-    /// Puts Gaussian `order[k]` at position k in every array.
+    /// Puts Gaussian `order[k]` at position k in every array (`order` may also be an ascending
+    /// selection: [`Self::retain`]).
     fn apply_order(&mut self, order: &[usize]) {
         let c = self.sh_coeffs;
         permute(&mut self.params.means, order, 1);
