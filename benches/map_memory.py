@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from dags_slam.datasets import open_sequence
-from dags_slam.tracking import load_config, track_sequence
+from dags_slam.tracking import TrackingRun, load_config, track_sequence
 
 
 class PingPong:
@@ -54,8 +54,6 @@ def main() -> int:
     settings.map.set("feature_mp", args.feature_mp)
     seq = PingPong(open_sequence(args.sequence), args.frames)
     window = settings.map.get("images.window") + settings.map.get("images.sampled_older")
-    from dags_slam.tracking import TrackingRun
-
     run = TrackingRun()
     rows = []
 

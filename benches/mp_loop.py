@@ -34,7 +34,7 @@ from dags_slam.datasets import open_sequence
 from dags_slam.eval import ate
 from dags_slam.semantics.corruption import preset
 from dags_slam.semantics.factory import make_segmenter
-from dags_slam.tracking import load_config, prior_from_segmenter, track_sequence
+from dags_slam.tracking import TrackingRun, load_config, prior_from_segmenter, track_sequence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from tracking_ate import sequence_dir  # noqa: E402
@@ -89,21 +89,14 @@ def run_one(root: Path, mode: str, feature_mp: str, seed: int) -> dict:
                                    corruption=preset("severe", seed), frames=seq)
         prior = prior_from_segmenter(segmenter, settings)
     score = LabelScore(root, seq, seq.intrinsics)
-
-    def progress(index, result):
-        score(index, result)
-
-    # The tracker object exists once track_sequence made it: take it from the run in place.
-    from dags_slam.tracking import TrackingRun
-
     run = TrackingRun()
 
-    def hook(index, result):
-        score.tracker = run.tracker
-        progress(index, result)
+    def progress(index, result):
+        score.tracker = run.tracker  # set by track_sequence before the first frame
+        score(index, result)
 
     t0 = time.perf_counter()
-    track_sequence(seq, prior=prior, settings=settings, progress=hook, run=run)
+    track_sequence(seq, prior=prior, settings=settings, progress=progress, run=run)
     wall = time.perf_counter() - t0
     gt_t, gt_T = seq.groundtruth
     r = ate(gt_t, gt_T, run.timestamps, run.world_from_camera)

@@ -425,26 +425,6 @@ impl GaussianMap {
         permute(&mut self.origin, order, 1);
     }
 
-    /// Applies an arbitrary order (`order[k]` = old index placed at k); for tests and benches
-    /// that need a shuffled map. Returns the permutation like [`Self::reorder`].
-    pub fn apply_permutation(&mut self, order: &[usize]) -> CoreResult<Permutation> {
-        self.check_aligned()?;
-        let n = self.len();
-        let mut seen = vec![false; n];
-        if order.len() != n
-            || order
-                .iter()
-                .any(|&i| i >= n || std::mem::replace(&mut seen[i], true))
-        {
-            return Err(CoreError::InvalidParameter {
-                what: "permutation".into(),
-                reason: format!("must hold each of 0..{n} exactly once"),
-            });
-        }
-        self.apply_order(order);
-        Ok(Permutation::from_order(order))
-    }
-
     /// Renders through `rasterizer` with M lent to the rasteriser's `motion_prob` slot.
     pub fn render(
         &mut self,

@@ -12,7 +12,7 @@
 
 use std::collections::{BTreeMap, HashSet};
 
-use nalgebra::{Point3, Vector2, Vector3};
+use nalgebra::{Point3, Vector3};
 
 use super::config::ImageRetention;
 use super::points::{MapPoint, PatchReference};
@@ -214,10 +214,6 @@ impl KeyframeStore {
         Ok(found)
     }
 
-    pub fn point_count(&self) -> usize {
-        self.points.len()
-    }
-
     /// Bytes held by keyframe images (what the retention rule bounds).
     pub fn image_bytes(&self) -> usize {
         self.keyframes
@@ -407,31 +403,6 @@ impl KeyframeStore {
                 }
             });
         }
-    }
-
-    /// Position of feature `feature` of keyframe `id` back-projected with its depth, in the
-    /// world frame (`None` without depth).
-    pub fn feature_point_world(
-        &self,
-        camera: &crate::geometry::camera::PinholeCamera,
-        id: usize,
-        feature: usize,
-    ) -> Option<Vector3<f64>> {
-        let kf = self.keyframes.get(id)?;
-        let f = kf.features.get(feature)?;
-        let z = f64::from(f.depth?);
-        let pc = camera.unproject(f64::from(f.uv[0]), f64::from(f.uv[1]), z);
-        Some((kf.camera_from_world.inverse() * Point3::from(pc)).coords)
-    }
-
-    /// The keyframe's features as level-0 positions (for association and plots).
-    pub fn feature_uvs(&self, id: usize) -> Vec<Vector2<f64>> {
-        self.keyframes.get(id).map_or_else(Vec::new, |k| {
-            k.features
-                .iter()
-                .map(|f| Vector2::new(f64::from(f.uv[0]), f64::from(f.uv[1])))
-                .collect()
-        })
     }
 }
 
