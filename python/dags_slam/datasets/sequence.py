@@ -1,8 +1,8 @@
 """RGB-D sequence folders in TUM layout (TUM RGB-D, BONN RGB-D Dynamic, ``dags-slam synth``).
 
 Layout (SPEC, File formats): ``rgb.txt``, ``depth.txt``, optional ``groundtruth.txt``, the image
-folders they list, optional ``intrinsics.yaml``, ``masks/``, ``dynamic/``, ``static/rgb``,
-``static/depth`` and ``static_cloud.ply``.
+folders they list, optional ``intrinsics.yaml``, ``masks/``, ``dynamic/``, ``depth_clean/``,
+``static/rgb``, ``static/depth``, ``static/depth_clean`` and ``static_cloud.ply``.
 
 Frames are the colour images that have a depth image: ``rgb.txt`` and ``depth.txt`` are
 associated one-to-one exactly like TUM's ``associate.py`` (|Δt| < ``max_difference``, 0.02 s by
@@ -128,6 +128,21 @@ class Frame:
     def static_depth(self) -> Optional[np.ndarray]:
         """Actor-free depth ``static/depth/<depth file name>`` in metres, or ``None``."""
         path = self._optional("static", "depth", self.depth_path.name)
+        depth = None if path is None else load_depth(path, self._stored)
+        return self._undistort(depth, "depth")
+
+    @property
+    def depth_clean(self) -> Optional[np.ndarray]:
+        """Noise-free depth ``depth_clean/<depth file name>`` in metres (``dags-slam synth``: the
+        ray-cast depth before the sensor model), or ``None``."""
+        path = self._optional("depth_clean", self.depth_path.name)
+        depth = None if path is None else load_depth(path, self._stored)
+        return self._undistort(depth, "depth")
+
+    @property
+    def static_depth_clean(self) -> Optional[np.ndarray]:
+        """Noise-free actor-free depth ``static/depth_clean/<depth file name>``, or ``None``."""
+        path = self._optional("static", "depth_clean", self.depth_path.name)
         depth = None if path is None else load_depth(path, self._stored)
         return self._undistort(depth, "depth")
 

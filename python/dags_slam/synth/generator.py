@@ -1,11 +1,15 @@
 """``generate``: write a synthetic dynamic RGB-D sequence in the SPEC's TUM-layout format.
 
 Output folder (SPEC, File formats): ``rgb/`` ``depth/`` (uint16, factor ``depth_scale``),
+``depth_clean/`` (the same frames' noise-free ray-cast z-depth, actors included, before the sensor
+model: no noise, quantisation, holes or range limits; 0 only where no surface is hit or beyond
+the uint16 range, 13.1 m at factor 5000),
 ``rgb.txt`` ``depth.txt`` ``groundtruth.txt`` (scene frame, ``t tx ty tz qx qy qz qw``),
 ``intrinsics.yaml``, ``masks/<stem>.png`` (uint16 instance ids) + ``masks/classes.json`` (COCO id,
 -1 for the balloon and the carried box), ``dynamic/<stem>.png`` (uint8 255 where the visible surface
 moves faster than 1 cm/s), ``static/rgb`` + ``static/depth`` (the same frames without actors,
-through the same sensor model and random stream), ``static_cloud.ply`` (x y z float32: the static
+through the same sensor model and random stream) + ``static/depth_clean`` (their noise-free
+depth, as ``depth_clean/``), ``static_cloud.ply`` (x y z float32: the static
 surfaces sampled on a <= 1 cm grid, kept where some frame sees them) and ``synth.json`` (preset,
 seed, trajectory source, scene_from_input transform, room layout, actors and their scripts).
 """
@@ -39,7 +43,7 @@ from dags_slam.synth.trajectory import (
     scene_from_input,
 )
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2  # 2: depth_clean/ and static/depth_clean/ added
 
 
 def tum_gt_dirs() -> list[Path]:
@@ -287,6 +291,8 @@ class SensorFrame:
     static_depth: np.ndarray
     instance: np.ndarray  # (H, W) uint16
     dynamic: np.ndarray  # (H, W) uint8, 255 = moving surface
+    depth_clean: Optional[np.ndarray] = None  # (H, W) float32 noise-free z-depth, 0 = no hit
+    static_depth_clean: Optional[np.ndarray] = None  # the same without actors
 
 
 class SynthSequence:
@@ -405,8 +411,22 @@ class SynthSequence:
         static_rgb = self.colour_model.apply(static_lin, t, None, colour_noise)
         dynamic = ((fr.instance > 0) & (fr.speed > cfg.dynamic_speed)).astype(np.uint8) * 255
         return SensorFrame(
-            rgb, depth, static_rgb, static_depth, fr.instance.astype(np.uint16), dynamic
+            rgb,
+            depth,
+            static_rgb,
+            static_depth,
+            fr.instance.astype(np.uint16),
+            dynamic,
+            clean_depth(fr.depth, cfg.depth_scale),
+            clean_depth(fr.static_depth, cfg.depth_scale),
         )
+
+
+def clean_depth(z: np.ndarray, scale: float) -> np.ndarray:
+    """Noise-free z-depth as written to ``depth_clean/``: float32 metres, 0 where nothing is hit
+    (or deeper than a uint16 PNG at factor ``scale`` holds). No range limits, no holes."""
+    keep = np.isfinite(z) & (z > 0) & (z <= 65535.0 / scale)
+    return np.where(keep, z, 0.0).astype(np.float32)
 
 
 def prepare(
@@ -478,13 +498,18 @@ def generate(
             jobs = [
                 (out / "rgb" / f"{stem}.png", frame.rgb[..., ::-1]),
                 (out / "depth" / f"{stem}.png", _depth_png(frame.depth, scale)),
+                (out / "depth_clean" / f"{stem}.png", _depth_png(frame.depth_clean, scale)),
                 (out / "static" / "rgb" / f"{stem}.png", frame.static_rgb[..., ::-1]),
                 (out / "static" / "depth" / f"{stem}.png", _depth_png(frame.static_depth, scale)),
+                (
+                    out / "static" / "depth_clean" / f"{stem}.png",
+                    _depth_png(frame.static_depth_clean, scale),
+                ),
                 (out / "masks" / f"{stem}.png", frame.instance),
                 (out / "dynamic" / f"{stem}.png", frame.dynamic),
             ]
             pending.extend(writer.submit(_write_png, path, img, png) for path, img in jobs)
-            while len(pending) > 24:
+            while len(pending) > 32:  # about four frames in flight
                 pending.pop(0).result()
             dynamic_share.append(float((frame.dynamic > 0).mean()))
             hole_share.append(float((frame.depth == 0).mean()))
@@ -560,7 +585,7 @@ def _json_default(obj):
     raise TypeError(type(obj))
 
 
-_OUTPUT_DIRS = ("rgb", "depth", "masks", "dynamic", "static")
+_OUTPUT_DIRS = ("rgb", "depth", "depth_clean", "masks", "dynamic", "static")
 _OUTPUT_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt", "intrinsics.yaml", "static_cloud.ply",
                  "synth.json")
 
@@ -580,7 +605,10 @@ def _prepare_output(out: Path) -> Path:
                 shutil.rmtree(out / name)
         for name in _OUTPUT_FILES:
             (out / name).unlink(missing_ok=True)
-    for sub in ("rgb", "depth", "masks", "dynamic", "static/rgb", "static/depth"):
+    for sub in (
+        "rgb", "depth", "depth_clean", "masks", "dynamic", "static/rgb", "static/depth",
+        "static/depth_clean",
+    ):
         (out / sub).mkdir(parents=True, exist_ok=True)
     return out
 
