@@ -446,3 +446,30 @@ class Undistorter:
         """Undistorted (H, W) uint16 label image (instance ids, masks), nearest source pixel."""
     def source_map(self) -> npt.NDArray[np.float32]:
         """The remap table: (H, W, 2) distorted source (x, y) of every undistorted pixel."""
+
+# --- PLY io -----------------------------------------------------------------------------------
+
+def read_ply(path: str | os.PathLike[str]) -> dict[str, npt.NDArray[np.float32]]:
+    """Gaussian map PLY (INRIA 3DGS layout, ascii or binary, float or double; motion_prob
+    optional, 0 when absent) as float32 means (N,3), log_scales (N,3), quats (N,4),
+    opacity_logits (N,), sh (N,K,3), motion_prob (N,). FileNotFoundError / OSError when the
+    file cannot be read, ValueError on malformed content; both name the file."""
+
+def write_ply(
+    path: str | os.PathLike[str],
+    gaussians: dict[str, npt.NDArray[np.float32]],
+    encoding: str = "binary_little_endian",
+) -> None:
+    """Write float32 Gaussians (the read_ply / raster_render dict; motion_prob optional) as an
+    INRIA 3DGS PLY plus motion_prob. encoding: binary_little_endian, binary_big_endian or
+    ascii. ValueError on bad arrays (NaN/Inf, motion_prob outside [0, 1]), OSError on write."""
+
+def read_points_ply(path: str | os.PathLike[str]) -> npt.NDArray[np.float32]:
+    """(N, 3) float32 x y z of every vertex of a PLY file (other properties skipped)."""
+
+def write_points_ply(
+    path: str | os.PathLike[str],
+    points: npt.NDArray[np.float32],
+    encoding: str = "binary_little_endian",
+) -> None:
+    """Write (N, 3) float32 points as a PLY with float x y z."""

@@ -41,6 +41,18 @@ pub enum CoreError {
     /// A requested compute backend cannot be used (not built in, no adapter...).
     #[error("{backend} backend unavailable: {reason}")]
     BackendUnavailable { backend: String, reason: String },
+    /// A file cannot be opened, read or written (the operating system's error; `kind` tells
+    /// a missing file from a permission problem).
+    #[error("{path}: {reason}")]
+    Io {
+        path: String,
+        kind: std::io::ErrorKind,
+        reason: String,
+    },
+    /// A file was read but its content is malformed (bad header, missing field, truncated
+    /// data, a value out of range); `reason` names the offending field.
+    #[error("{path}: {reason}")]
+    FileFormat { path: String, reason: String },
 }
 
 /// Result alias for `dags-core`.

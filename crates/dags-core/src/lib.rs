@@ -7,6 +7,7 @@
 pub mod config_io;
 pub mod error;
 pub mod geometry;
+pub mod io;
 pub mod map;
 pub mod mp;
 pub mod pipeline;

@@ -9,6 +9,7 @@ mod classes;
 mod config_tree;
 mod errors;
 mod geometry;
+mod io;
 mod mp;
 mod raster;
 mod tracking;
@@ -19,6 +20,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     classes::register(m)?;
     geometry::register(m)?;
+    io::register(m)?;
     mp::register(m)?;
     raster::register(m)?;
     tracking::register(m)?;

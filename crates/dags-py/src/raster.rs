@@ -103,7 +103,7 @@ fn rows<const C: usize>(a: &PyReadonlyArrayDyn<'_, f32>) -> Vec<[f32; C]> {
         .collect()
 }
 
-fn gaussians_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Gaussians> {
+pub(crate) fn gaussians_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Gaussians> {
     for key in d.keys() {
         let k: String = key.extract()?;
         if ![

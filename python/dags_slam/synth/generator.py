@@ -160,16 +160,10 @@ def _window(stamps: np.ndarray, start: float, frames: Optional[int], fps: float,
 
 
 def write_ply_points(path: Path, points: np.ndarray) -> None:
-    """Binary little-endian PLY with float32 x y z."""
-    pts = np.ascontiguousarray(points, dtype="<f4")
-    header = (
-        "ply\nformat binary_little_endian 1.0\n"
-        f"element vertex {len(pts)}\nproperty float x\nproperty float y\nproperty float z\n"
-        "end_header\n"
-    )
-    with path.open("wb") as fh:
-        fh.write(header.encode("ascii"))
-        fh.write(pts.tobytes())
+    """Binary little-endian PLY with float32 x y z (written by the Rust core, dags_slam.io)."""
+    from dags_slam.io import write_point_cloud
+
+    write_point_cloud(path, points)
 
 
 def sample_static_surfaces(primitives, spacing: float) -> np.ndarray:
