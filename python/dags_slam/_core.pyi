@@ -118,6 +118,48 @@ class MapConfig:
     def set(self, key: str, value: object) -> None:
         """Set and validate a dotted path (ValueError naming the field, KeyError if unknown)."""
 
+class MappingConfig:
+    """Mapping back-end configuration (``configs/mapping.yaml``): ``iterations`` per keyframe,
+    ``downscale`` (mapping resolution), ``refine_poses``, ``reorder_every_keyframes``, ``seed``,
+    ``backend`` ('cpu' | 'wgpu' | 'auto'), ``loss`` (pho, depth, mp, edge λs; mp_reliability
+    'scale' | 'constant'; weighting 'mp' | 'none' | 'hard_mask'; depth_min_alpha,
+    edge_huber_m, edge_depth 'transferred' | 'sensor_i', canny_low / canny_high), ``lr``
+    (Adam rates per group and for poses, beta1, beta2, epsilon), ``window`` (newest,
+    covisible, random) and ``densify`` (3DGS clone / split / prune thresholds)."""
+
+    def __init__(self) -> None: ...
+    @staticmethod
+    def from_yaml(path: str | os.PathLike[str]) -> MappingConfig: ...
+    @staticmethod
+    def from_yaml_str(text: str, origin: str = "<string>") -> MappingConfig: ...
+    def to_yaml(self) -> str: ...
+    def get(self, key: str) -> object:
+        """The value at a dotted path, e.g. ``"loss.weighting"``."""
+    def set(self, key: str, value: object) -> None:
+        """Set and validate a dotted path (ValueError naming the field, KeyError if unknown)."""
+
+def mapping_loss(
+    gaussians: dict[str, npt.NDArray[np.float32]],
+    camera: dict[str, object],
+    target_rgb: npt.NDArray[np.float32],
+    target_depth: npt.NDArray[np.float32],
+    weighting: str = "mp",
+    instance_mask: npt.NDArray[np.bool_] | None = None,
+    previous_means: npt.NDArray[np.float32] | None = None,
+    edge_gray: npt.NDArray[np.uint8] | None = None,
+    edge_depth: npt.NDArray[np.float32] | None = None,
+    camera_j_from_i: npt.NDArray[np.float64] | None = None,
+    edge_reference: str = "transferred",
+    lambdas: tuple[float, float, float, float] = (0.9, 0.1, 500.0, 300.0),
+    huber_delta: float = 0.02,
+    canny: tuple[float, float] = (50.0, 150.0),
+    depth_min_alpha: float = 0.5,
+) -> dict[str, float]:
+    """L_G of one view as the mapping back-end computes it (SPEC, Mapping): renders
+    ``gaussians`` at ``camera`` (the ``dags_slam.raster.render`` layouts) on the CPU and returns
+    pho, depth, mp (needs ``previous_means``), edge (needs keyframe i's ``edge_gray``,
+    ``edge_depth`` and ``camera_j_from_i``), total, depth_pixels, edge_samples, edge_points."""
+
 class Keyframe:
     """A snapshot of one keyframe of the store."""
 
@@ -199,10 +241,34 @@ class Tracker:
         config: TrackingConfig | None = None,
         map_config: MapConfig | None = None,
         mp_config: MpConfig | None = None,
-    ) -> None: ...
+        mapping_config: MappingConfig | None = None,
+    ) -> None:
+        """With ``mapping_config`` every keyframe runs the MP loop and then the mapping
+        back-end (L_G iterations, pose refinement, densification, the Gaussian budget)."""
     @property
     def config(self) -> TrackingConfig:
         """The configuration in use (a copy)."""
+    @property
+    def mapping(self) -> bool:
+        """Whether the mapping back-end runs."""
+    @property
+    def tau(self) -> float:
+        """τ of the MP engine's last update: the static map holds the Gaussians with M ≤ τ."""
+    def render(
+        self,
+        camera_from_world: npt.NDArray[np.float64],
+        static_only: bool = True,
+        downscale: int = 1,
+    ) -> dict[str, npt.NDArray[np.float32]]:
+        """The map rendered at a pose with the tracker's intrinsics / ``downscale``: color
+        (H, W, 3) in [0, 1], depth (H, W) expected depth (0 where alpha is 0), alpha (H, W).
+        The static map only (M ≤ τ; all Gaussians under the hard-mask comparator) unless
+        ``static_only`` is False."""
+    def gaussians(self, static_only: bool = True) -> dict[str, npt.NDArray[np.float32]]:
+        """The map's Gaussians in the layout ``dags_slam.raster.render`` and
+        ``dags_slam.io.write_ply`` take."""
+    def write_ply(self, path: str | os.PathLike[str], static_only: bool = True) -> int:
+        """Write the (static) map as an INRIA 3DGS PLY + motion_prob; returns the count."""
     @property
     def map_config(self) -> MapConfig: ...
     def track(
@@ -214,9 +280,12 @@ class Tracker:
         instance_ids: npt.NDArray[np.uint16] | None = None,
         instances: dict[int, tuple[int, float]] | None = None,
         prior_refreshed: bool = True,
+        camera_from_world: npt.NDArray[np.float64] | None = None,
     ) -> dict[str, object]:
         """Track one frame (rgb (H, W, 3), depth (H, W) metres, prior (H, W) in [0, 1];
         instance_ids (H, W) with instances {id: (COCO class, confidence)} for the MP engine).
+        ``camera_from_world`` (4, 4) is a known pose: the front-end runs as usual, but this
+        pose is reported and stored.
 
         Wrong dtypes raise TypeError naming the argument and the expected dtype (rgb uint8,
         depth and motion_prior float32); a negative depth or a prior outside [0, 1] raises
@@ -234,8 +303,11 @@ class Tracker:
         covisible_keyframe (t*, None for the first), feature_errors (F,) float32 e(p) per
         keypoint (NaN without), and under the MP loop ``mp``: keyframe, tau,
         median_uncertainty, visible, observed, visible_dynamic, flip_ratio, gaussians_before,
-        seeded, linked_points, unlinked_points, render_ms, mp_ms, seed_ms, link_ms.
-        Raises ValueError on wrong shapes, NaN depth or a prior outside [0, 1].
+        seeded, linked_points, unlinked_points, render_ms, mp_ms, seed_ms, link_ms; with
+        mapping ``mapping``: keyframe, iterations, window, loss_pho, loss_depth, loss_mp,
+        loss_edge, loss_total, edge_samples, gaussians, max_pose_update_m, ms,
+        ms_per_iteration and (when it ran) densify {pruned, cloned, split, relocated}, or
+        ``mapping_error``. Raises ValueError on wrong shapes, NaN depth or a prior outside [0, 1].
         """
     def set_motion_probabilities(
         self, ids: npt.NDArray[np.uint64], motion_prob: npt.NDArray[np.float64]

@@ -21,7 +21,7 @@ from typing import Optional, Sequence
 from dags_slam import __version__
 from dags_slam.errors import DagsError
 
-COMMANDS = ("demo", "synth", "eval", "track", "segment", "run")
+COMMANDS = ("demo", "synth", "eval", "track", "map", "segment", "run")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -32,7 +32,7 @@ from dags_slam.errors import DagsError
 from dags_slam.frames import FrameRecord, status_counts, write_run
 
 if TYPE_CHECKING:
-    from dags_slam._core import MapConfig, MpConfig, TrackingConfig
+    from dags_slam._core import MapConfig, MappingConfig, MpConfig, TrackingConfig
 
 PathLike = Union[str, Path]
 
@@ -69,6 +69,8 @@ class TrackingSettings:
     tracking: TrackingConfig = field(default_factory=_default_tracking)
     mp: MpConfig = field(default_factory=_default_mp)
     map: MapConfig = field(default_factory=_default_map)
+    #: The mapping back-end's config (``configs/mapping.yaml``); None runs no mapping.
+    mapping: Optional[MappingConfig] = None
 
     def class_motion_prior(self, class_id: int) -> float:
         """μ(class) from ``mp``'s ``semantic`` section (``semantic.unknown_class`` for class −1
@@ -268,6 +270,7 @@ def make_tracker(intrinsics, settings: Optional[TrackingSettings] = None):
             settings.tracking,
             settings.map,
             settings.mp,
+            settings.mapping,
         )
     except ValueError as exc:
         raise DagsError(str(exc)) from exc
@@ -296,6 +299,7 @@ def track_sequence(
     on_bad_frame: str = "stop",
     warn: Optional[Callable[[str], None]] = None,
     run: Optional[TrackingRun] = None,
+    poses: Optional[Callable[[object, int], Optional[np.ndarray]]] = None,
 ) -> TrackingRun:
     """Track the frames of ``sequence`` (``dags_slam.datasets.Sequence``); the world frame is
     the first tracked camera. ``prior(frame, index)`` gives the per-pixel MP prior or None.
@@ -306,6 +310,8 @@ def track_sequence(
     is recorded as ``skipped`` with a ``warn`` message (``"skip"``). When no frame after the
     initialising one is tracked, :class:`NoFrameTrackedError`. ``run`` (filled in place, also
     when an exception or Ctrl-C ends the loop) lets the caller keep everything computed so far.
+    ``poses(frame, index)`` gives a known ``camera_from_world`` (4, 4) per frame (mapping with
+    known poses: the front-end runs as usual but keeps that pose), or None.
     """
     if on_bad_frame not in ("stop", "skip"):
         raise ValueError(f"on_bad_frame must be 'stop' or 'skip', got {on_bad_frame!r}")
@@ -335,13 +341,15 @@ def track_sequence(
                 given = prior(frame, index) if prior is not None else None
                 depth = np.ascontiguousarray(frame.depth, np.float32)
                 rgb = np.ascontiguousarray(frame.rgb, np.uint8)
+                known = poses(frame, index) if poses is not None else None
                 try:
                     if isinstance(given, FramePrior):
                         result = tracker.track(frame.timestamp, rgb, depth, given.motion_prior,
                                                given.instance_ids, given.instances,
-                                               given.refreshed)
+                                               given.refreshed, camera_from_world=known)
                     else:
-                        result = tracker.track(frame.timestamp, rgb, depth, given)
+                        result = tracker.track(frame.timestamp, rgb, depth, given,
+                                               camera_from_world=known)
                 except ValueError as exc:
                     raise DagsError(f"{frame.rgb_path}: {exc}") from exc
             except (DagsError, ValueError) as exc:
@@ -363,6 +371,9 @@ def track_sequence(
             if "mp_error" in result:
                 warn(f"frame {index}: tracked, but the MP loop failed at its keyframe: "
                      f"{result['mp_error']}")
+            if "mapping_error" in result:
+                warn(f"frame {index}: tracked, but mapping failed at its keyframe: "
+                     f"{result['mapping_error']}")
             result["frame_index"] = index
             status = _STATUS_OF_STATE.get(result["state"], "lost")
             pose = result["world_from_camera"] if status != "lost" else None

@@ -92,7 +92,17 @@ values = st.one_of(
 finite_values = st.one_of(st.floats(-10.0, 10.0), st.floats(allow_nan=False, allow_infinity=False))
 
 
+#: Plausible scenes: Gaussians in front of the camera with moderate parameters.
+plausible = st.floats(-3.0, 3.0, width=32)
+
+
 def float_arrays(shape, dtype=np.float64, elements=values):
+    if dtype is np.float32 and elements is not plausible:
+        # Drawn in float64 and cast: hypothesis refuses float32 elements that round or overflow,
+        # and these tests want exactly those (Inf from overflow, rounded extremes).
+        return hnp.arrays(np.float64, shape, elements=values).map(
+            lambda a: a.astype(np.float32)
+        )
     return hnp.arrays(dtype, shape, elements=elements)
 
 
@@ -394,8 +404,6 @@ def gaussian_dicts(elements):
 
 
 f32_values = values.map(np.float32)
-#: Plausible scenes: Gaussians in front of the camera with moderate parameters.
-plausible = st.floats(-3.0, 3.0, width=32)
 
 
 @st.composite

@@ -9,6 +9,7 @@ pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod map;
+pub mod mapping;
 pub mod mp;
 pub mod pipeline;
 pub mod raster;

@@ -10,6 +10,7 @@ mod config_tree;
 mod errors;
 mod geometry;
 mod io;
+mod mapping;
 mod mp;
 mod raster;
 mod tracking;

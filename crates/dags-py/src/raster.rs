@@ -179,7 +179,7 @@ pub(crate) fn gaussians_from_dict(d: &Bound<'_, PyDict>) -> PyResult<Gaussians> 
     Ok(g)
 }
 
-fn camera_from_dict(d: &Bound<'_, PyDict>) -> PyResult<RenderCamera> {
+pub(crate) fn camera_from_dict(d: &Bound<'_, PyDict>) -> PyResult<RenderCamera> {
     let num = |key: &str| -> PyResult<f64> {
         d.get_item(key)?
             .ok_or_else(|| value_error(format!("camera: missing key '{key}'")))?

@@ -8,7 +8,8 @@ use std::borrow::Cow;
 use dags_core::geometry::camera::PinholeCamera;
 use dags_core::geometry::se3::Pose;
 use dags_core::map::{FeatureMpSource, MapConfig, SlamMap};
-use dags_core::pipeline::MpLoop;
+use dags_core::mapping::StaticWeighting;
+use dags_core::pipeline::{MappingLoop, MpLoop};
 use dags_core::raster::CpuRasterizer;
 use dags_core::tracking::epipolar::{
     self, EpipolarConfig, GaussianObservation, VerificationMethod,
@@ -25,6 +26,7 @@ use crate::config_tree;
 use crate::errors::{
     array_arg, optional_array_arg, shape_error, to_py, u32_arg, u64_arg, usize_arg,
 };
+use crate::mapping::{report_dict, PyMappingConfig};
 use crate::mp::{instance_prior_arg, InstanceTable, PyMpConfig};
 
 fn pose_to_array(pose: &Pose) -> Array2<f64> {
@@ -142,7 +144,9 @@ impl PyTrackingConfig {
 /// relocalisation) with a `TrackingConfig` (the defaults when None), over the map model
 /// (keyframe store, sparse points, Gaussian map). Under `map_config.feature_mp = "map"` every
 /// keyframe also runs the MP loop (render → MP update from the keyframe packet → Gaussians
-/// seeded from depth → feature links) with `mp_config`.
+/// seeded from depth → feature links) with `mp_config`. Given a `mapping_config`, every
+/// keyframe also runs the MP loop and then the mapping back-end (L_G iterations, pose
+/// refinement, densification, the Gaussian budget) on the same map.
 #[pyclass(name = "Tracker", module = "dags_slam._core")]
 pub struct PyTracker {
     inner: Tracker,
@@ -150,8 +154,16 @@ pub struct PyTracker {
     /// In a Mutex only so the class is Sync (a rasteriser need not be); `&mut self` calls
     /// reach it through `get_mut` without locking.
     mp_loop: Option<std::sync::Mutex<MpLoop>>,
+    mapping: Option<std::sync::Mutex<MappingLoop>>,
+    /// τ of the MP engine's last update (the static map is M ≤ τ).
+    tau: f32,
     width: usize,
     height: usize,
+}
+
+fn unlocked<T>(m: &mut std::sync::Mutex<T>) -> &mut T {
+    m.get_mut()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 fn cow<T: Copy + numpy::Element, D: numpy::ndarray::Dimension>(
@@ -164,7 +176,7 @@ fn cow<T: Copy + numpy::Element, D: numpy::ndarray::Dimension>(
 impl PyTracker {
     #[new]
     #[pyo3(signature = (fx, fy, cx, cy, width, height, config = None, map_config = None,
-        mp_config = None))]
+        mp_config = None, mapping_config = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         fx: f64,
@@ -176,26 +188,38 @@ impl PyTracker {
         config: Option<PyTrackingConfig>,
         map_config: Option<PyMapConfig>,
         mp_config: Option<PyMpConfig>,
+        mapping_config: Option<PyMappingConfig>,
     ) -> PyResult<Self> {
         let (width, height) = (u32_arg(width, "width", 1)?, u32_arg(height, "height", 1)?);
         let cam = camera(fx, fy, cx, cy, width, height)?;
         let cfg = config.map(|c| c.inner).unwrap_or_default();
         let inner = Tracker::new(cam, cfg).map_err(to_py)?;
         let map = SlamMap::new(map_config.map(|c| c.inner).unwrap_or_default()).map_err(to_py)?;
-        let mp_loop = match map.config().feature_mp {
-            FeatureMpSource::Map => Some(std::sync::Mutex::new(
-                MpLoop::new(
-                    mp_config.map(|c| c.inner).unwrap_or_default(),
-                    Box::new(CpuRasterizer::new()),
-                )
-                .map_err(to_py)?,
-            )),
-            FeatureMpSource::Prior => None,
+        let mapping = mapping_config
+            .map(|c| MappingLoop::new(c.inner))
+            .transpose()
+            .map_err(to_py)?;
+        let mp_loop = if map.config().feature_mp == FeatureMpSource::Map || mapping.is_some() {
+            let mut l = MpLoop::new(
+                mp_config.map(|c| c.inner).unwrap_or_default(),
+                Box::new(CpuRasterizer::new()),
+            )
+            .map_err(to_py)?;
+            l.set_exclude_instances(
+                mapping
+                    .as_ref()
+                    .is_some_and(|m| m.config().loss.weighting == StaticWeighting::HardMask),
+            );
+            Some(std::sync::Mutex::new(l))
+        } else {
+            None
         };
         Ok(Self {
             inner,
             map,
             mp_loop,
+            mapping: mapping.map(std::sync::Mutex::new),
+            tau: 0.5,
             width: width as usize,
             height: height as usize,
         })
@@ -223,9 +247,11 @@ impl PyTracker {
     /// engine's instance prior, stored with the keyframe), prior_refreshed whether
     /// segmentation ran for this frame. Returns a dict of per-frame results; at keyframes
     /// also `keyframe_id`, `covisible_keyframe`, `feature_errors` (F,) float32 e(p) (NaN
-    /// without) and, when the MP loop runs, `mp` (a dict of the keyframe's MP update).
+    /// without) and, when the MP loop runs, `mp` (a dict of the keyframe's MP update), when
+    /// mapping runs `mapping` (its report). `camera_from_world` (4, 4), if given, is the
+    /// frame's known pose: the front-end runs as usual but reports and stores this pose.
     #[pyo3(signature = (timestamp, rgb, depth, motion_prior = None, instance_ids = None,
-        instances = None, prior_refreshed = true))]
+        instances = None, prior_refreshed = true, camera_from_world = None))]
     #[allow(clippy::too_many_arguments)]
     fn track<'py>(
         &mut self,
@@ -237,8 +263,12 @@ impl PyTracker {
         instance_ids: Option<&Bound<'py, PyAny>>,
         instances: Option<InstanceTable>,
         prior_refreshed: bool,
+        camera_from_world: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (w, h) = (self.width, self.height);
+        let known = camera_from_world
+            .map(|p| pose_from_array("camera_from_world", p))
+            .transpose()?;
         let rgb = array_arg::<u8, Ix3>(rgb, "rgb", &format!("({h}, {w}, 3)"))?;
         let depth = array_arg::<f32, Ix2>(depth, "depth", &format!("({h}, {w})"))?;
         let motion_prior =
@@ -274,9 +304,15 @@ impl PyTracker {
         let tracker = &mut self.inner;
         let map = &mut self.map;
         let mp_loop = &mut self.mp_loop;
-        let (result, report) = py
+        let mapping = &mut self.mapping;
+        let tau = &mut self.tau;
+        let (result, report, mapped) = py
             .detach(
-                || -> dags_core::CoreResult<(_, Option<dags_core::CoreResult<_>>)> {
+                || -> dags_core::CoreResult<(
+                    _,
+                    Option<dags_core::CoreResult<_>>,
+                    Option<dags_core::CoreResult<_>>,
+                )> {
                     let result = tracker.track(
                         map,
                         &FrameInput {
@@ -286,18 +322,29 @@ impl PyTracker {
                             motion_prior: prior.as_deref(),
                             instance_prior: instance_prior.as_ref(),
                             prior_refreshed: prior_refreshed && instance_prior.is_some(),
+                            known_camera_from_world: known,
                         },
                     )?;
                     let report = match (&result.keyframe, mp_loop.as_mut()) {
                         (Some(packet), Some(l)) => {
-                            let l = l
-                                .get_mut()
-                                .unwrap_or_else(std::sync::PoisonError::into_inner);
-                            Some(l.on_keyframe(map, tracker.camera(), packet))
+                            Some(unlocked(l).on_keyframe(map, tracker.camera(), packet))
                         }
                         _ => None,
                     };
-                    Ok((result, report))
+                    if let Some(Ok(r)) = &report {
+                        *tau = r.update.tau;
+                    }
+                    let mapped = match (&result.keyframe, mapping.as_mut(), &report) {
+                        (Some(packet), Some(m), Some(Ok(_))) => Some(unlocked(m).on_keyframe(
+                            map,
+                            tracker.camera(),
+                            packet.keyframe,
+                            packet.inconsistency,
+                            *tau,
+                        )),
+                        _ => None,
+                    };
+                    Ok((result, report, mapped))
                 },
             )
             .map_err(to_py)?;
@@ -374,7 +421,102 @@ impl PyTracker {
             m.set_item("link_ms", r.link_ms)?;
             d.set_item("mp", m)?;
         }
+        match mapped {
+            Some(Ok(r)) => d.set_item("mapping", report_dict(py, &r)?)?,
+            Some(Err(e)) => d.set_item("mapping_error", e.to_string())?,
+            None => {}
+        }
         Ok(d)
+    }
+
+    /// Whether the mapping back-end runs (a `mapping_config` was given).
+    #[getter]
+    fn mapping(&self) -> bool {
+        self.mapping.is_some()
+    }
+
+    /// τ of the MP engine's last update: the static map holds the Gaussians with M ≤ τ.
+    #[getter]
+    fn tau(&self) -> f32 {
+        self.tau
+    }
+
+    /// Renders the map at `camera_from_world` (4, 4) with the tracker's intrinsics divided by
+    /// `downscale`: the static map only (M ≤ τ; every Gaussian under the hard-mask
+    /// comparator) unless `static_only` is False. Returns {"color" (H, W, 3) float32 in
+    /// [0, 1], "depth" (H, W) float32 expected depth (0 where alpha is 0), "alpha" (H, W)}.
+    #[pyo3(signature = (camera_from_world, static_only = true, downscale = 1))]
+    fn render<'py>(
+        &mut self,
+        py: Python<'py>,
+        camera_from_world: &Bound<'py, PyAny>,
+        static_only: bool,
+        downscale: usize,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let pose = pose_from_array("camera_from_world", camera_from_world)?;
+        if downscale == 0 || downscale > 16 {
+            return Err(PyValueError::new_err(format!(
+                "downscale: must be in 1..=16, got {downscale}"
+            )));
+        }
+        let cam = dags_core::pipeline::downscaled_camera(self.inner.camera(), downscale)
+            .map_err(to_py)?;
+        let gaussians = self.map_gaussians(static_only);
+        let out = py
+            .detach(|| {
+                let mut r = CpuRasterizer::new();
+                dags_core::raster::Rasterizer::forward(
+                    &mut r,
+                    &gaussians,
+                    &dags_core::raster::RenderCamera::new(cam, pose),
+                    &dags_core::raster::RenderOptions::default(),
+                )
+            })
+            .map_err(to_py)?;
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let depth: Vec<f32> = out
+            .depth
+            .iter()
+            .zip(&out.alpha)
+            .map(|(&d, &a)| if a > 0.0 { d / a } else { 0.0 })
+            .collect();
+        let color: Vec<f32> = out.color.iter().flatten().copied().collect();
+        let d = PyDict::new(py);
+        d.set_item(
+            "color",
+            numpy::ndarray::Array3::from_shape_vec((h, w, 3), color)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "depth",
+            Array2::from_shape_vec((h, w), depth)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "alpha",
+            Array2::from_shape_vec((h, w), out.alpha)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?
+                .into_pyarray(py),
+        )?;
+        Ok(d)
+    }
+
+    /// The map's Gaussians in the layout `dags_slam.raster.render` and
+    /// `dags_slam.io.write_ply` take; the static map only unless `static_only` is False.
+    #[pyo3(signature = (static_only = true))]
+    fn gaussians<'py>(&self, py: Python<'py>, static_only: bool) -> PyResult<Bound<'py, PyDict>> {
+        crate::io::gaussians_dict(py, self.map_gaussians(static_only))
+    }
+
+    /// Writes the map as an INRIA 3DGS PLY (+ `motion_prob`): the static map unless
+    /// `static_only` is False. Returns the number of Gaussians written.
+    #[pyo3(signature = (path, static_only = true))]
+    fn write_ply(&self, path: std::path::PathBuf, static_only: bool) -> PyResult<usize> {
+        let g = self.map_gaussians(static_only);
+        dags_core::io::ply::write_gaussians_ply(&path, &g).map_err(to_py)?;
+        Ok(g.len())
     }
 
     /// Prior-source MP of map points by id (an external MP source); returns how many ids
@@ -699,6 +841,19 @@ impl PyGaussianMapView {
     }
 }
 
+impl PyTracker {
+    /// The map's Gaussians with M (the static map under the mapping rule unless `static_only`
+    /// is false).
+    fn map_gaussians(&self, static_only: bool) -> dags_core::raster::Gaussians {
+        let weighting = self.mapping.as_ref().map_or(StaticWeighting::Mp, |m| {
+            m.lock()
+                .map(|m| m.config().loss.weighting)
+                .unwrap_or(StaticWeighting::Mp)
+        });
+        dags_core::pipeline::static_gaussians(&self.map, self.tau, weighting, static_only)
+    }
+}
+
 /// Map-model configuration (`configs/map.yaml`): feature-MP source, t* baseline, keyframe
 /// image retention, seeding.
 #[pyclass(name = "MapConfig", module = "dags_slam._core", from_py_object)]
@@ -916,6 +1071,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTrackingConfig>()?;
     m.add_class::<PyTracker>()?;
     m.add_class::<PyMapConfig>()?;
+    crate::mapping::register(m)?;
     m.add_class::<PyKeyframe>()?;
     m.add_class::<PyGaussianMapView>()?;
     m.add_function(wrap_pyfunction!(fundamental_from_pose, m)?)?;

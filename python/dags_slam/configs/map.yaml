@@ -19,14 +19,22 @@ images:
   sampled_older: 10
   seed: 0
 
-# Gaussians seeded from keyframe depth where the map does not explain the frame (until the
-# mapping back-end inserts them): rendered alpha below min_alpha, or sensor depth more than
-# max_depth_gap_m in front of the rendered depth.
+# Insertion: Gaussians seeded at every keyframe from its depth where the map does not explain
+# the frame: rendered alpha below min_alpha, or sensor depth in front of the rendered depth by
+# more than max(max_depth_gap_m, depth_error_median_factor x the frame's median depth error).
+# sigma = scale_factor * stride * z / f; colour from RGB (SH DC); M from the keyframe's
+# observation (docs/map.md).
 seeding:
-  stride: 4
+  stride: 2
   min_alpha: 0.5
   max_depth_gap_m: 0.1
+  depth_error_median_factor: 10.0
   opacity: 0.9
   scale_factor: 0.5
   depth_min_m: 0.1
   depth_max_m: 8.0
+
+# Hard Gaussian budget (docs/mapping.md): past it, a new Gaussian (seeded or densified) takes
+# the slot of the least-contributing one, so the count never exceeds it and memory stays flat.
+# A 640x480 room mapped at the defaults reaches it (README, Mapping).
+max_gaussians: 200000

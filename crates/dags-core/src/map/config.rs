@@ -54,8 +54,11 @@ pub struct SeedingConfig {
     pub stride: usize,
     /// A pixel is explained when the rendered alpha reaches this ...
     pub min_alpha: f32,
-    /// ... and the sensor depth lies no more than this far in front of the rendered depth (m).
+    /// ... and the sensor depth lies no more than max(`max_depth_gap_m`,
+    /// `depth_error_median_factor` × the median |sensor − rendered depth| over the pixels with
+    /// both) in front of the rendered depth (m).
     pub max_depth_gap_m: f32,
+    pub depth_error_median_factor: f32,
     /// Opacity of a new Gaussian.
     pub opacity: f32,
     /// Isotropic σ = `scale_factor` · stride · z / f (the footprint of one seeding cell).
@@ -68,9 +71,10 @@ pub struct SeedingConfig {
 impl Default for SeedingConfig {
     fn default() -> Self {
         Self {
-            stride: 4,
+            stride: 2,
             min_alpha: 0.5,
             max_depth_gap_m: 0.1,
+            depth_error_median_factor: 10.0,
             opacity: 0.9,
             scale_factor: 0.5,
             depth_min_m: 0.1,
@@ -89,6 +93,9 @@ pub struct MapConfig {
     pub covisible_min_baseline_m: f64,
     pub images: ImageRetention,
     pub seeding: SeedingConfig,
+    /// The hard Gaussian budget: past it, new Gaussians (seeded or densified) take the slots
+    /// of the least-contributing ones, so the count never exceeds it.
+    pub max_gaussians: usize,
 }
 
 impl Default for MapConfig {
@@ -98,6 +105,7 @@ impl Default for MapConfig {
             covisible_min_baseline_m: 0.05,
             images: ImageRetention::default(),
             seeding: SeedingConfig::default(),
+            max_gaussians: 200_000,
         }
     }
 }
@@ -151,6 +159,18 @@ impl MapConfig {
             ));
         }
         positive("seeding.max_depth_gap_m", f64::from(s.max_depth_gap_m))?;
+        if !(s.depth_error_median_factor.is_finite() && s.depth_error_median_factor >= 0.0) {
+            return Err(invalid(
+                "seeding.depth_error_median_factor",
+                format!("must be >= 0, got {}", s.depth_error_median_factor),
+            ));
+        }
+        if self.max_gaussians == 0 || self.max_gaussians > u32::MAX as usize {
+            return Err(invalid(
+                "max_gaussians",
+                format!("must be in 1..=2^32-1, got {}", self.max_gaussians),
+            ));
+        }
         positive("seeding.scale_factor", f64::from(s.scale_factor))?;
         positive("seeding.depth_min_m", f64::from(s.depth_min_m))?;
         positive("seeding.depth_max_m", f64::from(s.depth_max_m))?;

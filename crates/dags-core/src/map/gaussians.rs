@@ -79,6 +79,9 @@ pub struct DensifyStats {
     pub views: Vec<u32>,
     /// Largest screen radius (px) seen.
     pub max_radius: Vec<f32>,
+    /// How much the Gaussian contributes: an exponential moving average of its summed blending
+    /// weight over the renders it took part in (the budget relocates the smallest first).
+    pub contribution: Vec<f32>,
 }
 
 /// Where each Gaussian came from (diagnostics and evaluation).
@@ -88,6 +91,33 @@ pub struct GaussianOrigin {
     pub keyframe: u32,
     /// The pixel it was seeded from.
     pub pixel: [u32; 2],
+}
+
+/// Contribution a new Gaussian starts with: large enough that it is not relocated before it
+/// has been rendered a few times (blending weight summed over ~16 pixels).
+pub const NEW_CONTRIBUTION: f32 = 16.0;
+
+/// Where [`GaussianMap::insert`] put each new Gaussian, and the slots it took over.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Insertion {
+    /// Index of each inserted Gaussian (in input order, after any subsampling).
+    pub slots: Vec<u32>,
+    /// Existing Gaussians overwritten (relocated) by the insertion.
+    pub replaced: Vec<u32>,
+}
+
+/// The rows `keep` of `g` (SH rows of `c` coefficients).
+fn select(g: &Gaussians, keep: &[usize], c: usize) -> Gaussians {
+    let mut out = Gaussians::default();
+    for &i in keep {
+        out.means.push(g.means[i]);
+        out.log_scales.push(g.log_scales[i]);
+        out.quats.push(g.quats[i]);
+        out.opacity_logits.push(g.opacity_logits[i]);
+        out.sh.extend_from_slice(&g.sh[i * c..(i + 1) * c]);
+        out.motion_prob.push(g.motion_prob[i]);
+    }
+    out
 }
 
 /// The Gaussian map.
@@ -231,6 +261,17 @@ impl GaussianMap {
         &mut self.densify
     }
 
+    /// The parameters and the statistics at once (the statistics are per-view functions of
+    /// the parameters).
+    pub fn params_and_stats_mut(&mut self) -> (&Gaussians, &mut DensifyStats) {
+        (&self.params, &mut self.densify)
+    }
+
+    /// The parameters and their Adam moments at once (the optimiser's step).
+    pub fn params_and_moments_mut(&mut self) -> (&mut Gaussians, &mut OptimiserMoments) {
+        (&mut self.params, &mut self.moments)
+    }
+
     pub fn origin(&self) -> &[GaussianOrigin] {
         &self.origin
     }
@@ -275,8 +316,94 @@ impl GaussianMap {
         self.densify.grad_accum.resize(total, 0.0);
         self.densify.views.resize(total, 0);
         self.densify.max_radius.resize(total, 0.0);
+        self.densify.contribution.resize(total, NEW_CONTRIBUTION);
         self.origin.extend_from_slice(origin);
         Ok(())
+    }
+
+    /// Inserts `new` (as [`Self::extend`]) without exceeding `budget` Gaussians: past it, each
+    /// new Gaussian takes the slot of the least-contributing existing one (MCMC-style
+    /// relocation; `protected` slots are never taken). When more arrive than the budget can
+    /// hold, an even subsample of them is kept. Every index holder must drop its references to
+    /// [`Insertion::replaced`] ([`super::SlamMap::insert_gaussians`] does it for map points).
+    pub fn insert(
+        &mut self,
+        mut new: Gaussians,
+        origin: &[GaussianOrigin],
+        budget: usize,
+        protected: &[bool],
+    ) -> CoreResult<Insertion> {
+        let n = new.len();
+        if origin.len() != n || new.motion_prob.len() != n {
+            return Err(CoreError::Shape {
+                what: "GaussianMap::insert motion_prob / origin".into(),
+                expected: n.to_string(),
+                got: format!("{} / {}", new.motion_prob.len(), origin.len()),
+            });
+        }
+        self.check_aligned()?;
+        let existing = self.len();
+        let room = budget.saturating_sub(existing);
+        if n <= room {
+            self.extend(new, origin)?;
+            return Ok(Insertion {
+                slots: (existing..existing + n).map(|i| i as u32).collect(),
+                replaced: Vec::new(),
+            });
+        }
+        // Candidates to give up their slot: least contribution first, never a protected one.
+        let mut victims: Vec<usize> = (0..existing)
+            .filter(|&i| !protected.get(i).copied().unwrap_or(false))
+            .collect();
+        victims.sort_by(|&a, &b| {
+            self.densify.contribution[a]
+                .total_cmp(&self.densify.contribution[b])
+                .then(a.cmp(&b))
+        });
+        let capacity = room + victims.len();
+        let mut origin = origin.to_vec();
+        if n > capacity {
+            let keep: Vec<usize> = (0..capacity).map(|k| k * n / capacity).collect();
+            new = select(&new, &keep, self.sh_coeffs);
+            origin = keep.iter().map(|&k| origin[k]).collect();
+        }
+        new.validate()?;
+        let n = new.len();
+        let appended = n.min(room);
+        let mut slots: Vec<u32> = (existing..existing + appended).map(|i| i as u32).collect();
+        let replaced: Vec<u32> = victims[..n - appended].iter().map(|&i| i as u32).collect();
+        slots.extend_from_slice(&replaced);
+        let tail: Vec<usize> = (0..appended).collect();
+        self.extend(select(&new, &tail, self.sh_coeffs), &origin[..appended])?;
+        let c = self.sh_coeffs;
+        for (k, &slot) in replaced.iter().enumerate() {
+            let src = appended + k;
+            let i = slot as usize;
+            self.params.means[i] = new.means[src];
+            self.params.log_scales[i] = new.log_scales[src];
+            self.params.quats[i] = new.quats[src];
+            self.params.opacity_logits[i] = new.opacity_logits[src];
+            self.params.sh[i * c..(i + 1) * c].copy_from_slice(&new.sh[src * c..(src + 1) * c]);
+            let mp = &mut self.mp;
+            mp.motion_prob[i] = new.motion_prob[src];
+            mp.last_observation[i] = f32::NAN;
+            mp.last_observed_keyframe[i] = u32::MAX;
+            mp.uncertainty[i] = 0.0;
+            mp.alpha[i] = 0.0;
+            mp.dynamic[i] = false;
+            mp.visible_prev[i] = false;
+            for m in self.moments.groups_mut() {
+                let w = m.width;
+                m.first[i * w..(i + 1) * w].fill(0.0);
+                m.second[i * w..(i + 1) * w].fill(0.0);
+            }
+            self.densify.grad_accum[i] = 0.0;
+            self.densify.views[i] = 0;
+            self.densify.max_radius[i] = 0.0;
+            self.densify.contribution[i] = NEW_CONTRIBUTION;
+            self.origin[i] = origin[src];
+        }
+        Ok(Insertion { slots, replaced })
     }
 
     /// Errors when a caller changed an array's length through the `*_mut` accessors (the
@@ -324,6 +451,7 @@ impl GaussianMap {
             ("densify.grad_accum", d.grad_accum.len(), n),
             ("densify.views", d.views.len(), n),
             ("densify.max_radius", d.max_radius.len(), n),
+            ("densify.contribution", d.contribution.len(), n),
             ("origin", self.origin.len(), n),
         ];
         for (what, got, expected) in lengths {
@@ -422,6 +550,7 @@ impl GaussianMap {
         permute(&mut self.densify.grad_accum, order, 1);
         permute(&mut self.densify.views, order, 1);
         permute(&mut self.densify.max_radius, order, 1);
+        permute(&mut self.densify.contribution, order, 1);
         permute(&mut self.origin, order, 1);
     }
 

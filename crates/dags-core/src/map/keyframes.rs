@@ -127,7 +127,7 @@ pub struct KeyframeStore {
 
 /// splitmix64: a tiny seeded generator for the reservoir (no statistical demands beyond
 /// uniform indices).
-fn splitmix64(state: &mut u64) -> u64 {
+pub(crate) fn splitmix64(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
     let mut z = *state;
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);

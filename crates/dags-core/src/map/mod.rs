@@ -26,7 +26,7 @@ pub mod seeding;
 pub mod views;
 
 pub use config::{FeatureMpSource, ImageRetention, MapConfig, SeedingConfig};
-pub use gaussians::{GaussianMap, GaussianOrigin, Permutation};
+pub use gaussians::{GaussianMap, GaussianOrigin, Insertion, Permutation};
 pub use keyframes::{Keyframe, KeyframeFeature, KeyframeImages, KeyframeStore};
 pub use packet::{KeyframePacket, PacketMatch};
 pub use points::{GaussianLink, MapPoint, PatchReference};
@@ -69,6 +69,28 @@ impl SlamMap {
         let remap = self.gaussians.retain(keep)?;
         self.keyframes.remap_gaussians(&remap);
         Ok(remap)
+    }
+
+    /// Inserts Gaussians within the budget `max_gaussians` ([`GaussianMap::insert`]: past it
+    /// they relocate the least-contributing ones) and drops the links to relocated slots.
+    pub fn insert_gaussians(
+        &mut self,
+        new: crate::raster::Gaussians,
+        origin: &[GaussianOrigin],
+        protected: &[bool],
+    ) -> CoreResult<Insertion> {
+        let before = self.gaussians.len();
+        let insertion = self
+            .gaussians
+            .insert(new, origin, self.config.max_gaussians, protected)?;
+        if !insertion.replaced.is_empty() {
+            let mut remap: Vec<Option<u32>> = (0..before as u32).map(Some).collect();
+            for &r in &insertion.replaced {
+                remap[r as usize] = None;
+            }
+            self.keyframes.remap_gaussians(&remap);
+        }
+        Ok(insertion)
     }
 
     /// MP of a map point as tracking uses it under the configured source.

@@ -1,8 +1,12 @@
 //! Gaussians seeded from a keyframe's RGB-D where the map does not explain it (the map model's
 //! stand-in for the mapping back-end's insertion): on a `stride` grid, pixels with sensor depth
-//! whose rendered alpha is below `min_alpha`, or whose sensor depth lies more than
-//! `max_depth_gap_m` in front of the rendered expected depth (something new in front of the
-//! map, e.g. a person walking in). Each new Gaussian: mean = the back-projected pixel, isotropic
+//! whose rendered alpha is below `min_alpha`, or whose sensor depth lies in front of the
+//! rendered expected depth by more than max(`max_depth_gap_m`, `depth_error_median_factor` ×
+//! the median depth error of the explained grid pixels) (something new in front of the map,
+//! e.g. a person walking in; SplaTAM's rule is 50 × the median). With `static_alpha` the alpha
+//! that explains a pixel is the static part A · w(u) = Σ wᵢ(1 − Mᵢ), so the background a
+//! dynamic Gaussian hid is seeded once it shows. Pixels `exclude` names (the hard-mask
+//! comparator's instance masks) are never seeded. Each new Gaussian: mean = the back-projected pixel, isotropic
 //! σ = scale_factor · stride · z / f, colour from RGB as the SH DC term (INRIA convention),
 //! opacity `opacity`, and an initial M given by the caller (the keyframe's observation).
 
@@ -27,6 +31,8 @@ pub fn seed_from_depth(
     depth: &[f32],
     render: Option<&RenderOutput>,
     initial_motion_prob: impl Fn([f32; 2]) -> f32,
+    exclude: impl Fn([f32; 2]) -> bool,
+    static_alpha: bool,
 ) -> CoreResult<(Gaussians, Vec<GaussianOrigin>)> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let sizes = [
@@ -64,17 +70,48 @@ pub fn seed_from_depth(
     let mut g = Gaussians::default();
     let mut origin = Vec::new();
     let offset = cfg.stride / 2;
+    let in_range = |z: f32| z >= cfg.depth_min_m && z <= cfg.depth_max_m;
+    let gap = match render {
+        Some(r) => {
+            let mut errors: Vec<f32> = Vec::new();
+            for v in (offset..h).step_by(cfg.stride) {
+                for u in (offset..w).step_by(cfg.stride) {
+                    let i = v * w + u;
+                    let a = r.alpha[i];
+                    if in_range(depth[i]) && a >= cfg.min_alpha {
+                        errors.push((depth[i] - r.depth[i] / a).abs());
+                    }
+                }
+            }
+            let median = if errors.is_empty() {
+                0.0
+            } else {
+                let mid = errors.len() / 2;
+                *errors.select_nth_unstable_by(mid, f32::total_cmp).1
+            };
+            cfg.max_depth_gap_m
+                .max(cfg.depth_error_median_factor * median)
+        }
+        None => cfg.max_depth_gap_m,
+    };
     for v in (offset..h).step_by(cfg.stride) {
         for u in (offset..w).step_by(cfg.stride) {
             let i = v * w + u;
             let z = depth[i];
-            if !(z >= cfg.depth_min_m && z <= cfg.depth_max_m) {
+            if !in_range(z) || exclude([u as f32, v as f32]) {
                 continue;
             }
             if let Some(r) = render {
-                let a = r.alpha[i];
-                let explained = a >= cfg.min_alpha
-                    && z + cfg.max_depth_gap_m >= r.depth[i] / a.max(f32::MIN_POSITIVE);
+                // Only the static part of the map explains a pixel: alpha Σ wᵢ(1 − Mᵢ)
+                // = A · w(u). A pixel covered by dynamic Gaussians alone (a person who has
+                // left) is seeded again, with the keyframe's M.
+                let a = if static_alpha {
+                    r.alpha[i] * r.static_weight.get(i).copied().unwrap_or(1.0)
+                } else {
+                    r.alpha[i]
+                };
+                let explained =
+                    a >= cfg.min_alpha && z + gap >= r.depth[i] / a.max(f32::MIN_POSITIVE);
                 if explained {
                     continue;
                 }
@@ -113,8 +150,19 @@ mod tests {
         let rgb = vec![255u8; 16 * 16 * 3];
         let mut depth = vec![2.0f32; 256];
         depth[2 * 16 + 2] = 0.0; // missing: not seeded
-        let (g, origin) =
-            seed_from_depth(&cfg, &k, &Pose::identity(), 3, &rgb, &depth, None, |_| 0.25).unwrap();
+        let (g, origin) = seed_from_depth(
+            &cfg,
+            &k,
+            &Pose::identity(),
+            3,
+            &rgb,
+            &depth,
+            None,
+            |_| 0.25,
+            |_| false,
+            false,
+        )
+        .unwrap();
         assert_eq!(g.len(), 15);
         assert_eq!(
             origin[0],
@@ -146,6 +194,8 @@ mod tests {
             &depth,
             Some(&r),
             |_| 0.0,
+            |_| false,
+            false,
         )
         .unwrap();
         assert_eq!(g.len(), 1);
@@ -159,7 +209,83 @@ mod tests {
             &depth,
             None,
             |_| 0.0,
+            |_| false,
+            false,
         );
         assert!(short.unwrap_err().to_string().contains("rgb"));
+        // Excluded pixels (an instance mask under the hard-mask comparator) are not seeded.
+        let (g, _) = seed_from_depth(
+            &cfg,
+            &k,
+            &Pose::identity(),
+            3,
+            &rgb,
+            &depth,
+            None,
+            |_| 0.0,
+            |uv| uv[0] < 8.0,
+            false,
+        )
+        .unwrap();
+        assert_eq!(g.len(), 8);
+        // The median rule: with every pixel off by 0.3 m but one (1 m in front), a gap of
+        // 10 × median (3 m) explains all of them; without the factor the 0.1 m gap explains none.
+        let mut r = RenderOutput {
+            width: 16,
+            height: 16,
+            alpha: vec![1.0; 256],
+            depth: vec![2.3; 256],
+            ..RenderOutput::default()
+        };
+        r.depth[10 * 16 + 10] = 3.0;
+        let seeded = |factor: f32| {
+            let cfg = SeedingConfig {
+                depth_error_median_factor: factor,
+                ..cfg.clone()
+            };
+            seed_from_depth(
+                &cfg,
+                &k,
+                &Pose::identity(),
+                3,
+                &rgb,
+                &depth,
+                Some(&r),
+                |_| 0.0,
+                |_| false,
+                false,
+            )
+            .unwrap()
+            .0
+            .len()
+        };
+        assert_eq!(seeded(10.0), 0);
+        // Dynamic Gaussians alone (w(u) = 0.2: A · w = 0.2 < 0.5) do not explain a pixel
+        // under `static_alpha`.
+        let dynamic = RenderOutput {
+            static_weight: vec![0.2; 256],
+            depth: vec![2.0; 256],
+            ..r.clone()
+        };
+        let with = |static_alpha: bool| {
+            seed_from_depth(
+                &cfg,
+                &k,
+                &Pose::identity(),
+                3,
+                &rgb,
+                &depth,
+                Some(&dynamic),
+                |_| 0.0,
+                |_| false,
+                static_alpha,
+            )
+            .unwrap()
+            .0
+            .len()
+        };
+        assert_eq!((with(true), with(false)), (15, 0));
+        assert_eq!(seeded(0.0), 15);
+        assert_eq!(seeded(2.0), 1);
     }
 }

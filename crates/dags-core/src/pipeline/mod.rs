@@ -1,9 +1,13 @@
 //! Orchestration of the engine's algorithms over the shared map model (kept apart from the
-//! algorithms themselves, which live in `tracking`, `mp`, `raster` and `map`).
+//! algorithms themselves, which live in `tracking`, `mp`, `raster`, `map` and `mapping`).
 //!
 //! - [`mp_loop`]: the keyframe half of the MP loop: render → MP update from the keyframe
-//!   packet → Gaussians seeded from keyframe depth → feature links back to tracking.
+//!   packet → insertion of Gaussians from keyframe depth → feature links back to tracking.
+//! - [`mapping_loop`]: the mapping back-end per keyframe: window → L_G iterations with Adam
+//!   and pose refinement → pose write-back → densification, pruning and the budget.
 
+pub mod mapping_loop;
 pub mod mp_loop;
 
+pub use mapping_loop::{downscaled_camera, static_gaussians, MappingLoop, MappingReport};
 pub use mp_loop::{KeyframeReport, MpLoop};

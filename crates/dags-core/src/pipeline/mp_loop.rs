@@ -5,8 +5,8 @@
 //! 2. projected means and SPEC's visibility (summed blending weight > 0.5);
 //! 3. the MP engine's update from the tracker's [`KeyframePacket`] as it is, with the instance
 //!    prior stored in the keyframe ([`mp::update_with_workspace`]);
-//! 4. Gaussians seeded from the keyframe's depth where the map does not explain it (until the
-//!    mapping back-end exists), initial M = the keyframe's observation at the pixel: the
+//! 4. insertion: Gaussians seeded from the keyframe's depth where the map does not explain it,
+//!    within the map's Gaussian budget (relocating the least-contributing ones past it), initial M = the keyframe's observation at the pixel: the
 //!    association-weighted M_p of the features within r_s, else MP_ins of the covering
 //!    instance, else μ(bg) (the engine's own observation rule);
 //! 5. each map point seen by the keyframe is linked to its Gaussians (association weights, or
@@ -46,6 +46,8 @@ pub struct MpLoop {
     workspace: MpWorkspace,
     rasterizer: Box<dyn Rasterizer>,
     options: RenderOptions,
+    /// Seed nothing inside the keyframe's instance masks (the hard-mask comparator).
+    exclude_instances: bool,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -61,7 +63,14 @@ impl MpLoop {
             workspace: MpWorkspace::new(),
             rasterizer,
             options: RenderOptions::default(),
+            exclude_instances: false,
         })
+    }
+
+    /// Whether seeding skips pixels inside the keyframe's instance masks (the hard-mask
+    /// comparator, `mapping.loss.weighting: hard_mask`).
+    pub fn set_exclude_instances(&mut self, exclude: bool) {
+        self.exclude_instances = exclude;
     }
 
     pub fn config(&self) -> &MpConfig {
@@ -172,14 +181,19 @@ impl MpLoop {
             &images.depth,
             render.as_ref(),
             initial,
+            |uv| self.exclude_instances && prior.is_some_and(|p| p.instance_at(uv).is_some()),
+            !self.exclude_instances,
         )?;
         let gaussians_before = map.gaussians.len();
-        let n_seeded = seeded.len();
-        for o in &origin {
-            views.uv.push([o.pixel[0] as f32, o.pixel[1] as f32]);
-            views.visible.push(true);
+        let insertion = map.insert_gaussians(seeded, &origin, &[])?;
+        let n_seeded = insertion.slots.len();
+        views.uv.resize(map.gaussians.len(), [f32::NAN; 2]);
+        views.visible.resize(map.gaussians.len(), false);
+        for &slot in &insertion.slots {
+            let o = map.gaussians.origin()[slot as usize];
+            views.uv[slot as usize] = [o.pixel[0] as f32, o.pixel[1] as f32];
+            views.visible[slot as usize] = true;
         }
-        map.gaussians.extend(seeded, &origin)?;
         let seed_ms = ms(t);
 
         // 5. Links of the keyframe's map points.

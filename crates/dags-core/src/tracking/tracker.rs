@@ -89,6 +89,10 @@ pub struct FrameInput<'a> {
     pub instance_prior: Option<&'a InstancePrior>,
     /// Whether segmentation ran for this frame.
     pub prior_refreshed: bool,
+    /// A pose given from outside (mocap, another tracker: mapping with known poses). The
+    /// front-end runs as usual — matching predicted at this pose, correspondences, keyframes,
+    /// packets — but the pose it reports and stores is this one.
+    pub known_camera_from_world: Option<Pose>,
 }
 
 impl<'a> FrameInput<'a> {
@@ -101,6 +105,7 @@ impl<'a> FrameInput<'a> {
             motion_prior: None,
             instance_prior: None,
             prior_refreshed: false,
+            known_camera_from_world: None,
         }
     }
 }
@@ -381,8 +386,9 @@ impl Tracker {
         };
 
         let Some(last_pose) = self.last_pose else {
-            // First frame: it defines the world frame.
-            let pose = Pose::identity();
+            // First frame: it defines the world frame (unless a pose is given).
+            let pose = frame.known_camera_from_world.unwrap_or_else(Pose::identity);
+            result.camera_from_world = pose;
             let keyframe = KeyframeContext {
                 features: &features,
                 gray: &gray,
@@ -399,7 +405,9 @@ impl Tracker {
             return Ok(result);
         };
 
-        let predicted = renormalised(&(self.velocity * last_pose));
+        let predicted = frame
+            .known_camera_from_world
+            .unwrap_or_else(|| renormalised(&(self.velocity * last_pose)));
         let mut matched = Matched::new();
         // The correspondences the pose came from (keyframe MP update and packet).
         let mut used: Option<(Vec<Correspondence>, Vec<MatchOwner>)> = None;
@@ -468,9 +476,36 @@ impl Tracker {
             state = TrackingState::Relocalised;
         }
 
+        if let (None, Some(known)) = (&estimate, frame.known_camera_from_world) {
+            // The given pose stands; no correspondences back it.
+            result.camera_from_world = known;
+            result.state = TrackingState::Tracking;
+            result.inconsistency = 1.0;
+            result.mean_verified_error_px = f64::NAN;
+            self.last_pose = Some(known);
+            self.lost = false;
+            self.frames_since_keyframe += 1;
+            if self.needs_keyframe(&known, 0) {
+                let keyframe = KeyframeContext {
+                    features: &features,
+                    gray: &gray,
+                    gray_buf: &gray_buf,
+                    matched: &Matched::new(),
+                    correspondences: None,
+                    inconsistency: 1.0,
+                    mean_verified_error_px: f64::NAN,
+                };
+                result.keyframe = Some(self.insert_keyframe(map, &known, frame, &keyframe));
+                result.is_keyframe = true;
+            }
+            result.total_ms = ms(t_start);
+            return Ok(result);
+        }
         match estimate {
             Some(est) => {
-                let pose = est.camera_from_world;
+                let pose = frame
+                    .known_camera_from_world
+                    .unwrap_or(est.camera_from_world);
                 result.camera_from_world = pose;
                 result.state = state;
                 result.n_inliers = est.n_inliers;
@@ -1048,6 +1083,7 @@ mod tests {
             motion_prior: prior,
             instance_prior: None,
             prior_refreshed: false,
+            known_camera_from_world: None,
         }
     }
 
@@ -1180,6 +1216,7 @@ mod tests {
                     motion_prior: None,
                     instance_prior: None,
                     prior_refreshed: false,
+                    known_camera_from_world: None,
                 },
             )
             .unwrap();
@@ -1210,6 +1247,7 @@ mod tests {
                     motion_prior: None,
                     instance_prior: None,
                     prior_refreshed: false,
+                    known_camera_from_world: None,
                 },
             )
             .unwrap_err();
@@ -1227,6 +1265,7 @@ mod tests {
                     motion_prior: None,
                     instance_prior: None,
                     prior_refreshed: false,
+                    known_camera_from_world: None,
                 },
             )
             .unwrap_err();
@@ -1407,6 +1446,7 @@ mod tests {
             motion_prior: None,
             instance_prior: None,
             prior_refreshed: false,
+            known_camera_from_world: None,
         };
         let context = |matched| KeyframeContext {
             features: &features,
@@ -1438,6 +1478,7 @@ mod tests {
             motion_prior: None,
             instance_prior: None,
             prior_refreshed: false,
+            known_camera_from_world: None,
         };
         // As the correspondence carries it: the sensor depth at uv2 (stored as f32).
         let observation = MatchedObservation {

@@ -1,0 +1,793 @@
+//! The mapping back-end at one keyframe (paper §C–§D; SPEC, Mapping), run after the MP loop
+//! ([`super::MpLoop`]: M update and insertion) on the same [`SlamMap`]:
+//!
+//! 1. the keyframe's targets at mapping resolution (image ÷ `downscale`: box-averaged RGB and
+//!    grey, depth averaged where all samples agree within 5 cm, else missing) and its Canny
+//!    edge samples, cached while the store keeps the keyframe's images;
+//! 2. the window: the newest keyframes, the most co-visible older ones (shared map points)
+//!    and a few random older ones, all still holding images;
+//! 3. `iterations` steps, every other one on the new keyframe and the rest cycling through the
+//!    window's older keyframes, each one render → L_G
+//!    ([`crate::mapping::losses`]; L_edge against the view's adjacent keyframe in time) →
+//!    backward → sparse Adam on the Gaussians and Adam on the view's pose (the store's first
+//!    keyframe fixed; `refine_poses: false` holds all fixed), with 3DGS statistics;
+//! 4. refined poses written back to the keyframe store ([`crate::map::KeyframeStore::set_pose`]);
+//! 5. every `densify.every_keyframes` keyframes densification and pruning, every
+//!    `reorder_every_keyframes` the spatial reorder.
+//!
+//! λ3 follows the mapped keyframe's reliability 1 − R_t (`loss.mp_reliability: scale`):
+//! λ3_eff = λ3 · (1 − R_t), so an inconsistent keyframe (R_t → 1) pulls static Gaussians back
+//! to their previous means less. The scene scale (for the means' learning rate and the
+//! densification thresholds) is the median sensor depth of the first mapped keyframe.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use crate::error::{CoreError, CoreResult};
+use crate::geometry::camera::PinholeCamera;
+use crate::geometry::Pose;
+use crate::map::keyframes::splitmix64;
+use crate::map::{KeyframeImages, SlamMap};
+use crate::mapping::adam::{step_rows, AdamHyper, PoseAdam};
+use crate::mapping::config::{MpReliabilityRule, StaticWeighting};
+use crate::mapping::densify::{accumulate_view, densify_and_prune, DensifyReport};
+use crate::mapping::losses::{
+    edge_loss, motion_regulariser, photometric_and_depth, pixel_weights, EdgeSamples, FrameTargets,
+    LossTerms,
+};
+use crate::mapping::MappingConfig;
+use crate::mp::InstancePrior;
+use crate::raster::{
+    create_rasterizer, BackendChoice, Gaussians, OutputGrads, Rasterizer, RenderCamera,
+    RenderOptions, LOG_SCALE_MAX,
+};
+
+/// A keyframe's optimisation targets at mapping resolution.
+#[derive(Debug, Clone)]
+struct KeyframeTargets {
+    targets: FrameTargets,
+    edges: EdgeSamples,
+}
+
+/// What one keyframe's mapping step did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MappingReport {
+    pub keyframe: usize,
+    pub iterations: usize,
+    /// The window's keyframe ids (newest first).
+    pub window: Vec<usize>,
+    /// Loss terms averaged over the iterations.
+    pub loss: LossTerms,
+    pub densify: Option<DensifyReport>,
+    pub gaussians: usize,
+    /// Largest pose change written back to the store (m).
+    pub max_pose_update_m: f64,
+    pub ms: f64,
+    pub ms_per_iteration: f64,
+}
+
+/// Mapping state across keyframes.
+pub struct MappingLoop {
+    config: MappingConfig,
+    rasterizer: Box<dyn Rasterizer>,
+    options: RenderOptions,
+    targets: HashMap<usize, KeyframeTargets>,
+    pose_adam: HashMap<usize, PoseAdam>,
+    steps: u64,
+    keyframes_mapped: usize,
+    scene_scale: Option<f64>,
+    rng: u64,
+}
+
+/// `camera` divided by `s`, pixel centres kept (u' = (u + ½)/s − ½).
+pub fn downscaled_camera(camera: &PinholeCamera, s: usize) -> CoreResult<PinholeCamera> {
+    let f = s as f64;
+    let (w, h) = (camera.width / s as u32, camera.height / s as u32);
+    PinholeCamera::new(
+        camera.fx / f,
+        camera.fy / f,
+        (camera.cx + 0.5) / f - 0.5,
+        (camera.cy + 0.5) / f - 0.5,
+        w.max(1),
+        h.max(1),
+    )
+}
+
+/// Box-downscaled targets (module header, step 1) and the instance mask of `prior` sampled at
+/// each output pixel's centre.
+fn downscale(
+    images: &KeyframeImages,
+    prior: Option<&InstancePrior>,
+    s: usize,
+    with_mask: bool,
+) -> (FrameTargets, Vec<u8>) {
+    let (w, h) = (images.width / s, images.height / s);
+    let mut t = FrameTargets {
+        width: w,
+        height: h,
+        rgb: vec![[0.0; 3]; w * h],
+        depth: vec![0.0; w * h],
+        instance_mask: Vec::new(),
+    };
+    let mut gray = vec![0u8; w * h];
+    let area = (s * s) as f32;
+    for y in 0..h {
+        for x in 0..w {
+            let mut rgb = [0.0f32; 3];
+            let mut g = 0.0f32;
+            let (mut zsum, mut zmin, mut zmax, mut valid) = (0.0f32, f32::MAX, 0.0f32, 0usize);
+            for dy in 0..s {
+                for dx in 0..s {
+                    let i = (y * s + dy) * images.width + x * s + dx;
+                    for (k, c) in rgb.iter_mut().enumerate() {
+                        *c += f32::from(images.rgb[3 * i + k]);
+                    }
+                    g += f32::from(images.gray[i]);
+                    let z = images.depth[i];
+                    if z > 0.0 && z.is_finite() {
+                        zsum += z;
+                        zmin = zmin.min(z);
+                        zmax = zmax.max(z);
+                        valid += 1;
+                    }
+                }
+            }
+            let o = y * w + x;
+            t.rgb[o] = rgb.map(|c| c / area / 255.0);
+            gray[o] = (g / area).round() as u8;
+            if valid == s * s && zmax - zmin <= 0.05 {
+                t.depth[o] = zsum / valid as f32;
+            }
+        }
+    }
+    if with_mask {
+        if let Some(p) = prior {
+            let half = (s as f32 - 1.0) * 0.5;
+            t.instance_mask = (0..w * h)
+                .map(|o| {
+                    let uv = [(o % w * s) as f32 + half, (o / w * s) as f32 + half];
+                    p.instance_at(uv).is_some()
+                })
+                .collect();
+        }
+    }
+    (t, gray)
+}
+
+/// The map's Gaussians with their M: with `static_only`, the static map — M ≤ τ (`tau` from
+/// the MP engine's last update), dynamic Gaussians left out; under the hard-mask comparator
+/// every Gaussian, with M reported as 0 (M plays no part there).
+pub fn static_gaussians(
+    map: &SlamMap,
+    tau: f32,
+    weighting: StaticWeighting,
+    static_only: bool,
+) -> Gaussians {
+    let hard_mask = weighting == StaticWeighting::HardMask;
+    let p = map.gaussians.params();
+    let c = map.gaussians.sh_coeffs();
+    let m = map.gaussians.motion_prob();
+    let mut out = Gaussians::default();
+    for (i, &mi) in m.iter().enumerate() {
+        if static_only && !hard_mask && mi > tau {
+            continue;
+        }
+        out.means.push(p.means[i]);
+        out.log_scales.push(p.log_scales[i]);
+        out.quats.push(p.quats[i]);
+        out.opacity_logits.push(p.opacity_logits[i]);
+        out.sh.extend_from_slice(&p.sh[i * c..(i + 1) * c]);
+        out.motion_prob.push(if hard_mask { 0.0 } else { mi });
+    }
+    out
+}
+
+impl MappingLoop {
+    /// Validates the config and builds its rasteriser backend.
+    pub fn new(config: MappingConfig) -> CoreResult<Self> {
+        config.validate()?;
+        let choice: BackendChoice = config.backend.parse()?;
+        let rasterizer = create_rasterizer(choice)?;
+        Ok(Self::with_rasterizer(config, rasterizer))
+    }
+
+    /// As [`Self::new`] with a given rasteriser (tests, shared backends).
+    pub fn with_rasterizer(config: MappingConfig, rasterizer: Box<dyn Rasterizer>) -> Self {
+        let rng = config.seed ^ 0x006d_6170_7069_6e67;
+        Self {
+            config,
+            rasterizer,
+            options: RenderOptions::default(),
+            targets: HashMap::new(),
+            pose_adam: HashMap::new(),
+            steps: 0,
+            keyframes_mapped: 0,
+            scene_scale: None,
+            rng,
+        }
+    }
+
+    pub fn config(&self) -> &MappingConfig {
+        &self.config
+    }
+
+    /// The rasteriser backend's name.
+    pub fn backend(&self) -> &'static str {
+        self.rasterizer.name()
+    }
+
+    /// The scene scale in use (None before the first keyframe).
+    pub fn scene_scale(&self) -> Option<f64> {
+        self.scene_scale
+    }
+
+    fn window(&mut self, map: &SlamMap, current: usize) -> Vec<usize> {
+        let w = &self.config.window;
+        let mut eligible: Vec<usize> = self.targets.keys().copied().collect();
+        eligible.sort_unstable_by(|a, b| b.cmp(a));
+        let mut window: Vec<usize> = Vec::new();
+        if eligible.contains(&current) {
+            window.push(current);
+        }
+        for &id in &eligible {
+            if window.len() >= w.newest {
+                break;
+            }
+            if !window.contains(&id) {
+                window.push(id);
+            }
+        }
+        let shared_with_current: std::collections::HashSet<u64> = map
+            .keyframes
+            .get(current)
+            .map(|k| k.features.iter().filter_map(|f| f.point_id).collect())
+            .unwrap_or_default();
+        let mut older: Vec<(usize, usize)> = eligible
+            .iter()
+            .filter(|id| !window.contains(id))
+            .map(|&id| {
+                let shared = map.keyframes.get(id).map_or(0, |k| {
+                    k.features
+                        .iter()
+                        .filter(|f| f.point_id.is_some_and(|p| shared_with_current.contains(&p)))
+                        .count()
+                });
+                (shared, id)
+            })
+            .collect();
+        older.sort_unstable_by(|a, b| b.cmp(a));
+        for &(shared, id) in older.iter().take(w.covisible) {
+            if shared > 0 {
+                window.push(id);
+            }
+        }
+        let mut rest: Vec<usize> = eligible
+            .iter()
+            .copied()
+            .filter(|id| !window.contains(id))
+            .collect();
+        for _ in 0..w.random {
+            if rest.is_empty() {
+                break;
+            }
+            let k = (splitmix64(&mut self.rng) % rest.len() as u64) as usize;
+            window.push(rest.swap_remove(k));
+        }
+        window
+    }
+
+    /// Maps keyframe `keyframe` of `map` (module header). `inconsistency` is its R_t; `tau`
+    /// the MP engine's last τ (for the dynamic labels of densification).
+    pub fn on_keyframe(
+        &mut self,
+        map: &mut SlamMap,
+        camera: &PinholeCamera,
+        keyframe: usize,
+        inconsistency: f64,
+        tau: f32,
+    ) -> CoreResult<MappingReport> {
+        let start = Instant::now();
+        let s = self.config.downscale;
+        let mapping_camera = downscaled_camera(camera, s)?;
+        // 1. Targets of the new keyframe; drop those whose images the store released.
+        let kf = map
+            .keyframes
+            .get(keyframe)
+            .ok_or_else(|| CoreError::InvalidParameter {
+                what: "mapping keyframe".into(),
+                reason: format!("keyframe {keyframe} is not in the store"),
+            })?;
+        let images = kf
+            .images
+            .as_ref()
+            .ok_or_else(|| CoreError::InvalidParameter {
+                what: format!("mapping keyframe {keyframe}"),
+                reason: "its images were already dropped by the retention rule".into(),
+            })?;
+        if (images.width, images.height) != (camera.width as usize, camera.height as usize) {
+            return Err(CoreError::Shape {
+                what: format!("keyframe {keyframe} images"),
+                expected: format!("{}x{}", camera.height, camera.width),
+                got: format!("{}x{}", images.height, images.width),
+            });
+        }
+        let hard_mask = self.config.loss.weighting == StaticWeighting::HardMask;
+        let (targets, gray) = downscale(images, kf.prior.as_ref(), s, hard_mask);
+        if self.scene_scale.is_none() {
+            let mut z: Vec<f32> = images.depth.iter().copied().filter(|&z| z > 0.0).collect();
+            if !z.is_empty() {
+                let mid = z.len() / 2;
+                self.scene_scale =
+                    Some(f64::from(*z.select_nth_unstable_by(mid, f32::total_cmp).1));
+            }
+        }
+        let edges = EdgeSamples::from_images(
+            &mapping_camera,
+            &gray,
+            &targets.depth,
+            self.config.loss.canny_low,
+            self.config.loss.canny_high,
+        )?;
+        self.targets
+            .insert(keyframe, KeyframeTargets { targets, edges });
+        self.targets
+            .retain(|id, _| map.keyframes.get(*id).is_some_and(|k| k.images.is_some()));
+        let scene_scale = self.scene_scale.unwrap_or(1.0);
+
+        // 2. Window and working poses.
+        let window = self.window(map, keyframe);
+        let first_keyframe = map.keyframes.keyframes().first().map(|k| k.id);
+        let mut poses: HashMap<usize, Pose> = window
+            .iter()
+            .filter_map(|&id| map.keyframes.get(id).map(|k| (id, k.camera_from_world)))
+            .collect();
+        let previous_means = map.gaussians.params().means.clone();
+        let lambda_mp = match self.config.loss.mp_reliability {
+            MpReliabilityRule::Scale => self.config.loss.mp * (1.0 - inconsistency.clamp(0.0, 1.0)),
+            MpReliabilityRule::Constant => self.config.loss.mp,
+        };
+
+        // 3. Iterations.
+        let mut sum = LossTerms::default();
+        let iterations = if map.gaussians.is_empty() || window.is_empty() {
+            0
+        } else {
+            self.config.iterations
+        };
+        let t_iter = Instant::now();
+        for it in 0..iterations {
+            // Every other iteration on the new keyframe (its Gaussians are untrained), the
+            // rest cycling through the window.
+            let view = if it % 2 == 0 || window.len() == 1 {
+                window[0]
+            } else {
+                window[1 + (it / 2) % (window.len() - 1)]
+            };
+            let terms = self.step(
+                map,
+                &mapping_camera,
+                view,
+                &mut poses,
+                &previous_means,
+                lambda_mp,
+                scene_scale,
+                first_keyframe == Some(view),
+            )?;
+            sum.pho += terms.pho;
+            sum.depth += terms.depth;
+            sum.mp += terms.mp;
+            sum.edge += terms.edge;
+            sum.total += terms.total;
+            sum.depth_pixels += terms.depth_pixels;
+            sum.edge_samples += terms.edge_samples;
+        }
+        let iter_ms = t_iter.elapsed().as_secs_f64() * 1e3;
+        if iterations > 0 {
+            let k = iterations as f64;
+            sum.pho /= k;
+            sum.depth /= k;
+            sum.mp /= k;
+            sum.edge /= k;
+            sum.total /= k;
+            sum.depth_pixels /= iterations;
+            sum.edge_samples /= iterations;
+        }
+
+        // 4. Pose write-back.
+        let mut max_update = 0.0f64;
+        if self.config.refine_poses {
+            for (&id, pose) in &poses {
+                if let Some(k) = map.keyframes.get(id) {
+                    let moved = (k.centre_world() - pose.inverse().translation.vector).norm();
+                    max_update = max_update.max(moved);
+                }
+                map.keyframes.set_pose(id, *pose)?;
+            }
+        }
+
+        // 5. Densify / prune, reorder.
+        self.keyframes_mapped += 1;
+        let every = self.config.densify.every_keyframes;
+        let densify = if every > 0 && self.keyframes_mapped.is_multiple_of(every) {
+            let dynamic: Vec<bool> = match self.config.loss.weighting {
+                StaticWeighting::HardMask => vec![false; map.gaussians.len()],
+                _ => map
+                    .gaussians
+                    .motion_prob()
+                    .iter()
+                    .map(|&m| m > tau)
+                    .collect(),
+            };
+            Some(densify_and_prune(
+                map,
+                &self.config.densify,
+                scene_scale,
+                &dynamic,
+                &mut self.rng,
+            )?)
+        } else {
+            None
+        };
+        let reorder = self.config.reorder_every_keyframes;
+        if reorder > 0 && self.keyframes_mapped.is_multiple_of(reorder) {
+            map.reorder_gaussians()?;
+        }
+        Ok(MappingReport {
+            keyframe,
+            iterations,
+            window,
+            loss: sum,
+            densify,
+            gaussians: map.gaussians.len(),
+            max_pose_update_m: max_update,
+            ms: start.elapsed().as_secs_f64() * 1e3,
+            ms_per_iteration: if iterations > 0 {
+                iter_ms / iterations as f64
+            } else {
+                0.0
+            },
+        })
+    }
+
+    /// One optimisation step on `view` (module header, step 3).
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        map: &mut SlamMap,
+        camera: &PinholeCamera,
+        view: usize,
+        poses: &mut HashMap<usize, Pose>,
+        previous_means: &[[f32; 3]],
+        lambda_mp: f64,
+        scene_scale: f64,
+        fixed: bool,
+    ) -> CoreResult<LossTerms> {
+        let pose = poses[&view];
+        let render_camera = RenderCamera::new(*camera, pose);
+        let cfg = &self.config;
+        let loss_cfg = &cfg.loss;
+        let target = &self.targets[&view];
+        // The adjacent keyframe in time with targets (L_edge's frame i).
+        let neighbour = self
+            .targets
+            .keys()
+            .copied()
+            .filter(|&id| id < view)
+            .max()
+            .or_else(|| self.targets.keys().copied().filter(|&id| id > view).min());
+        let neighbour_pose = neighbour.and_then(|id| {
+            poses
+                .get(&id)
+                .copied()
+                .or_else(|| map.keyframes.get(id).map(|k| k.camera_from_world))
+        });
+        let rasterizer = &mut self.rasterizer;
+        let options = &self.options;
+        let targets = &self.targets;
+        let (render, grads, mut terms) = map.gaussians.with_render_view(|g| {
+            let render = rasterizer.forward(g, &render_camera, options)?;
+            let w = pixel_weights(&render, &target.targets, loss_cfg.weighting);
+            let mut out = OutputGrads::<f32>::default();
+            let (pho, depth, depth_pixels) = photometric_and_depth(
+                &render,
+                &target.targets,
+                &w,
+                loss_cfg.depth_min_alpha,
+                loss_cfg.pho,
+                loss_cfg.depth,
+                &mut out,
+            )?;
+            let mut terms = LossTerms {
+                pho,
+                depth,
+                depth_pixels,
+                ..LossTerms::default()
+            };
+            if let (Some(i), Some(pose_i)) = (neighbour, neighbour_pose) {
+                if loss_cfg.edge > 0.0 {
+                    let j_from_i = pose * pose_i.inverse();
+                    let (edge, samples) = edge_loss(
+                        &render,
+                        camera,
+                        &j_from_i,
+                        &targets[&i].edges,
+                        &w,
+                        loss_cfg.edge_depth,
+                        loss_cfg.edge_huber_m,
+                        loss_cfg.depth_min_alpha,
+                        loss_cfg.edge,
+                        &mut out,
+                    )?;
+                    terms.edge = edge;
+                    terms.edge_samples = samples;
+                }
+            }
+            let grads = rasterizer.backward(g, &render_camera, options, &out)?;
+            Ok::<_, CoreError>((render, grads, terms))
+        })?;
+        let mut grads = grads;
+        terms.mp = motion_regulariser(
+            &map.gaussians.params().means,
+            previous_means,
+            map.gaussians.motion_prob(),
+            lambda_mp,
+            &mut grads.means,
+        )?;
+        terms.total = loss_cfg.pho * terms.pho
+            + loss_cfg.depth * terms.depth
+            + lambda_mp * terms.mp
+            + loss_cfg.edge * terms.edge;
+        accumulate_view(map, camera, &pose, &render, &grads)?;
+
+        // Sparse Adam over the Gaussians that took part (or moved since the keyframe began).
+        self.steps += 1;
+        let t = self.steps;
+        let lr = &cfg.lr;
+        let h = AdamHyper {
+            beta1: lr.beta1,
+            beta2: lr.beta2,
+            epsilon: lr.epsilon,
+        };
+        let n = map.gaussians.len();
+        let active: Vec<bool> = (0..n)
+            .map(|i| render.gaussian_weight[i] > 0.0 || grads.means[i].iter().any(|&g| g != 0.0))
+            .collect();
+        let c = map.gaussians.sh_coeffs();
+        let mut sh_lr = vec![lr.sh_dc / lr.sh_rest_divisor; 3 * c];
+        sh_lr[..3].fill(lr.sh_dc);
+        let means_lr = [lr.means * scene_scale; 3];
+        let (params, moments) = map.gaussians.params_and_moments_mut();
+        step_rows(
+            params.means.as_flattened_mut(),
+            grads.means.as_flattened(),
+            &mut moments.means,
+            &active,
+            &means_lr,
+            &h,
+            t,
+        );
+        step_rows(
+            params.log_scales.as_flattened_mut(),
+            grads.log_scales.as_flattened(),
+            &mut moments.log_scales,
+            &active,
+            &[lr.log_scale; 3],
+            &h,
+            t,
+        );
+        step_rows(
+            params.quats.as_flattened_mut(),
+            grads.quats.as_flattened(),
+            &mut moments.quats,
+            &active,
+            &[lr.rotation; 4],
+            &h,
+            t,
+        );
+        step_rows(
+            &mut params.opacity_logits,
+            &grads.opacity_logits,
+            &mut moments.opacity_logits,
+            &active,
+            &[lr.opacity],
+            &h,
+            t,
+        );
+        step_rows(
+            params.sh.as_flattened_mut(),
+            grads.sh.as_flattened(),
+            &mut moments.sh,
+            &active,
+            &sh_lr,
+            &h,
+            t,
+        );
+        // Keep parameters inside the rasteriser's accepted ranges.
+        let max_log = LOG_SCALE_MAX as f32;
+        for s in params.log_scales.iter_mut() {
+            for v in s.iter_mut() {
+                *v = v.min(max_log).max(-30.0);
+            }
+        }
+        for q in params.quats.iter_mut() {
+            let norm = q.iter().map(|v| v * v).sum::<f32>().sqrt();
+            if norm > 1e-6 && norm.is_finite() {
+                q.iter_mut().for_each(|v| *v /= norm);
+            } else {
+                *q = [1.0, 0.0, 0.0, 0.0];
+            }
+        }
+        for o in params.opacity_logits.iter_mut() {
+            *o = o.clamp(-20.0, 20.0);
+        }
+        if cfg.refine_poses && !fixed {
+            let g = grads.pose.map(f64::from);
+            let rates = [
+                lr.pose_translation,
+                lr.pose_translation,
+                lr.pose_translation,
+                lr.pose_rotation,
+                lr.pose_rotation,
+                lr.pose_rotation,
+            ];
+            let state = self.pose_adam.entry(view).or_default();
+            let updated = state.step(&pose, &g, &rates, &h);
+            poses.insert(view, updated);
+        }
+        Ok(terms)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::se3;
+    use crate::map::MapConfig;
+    use crate::mapping::losses::{photometric_and_depth, pixel_weights};
+    use crate::mp::MpConfig;
+    use crate::pipeline::MpLoop;
+    use crate::raster::CpuRasterizer;
+    use crate::tracking::test_scene::render;
+    use crate::tracking::{FrameInput, Tracker, TrackingConfig};
+    use nalgebra::Vector6;
+
+    fn camera() -> PinholeCamera {
+        PinholeCamera::new(200.0, 200.0, 79.5, 59.5, 160, 120).unwrap()
+    }
+
+    fn path(i: usize) -> Pose {
+        se3::exp(&Vector6::new(
+            0.02 * i as f64,
+            0.005 * i as f64,
+            0.0,
+            0.0,
+            0.01 * i as f64,
+            0.0,
+        ))
+    }
+
+    /// L_pho + L_depth of the map at a keyframe's store pose against its own images.
+    fn view_loss(map: &mut SlamMap, cam: &PinholeCamera, id: usize) -> f64 {
+        let kf = map.keyframes.get(id).unwrap();
+        let images = kf.images.clone().unwrap();
+        let pose = kf.camera_from_world;
+        let (t, _) = downscale(&images, None, 1, false);
+        let out = map
+            .gaussians
+            .render(
+                &mut CpuRasterizer::new(),
+                &RenderCamera::new(*cam, pose),
+                &RenderOptions::default(),
+            )
+            .unwrap();
+        let w = pixel_weights(&out, &t, StaticWeighting::None);
+        let (pho, depth, _) =
+            photometric_and_depth(&out, &t, &w, 0.5, 0.9, 0.1, &mut OutputGrads::default())
+                .unwrap();
+        0.9 * pho + 0.1 * depth
+    }
+
+    /// Tracks `frames` frames at known poses, running the MP loop and `mapping` at keyframes;
+    /// returns the keyframe ids.
+    fn run(
+        map: &mut SlamMap,
+        mapping: &mut MappingLoop,
+        frames: std::ops::Range<usize>,
+        tracker: &mut Tracker,
+        mp_loop: &mut MpLoop,
+    ) -> Vec<usize> {
+        let mut ids = Vec::new();
+        for i in frames {
+            let r = render(tracker.camera(), &path(i), None);
+            let mut input = FrameInput::new(i as f64 / 30.0, &r.rgb, &r.depth);
+            input.known_camera_from_world = Some(path(i));
+            let res = tracker.track(map, &input).unwrap();
+            assert_eq!(res.camera_from_world, path(i), "the known pose is kept");
+            if let Some(packet) = res.keyframe {
+                let rep = mp_loop.on_keyframe(map, tracker.camera(), &packet).unwrap();
+                mapping
+                    .on_keyframe(map, tracker.camera(), packet.keyframe, 0.0, rep.update.tau)
+                    .unwrap();
+                ids.push(packet.keyframe);
+            }
+        }
+        ids
+    }
+
+    #[test]
+    fn mapping_lowers_the_loss_refines_a_perturbed_pose_and_holds_the_budget() {
+        let cam = camera();
+        let mut map = SlamMap::new(MapConfig {
+            max_gaussians: 2500,
+            ..MapConfig::default()
+        })
+        .unwrap();
+        let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
+        let mut mp_loop = MpLoop::new(MpConfig::default(), Box::new(CpuRasterizer::new())).unwrap();
+        let config = MappingConfig {
+            iterations: 0,
+            downscale: 1,
+            ..MappingConfig::default()
+        };
+        let mut idle = MappingLoop::with_rasterizer(config.clone(), Box::new(CpuRasterizer::new()));
+        // Keyframe 0 inserted, not optimised: its loss, then after 30 iterations.
+        run(&mut map, &mut idle, 0..1, &mut tracker, &mut mp_loop);
+        let before = view_loss(&mut map, &cam, 0);
+        let mut mapping = MappingLoop::with_rasterizer(
+            MappingConfig {
+                iterations: 30,
+                ..config
+            },
+            Box::new(CpuRasterizer::new()),
+        );
+        let first_pose = map.keyframes.get(0).unwrap().camera_from_world;
+        mapping.on_keyframe(&mut map, &cam, 0, 0.0, 0.5).unwrap();
+        let after = view_loss(&mut map, &cam, 0);
+        assert!(after < 0.8 * before, "loss {before} → {after}");
+        assert_eq!(
+            map.keyframes.get(0).unwrap().camera_from_world,
+            first_pose,
+            "first fixed"
+        );
+        // More keyframes; the budget holds.
+        let ids = run(&mut map, &mut mapping, 1..12, &mut tracker, &mut mp_loop);
+        assert!(ids.len() >= 2, "keyframes {ids:?}");
+        assert!(map.gaussians.len() <= 2500);
+        assert!(map.gaussians.densify_stats().contribution.len() == map.gaussians.len());
+        // A keyframe pose pushed 1.5 cm off is pulled back by the joint refinement.
+        let id = *ids.last().unwrap();
+        let truth = map.keyframes.get(id).unwrap().camera_from_world;
+        let off = se3::exp(&Vector6::new(0.015, 0.0, 0.0, 0.0, 0.0, 0.0)) * truth;
+        map.keyframes.set_pose(id, off).unwrap();
+        // Pose error as image misalignment: mean reprojection offset of the Gaussian means
+        // between the true and the stored pose (translation and rotation trade off in it).
+        let error = |map: &SlamMap| {
+            let est = map.keyframes.get(id).unwrap().camera_from_world;
+            let (mut sum, mut n) = (0.0, 0usize);
+            for m in &map.gaussians.params().means {
+                let p = nalgebra::Point3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
+                if let (Some(a), Some(b)) = (
+                    cam.project(&(truth * p).coords),
+                    cam.project(&(est * p).coords),
+                ) {
+                    sum += (a - b).norm();
+                    n += 1;
+                }
+            }
+            sum / n.max(1) as f64
+        };
+        let e0 = error(&map);
+        // The window's other keyframes hold the Gaussians where they are.
+        let mut refine = MappingLoop::with_rasterizer(
+            MappingConfig {
+                iterations: 80,
+                downscale: 1,
+                ..MappingConfig::default()
+            },
+            Box::new(CpuRasterizer::new()),
+        );
+        refine.on_keyframe(&mut map, &cam, id, 0.0, 0.5).unwrap();
+        let e1 = error(&map);
+        assert!(e1 < 0.5 * e0, "pose misalignment {e0} → {e1} px");
+    }
+}

@@ -1,0 +1,68 @@
+# Gaussian mapping back-end (crates/dags-core/src/mapping/config.rs; docs/mapping.md).
+# Values are the defaults.
+
+# Optimisation steps per keyframe (one rendered view each, cycling through the window) and the
+# mapping resolution (image / downscale). README "Mapping" has the measured trade-off.
+iterations: 40
+downscale: 1
+# Joint refinement of the window's keyframe poses (the first keyframe stays fixed), written
+# back to the keyframe store. `dags-slam map --poses` holds the given poses fixed.
+refine_poses: true
+# Spatial reorder (Morton) of the Gaussian storage every this many keyframes.
+reorder_every_keyframes: 10
+seed: 0
+# Rasteriser backend: cpu (default), wgpu, auto.
+backend: cpu
+
+# L_G = pho L_pho + depth L_depth + mp L_MP + edge L_edge (paper's lambdas; SPEC normalisations).
+loss:
+  pho: 0.9
+  depth: 0.1
+  mp: 500.0
+  edge: 300.0
+  # scale: lambda_mp * (1 - R_t) for the mapped keyframe; constant: lambda_mp as it is.
+  mp_reliability: scale
+  # mp: w(u) = 1 - M blended (stop-gradient); none: w = 1 (ablation); hard_mask: the
+  # comparator (w = 0 inside instance masks, nothing seeded there, every Gaussian exported).
+  weighting: mp
+  depth_min_alpha: 0.5
+  edge_huber_m: 0.02
+  # transferred: the edge point's z moved into keyframe j; sensor_i: D_i(u) (SPEC literally).
+  edge_depth: transferred
+  canny_low: 50.0
+  canny_high: 150.0
+
+# Adam. Means (x scene scale = median depth of the first keyframe, m), rotation, higher SH
+# bands and poses: 3DGS defaults. sh_dc (3DGS 0.0025), opacity (0.05) and log_scale (0.005)
+# are faster: a keyframe gets tens of iterations here, not 30k (one 640x480 keyframe view
+# after 50 iterations: 25.6 dB at the 3DGS rates, 31.0 dB at these; docs/mapping.md).
+lr:
+  means: 0.00016
+  sh_dc: 0.01
+  sh_rest_divisor: 20.0
+  opacity: 0.1
+  log_scale: 0.05
+  rotation: 0.001
+  pose_rotation: 0.003
+  pose_translation: 0.001
+  beta1: 0.9
+  beta2: 0.999
+  epsilon: 1.0e-15
+
+# Window of keyframes that still hold images: newest (current included), most co-visible
+# older ones (shared map points), random older ones (against forgetting).
+window:
+  newest: 4
+  covisible: 2
+  random: 2
+
+# 3DGS adaptive density control (scene-scale relative), every N keyframes.
+densify:
+  every_keyframes: 5
+  grad_threshold: 0.0002
+  percent_dense: 0.01
+  split_children: 2
+  split_scale_divisor: 1.6
+  prune_opacity: 0.005
+  prune_world_scale: 0.25
+  prune_screen_px: 120.0
