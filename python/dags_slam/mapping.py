@@ -10,7 +10,9 @@
 * :func:`evaluate_map` scores the final static map on frames held out from optimisation
   (every ``hold_out_every``-th non-keyframe frame): PSNR / SSIM against the input frame, depth L1
   against the noise-free depth (``depth_clean/``) and the sensor depth, against the actor-free
-  ``static/`` frames when the sequence has them, and Acc / Comp / completion ratio against
+  ``static/`` frames when the sequence has them (also inside the frame's dynamic mask alone:
+  what the map shows behind the actors), PSNR on the frame's own static pixels, and Acc / Comp /
+  completion ratio against
   ``static_cloud.ply`` from the static map's rendered depth at every keyframe (SPEC, Evaluation).
 """
 
@@ -41,15 +43,20 @@ def load_mapping_config(path: Optional[PathLike] = None):
         raise DagsError(str(exc)) from exc
 
 
-def known_poses(sequence, trajectory: PathLike, max_dt: float = 0.02) -> List[np.ndarray]:
-    """``camera_from_world`` (4, 4) for every frame of ``sequence`` from a TUM trajectory file
-    (``world_from_camera`` rows), by the nearest timestamp within ``max_dt`` seconds. A frame
-    without a pose is an error naming the file and the frame."""
+def known_poses(sequence, trajectory: PathLike, max_dt: float = 0.02,
+                limit: Optional[int] = None) -> List[np.ndarray]:
+    """``camera_from_world`` (4, 4) for the first ``limit`` frames (default all) of
+    ``sequence`` from a TUM trajectory file (``world_from_camera`` rows), by the nearest
+    timestamp within ``max_dt`` seconds. A frame without a pose is an error naming the file and
+    the frame."""
     from dags_slam.datasets.trajectory import read_trajectory
 
     stamps, world_from_camera = read_trajectory(trajectory)
     out = []
-    for index, t in enumerate(sequence.timestamps):
+    timestamps = list(sequence.timestamps)
+    if limit is not None:
+        timestamps = timestamps[:limit]
+    for index, t in enumerate(timestamps):
         k = int(np.searchsorted(stamps, t))
         best = min((j for j in (k - 1, k) if 0 <= j < stamps.size),
                    key=lambda j: abs(stamps[j] - t))
@@ -70,6 +77,10 @@ class MapRun:
     tracker: object
     keyframe_frames: List[int] = field(default_factory=list)
     reports: List[dict] = field(default_factory=list)
+    #: Frames the front-end processed (the candidates for held-out evaluation).
+    tracked_frames: List[int] = field(default_factory=list)
+    #: ``(frame, message)`` for every keyframe whose mapping failed.
+    mapping_errors: List[tuple] = field(default_factory=list)
     frames: int = 0
     wall_s: float = 0.0
 
@@ -104,10 +115,13 @@ def map_sequence(
     mapped = MapRun(tracker=None)
 
     def record(index: int, result: dict) -> None:
+        mapped.tracked_frames.append(index)
         if result.get("is_keyframe"):
             mapped.keyframe_frames.append(index)
         if "mapping" in result:
             mapped.reports.append(result["mapping"])
+        if result.get("mapping_error"):
+            mapped.mapping_errors.append((index, str(result["mapping_error"])))
         if progress is not None:
             progress(index, result)
 
@@ -121,10 +135,13 @@ def map_sequence(
     return mapped
 
 
-def held_out_frames(frames: int, keyframes: List[int], every: int = 10) -> List[int]:
-    """Every ``every``-th frame among those that did not become keyframes."""
+def held_out_frames(frames: Union[int, List[int]], keyframes: List[int],
+                    every: int = 10) -> List[int]:
+    """Every ``every``-th frame among ``frames`` (a count or the tracked frame indices) that did
+    not become keyframes."""
     kf = set(keyframes)
-    others = [i for i in range(frames) if i not in kf]
+    candidates = range(frames) if isinstance(frames, int) else frames
+    others = [i for i in candidates if i not in kf]
     return others[::every]
 
 
@@ -156,7 +173,8 @@ def evaluate_map(
     from dags_slam.eval.reconstruction import fuse_depth_maps, reconstruction_metrics
 
     tracker = run.tracker
-    eval_frames = held_out_frames(run.frames, run.keyframe_frames, hold_out_every)
+    eval_frames = held_out_frames(run.tracked_frames or run.frames, run.keyframe_frames,
+                                  hold_out_every)
     if not eval_frames:
         raise DagsError("no frame is held out from optimisation (every frame is a keyframe)")
     rows: Dict[str, List[float]] = {}
@@ -189,6 +207,14 @@ def evaluate_map(
             static_depth = frame.static_depth_clean
             if static_depth is not None:
                 add("static_depth_l1_cm", 100.0 * depth_l1(depth, static_depth))
+            moving = frame.dynamic_mask
+            if moving is not None and moving.any():
+                # Where the actors are in this frame: what the map shows behind them.
+                add("occluded_static_psnr", psnr(color, reference, mask=moving))
+        moving = frame.dynamic_mask
+        if moving is not None and (~moving).any():
+            # The frame's static pixels only: the input itself is the reference there.
+            add("visible_static_psnr", psnr(color, rgb, mask=~moving))
         add("coverage", float((out["alpha"] > 0.5).mean()))
         if renders_dir is not None and index in pick:
             panels = [frame.rgb, (color * 255.0 + 0.5).astype(np.uint8)]
@@ -198,6 +224,7 @@ def evaluate_map(
             cv2.imwrite(str(renders_dir / f"{index:06d}.png"), sheet[..., ::-1])
             written += 1
     metrics: Dict[str, object] = {k: float(np.mean(v)) for k, v in rows.items()}
+    metrics["rendered"] = "static map (M <= tau), at each held-out frame's given pose"
     metrics["eval_frames"] = eval_frames
     metrics["renders_written"] = written
     cloud_path = sequence.static_cloud_path
@@ -206,8 +233,9 @@ def evaluate_map(
 
         depths, world_from_cameras = [], []
         for kf in tracker.keyframes():
-            depths.append(tracker.render(kf.camera_from_world, static_only=True,
-                                         downscale=2)["depth"])
+            view = tracker.render(kf.camera_from_world, static_only=True, downscale=2)
+            # Pixels the map barely covers carry no surface: left out of the fused cloud.
+            depths.append(np.where(view["alpha"] >= 0.5, view["depth"], 0.0))
             world_from_cameras.append(kf.world_from_camera)
         fused = fuse_depth_maps(depths, world_from_cameras, _halved(sequence.intrinsics),
                                 voxel=0.01)

@@ -121,7 +121,7 @@ fn parse_enum<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> PyResul
 /// [0, 1] and `target_depth` (H, W) float32 metres (0 = missing). L_MP needs
 /// `previous_means` (N, 3); L_edge needs keyframe i's `edge_gray` (H, W) uint8,
 /// `edge_depth` (H, W) float32 and `camera_j_from_i` (4, 4). Returns the terms, `total`
-/// (with `lambdas` = λ1..λ4), the sample counts and the render it scored.
+/// (with `lambdas` = λ1..λ4) and the sample counts.
 #[pyfunction]
 #[pyo3(signature = (gaussians, camera, target_rgb, target_depth, weighting = "mp",
     instance_mask = None, previous_means = None, edge_gray = None, edge_depth = None,
@@ -146,6 +146,25 @@ fn mapping_loss<'py>(
     canny: (f64, f64),
     depth_min_alpha: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    if !(0.0..=1.0).contains(&depth_min_alpha) {
+        return Err(PyValueError::new_err(format!(
+            "depth_min_alpha: must be in [0, 1], got {depth_min_alpha}"
+        )));
+    }
+    if !(huber_delta.is_finite() && huber_delta > 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "huber_delta: must be a positive finite number, got {huber_delta}"
+        )));
+    }
+    let (l1, l2, l3, l4) = lambdas;
+    if [l1, l2, l3, l4]
+        .iter()
+        .any(|l| !(l.is_finite() && *l >= 0.0))
+    {
+        return Err(PyValueError::new_err(format!(
+            "lambdas: must be finite and non-negative, got {lambdas:?}"
+        )));
+    }
     let g = gaussians_from_dict(gaussians)?;
     let cam = camera_from_dict(camera)?;
     let (w, h) = (cam.width() as usize, cam.height() as usize);
@@ -168,6 +187,15 @@ fn mapping_loss<'py>(
         ));
     }
     let mask = optional_array_arg::<bool, Ix2>(instance_mask, "instance_mask", "(H, W)")?;
+    if let Some(m) = &mask {
+        if m.shape() != [h, w] {
+            return Err(shape_error(
+                "instance_mask",
+                &format!("({h}, {w})"),
+                m.shape(),
+            ));
+        }
+    }
     let rgb_flat: Vec<f32> = rgb.as_array().iter().copied().collect();
     let targets = FrameTargets {
         width: w,
@@ -200,6 +228,11 @@ fn mapping_loss<'py>(
         (Some(gray), Some(d), Some(pose)) => {
             let gray = array_arg::<u8, Ix2>(gray, "edge_gray", &format!("({h}, {w})"))?;
             let d = array_arg::<f32, Ix2>(d, "edge_depth", &format!("({h}, {w})"))?;
+            for (name, shape) in [("edge_gray", gray.shape()), ("edge_depth", d.shape())] {
+                if shape != [h, w] {
+                    return Err(shape_error(name, &format!("({h}, {w})"), shape));
+                }
+            }
             let gray: Vec<u8> = gray.as_array().iter().copied().collect();
             let d: Vec<f32> = d.as_array().iter().copied().collect();
             let samples = EdgeSamples::from_images(&cam.intrinsics, &gray, &d, canny.0, canny.1)
@@ -221,7 +254,6 @@ fn mapping_loss<'py>(
             ))
         }
     };
-    let (l1, l2, l3, l4) = lambdas;
     let out = py
         .detach(|| -> dags_core::CoreResult<_> {
             let mut r = CpuRasterizer::new();

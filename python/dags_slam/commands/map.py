@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
             mapping.set(key, value)
     settings.mapping = mapping
     seq = open_sequence(args.dataset)
-    poses = known_poses(seq, args.poses)
+    poses = known_poses(seq, args.poses, limit=args.frames)
     segmenter = segmenter_from_args(args, sequence_dir=args.dataset, frames=seq)
     prior = prior_from_segmenter(segmenter, settings) if segmenter is not None else None
 
@@ -130,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
         "prior": ("seg-model" if args.seg_model else "masks" if args.masks else
                   "gt-masks" if args.gt_masks else "none"),
         "prior_corruption": args.prior_corruption,
+        "mapping_errors": len(result.mapping_errors),
     }
     if not args.no_eval:
         start = time.perf_counter()
@@ -144,4 +145,11 @@ def run(args: argparse.Namespace) -> int:
           f"{result.wall_s:.1f} s, {metrics['ms_per_iteration']:.1f} ms/iteration; "
           f"{written} static Gaussians of {metrics['gaussians']}; {shown}; wrote "
           f"{out / 'map.ply'} and {out / 'metrics.json'}", file=sys.stderr)
+    if result.mapping_errors:
+        for index, message in result.mapping_errors:
+            print(f"dags-slam map: error: mapping keyframe at frame {index}: {message}",
+                  file=sys.stderr)
+        print(f"dags-slam map: {len(result.mapping_errors)} keyframe(s) failed to map; the "
+              f"map and metrics were written from the rest", file=sys.stderr)
+        return 1
     return 0

@@ -267,6 +267,20 @@ impl GaussianMap {
         (&self.params, &mut self.densify)
     }
 
+    /// Zeroes Gaussian `i`'s Adam moments (a new Gaussian in an old slot starts fresh).
+    pub fn reset_moments(&mut self, i: usize) {
+        for m in self.moments.groups_mut() {
+            let w = m.width;
+            if let (Some(first), Some(second)) = (
+                m.first.get_mut(i * w..(i + 1) * w),
+                m.second.get_mut(i * w..(i + 1) * w),
+            ) {
+                first.fill(0.0);
+                second.fill(0.0);
+            }
+        }
+    }
+
     /// The parameters and their Adam moments at once (the optimiser's step).
     pub fn params_and_moments_mut(&mut self) -> (&mut Gaussians, &mut OptimiserMoments) {
         (&mut self.params, &mut self.moments)
@@ -392,11 +406,7 @@ impl GaussianMap {
             mp.alpha[i] = 0.0;
             mp.dynamic[i] = false;
             mp.visible_prev[i] = false;
-            for m in self.moments.groups_mut() {
-                let w = m.width;
-                m.first[i * w..(i + 1) * w].fill(0.0);
-                m.second[i * w..(i + 1) * w].fill(0.0);
-            }
+            self.reset_moments(i);
             self.densify.grad_accum[i] = 0.0;
             self.densify.views[i] = 0;
             self.densify.max_radius[i] = 0.0;

@@ -105,13 +105,15 @@ pub fn seed_from_depth(
                 // Only the static part of the map explains a pixel: alpha Σ wᵢ(1 − Mᵢ)
                 // = A · w(u). A pixel covered by dynamic Gaussians alone (a person who has
                 // left) is seeded again, with the keyframe's M.
-                let a = if static_alpha {
+                // The expected depth stays depth / A: dividing by A · w(u) would place a
+                // mapped wall behind itself and re-seed it on every keyframe.
+                let coverage = if static_alpha {
                     r.alpha[i] * r.static_weight.get(i).copied().unwrap_or(1.0)
                 } else {
                     r.alpha[i]
                 };
-                let explained =
-                    a >= cfg.min_alpha && z + gap >= r.depth[i] / a.max(f32::MIN_POSITIVE);
+                let expected_depth = r.depth[i] / r.alpha[i].max(f32::MIN_POSITIVE);
+                let explained = coverage >= cfg.min_alpha && z + gap >= expected_depth;
                 if explained {
                     continue;
                 }
@@ -285,6 +287,34 @@ mod tests {
             .len()
         };
         assert_eq!((with(true), with(false)), (15, 0));
+        // A mostly static map (w(u) = 0.95) whose depth matches the sensor explains the frame
+        // under `static_alpha` too: nothing is seeded again.
+        let mostly_static = RenderOutput {
+            static_weight: vec![0.95; 256],
+            depth: vec![2.0; 256],
+            ..r.clone()
+        };
+        let tight = SeedingConfig {
+            depth_error_median_factor: 0.0,
+            max_depth_gap_m: 0.1,
+            ..cfg.clone()
+        };
+        let again = seed_from_depth(
+            &tight,
+            &k,
+            &Pose::identity(),
+            3,
+            &rgb,
+            &depth,
+            Some(&mostly_static),
+            |_| 0.0,
+            |_| false,
+            true,
+        )
+        .unwrap()
+        .0
+        .len();
+        assert_eq!(again, 0);
         assert_eq!(seeded(0.0), 15);
         assert_eq!(seeded(2.0), 1);
     }

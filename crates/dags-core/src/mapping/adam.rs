@@ -20,7 +20,7 @@ pub struct AdamHyper {
     pub epsilon: f64,
 }
 
-/// The bias-corrected step size factor √(1 − β2ᵗ) / (1 − β1ᵗ), `t` ≥ 1.
+/// The bias corrections (1 − β1ᵗ, 1 − β2ᵗ) of the first and second moments, `t` ≥ 1.
 fn corrections(h: &AdamHyper, t: u64) -> (f64, f64) {
     let t = t.max(1) as i32;
     (1.0 - h.beta1.powi(t), 1.0 - h.beta2.powi(t))

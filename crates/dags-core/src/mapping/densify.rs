@@ -221,6 +221,7 @@ pub fn densify_and_prune(
                     origin.push(origins[i]);
                 }
             }
+            map.gaussians.reset_moments(i);
             report.split += 1;
         }
     }
@@ -357,6 +358,7 @@ mod tests {
             st.grad_accum[i] = 1.0;
             st.views[i] = 1;
         }
+        map.gaussians.moments_mut().means.first.fill(0.5);
         let r = densify_and_prune(
             &mut map,
             &DensifyConfig::default(),
@@ -365,6 +367,17 @@ mod tests {
             &mut 7,
         )
         .unwrap();
+        let first = &map.gaussians.moments().means.first;
+        assert_eq!(
+            first[0..3],
+            [0.0; 3],
+            "the split parent's slot starts fresh"
+        );
+        assert_eq!(
+            first[6..9],
+            [0.5; 3],
+            "the untouched Gaussian keeps its moments"
+        );
         assert_eq!(
             (r.split, r.cloned),
             (1, 0),

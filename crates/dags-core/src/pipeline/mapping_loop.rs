@@ -396,14 +396,31 @@ impl MappingLoop {
         // 4. Pose write-back.
         let mut max_update = 0.0f64;
         if self.config.refine_poses {
-            for (&id, pose) in &poses {
+            // All or nothing, in window order: a non-finite pose leaves the store untouched.
+            let refined: Vec<(usize, Pose)> = window
+                .iter()
+                .filter_map(|id| poses.get(id).map(|p| (*id, *p)))
+                .collect();
+            if let Some((id, _)) = refined
+                .iter()
+                .find(|(_, p)| p.to_homogeneous().iter().any(|v| !v.is_finite()))
+            {
+                return Err(CoreError::NonFinite {
+                    what: format!("refined pose of keyframe {id}"),
+                    index: 0,
+                });
+            }
+            for (id, pose) in refined {
                 if let Some(k) = map.keyframes.get(id) {
                     let moved = (k.centre_world() - pose.inverse().translation.vector).norm();
                     max_update = max_update.max(moved);
                 }
-                map.keyframes.set_pose(id, *pose)?;
+                map.keyframes.set_pose(id, pose)?;
             }
         }
+        // Pose moments of keyframes no longer mapped go with their targets.
+        let targets = &self.targets;
+        self.pose_adam.retain(|id, _| targets.contains_key(id));
 
         // 5. Densify / prune, reorder.
         self.keyframes_mapped += 1;

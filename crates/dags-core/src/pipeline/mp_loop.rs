@@ -22,7 +22,7 @@ use crate::map::views::{feature_links, project_views};
 use crate::map::{KeyframePacket, SlamMap};
 use crate::mp::association::FeatureGrid;
 use crate::mp::{self, GaussianViews, KeyframeInput, MpConfig, MpWorkspace, UpdateReport};
-use crate::raster::{Rasterizer, RenderCamera, RenderOptions};
+use crate::raster::{PixelContributors, Rasterizer, RenderCamera, RenderOptions};
 
 /// What one keyframe's loop step did.
 #[derive(Debug, Clone, PartialEq)]
@@ -198,9 +198,36 @@ impl MpLoop {
 
         // 5. Links of the keyframe's map points.
         let t = Instant::now();
-        let contributors = render
+        let rendered = render
             .as_ref()
             .map_or(&[][..], |r| r.contributors.as_slice());
+        // The render predates the insertion: a slot it recorded that the budget has since
+        // relocated holds a new Gaussian, which the keypoint never observed.
+        let relocated: std::collections::HashSet<u32> =
+            insertion.replaced.iter().copied().collect();
+        let filtered: Vec<PixelContributors>;
+        let contributors = if relocated.is_empty() {
+            rendered
+        } else {
+            filtered = rendered
+                .iter()
+                .map(|c| {
+                    let (ids, weights) = c
+                        .ids
+                        .iter()
+                        .zip(&c.weights)
+                        .filter(|(id, _)| !relocated.contains(id))
+                        .map(|(&id, &w)| (id, w))
+                        .unzip();
+                    PixelContributors {
+                        pixel: c.pixel,
+                        ids,
+                        weights,
+                    }
+                })
+                .collect();
+            &filtered
+        };
         let links = feature_links(&self.config, &views, w, h, &keypoints, contributors);
         let point_ids: Vec<Option<u64>> = map
             .keyframes

@@ -485,7 +485,7 @@ impl Tracker {
             self.last_pose = Some(known);
             self.lost = false;
             self.frames_since_keyframe += 1;
-            if self.needs_keyframe(&known, 0) {
+            if self.needs_keyframe(&known, None) {
                 let keyframe = KeyframeContext {
                     features: &features,
                     gray: &gray,
@@ -522,7 +522,7 @@ impl Tracker {
                 self.last_pose = Some(pose);
                 self.lost = false;
                 self.frames_since_keyframe += 1;
-                if self.needs_keyframe(&pose, matched.len()) {
+                if self.needs_keyframe(&pose, Some(matched.len())) {
                     // MP updates are counted in keyframes (SPEC): under the prior source a
                     // point takes the prior of its latest geometrically verified observation.
                     if let (true, Some((corrs, owners)), FeatureMpSource::Prior) =
@@ -785,13 +785,16 @@ impl Tracker {
         1.0 / (sigma * sigma)
     }
 
-    fn needs_keyframe(&self, pose: &Pose, n_tracked: usize) -> bool {
+    /// `n_tracked` is `None` for a known pose, which no matches back: only motion and the
+    /// frame count decide then.
+    fn needs_keyframe(&self, pose: &Pose, n_tracked: Option<usize>) -> bool {
         let kc = &self.config.keyframe;
         let rel = pose * self.last_keyframe_pose.inverse();
         let moved = rel.inverse().translation.vector.norm() > kc.max_translation_m;
         let turned = rel.rotation.angle().to_degrees() > kc.max_rotation_deg;
         // Covisibility: the frame shares too few points with the last keyframe's.
-        let thin = (n_tracked as f64) < kc.min_tracked_ratio * self.last_keyframe_points as f64;
+        let thin = n_tracked
+            .is_some_and(|n| (n as f64) < kc.min_tracked_ratio * self.last_keyframe_points as f64);
         moved || turned || thin || self.frames_since_keyframe >= kc.max_frames
     }
 
