@@ -150,6 +150,7 @@ def mapping_loss(
     edge_depth: npt.NDArray[np.float32] | None = None,
     camera_j_from_i: npt.NDArray[np.float64] | None = None,
     edge_reference: str = "transferred",
+    edge_normalisation: str = "pixels",
     lambdas: tuple[float, float, float, float] = (0.9, 0.1, 500.0, 300.0),
     huber_delta: float = 0.02,
     canny: tuple[float, float] = (50.0, 150.0),
@@ -269,6 +270,10 @@ class Tracker:
         ``dags_slam.io.write_ply`` take."""
     def write_ply(self, path: str | os.PathLike[str], static_only: bool = True) -> int:
         """Write the (static) map as an INRIA 3DGS PLY + motion_prob; returns the count."""
+    def refine_map(self, iterations: int | None = None) -> dict[str, Any]:
+        """Closing refinement: ``iterations`` steps (default the mapping config's
+        ``final_iterations``) cycling through every keyframe still holding images, Gaussians
+        only; returns a mapping report. RuntimeError without a mapping back-end."""
     @property
     def map_config(self) -> MapConfig: ...
     def track(

@@ -101,7 +101,8 @@ def numpy_edge(out_j, gray_i, depth_i, j_from_i, reference="transferred", delta=
         residuals.append(w_j * (d_j - ref))
     r = np.abs(np.asarray(residuals))
     huber = np.where(r <= delta, 0.5 * r**2, delta * (r - 0.5 * delta))
-    return float(huber.mean()), len(residuals), int(edges[depth_i > 0].sum())
+    per_pixel = float(huber.sum()) / (out_j["depth"].size)
+    return float(huber.mean()), per_pixel, len(residuals), int(edges[depth_i > 0].sum())
 
 
 @pytest.mark.parametrize("weighting", ["mp", "none", "hard_mask"])
@@ -160,12 +161,14 @@ def test_edge_term_matches_numpy(reference):
     rgb, depth = targets()
     cam_j = camera(world_from_j)
     out_j = raster.render(g, cam_j, backend="cpu")
-    got = _core.mapping_loss(g, cam_j, rgb, depth, edge_gray=gray, edge_depth=depth_i,
-                             camera_j_from_i=j_from_i, edge_reference=reference)
-    value, count, points = numpy_edge(out_j, gray, depth_i, j_from_i, reference)
-    assert got["edge_points"] == points > 20
-    assert got["edge_samples"] == count > 10
-    assert got["edge"] == pytest.approx(value, rel=1e-4)
+    mean, per_pixel, count, points = numpy_edge(out_j, gray, depth_i, j_from_i, reference)
+    for normalisation, value in (("samples", mean), ("pixels", per_pixel)):
+        got = _core.mapping_loss(g, cam_j, rgb, depth, edge_gray=gray, edge_depth=depth_i,
+                                 camera_j_from_i=j_from_i, edge_reference=reference,
+                                 edge_normalisation=normalisation)
+        assert got["edge_points"] == points > 20
+        assert got["edge_samples"] == count > 10
+        assert got["edge"] == pytest.approx(value, rel=1e-4)
 
 
 def test_bad_loss_inputs_are_errors_naming_the_field():

@@ -5,7 +5,7 @@
 use dags_core::mapping::losses::{
     edge_loss, motion_regulariser, photometric_and_depth, pixel_weights, EdgeSamples, FrameTargets,
 };
-use dags_core::mapping::{EdgeDepthReference, MappingConfig, StaticWeighting};
+use dags_core::mapping::{EdgeDepthReference, EdgeNormalisation, MappingConfig, StaticWeighting};
 use dags_core::pipeline::MappingReport;
 use dags_core::raster::{CpuRasterizer, OutputGrads, RenderOptions};
 use numpy::ndarray::{Ix2, Ix3};
@@ -120,12 +120,13 @@ fn parse_enum<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> PyResul
 /// `gaussians` at `camera` (CPU, default options) against `target_rgb` (H, W, 3) float32 in
 /// [0, 1] and `target_depth` (H, W) float32 metres (0 = missing). L_MP needs
 /// `previous_means` (N, 3); L_edge needs keyframe i's `edge_gray` (H, W) uint8,
-/// `edge_depth` (H, W) float32 and `camera_j_from_i` (4, 4). Returns the terms, `total`
+/// `edge_depth` (H, W) float32 and `camera_j_from_i` (4, 4); `edge_normalisation` is
+/// `pixels` (the back-end's default) or `samples`. Returns the terms, `total`
 /// (with `lambdas` = λ1..λ4) and the sample counts.
 #[pyfunction]
 #[pyo3(signature = (gaussians, camera, target_rgb, target_depth, weighting = "mp",
     instance_mask = None, previous_means = None, edge_gray = None, edge_depth = None,
-    camera_j_from_i = None, edge_reference = "transferred", lambdas = (0.9, 0.1, 500.0, 300.0),
+    camera_j_from_i = None, edge_reference = "transferred", edge_normalisation = "pixels", lambdas = (0.9, 0.1, 500.0, 300.0),
     huber_delta = 0.02, canny = (50.0, 150.0), depth_min_alpha = 0.5))]
 #[allow(clippy::too_many_arguments)]
 fn mapping_loss<'py>(
@@ -141,6 +142,7 @@ fn mapping_loss<'py>(
     edge_depth: Option<&Bound<'py, PyAny>>,
     camera_j_from_i: Option<&Bound<'py, PyAny>>,
     edge_reference: &str,
+    edge_normalisation: &str,
     lambdas: (f64, f64, f64, f64),
     huber_delta: f64,
     canny: (f64, f64),
@@ -170,6 +172,7 @@ fn mapping_loss<'py>(
     let (w, h) = (cam.width() as usize, cam.height() as usize);
     let weighting: StaticWeighting = parse_enum("weighting", weighting)?;
     let reference: EdgeDepthReference = parse_enum("edge_reference", edge_reference)?;
+    let normalisation: EdgeNormalisation = parse_enum("edge_normalisation", edge_normalisation)?;
     let rgb = array_arg::<f32, Ix3>(target_rgb, "target_rgb", &format!("({h}, {w}, 3)"))?;
     if rgb.shape() != [h, w, 3] {
         return Err(shape_error(
@@ -284,6 +287,7 @@ fn mapping_loss<'py>(
                     samples,
                     &wts,
                     reference,
+                    normalisation,
                     huber_delta,
                     depth_min_alpha,
                     l4,

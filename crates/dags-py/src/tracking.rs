@@ -503,6 +503,31 @@ impl PyTracker {
         Ok(d)
     }
 
+    /// The closing refinement of the mapping back-end: `iterations` optimisation steps
+    /// (default the mapping config's `final_iterations`) cycling through every keyframe that
+    /// still holds images, Gaussians only, no densification. Returns its report (the keys of a
+    /// keyframe's `mapping` report); an error if the tracker has no mapping back-end.
+    #[pyo3(signature = (iterations = None))]
+    fn refine_map<'py>(
+        &mut self,
+        py: Python<'py>,
+        iterations: Option<usize>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let camera = *self.inner.camera();
+        let map = &mut self.map;
+        let Some(mapping) = self.mapping.as_mut() else {
+            return Err(pyo3::exceptions::PyRuntimeError::new_err(
+                "refine_map: this tracker has no mapping back-end (pass mapping_config)",
+            ));
+        };
+        let mapping = unlocked(mapping);
+        let iterations = iterations.unwrap_or(mapping.config().final_iterations);
+        let report = py
+            .detach(|| mapping.refine(map, &camera, iterations))
+            .map_err(to_py)?;
+        crate::mapping::report_dict(py, &report)
+    }
+
     /// The map's Gaussians in the layout `dags_slam.raster.render` and
     /// `dags_slam.io.write_ply` take; the static map only unless `static_only` is False.
     #[pyo3(signature = (static_only = true))]

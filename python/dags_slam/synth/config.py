@@ -63,6 +63,11 @@ class SynthConfig:
     motion_blur: bool = False
     exposure_time_s: float = 0.02
     blur_taps: int = 5
+    # Colour samples per pixel along each axis (box filter over the pixel's area, as a sensor
+    # integrates): 1 = one ray through the pixel centre. Depth, masks and geometry always come
+    # from the centre ray. Textures are point-sampled, so at 1 a texel smaller than the pixel
+    # footprint aliases differently in every view (docs/synth.md).
+    pixel_samples: int = 1
     # Ground truth.
     dynamic_speed: float = 0.01
     velocity_dt: float = 0.005
@@ -99,7 +104,7 @@ class SynthConfig:
 # Options that must be strictly positive; `*_prob` options are probabilities; every other
 # number must be finite and non-negative.
 _POSITIVE = {"fx", "fy", "depth_scale", "fps", "depth_max", "subpixel", "baseline_m",
-             "exposure_period_s", "blur_taps", "cloud_spacing", "cloud_views", "velocity_dt"}
+             "exposure_period_s", "blur_taps", "pixel_samples", "cloud_spacing", "cloud_views", "velocity_dt"}
 
 
 def _check_range(key: str, value: Any) -> None:

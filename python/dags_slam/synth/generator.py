@@ -369,7 +369,23 @@ class SynthSequence:
         return len(self.timestamps)
 
     def render(self, i: int, with_actors: bool = True) -> FrameRender:
-        return self.scene.render(self.poses[i], float(self.times[i]), with_actors)
+        pose, t = self.poses[i], float(self.times[i])
+        fr = self.scene.render(pose, t, with_actors)
+        n = self.cfg.pixel_samples
+        if n <= 1:
+            return fr
+        # Box filter over the pixel: an n x n grid of sub-pixel rays, each through a camera whose
+        # principal point is shifted so that pixel u casts the ray of u + offset.
+        rgb = np.zeros_like(fr.rgb)
+        static_rgb = np.zeros_like(fr.static_rgb)
+        cam = self.camera
+        for oy in (np.arange(n) + 0.5) / n - 0.5:
+            for ox in (np.arange(n) + 0.5) / n - 0.5:
+                shifted = dataclasses.replace(cam, cx=cam.cx - ox, cy=cam.cy - oy)
+                sub = self.scene.render(pose, t, with_actors, camera=shifted)
+                rgb += sub.rgb
+                static_rgb += sub.static_rgb
+        return dataclasses.replace(fr, rgb=rgb / n**2, static_rgb=static_rgb / n**2)
 
     def sensor(self, i: int, fr: Optional[FrameRender] = None) -> SensorFrame:
         cfg, seed = self.cfg, self.seed

@@ -477,8 +477,8 @@ class SyntheticScene:
         return np.clip(rgb, 0.0, 1.0), cos
 
     def render(self, world_from_camera: np.ndarray, t: float,
-               with_actors: bool = True) -> FrameRender:
-        cam = self.camera
+               with_actors: bool = True, camera: Optional[Camera] = None) -> FrameRender:
+        cam = self.camera if camera is None else camera
         shape = (cam.height, cam.width)
         n_static = len(self.static)
         dirs_soa = world_dirs(cam, world_from_camera)

@@ -37,6 +37,19 @@ pub enum EdgeDepthReference {
     SensorI,
 }
 
+/// What L_edge's sum of Huber terms is divided by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EdgeNormalisation {
+    /// The pixel count of the rendered view, as L_pho and L_depth (pixels off the edges add
+    /// 0): the default. Per edge pixel this weighs λ4 / λ1 ≈ 330 times L_pho's pull, not the
+    /// ≈ 10⁵ times a mean over the few thousand edge samples gives at 640×480, which cost
+    /// 2.5 dB of held-out PSNR on `static` (docs/mapping.md).
+    Pixels,
+    /// The number of edge samples (SPEC's "mean over edge pixels", read literally).
+    Samples,
+}
+
 /// How λ3 follows the keyframe's reliability 1 − R_t.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -62,6 +75,7 @@ pub struct LossConfig {
     /// Huber δ of L_edge (m).
     pub edge_huber_m: f64,
     pub edge_depth: EdgeDepthReference,
+    pub edge_normalisation: EdgeNormalisation,
     /// Canny hysteresis thresholds (cv2 semantics, 3×3 Sobel) on the keyframe's grey image.
     pub canny_low: f64,
     pub canny_high: f64,
@@ -79,6 +93,7 @@ impl Default for LossConfig {
             depth_min_alpha: 0.5,
             edge_huber_m: 0.02,
             edge_depth: EdgeDepthReference::Transferred,
+            edge_normalisation: EdgeNormalisation::Pixels,
             canny_low: 50.0,
             canny_high: 150.0,
         }
@@ -192,6 +207,9 @@ impl Default for DensifyConfig {
 pub struct MappingConfig {
     /// Optimisation iterations (one rendered view each) per keyframe.
     pub iterations: usize,
+    /// Iterations of the closing refinement over every keyframe still holding images, run
+    /// once at the end of a sequence (`MappingLoop::refine`; MonoGS's final refinement).
+    pub final_iterations: usize,
     /// Mapping resolution: the image divided by this integer factor.
     pub downscale: usize,
     /// Refine the window's keyframe poses jointly (the first keyframe stays fixed).
@@ -212,6 +230,7 @@ impl Default for MappingConfig {
     fn default() -> Self {
         Self {
             iterations: 40,
+            final_iterations: 0,
             downscale: 1,
             refine_poses: true,
             reorder_every_keyframes: 10,

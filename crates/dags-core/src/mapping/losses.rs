@@ -8,19 +8,22 @@
 //!   D = D_acc / A.
 //! - L_MP = mean over Gaussians of (1 − M_k)‖μ_k − μ_k^{prev}‖² (μ^{prev}: the means before
 //!   this keyframe's mapping step; a world-frame map propagates the previous mean unchanged).
-//! - L_edge = mean over the edge pixels u of keyframe i that warp validly into keyframe j of
+//! - L_edge = sum over the edge pixels u of keyframe i that warp validly into keyframe j of
 //!   Huber_δ(w_j(u')·(D_j(u') − D_ref)), D_j the rendered expected depth of j (bilinear in
 //!   D_acc / A over the four pixels around u', each with A > `depth_min_alpha`), w_j the
 //!   static weight of j (bilinear), D_ref the z of the edge point moved into camera j
 //!   (`transferred`) or D_i(u) (`sensor_i`, SPEC read literally). Huber_δ(r) = r²/2 for
-//!   |r| ≤ δ, else δ(|r| − δ/2). The warp's dependence on the poses is not differentiated.
+//!   |r| ≤ δ, else δ(|r| − δ/2), divided by the view's pixel count (`pixels`, the default,
+//!   like L_pho and L_depth) or by the number of samples (`samples`, SPEC's "mean over edge
+//!   pixels": see [`EdgeNormalisation`]). The warp's dependence on the poses is not
+//!   differentiated.
 //!
 //! w(u) carries no gradient (SPEC, Rasteriser): it is read from the render's `static_weight`
 //! (or is 1, or the hard mask: [`StaticWeighting`]). Every L1 term uses sign(0) = 0.
 
 use nalgebra::Vector3;
 
-use super::config::{EdgeDepthReference, StaticWeighting};
+use super::config::{EdgeDepthReference, EdgeNormalisation, StaticWeighting};
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::Pose;
@@ -137,6 +140,34 @@ pub struct LossTerms {
     /// Pixels counted by L_depth and edge samples counted by L_edge.
     pub depth_pixels: usize,
     pub edge_samples: usize,
+}
+
+impl LossTerms {
+    /// Adds `other` term by term (a running sum over iterations).
+    pub fn add(&mut self, other: &LossTerms) {
+        self.pho += other.pho;
+        self.depth += other.depth;
+        self.mp += other.mp;
+        self.edge += other.edge;
+        self.total += other.total;
+        self.depth_pixels += other.depth_pixels;
+        self.edge_samples += other.edge_samples;
+    }
+
+    /// Divides a sum over `n` iterations by `n` (nothing for `n = 0`).
+    pub fn average(&mut self, n: usize) {
+        if n == 0 {
+            return;
+        }
+        let k = n as f64;
+        self.pho /= k;
+        self.depth /= k;
+        self.mp /= k;
+        self.edge /= k;
+        self.total /= k;
+        self.depth_pixels /= n;
+        self.edge_samples /= n;
+    }
 }
 
 /// The per-pixel weight w(u) under `weighting`.
@@ -283,6 +314,7 @@ pub fn edge_loss<T: Real>(
     edges: &EdgeSamples,
     w_j: &[f64],
     reference: EdgeDepthReference,
+    normalisation: EdgeNormalisation,
     delta: f64,
     depth_min_alpha: f64,
     lambda: f64,
@@ -356,7 +388,10 @@ pub fn edge_loss<T: Real>(
     if samples.is_empty() {
         return Ok((0.0, 0));
     }
-    let inv = 1.0 / samples.len() as f64;
+    let inv = match normalisation {
+        EdgeNormalisation::Pixels => 1.0 / n as f64,
+        EdgeNormalisation::Samples => 1.0 / samples.len() as f64,
+    };
     let mut value = 0.0;
     for s in &samples {
         let (v, dv) = huber(s.residual, delta);
@@ -474,6 +509,7 @@ mod tests {
             &edges,
             &w_fixed,
             EdgeDepthReference::Transferred,
+            EdgeNormalisation::Samples,
             0.02,
             0.5,
             lambdas[2],

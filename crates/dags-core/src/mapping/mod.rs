@@ -9,6 +9,6 @@ pub mod densify;
 pub mod losses;
 
 pub use config::{
-    DensifyConfig, EdgeDepthReference, LearningRates, LossConfig, MappingConfig, MpReliabilityRule,
-    StaticWeighting, WindowConfig,
+    DensifyConfig, EdgeDepthReference, EdgeNormalisation, LearningRates, LossConfig, MappingConfig,
+    MpReliabilityRule, StaticWeighting, WindowConfig,
 };

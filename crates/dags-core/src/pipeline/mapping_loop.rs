@@ -373,25 +373,10 @@ impl MappingLoop {
                 scene_scale,
                 first_keyframe == Some(view),
             )?;
-            sum.pho += terms.pho;
-            sum.depth += terms.depth;
-            sum.mp += terms.mp;
-            sum.edge += terms.edge;
-            sum.total += terms.total;
-            sum.depth_pixels += terms.depth_pixels;
-            sum.edge_samples += terms.edge_samples;
+            sum.add(&terms);
         }
         let iter_ms = t_iter.elapsed().as_secs_f64() * 1e3;
-        if iterations > 0 {
-            let k = iterations as f64;
-            sum.pho /= k;
-            sum.depth /= k;
-            sum.mp /= k;
-            sum.edge /= k;
-            sum.total /= k;
-            sum.depth_pixels /= iterations;
-            sum.edge_samples /= iterations;
-        }
+        sum.average(iterations);
 
         // 4. Pose write-back.
         let mut max_update = 0.0f64;
@@ -466,6 +451,68 @@ impl MappingLoop {
         })
     }
 
+    /// The closing refinement (SPEC, Mapping; MonoGS's final colour refinement):
+    /// `iterations` steps cycling in id order through every keyframe still holding images,
+    /// Gaussians only (poses stay as the store has them), λ3 as configured against the means
+    /// at the start, no densification. Returns what it did as a [`MappingReport`] whose
+    /// `keyframe` is the newest refined one.
+    pub fn refine(
+        &mut self,
+        map: &mut SlamMap,
+        camera: &PinholeCamera,
+        iterations: usize,
+    ) -> CoreResult<MappingReport> {
+        let start = Instant::now();
+        let mapping_camera = downscaled_camera(camera, self.config.downscale)?;
+        self.targets
+            .retain(|id, _| map.keyframes.get(*id).is_some_and(|k| k.images.is_some()));
+        let mut views: Vec<usize> = self.targets.keys().copied().collect();
+        views.sort_unstable();
+        let iterations = if map.gaussians.is_empty() || views.is_empty() {
+            0
+        } else {
+            iterations
+        };
+        let mut poses: HashMap<usize, Pose> = views
+            .iter()
+            .filter_map(|&id| map.keyframes.get(id).map(|k| (id, k.camera_from_world)))
+            .collect();
+        let previous_means = map.gaussians.params().means.clone();
+        let scene_scale = self.scene_scale.unwrap_or(1.0);
+        let lambda_mp = self.config.loss.mp;
+        let mut sum = LossTerms::default();
+        for it in 0..iterations {
+            let terms = self.step(
+                map,
+                &mapping_camera,
+                views[it % views.len()],
+                &mut poses,
+                &previous_means,
+                lambda_mp,
+                scene_scale,
+                true,
+            )?;
+            sum.add(&terms);
+        }
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        sum.average(iterations);
+        Ok(MappingReport {
+            keyframe: views.last().copied().unwrap_or(0),
+            iterations,
+            window: views.into_iter().rev().collect(),
+            loss: sum,
+            densify: None,
+            gaussians: map.gaussians.len(),
+            max_pose_update_m: 0.0,
+            ms,
+            ms_per_iteration: if iterations > 0 {
+                ms / iterations as f64
+            } else {
+                0.0
+            },
+        })
+    }
+
     /// One optimisation step on `view` (module header, step 3).
     #[allow(clippy::too_many_arguments)]
     fn step(
@@ -530,6 +577,7 @@ impl MappingLoop {
                         &targets[&i].edges,
                         &w,
                         loss_cfg.edge_depth,
+                        loss_cfg.edge_normalisation,
                         loss_cfg.edge_huber_m,
                         loss_cfg.depth_min_alpha,
                         loss_cfg.edge,
@@ -556,7 +604,10 @@ impl MappingLoop {
             + loss_cfg.edge * terms.edge;
         accumulate_view(map, camera, &pose, &render, &grads)?;
 
-        // Sparse Adam over the Gaussians that took part (or moved since the keyframe began).
+        // Sparse Adam over the Gaussians this view rendered. A Gaussian out of view keeps its
+        // parameters and moments: stepping it on L_MP's gradient alone would let its stale
+        // first moments drive every group (colour, opacity, scale) with no image behind them,
+        // and Adam's normalisation makes even L_MP's 1/N-sized gradient a full-size step.
         self.steps += 1;
         let t = self.steps;
         let lr = &cfg.lr;
@@ -566,9 +617,7 @@ impl MappingLoop {
             epsilon: lr.epsilon,
         };
         let n = map.gaussians.len();
-        let active: Vec<bool> = (0..n)
-            .map(|i| render.gaussian_weight[i] > 0.0 || grads.means[i].iter().any(|&g| g != 0.0))
-            .collect();
+        let active: Vec<bool> = (0..n).map(|i| render.gaussian_weight[i] > 0.0).collect();
         let c = map.gaussians.sh_coeffs();
         let mut sh_lr = vec![lr.sh_dc / lr.sh_rest_divisor; 3 * c];
         sh_lr[..3].fill(lr.sh_dc);
