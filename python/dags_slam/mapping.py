@@ -5,8 +5,9 @@
 * :func:`known_poses` associates a TUM trajectory with a sequence's frames by timestamp (TUM
   protocol, at most 0.02 s) and gives each frame's ``camera_from_world``;
 * :func:`map_sequence` runs the Rust front-end, the MP engine and the mapping back-end over a
-  sequence with the poses held fixed (so M comes from the MP engine, not from the masks) and
-  keeps which frames became keyframes;
+  sequence with the poses held fixed (so M comes from the MP engine, not from the masks), keeps
+  which frames became keyframes and closes with the refinement over the keyframes that still
+  hold images (``final_iterations``);
 * :func:`evaluate_map` scores the final static map on frames held out from optimisation
   (every ``hold_out_every``-th non-keyframe frame): PSNR / SSIM against the input frame, depth L1
   against the noise-free depth (``depth_clean/``) and the sensor depth, against the actor-free
@@ -81,17 +82,24 @@ class MapRun:
     tracked_frames: List[int] = field(default_factory=list)
     #: ``(frame, message)`` for every keyframe whose mapping failed.
     mapping_errors: List[tuple] = field(default_factory=list)
+    #: The closing refinement's report (``final_iterations`` > 0), else None.
+    refinement: Optional[dict] = None
     frames: int = 0
     wall_s: float = 0.0
 
     @property
     def mapping_ms(self) -> float:
-        return float(sum(r["ms"] for r in self.reports))
+        """Mapping time of every keyframe plus the closing refinement (ms)."""
+        return float(sum(r["ms"] for r in self._all_reports()))
 
     def ms_per_iteration(self) -> float:
-        its = sum(r["iterations"] for r in self.reports)
-        spent = sum(r["ms_per_iteration"] * r["iterations"] for r in self.reports)
+        reports = self._all_reports()
+        its = sum(r["iterations"] for r in reports)
+        spent = sum(r["ms_per_iteration"] * r["iterations"] for r in reports)
         return spent / its if its else 0.0
+
+    def _all_reports(self) -> List[dict]:
+        return self.reports + ([self.refinement] if self.refinement else [])
 
 
 def map_sequence(
@@ -131,6 +139,9 @@ def map_sequence(
                    poses=lambda frame, index: poses[index])
     mapped.tracker = run.tracker
     mapped.frames = len(run.frames)
+    final = int(settings.mapping.get("final_iterations"))
+    if final > 0 and mapped.keyframe_frames and run.tracker is not None:
+        mapped.refinement = run.tracker.refine_map(final)
     mapped.wall_s = time.perf_counter() - start
     return mapped
 

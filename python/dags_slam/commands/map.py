@@ -35,6 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="map-model YAML (default configs/map.yaml: seeding, budget)")
     parser.add_argument("--iterations", type=nonneg_int, default=None,
                         help="optimisation iterations per keyframe (default: the config's)")
+    parser.add_argument("--final-iterations", type=nonneg_int, default=None,
+                        help="closing refinement iterations over the keyframes holding images "
+                             "(default: the config's)")
     parser.add_argument("--downscale", type=positive_int, default=None,
                         help="mapping resolution = image / N (default: the config's)")
     parser.add_argument("--weighting", choices=("mp", "none", "hard_mask"), default=None,
@@ -93,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     settings = load_config(map_path=args.map_config)
     mapping = load_mapping_config(args.config)
     for key, value in (("iterations", args.iterations), ("downscale", args.downscale),
+                       ("final_iterations", args.final_iterations),
                        ("loss.weighting", args.weighting)):
         if value is not None:
             mapping.set(key, value)
@@ -125,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         "mapping_s": result.mapping_ms / 1e3,
         "ms_per_iteration": result.ms_per_iteration(),
         "iterations_per_keyframe": int(mapping.get("iterations")),
+        "final_iterations": (result.refinement or {}).get("iterations", 0),
+        "final_refinement_s": (result.refinement or {}).get("ms", 0.0) / 1e3,
         "downscale": int(mapping.get("downscale")),
         "weighting": str(mapping.get("loss.weighting")),
         "prior": ("seg-model" if args.seg_model else "masks" if args.masks else

@@ -4,6 +4,9 @@
 # Optimisation steps per keyframe (one rendered view each, cycling through the window) and the
 # mapping resolution (image / downscale). README "Mapping" has the measured trade-off.
 iterations: 40
+# Closing refinement: iterations cycling through every keyframe that still holds images, once
+# at the end of a sequence (Gaussians only, no densification; MonoGS's final refinement).
+final_iterations: 0
 downscale: 1
 # Joint refinement of the window's keyframe poses (the first keyframe stays fixed), written
 # back to the keyframe store. `dags-slam map --poses` holds the given poses fixed.
@@ -29,6 +32,11 @@ loss:
   edge_huber_m: 0.02
   # transferred: the edge point's z moved into keyframe j; sensor_i: D_i(u) (SPEC literally).
   edge_depth: transferred
+  # pixels: L_edge's Huber sum divided by the view's pixel count, like L_pho and L_depth;
+  # samples: by the number of edge samples (SPEC's "mean over edge pixels" read literally),
+  # which makes an edge pixel pull ~1e5 times harder than L_pho's and cost 2.5 dB of held-out
+  # PSNR on `static` (docs/mapping.md).
+  edge_normalisation: pixels
   canny_low: 50.0
   canny_high: 150.0
 

@@ -104,7 +104,8 @@ class SynthConfig:
 # Options that must be strictly positive; `*_prob` options are probabilities; every other
 # number must be finite and non-negative.
 _POSITIVE = {"fx", "fy", "depth_scale", "fps", "depth_max", "subpixel", "baseline_m",
-             "exposure_period_s", "blur_taps", "pixel_samples", "cloud_spacing", "cloud_views", "velocity_dt"}
+             "exposure_period_s", "blur_taps", "pixel_samples", "cloud_spacing", "cloud_views",
+             "velocity_dt"}
 
 
 def _check_range(key: str, value: Any) -> None:

@@ -856,4 +856,44 @@ mod tests {
         let e1 = error(&map);
         assert!(e1 < 0.5 * e0, "pose misalignment {e0} → {e1} px");
     }
+
+    #[test]
+    fn closing_refinement_lowers_every_retained_view_loss_and_keeps_poses() {
+        let cam = camera();
+        let mut map = SlamMap::new(MapConfig::default()).unwrap();
+        let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
+        let mut mp_loop = MpLoop::new(MpConfig::default(), Box::new(CpuRasterizer::new())).unwrap();
+        let mut mapping = MappingLoop::with_rasterizer(
+            MappingConfig {
+                iterations: 4,
+                ..MappingConfig::default()
+            },
+            Box::new(CpuRasterizer::new()),
+        );
+        let ids = run(&mut map, &mut mapping, 0..12, &mut tracker, &mut mp_loop);
+        assert!(ids.len() >= 2, "keyframes {ids:?}");
+        let poses: Vec<Pose> = ids
+            .iter()
+            .map(|&id| map.keyframes.get(id).unwrap().camera_from_world)
+            .collect();
+        let before: Vec<f64> = ids
+            .iter()
+            .map(|&id| view_loss(&mut map, &cam, id))
+            .collect();
+        let count = map.gaussians.len();
+        let report = mapping.refine(&mut map, &cam, 20 * ids.len()).unwrap();
+        assert_eq!(report.iterations, 20 * ids.len());
+        assert_eq!(
+            report.window.len(),
+            ids.len(),
+            "every keyframe holding images"
+        );
+        assert_eq!(map.gaussians.len(), count, "no densification");
+        for (k, &id) in ids.iter().enumerate() {
+            let after = view_loss(&mut map, &cam, id);
+            assert!(after < before[k], "keyframe {id}: {} → {after}", before[k]);
+            assert_eq!(map.keyframes.get(id).unwrap().camera_from_world, poses[k]);
+        }
+        assert_eq!(mapping.refine(&mut map, &cam, 0).unwrap().iterations, 0);
+    }
 }
