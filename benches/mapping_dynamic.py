@@ -53,11 +53,12 @@ def main() -> int:
         m = json.loads((out / "metrics.json").read_text())
         rows.append((prior, weighting, m, time.perf_counter() - start))
         print(f"{prior} {weighting}: static PSNR {m['static_psnr']:.2f}", flush=True)
-    print("| prior | weighting | static PSNR dB | static SSIM | static depth L1 cm | PSNR vs input "
-          "| static / all Gaussians | wall s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| prior | weighting | static PSNR dB | behind the actors dB | static SSIM "
+          "| static depth L1 cm | PSNR vs input | static / all Gaussians | wall s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for prior, weighting, m, wall in rows:
-        print(f"| {prior} | {weighting} | {m['static_psnr']:.2f} | {m['static_ssim']:.3f} | "
+        print(f"| {prior} | {weighting} | {m['static_psnr']:.2f} | "
+              f"{m.get('occluded_static_psnr', float('nan')):.2f} | {m['static_ssim']:.3f} | "
               f"{m.get('static_depth_l1_cm', float('nan')):.2f} | {m['psnr']:.2f} | "
               f"{m['static_gaussians']} / {m['gaussians']} | {wall:.0f} |")
     return 0

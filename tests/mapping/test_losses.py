@@ -182,3 +182,11 @@ def test_bad_loss_inputs_are_errors_naming_the_field():
         _core.mapping_loss(g, camera(), rgb, depth, edge_gray=np.zeros((H, W), np.uint8))
     with pytest.raises(ValueError, match="previous_means"):
         _core.mapping_loss(g, camera(), rgb, depth, previous_means=np.zeros((3, 3), np.float32))
+    with pytest.raises(ValueError, match="depth_min_alpha"):
+        _core.mapping_loss(g, camera(), rgb, depth, depth_min_alpha=1.5)
+    with pytest.raises(ValueError, match="huber_delta"):
+        _core.mapping_loss(g, camera(), rgb, depth, huber_delta=float("nan"))
+    with pytest.raises(ValueError, match="lambdas"):
+        _core.mapping_loss(g, camera(), rgb, depth, lambdas=(0.9, -0.1, 500.0, 300.0))
+    with pytest.raises(ValueError, match="edge_normalisation"):
+        _core.mapping_loss(g, camera(), rgb, depth, edge_normalisation="mean")

@@ -56,6 +56,16 @@ def test_map_writes_the_static_map_metrics_and_renders(room, tmp_path):
     assert metrics["depth_l1_cm"] < 3.0
 
 
+def test_closing_refinement_improves_the_held_out_map(room, tmp_path):
+    assert run_map(room, tmp_path / "a", "--iterations", "4") == 0
+    assert run_map(room, tmp_path / "b", "--iterations", "4", "--final-iterations", "60") == 0
+    plain = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    refined = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert plain["final_iterations"] == 0 and refined["final_iterations"] == 60
+    assert refined["final_refinement_s"] > 0.0
+    assert refined["psnr"] > plain["psnr"] + 0.5, (refined["psnr"], plain["psnr"])
+
+
 def test_budget_bounds_the_gaussian_count(room, tmp_path):
     cfg = tmp_path / "map.yaml"
     cfg.write_text("max_gaussians: 1500\n")
