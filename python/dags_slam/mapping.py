@@ -136,7 +136,7 @@ def map_sequence(
     start = time.perf_counter()
     track_sequence(sequence, prior=prior, settings=settings, limit=limit, progress=record,
                    on_bad_frame=on_bad_frame, warn=warn, run=run,
-                   poses=lambda frame, index: poses[index])
+                   poses=lambda frame, index: poses[index], keep_stats=False)
     mapped.tracker = run.tracker
     mapped.frames = len(run.frames)
     final = int(settings.mapping.get("final_iterations"))
@@ -234,6 +234,7 @@ def evaluate_map(
             sheet = np.concatenate(panels, axis=1)
             cv2.imwrite(str(renders_dir / f"{index:06d}.png"), sheet[..., ::-1])
             written += 1
+        frame.release()
     metrics: Dict[str, object] = {k: float(np.mean(v)) for k, v in rows.items()}
     metrics["rendered"] = "static map (M <= tau), at each held-out frame's given pose"
     metrics["eval_frames"] = eval_frames

@@ -300,6 +300,7 @@ def track_sequence(
     warn: Optional[Callable[[str], None]] = None,
     run: Optional[TrackingRun] = None,
     poses: Optional[Callable[[object, int], Optional[np.ndarray]]] = None,
+    keep_stats: bool = True,
 ) -> TrackingRun:
     """Track the frames of ``sequence`` (``dags_slam.datasets.Sequence``); the world frame is
     the first tracked camera. ``prior(frame, index)`` gives the per-pixel MP prior or None.
@@ -311,7 +312,9 @@ def track_sequence(
     initialising one is tracked, :class:`NoFrameTrackedError`. ``run`` (filled in place, also
     when an exception or Ctrl-C ends the loop) lets the caller keep everything computed so far.
     ``poses(frame, index)`` gives a known ``camera_from_world`` (4, 4) per frame (mapping with
-    known poses: the front-end runs as usual but keeps that pose), or None.
+    known poses: the front-end runs as usual but keeps that pose), or None. ``keep_stats=False``
+    leaves ``run.stats`` empty (each result still reaches ``progress``): a long run then keeps
+    no per-frame keypoint arrays (~20 KB a frame).
     """
     if on_bad_frame not in ("stop", "skip"):
         raise ValueError(f"on_bad_frame must be 'stop' or 'skip', got {on_bad_frame!r}")
@@ -365,6 +368,7 @@ def track_sequence(
                 run.frames.append(FrameRecord(index, frame.timestamp, frame.rgb_path.name,
                                               "skipped", str(exc)))
                 warn(f"frame {index} skipped: {exc}")
+                frame.release()
                 continue
             if first_depth is None:
                 first_depth = depth
@@ -379,9 +383,13 @@ def track_sequence(
             pose = result["world_from_camera"] if status != "lost" else None
             run.frames.append(FrameRecord(index, frame.timestamp, frame.rgb_path.name, status,
                                           world_from_camera=pose))
-            run.stats.append(result)
+            if keep_stats:
+                run.stats.append(result)
             if progress is not None:
                 progress(index, result)
+            # The tracker copied what it keeps; the frame's cached images would otherwise stay
+            # with the sequence for the rest of the run.
+            frame.release()
     except KeyboardInterrupt:
         _mark_unreached(run, sequence, len(run.frames), count, "run interrupted")
         raise

@@ -56,6 +56,12 @@ def test_open_tum_sequence_associates_and_loads_lazily(make_sequence, tum_frame)
     assert np.isclose(depth[depth > 0].min(), 1.464)
     assert frame.rgb.shape == (480, 640, 3)
     assert frame.rgb is frame.rgb  # cached
+    rgb, depth = frame.rgb, frame.depth
+    frame.release()  # what a run does once a frame is done
+    assert "rgb" not in frame.__dict__ and "depth" not in frame.__dict__
+    assert seq[1] is frame  # the sequence holds no other copy
+    np.testing.assert_array_equal(frame.rgb, rgb)  # read again from the file
+    np.testing.assert_array_equal(frame.depth, depth)
 
 
 def test_groundtruth_nearest_pose_within_max_difference(make_sequence):

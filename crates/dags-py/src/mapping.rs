@@ -96,6 +96,7 @@ pub fn report_dict<'py>(py: Python<'py>, r: &MappingReport) -> PyResult<Bound<'p
     d.set_item("loss_edge", r.loss.edge)?;
     d.set_item("loss_total", r.loss.total)?;
     d.set_item("edge_samples", r.loss.edge_samples)?;
+    d.set_item("carved", r.carved)?;
     d.set_item("gaussians", r.gaussians)?;
     d.set_item("max_pose_update_m", r.max_pose_update_m)?;
     d.set_item("ms", r.ms)?;

@@ -74,3 +74,6 @@ densify:
   prune_opacity: 0.005
   prune_world_scale: 0.25
   prune_screen_px: 120.0
+  # At every keyframe remove the dynamic Gaussians (M > tau) whose pixel's sensor depth lies
+  # more than this behind them (m): a person's Gaussians left where they stood; 0 = off.
+  carve_dynamic_margin_m: 0.1

@@ -97,6 +97,13 @@ class Frame:
                              self.depth_line)
         return self._undistort(depth, "depth")
 
+    def release(self) -> None:
+        """Drops the cached ``rgb`` / ``depth`` (read again on the next access). A run over a
+        long sequence calls this once a frame is done, so memory does not grow with the frames
+        seen (0.5 MiB per 320x240 frame, 2.1 MiB per 640x480 frame)."""
+        self.__dict__.pop("rgb", None)
+        self.__dict__.pop("depth", None)
+
     def _optional(self, *parts: str) -> Optional[Path]:
         if self.root is None:
             return None

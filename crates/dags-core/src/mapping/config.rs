@@ -184,6 +184,9 @@ pub struct DensifyConfig {
     pub prune_world_scale: f64,
     /// ... or the 3σ screen radius exceeded this many pixels at mapping resolution.
     pub prune_screen_px: f64,
+    /// At every keyframe, remove the dynamic Gaussians (M > τ) its sensor depth sees through
+    /// by more than this (m); 0 switches the carving off (`densify::carve_dynamic`).
+    pub carve_dynamic_margin_m: f64,
 }
 
 impl Default for DensifyConfig {
@@ -197,6 +200,7 @@ impl Default for DensifyConfig {
             prune_opacity: 0.005,
             prune_world_scale: 0.25,
             prune_screen_px: 120.0,
+            carve_dynamic_margin_m: 0.1,
         }
     }
 }
@@ -345,6 +349,7 @@ impl MappingConfig {
         }
         positive("densify.prune_world_scale", d.prune_world_scale)?;
         positive("densify.prune_screen_px", d.prune_screen_px)?;
+        non_negative("densify.carve_dynamic_margin_m", d.carve_dynamic_margin_m)?;
         Ok(())
     }
 

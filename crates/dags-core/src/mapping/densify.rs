@@ -79,6 +79,56 @@ pub struct DensifyReport {
     pub relocated: usize,
 }
 
+/// Removes the dynamic Gaussians (`dynamic[i]`, M > τ) that keyframe `depth` sees through:
+/// the mean projects inside the image onto a pixel whose sensor depth lies more than
+/// `margin_m` behind it. A person's Gaussians left where they once stood are such free space:
+/// kept, they would cover the background in every render (w ≈ 0 there, so the background
+/// under them never trains) and fill the budget. Static Gaussians are left to the
+/// optimisation. Returns how many were removed.
+pub fn carve_dynamic(
+    map: &mut SlamMap,
+    camera: &PinholeCamera,
+    camera_from_world: &Pose,
+    depth: &[f32],
+    dynamic: &[bool],
+    margin_m: f64,
+) -> CoreResult<usize> {
+    let n = map.gaussians.len();
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    if dynamic.len() != n || depth.len() != w * h {
+        return Err(CoreError::Shape {
+            what: "dynamic carving: labels / keyframe depth".into(),
+            expected: format!("{n} labels, {} depth pixels", w * h),
+            got: format!("{} / {}", dynamic.len(), depth.len()),
+        });
+    }
+    let means = &map.gaussians.params().means;
+    let keep: Vec<bool> = (0..n)
+        .map(|i| {
+            if !dynamic[i] {
+                return true;
+            }
+            let m = means[i];
+            let pc = camera_from_world
+                * nalgebra::Point3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
+            let Some(uv) = camera.project(&pc.coords) else {
+                return true;
+            };
+            let (u, v) = (uv.x.round(), uv.y.round());
+            if !(u >= 0.0 && v >= 0.0 && u < w as f64 && v < h as f64) {
+                return true;
+            }
+            let d = f64::from(depth[v as usize * w + u as usize]);
+            !(d.is_finite() && d > 0.0 && d > pc.z + margin_m)
+        })
+        .collect();
+    let removed = keep.iter().filter(|&&k| !k).count();
+    if removed > 0 {
+        map.retain_gaussians(&keep)?;
+    }
+    Ok(removed)
+}
+
 fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
@@ -391,6 +441,35 @@ mod tests {
             assert!((p.means[i][0] - 0.0).abs() < 1.0 && (p.means[i][1]).abs() < 0.25);
         }
         assert_ne!(p.means[0], p.means[3]);
+    }
+
+    #[test]
+    fn carving_removes_only_dynamic_gaussians_the_depth_sees_through() {
+        // Gaussians at x = 0, 0.1, …, 0.5 m, z = 2 m, in front of a camera at the origin.
+        let mut map = map_with(6, 100);
+        let cam = PinholeCamera::new(100.0, 100.0, 50.0, 50.0, 100, 100).unwrap();
+        let pose = Pose::identity();
+        let mut depth = vec![2.0f32; 100 * 100];
+        let pixel = |x: f32| {
+            let u = (100.0 * x / 2.0 + 50.0).round() as usize;
+            50 * 100 + u
+        };
+        depth[pixel(0.1)] = 3.0; // seen through by 1 m
+        depth[pixel(0.2)] = 2.05; // behind by less than the margin
+        depth[pixel(0.3)] = 0.0; // no depth
+        depth[pixel(0.4)] = 3.0; // seen through, but a static Gaussian
+        depth[pixel(0.5)] = 3.0; // seen through
+        let labels = [false, true, true, true, false, true];
+        let sh_before: Vec<f32> = map.gaussians.params().sh.iter().map(|c| c[0]).collect();
+        let removed = carve_dynamic(&mut map, &cam, &pose, &depth, &labels, 0.1).unwrap();
+        assert_eq!(removed, 2);
+        let sh_after: Vec<f32> = map.gaussians.params().sh.iter().map(|c| c[0]).collect();
+        let kept: Vec<f32> = [0, 2, 3, 4].iter().map(|&i| sh_before[i]).collect();
+        assert_eq!(
+            sh_after, kept,
+            "Gaussians 1 and 5 removed, the rest in order"
+        );
+        assert!(carve_dynamic(&mut map, &cam, &pose, &depth[..10], &[false; 4], 0.1).is_err());
     }
 
     #[test]

@@ -12,7 +12,9 @@
 //!    backward → sparse Adam on the Gaussians and Adam on the view's pose (the store's first
 //!    keyframe fixed; `refine_poses: false` holds all fixed), with 3DGS statistics;
 //! 4. refined poses written back to the keyframe store ([`crate::map::KeyframeStore::set_pose`]);
-//! 5. every `densify.every_keyframes` keyframes densification and pruning, every
+//! 5. the dynamic Gaussians (M > τ) the keyframe's sensor depth sees through removed
+//!    ([`crate::mapping::densify::carve_dynamic`]); every `densify.every_keyframes` keyframes
+//!    densification and pruning, every
 //!    `reorder_every_keyframes` the spatial reorder.
 //!
 //! λ3 follows the mapped keyframe's reliability 1 − R_t (`loss.mp_reliability: scale`):
@@ -30,7 +32,7 @@ use crate::map::keyframes::splitmix64;
 use crate::map::{KeyframeImages, SlamMap};
 use crate::mapping::adam::{step_rows, AdamHyper, PoseAdam};
 use crate::mapping::config::{MpReliabilityRule, StaticWeighting};
-use crate::mapping::densify::{accumulate_view, densify_and_prune, DensifyReport};
+use crate::mapping::densify::{accumulate_view, carve_dynamic, densify_and_prune, DensifyReport};
 use crate::mapping::losses::{
     edge_loss, motion_regulariser, photometric_and_depth, pixel_weights, EdgeSamples, FrameTargets,
     LossTerms,
@@ -59,6 +61,8 @@ pub struct MappingReport {
     /// Loss terms averaged over the iterations.
     pub loss: LossTerms,
     pub densify: Option<DensifyReport>,
+    /// Dynamic Gaussians removed because the keyframe's depth sees through them.
+    pub carved: usize,
     pub gaussians: usize,
     /// Largest pose change written back to the store (m).
     pub max_pose_update_m: f64,
@@ -407,7 +411,25 @@ impl MappingLoop {
         let targets = &self.targets;
         self.pose_adam.retain(|id, _| targets.contains_key(id));
 
-        // 5. Densify / prune, reorder.
+        // 5. Carve dynamic Gaussians this keyframe sees through; densify / prune, reorder.
+        let margin = self.config.densify.carve_dynamic_margin_m;
+        let mut carved = 0;
+        if margin > 0.0 && self.config.loss.weighting != StaticWeighting::HardMask {
+            if let Some((pose, Some(depth))) = map.keyframes.get(keyframe).map(|k| {
+                (
+                    k.camera_from_world,
+                    k.images.as_ref().map(|i| i.depth.clone()),
+                )
+            }) {
+                let dynamic: Vec<bool> = map
+                    .gaussians
+                    .motion_prob()
+                    .iter()
+                    .map(|&m| m > tau)
+                    .collect();
+                carved = carve_dynamic(map, camera, &pose, &depth, &dynamic, margin)?;
+            }
+        }
         self.keyframes_mapped += 1;
         let every = self.config.densify.every_keyframes;
         let densify = if every > 0 && self.keyframes_mapped.is_multiple_of(every) {
@@ -440,6 +462,7 @@ impl MappingLoop {
             window,
             loss: sum,
             densify,
+            carved,
             gaussians: map.gaussians.len(),
             max_pose_update_m: max_update,
             ms: start.elapsed().as_secs_f64() * 1e3,
@@ -502,6 +525,7 @@ impl MappingLoop {
             window: views.into_iter().rev().collect(),
             loss: sum,
             densify: None,
+            carved: 0,
             gaussians: map.gaussians.len(),
             max_pose_update_m: 0.0,
             ms,
