@@ -80,7 +80,8 @@ class MapRun:
     reports: List[dict] = field(default_factory=list)
     #: Frames the front-end processed (the candidates for held-out evaluation).
     tracked_frames: List[int] = field(default_factory=list)
-    #: ``(frame, message)`` for every keyframe whose mapping failed.
+    #: ``(frame, message)`` for every keyframe whose mapping failed (frame -1: the closing
+    #: refinement).
     mapping_errors: List[tuple] = field(default_factory=list)
     #: The closing refinement's report (``final_iterations`` > 0), else None.
     refinement: Optional[dict] = None
@@ -141,7 +142,11 @@ def map_sequence(
     mapped.frames = len(run.frames)
     final = int(settings.mapping.get("final_iterations"))
     if final > 0 and mapped.keyframe_frames and run.tracker is not None:
-        mapped.refinement = run.tracker.refine_map(final)
+        try:
+            mapped.refinement = run.tracker.refine_map(final)
+        except (RuntimeError, ValueError) as exc:
+            # The map as the keyframes left it stands; the failure is reported like theirs.
+            mapped.mapping_errors.append((-1, f"closing refinement: {exc}"))
     mapped.wall_s = time.perf_counter() - start
     return mapped
 

@@ -335,6 +335,8 @@ def track_sequence(
     run.tracker = tracker
     count = len(sequence) if limit is None else min(limit, len(sequence))
     first_depth: Optional[np.ndarray] = None
+    first_result: Optional[dict] = None
+    processed = 0  # frames the tracker returned a result for
     start = time.perf_counter()
     index = 0
     try:
@@ -383,6 +385,9 @@ def track_sequence(
             pose = result["world_from_camera"] if status != "lost" else None
             run.frames.append(FrameRecord(index, frame.timestamp, frame.rgb_path.name, status,
                                           world_from_camera=pose))
+            processed += 1
+            if first_result is None:
+                first_result = result
             if keep_stats:
                 run.stats.append(result)
             if progress is not None:
@@ -399,11 +404,11 @@ def track_sequence(
         raise NoFrameTrackedError(
             f"{sequence.path}: no frame could be read ({count} of {count} skipped)", run
         )
-    if len(run.stats) > 1 and len(run.tracked) == 1:
+    if processed > 1 and len(run.tracked) == 1:
         lost = run.counts()["lost"]
         raise NoFrameTrackedError(
             f"{sequence.path}: no frame was tracked after the first: {lost} of "
-            f"{len(run.stats) - 1} lost{_first_frame_hint(first_depth, run.stats[0])}",
+            f"{processed - 1} lost{_first_frame_hint(first_depth, first_result)}",
             run,
         )
     return run

@@ -128,13 +128,15 @@ def test_bad_frame_error_carries_the_partial_run(with_lost_frames, tmp_path):
     assert len(warnings_seen) == 1 and "frame 2 skipped" in warnings_seen[0]
 
 
-def test_nothing_tracked_is_an_error_with_the_run(with_lost_frames, tmp_path):
+@pytest.mark.parametrize("keep_stats", [True, False])
+def test_nothing_tracked_is_an_error_with_the_run(with_lost_frames, tmp_path, keep_stats):
     root = Path(shutil.copytree(with_lost_frames, tmp_path / "seq"))
     for path in (root / "depth").iterdir():
         cv2.imwrite(str(path), np.zeros((SIZE[1], SIZE[0]), np.uint16))
     with pytest.raises(NoFrameTrackedError, match="no frame was tracked after the first") as info:
-        track_sequence(open_sequence(root))
+        track_sequence(open_sequence(root), keep_stats=keep_stats)
     assert info.value.run.counts()["lost"] == FRAMES - 1
+    assert len(info.value.run.stats) == (FRAMES if keep_stats else 0)
 
 
 @pytest.mark.parametrize("kwargs, fragment", [

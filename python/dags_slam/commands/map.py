@@ -153,8 +153,8 @@ def run(args: argparse.Namespace) -> int:
           f"{out / 'map.ply'} and {out / 'metrics.json'}", file=sys.stderr)
     if result.mapping_errors:
         for index, message in result.mapping_errors:
-            print(f"dags-slam map: error: mapping keyframe at frame {index}: {message}",
-                  file=sys.stderr)
+            where = f"mapping keyframe at frame {index}" if index >= 0 else "mapping"
+            print(f"dags-slam map: error: {where}: {message}", file=sys.stderr)
         print(f"dags-slam map: {len(result.mapping_errors)} keyframe(s) failed to map; the "
               f"map and metrics were written from the rest", file=sys.stderr)
         return 1

@@ -32,7 +32,7 @@ loss:
   edge_huber_m: 0.02
   # transferred: the edge point's z moved into keyframe j; sensor_i: D_i(u) (SPEC literally).
   edge_depth: transferred
-  # pixels: L_edge's Huber sum divided by the view's pixel count, like L_pho and L_depth;
+  # pixels: L_edge's Huber sum divided by the view's pixel count, like L_pho;
   # samples: by the number of edge samples (SPEC's "mean over edge pixels" read literally),
   # which makes an edge pixel pull ~1e5 times harder than L_pho's and cost 2.5 dB of held-out
   # PSNR on `static` (docs/mapping.md).

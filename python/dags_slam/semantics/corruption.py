@@ -114,7 +114,14 @@ class CorruptedSegmenter(Segmenter):
             if index - d < 0:
                 return SegmentationResult([], h, w)
             frame = self.frames[index - d]
-            return self.inner.segment(frame.rgb, frame.depth, stem=frame.stem, index=index - d)
+            try:
+                return self.inner.segment(frame.rgb, frame.depth, stem=frame.stem,
+                                          index=index - d)
+            finally:
+                # That frame was done with: reading it again must not keep it cached.
+                release = getattr(frame, "release", None)
+                if release is not None:
+                    release()
         self.history.append(self.inner.segment(rgb, depth, stem=stem, index=index))
         if len(self.history) <= d:
             return SegmentationResult([], h, w)

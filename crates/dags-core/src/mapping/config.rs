@@ -41,7 +41,7 @@ pub enum EdgeDepthReference {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EdgeNormalisation {
-    /// The pixel count of the rendered view, as L_pho and L_depth (pixels off the edges add
+    /// The pixel count of the rendered view, as L_pho (pixels off the edges add
     /// 0): the default. Per edge pixel this weighs λ4 / λ1 ≈ 330 times L_pho's pull, not the
     /// ≈ 10⁵ times a mean over the few thousand edge samples gives at 640×480, which cost
     /// 2.5 dB of held-out PSNR on `static` (docs/mapping.md).

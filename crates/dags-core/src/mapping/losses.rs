@@ -14,7 +14,7 @@
 //!   static weight of j (bilinear), D_ref the z of the edge point moved into camera j
 //!   (`transferred`) or D_i(u) (`sensor_i`, SPEC read literally). Huber_δ(r) = r²/2 for
 //!   |r| ≤ δ, else δ(|r| − δ/2), divided by the view's pixel count (`pixels`, the default,
-//!   like L_pho and L_depth) or by the number of samples (`samples`, SPEC's "mean over edge
+//!   like L_pho) or by the number of samples (`samples`, SPEC's "mean over edge
 //!   pixels": see [`EdgeNormalisation`]). The warp's dependence on the poses is not
 //!   differentiated.
 //!

@@ -475,9 +475,10 @@ impl MappingLoop {
     }
 
     /// The closing refinement (SPEC, Mapping; MonoGS's final colour refinement):
-    /// `iterations` steps cycling in id order through every keyframe still holding images,
-    /// Gaussians only (poses stay as the store has them), λ3 as configured against the means
-    /// at the start, no densification. Returns what it did as a [`MappingReport`] whose
+    /// `iterations` steps cycling in id order through every mapped keyframe that still holds
+    /// images, Gaussians only (poses stay as the store has them), λ3 as configured against the
+    /// means at the start, no densification (its views still add to the densification
+    /// statistics, as every rendered view does). Returns what it did as a [`MappingReport`] whose
     /// `keyframe` is the newest refined one.
     pub fn refine(
         &mut self,
