@@ -53,6 +53,7 @@ exposure_period_s: 7.0   # proposed: period of the gain drift (s)
 motion_blur: false       # presets walking_rpy, walking_halfsphere: blur along image motion
 exposure_time_s: 0.02    # proposed: exposure time for motion blur (s)
 blur_taps: 5             # proposed: samples along the motion segment
+pixel_samples: 1         # colour rays per pixel and axis (box filter; 1 = centre ray)
 
 # --- ground truth and output -------------------------------------------------------------------
 dynamic_speed: 0.01    # SPEC: dynamic/ marks surfaces moving faster than 1 cm/s

@@ -4,8 +4,9 @@
 //! rendered expected depth by more than max(`max_depth_gap_m`, `depth_error_median_factor` ×
 //! the median depth error of the explained grid pixels) (something new in front of the map,
 //! e.g. a person walking in; SplaTAM's rule is 50 × the median). With `static_alpha` the alpha
-//! that explains a pixel is the static part A · w(u) = Σ wᵢ(1 − Mᵢ), so the background a
-//! dynamic Gaussian hid is seeded once it shows. Pixels `exclude` names (the hard-mask
+//! that explains a pixel in full is the static part A · w(u) = Σ wᵢ(1 − Mᵢ): a pixel that
+//! dynamic Gaussians cover is explained only while its sensor depth matches theirs, so the
+//! background they hid is seeded once it shows and a person still there is not seeded again. Pixels `exclude` names (the hard-mask
 //! comparator's instance masks) are never seeded. Each new Gaussian: mean = the back-projected pixel, isotropic
 //! σ = scale_factor · stride · z / f, colour from RGB as the SH DC term (INRIA convention),
 //! opacity `opacity`, and an initial M given by the caller (the keyframe's observation).
@@ -78,7 +79,12 @@ pub fn seed_from_depth(
                 for u in (offset..w).step_by(cfg.stride) {
                     let i = v * w + u;
                     let a = r.alpha[i];
-                    if in_range(depth[i]) && a >= cfg.min_alpha {
+                    let covered = if static_alpha {
+                        a * r.static_weight.get(i).copied().unwrap_or(1.0)
+                    } else {
+                        a
+                    };
+                    if in_range(depth[i]) && covered >= cfg.min_alpha {
                         errors.push((depth[i] - r.depth[i] / a).abs());
                     }
                 }
@@ -102,18 +108,26 @@ pub fn seed_from_depth(
                 continue;
             }
             if let Some(r) = render {
-                // Only the static part of the map explains a pixel: alpha Σ wᵢ(1 − Mᵢ)
-                // = A · w(u). A pixel covered by dynamic Gaussians alone (a person who has
-                // left) is seeded again, with the keyframe's M.
+                // Only the static part of the map explains a pixel in full: alpha
+                // Σ wᵢ(1 − Mᵢ) = A · w(u). Where dynamic Gaussians carry the coverage, the
+                // pixel is explained while the sensor still sees them (depth within the gap:
+                // the person is still there, and seeding them again would only pile up
+                // copies) and unexplained once it sees past them (the person left and the
+                // background shows) or something new in front.
                 // The expected depth stays depth / A: dividing by A · w(u) would place a
                 // mapped wall behind itself and re-seed it on every keyframe.
+                let alpha = r.alpha[i];
                 let coverage = if static_alpha {
-                    r.alpha[i] * r.static_weight.get(i).copied().unwrap_or(1.0)
+                    alpha * r.static_weight.get(i).copied().unwrap_or(1.0)
                 } else {
-                    r.alpha[i]
+                    alpha
                 };
-                let expected_depth = r.depth[i] / r.alpha[i].max(f32::MIN_POSITIVE);
-                let explained = coverage >= cfg.min_alpha && z + gap >= expected_depth;
+                let expected_depth = r.depth[i] / alpha.max(f32::MIN_POSITIVE);
+                let explained = if coverage >= cfg.min_alpha {
+                    z + gap >= expected_depth
+                } else {
+                    alpha >= cfg.min_alpha && (z - expected_depth).abs() <= gap
+                };
                 if explained {
                     continue;
                 }
@@ -262,22 +276,29 @@ mod tests {
             .len()
         };
         assert_eq!(seeded(10.0), 0);
-        // Dynamic Gaussians alone (w(u) = 0.2: A · w = 0.2 < 0.5) do not explain a pixel
-        // under `static_alpha`.
-        let dynamic = RenderOutput {
+        // Dynamic Gaussians alone (w(u) = 0.2: A · w = 0.2 < 0.5) explain a pixel under
+        // `static_alpha` only while the sensor still sees them: rendered 0.5 m in front of
+        // the sensor's 2 m (the person left, the wall shows), every pixel is seeded; at the
+        // sensor's depth (the person is still there), none is.
+        let dynamic = |rendered: f32| RenderOutput {
             static_weight: vec![0.2; 256],
-            depth: vec![2.0; 256],
+            depth: vec![rendered; 256],
             ..r.clone()
         };
-        let with = |static_alpha: bool| {
+        let tight = SeedingConfig {
+            depth_error_median_factor: 0.0,
+            max_depth_gap_m: 0.1,
+            ..cfg.clone()
+        };
+        let with = |static_alpha: bool, rendered: f32| {
             seed_from_depth(
-                &cfg,
+                &tight,
                 &k,
                 &Pose::identity(),
                 3,
                 &rgb,
                 &depth,
-                Some(&dynamic),
+                Some(&dynamic(rendered)),
                 |_| 0.0,
                 |_| false,
                 static_alpha,
@@ -286,18 +307,14 @@ mod tests {
             .0
             .len()
         };
-        assert_eq!((with(true), with(false)), (15, 0));
+        assert_eq!((with(true, 1.5), with(false, 1.5)), (15, 0));
+        assert_eq!((with(true, 2.0), with(false, 2.0)), (0, 0));
         // A mostly static map (w(u) = 0.95) whose depth matches the sensor explains the frame
         // under `static_alpha` too: nothing is seeded again.
         let mostly_static = RenderOutput {
             static_weight: vec![0.95; 256],
             depth: vec![2.0; 256],
             ..r.clone()
-        };
-        let tight = SeedingConfig {
-            depth_error_median_factor: 0.0,
-            max_depth_gap_m: 0.1,
-            ..cfg.clone()
         };
         let again = seed_from_depth(
             &tight,
