@@ -79,9 +79,8 @@ pub struct DensifyReport {
     pub relocated: usize,
 }
 
-/// Removes the dynamic Gaussians (`dynamic[i]`, M > τ) that keyframe `depth` sees through:
-/// the mean projects inside the image onto a pixel whose sensor depth lies more than
-/// `margin_m` behind it. A person's Gaussians left where they once stood are such free space:
+/// Removes the dynamic Gaussians (`dynamic[i]`, M > τ) that keyframe `depth` sees through
+/// ([`carve_mask`]). A person's Gaussians left where they once stood are such free space:
 /// kept, they would cover the background in every render (w ≈ 0 there, so the background
 /// under them never trains) and fill the budget. Static Gaussians are left to the
 /// optimisation. Returns how many were removed.
@@ -93,7 +92,28 @@ pub fn carve_dynamic(
     dynamic: &[bool],
     margin_m: f64,
 ) -> CoreResult<usize> {
-    let n = map.gaussians.len();
+    let keep = carve_mask(
+        &map.gaussians.params().means,
+        camera,
+        camera_from_world,
+        depth,
+        dynamic,
+        margin_m,
+    )?;
+    retain_carved(map, &keep)
+}
+
+/// Which Gaussians [`carve_dynamic`] keeps: all but the dynamic ones whose mean projects inside
+/// the image onto a pixel with sensor depth more than `margin_m` behind it.
+pub fn carve_mask(
+    means: &[[f32; 3]],
+    camera: &PinholeCamera,
+    camera_from_world: &Pose,
+    depth: &[f32],
+    dynamic: &[bool],
+    margin_m: f64,
+) -> CoreResult<Vec<bool>> {
+    let n = means.len();
     let (w, h) = (camera.width as usize, camera.height as usize);
     if dynamic.len() != n || depth.len() != w * h {
         return Err(CoreError::Shape {
@@ -102,8 +122,7 @@ pub fn carve_dynamic(
             got: format!("{} / {}", dynamic.len(), depth.len()),
         });
     }
-    let means = &map.gaussians.params().means;
-    let keep: Vec<bool> = (0..n)
+    Ok((0..n)
         .map(|i| {
             if !dynamic[i] {
                 return true;
@@ -121,10 +140,14 @@ pub fn carve_dynamic(
             let d = f64::from(depth[v as usize * w + u as usize]);
             !(d.is_finite() && d > 0.0 && d > pc.z + margin_m)
         })
-        .collect();
+        .collect())
+}
+
+/// Applies a [`carve_mask`] to the map; returns how many Gaussians went.
+pub fn retain_carved(map: &mut SlamMap, keep: &[bool]) -> CoreResult<usize> {
     let removed = keep.iter().filter(|&&k| !k).count();
     if removed > 0 {
-        map.retain_gaussians(&keep)?;
+        map.retain_gaussians(keep)?;
     }
     Ok(removed)
 }

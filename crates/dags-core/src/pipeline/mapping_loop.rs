@@ -13,7 +13,7 @@
 //!    keyframe fixed; `refine_poses: false` holds all fixed), with 3DGS statistics;
 //! 4. refined poses written back to the keyframe store ([`crate::map::KeyframeStore::set_pose`]);
 //! 5. the dynamic Gaussians (M > τ) the keyframe's sensor depth sees through removed
-//!    ([`crate::mapping::densify::carve_dynamic`]); every `densify.every_keyframes` keyframes
+//!    ([`crate::mapping::densify::carve_mask`]); every `densify.every_keyframes` keyframes
 //!    densification and pruning, every
 //!    `reorder_every_keyframes` the spatial reorder.
 //!
@@ -32,7 +32,9 @@ use crate::map::keyframes::splitmix64;
 use crate::map::{KeyframeImages, SlamMap};
 use crate::mapping::adam::{step_rows, AdamHyper, PoseAdam};
 use crate::mapping::config::{MpReliabilityRule, StaticWeighting};
-use crate::mapping::densify::{accumulate_view, carve_dynamic, densify_and_prune, DensifyReport};
+use crate::mapping::densify::{
+    accumulate_view, carve_mask, densify_and_prune, retain_carved, DensifyReport,
+};
 use crate::mapping::losses::{
     edge_loss, motion_regulariser, photometric_and_depth, pixel_weights, EdgeSamples, FrameTargets,
     LossTerms,
@@ -415,19 +417,31 @@ impl MappingLoop {
         let margin = self.config.densify.carve_dynamic_margin_m;
         let mut carved = 0;
         if margin > 0.0 && self.config.loss.weighting != StaticWeighting::HardMask {
-            if let Some((pose, Some(depth))) = map.keyframes.get(keyframe).map(|k| {
-                (
-                    k.camera_from_world,
-                    k.images.as_ref().map(|i| i.depth.clone()),
-                )
-            }) {
-                let dynamic: Vec<bool> = map
-                    .gaussians
-                    .motion_prob()
-                    .iter()
-                    .map(|&m| m > tau)
-                    .collect();
-                carved = carve_dynamic(map, camera, &pose, &depth, &dynamic, margin)?;
+            // The mask borrows the keyframe's depth in place; the map changes only after.
+            let keep = match map.keyframes.get(keyframe) {
+                Some(k) => match &k.images {
+                    Some(images) => {
+                        let dynamic: Vec<bool> = map
+                            .gaussians
+                            .motion_prob()
+                            .iter()
+                            .map(|&m| m > tau)
+                            .collect();
+                        Some(carve_mask(
+                            &map.gaussians.params().means,
+                            camera,
+                            &k.camera_from_world,
+                            &images.depth,
+                            &dynamic,
+                            margin,
+                        )?)
+                    }
+                    None => None,
+                },
+                None => None,
+            };
+            if let Some(keep) = keep {
+                carved = retain_carved(map, &keep)?;
             }
         }
         self.keyframes_mapped += 1;
