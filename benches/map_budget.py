@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
 
 from dags_slam.datasets import open_sequence  # noqa: E402
 from dags_slam.mapping import known_poses, load_mapping_config, map_sequence  # noqa: E402
-from dags_slam.tracking import load_config  # noqa: E402
+from dags_slam.tracking import TrackingRun, load_config  # noqa: E402
 
 
 def rss_mib() -> float:
@@ -36,6 +36,8 @@ def main() -> int:
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--downscale", type=int, default=1)
     parser.add_argument("--frames", type=int, default=None)
+    parser.add_argument("--tracking-set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a tracking config value, e.g. keyframe.max_keyframes=100")
     parser.add_argument("--csv", type=Path, default=None)
     parser.add_argument("--plot", type=Path, default=None)
     args = parser.parse_args()
@@ -43,22 +45,27 @@ def main() -> int:
     poses = known_poses(seq, args.sequence / "groundtruth.txt")
     settings = load_config()
     settings.map.set("max_gaussians", args.budget)
+    for item in args.tracking_set:
+        key, _, value = item.partition("=")
+        current = settings.tracking.get(key)
+        settings.tracking.set(key, type(current)(value))
     mapping = load_mapping_config()
     mapping.set("iterations", args.iterations)
     mapping.set("downscale", args.downscale)
     settings.mapping = mapping
     rows = []
     start = time.perf_counter()
+    tracking = TrackingRun()
 
     def progress(index: int, result: dict) -> None:
         if "mapping" in result:
+            held = tracking.tracker.memory_report()
             rows.append((index, result["mapping"]["gaussians"], rss_mib(),
-                         time.perf_counter() - start))
+                         time.perf_counter() - start, held))
             if len(rows) % 25 == 0:
-                print(f"frame {index}: {rows[-1][1]} Gaussians, RSS {rows[-1][2]:.0f} MiB",
-                      flush=True)
+                print(f"frame {index}: RSS {rows[-1][2]:.0f} MiB; {held!r}", flush=True)
 
-    run = map_sequence(seq, poses, settings, limit=args.frames, progress=progress)
+    run = map_sequence(seq, poses, settings, limit=args.frames, progress=progress, run=tracking)
     frames = run.frames
     peak = max(r[1] for r in rows)
     reached = next((r[0] for r in rows if r[1] >= args.budget), None)
@@ -71,9 +78,14 @@ def main() -> int:
           f"({growth:+.2f} %)")
     if args.csv:
         with open(args.csv, "w") as fh:
-            fh.write("frame,gaussians,rss_mib,seconds\n")
+            fh.write("frame,gaussians,rss_mib,seconds,held_mib,keyframe_mib,point_mib,"
+                     "image_mib,gaussian_mib,target_mib,points\n")
             for r in rows:
-                fh.write(f"{r[0]},{r[1]},{r[2]:.1f},{r[3]:.1f}\n")
+                h = r[4]
+                parts = [h.total_bytes, h.keyframe_bytes, h.point_bytes, h.image_bytes,
+                         h.gaussian_bytes, h.mapping_target_bytes]
+                fh.write(f"{r[0]},{r[1]},{r[2]:.1f},{r[3]:.1f},"
+                         + ",".join(f"{b / 2**20:.2f}" for b in parts) + f",{h.points}\n")
     if args.plot:
         import matplotlib
 

@@ -187,6 +187,28 @@ class Keyframe:
     @property
     def depth(self) -> npt.NDArray[np.float32] | None: ...
 
+class MemoryReport:
+    """Heap bytes the tracker's state holds, by component (vector capacities: what the
+    allocator keeps, without its own overhead or anything on the Python side)."""
+
+    keyframes: int
+    keyframes_with_images: int
+    features: int
+    keyframe_bytes: int
+    """Keyframe records and their features (features only for the relocalisation set)."""
+    points: int
+    point_bytes: int
+    """Map points with their Gaussian links and patch references."""
+    image_bytes: int
+    """Keyframe images and instance priors (bounded by the retention rule)."""
+    gaussians: int
+    gaussian_bytes: int
+    """Parameters, M state, Adam moments, densification statistics, origins."""
+    mapping_target_keyframes: int
+    mapping_target_bytes: int
+    """Mapping's per-keyframe targets and edge samples."""
+    total_bytes: int
+
 class GaussianMapView:
     """A snapshot of the Gaussian map (numpy copies)."""
 
@@ -332,6 +354,8 @@ class Tracker:
         """Bytes held by keyframe images (bounded by the retention rule)."""
     @property
     def keyframes_with_images(self) -> int: ...
+    def memory_report(self) -> MemoryReport:
+        """Heap bytes held by keyframes, map points, images, Gaussians and mapping targets."""
     def gaussian_map(self) -> GaussianMapView:
         """A snapshot of the Gaussian map, M included."""
     def set_keyframe_pose(

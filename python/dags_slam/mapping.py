@@ -112,15 +112,18 @@ def map_sequence(
     on_bad_frame: str = "stop",
     warn: Optional[Callable[[str], None]] = None,
     progress: Optional[Callable[[int, dict], None]] = None,
+    run=None,
 ) -> MapRun:
     """Front-end + MP engine + mapping over ``sequence`` with ``poses`` held fixed
-    (``settings.mapping`` must be set; ``settings.mapping`` ``refine_poses`` is switched off)."""
+    (``settings.mapping`` must be set; ``settings.mapping`` ``refine_poses`` is switched off).
+    ``run``: a :class:`~dags_slam.tracking.TrackingRun` to fill, whose ``tracker`` is set
+    before the first frame (so ``progress`` can inspect it, e.g. ``memory_report()``)."""
     from dags_slam.tracking import TrackingRun, track_sequence
 
     if settings.mapping is None:
         raise ValueError("settings.mapping must hold a MappingConfig")
     settings.mapping.set("refine_poses", False)
-    run = TrackingRun()
+    run = run if run is not None else TrackingRun()
     mapped = MapRun(tracker=None)
 
     def record(index: int, result: dict) -> None:

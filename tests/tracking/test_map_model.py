@@ -79,6 +79,26 @@ def test_mp_loop_fills_the_gaussian_map(loop_run):
     assert keyframes[-1]["covisible_keyframe"] is not None
 
 
+def test_memory_report_accounts_for_what_the_views_show(loop_run):
+    seq, run = loop_run
+    report = run.tracker.memory_report()
+    kfs = run.tracker.keyframes()
+    g = run.tracker.gaussian_map()
+    assert report.keyframes == len(kfs) and report.gaussians == len(g)
+    assert report.keyframes_with_images == run.tracker.keyframes_with_images
+    assert report.features == sum(len(k.feature_point_ids) for k in kfs)
+    # Images at least as the views count them (priors come on top), features at 72 B or
+    # more each, Gaussians at least their float parameters and M (3+3+4+1+3+1 floats).
+    assert report.image_bytes >= run.tracker.keyframe_image_bytes > 0
+    assert report.keyframe_bytes >= 72 * report.features
+    assert report.gaussian_bytes >= 4 * 15 * len(g)
+    assert report.points > 0 and report.point_bytes >= 100 * report.points
+    assert report.mapping_target_keyframes == report.mapping_target_bytes == 0  # no mapping
+    assert report.total_bytes == (report.keyframe_bytes + report.point_bytes
+                                  + report.image_bytes + report.gaussian_bytes)
+    assert "MiB" in repr(report)
+
+
 def test_keyframe_views_and_bounded_images(loop_run):
     seq, run = loop_run
     kfs = run.tracker.keyframes()

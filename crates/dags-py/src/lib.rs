@@ -9,6 +9,7 @@ mod classes;
 mod config_tree;
 mod errors;
 mod geometry;
+mod heap;
 mod io;
 mod mapping;
 mod mp;

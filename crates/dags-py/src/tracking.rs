@@ -325,6 +325,14 @@ impl PyTracker {
                             known_camera_from_world: known,
                         },
                     )?;
+                    // Free-space carving comes before the keyframe's MP update (mapping
+                    // module header, step 0).
+                    let carved = match (&result.keyframe, mapping.as_mut()) {
+                        (Some(packet), Some(m)) => {
+                            Some(unlocked(m).carve(map, tracker.camera(), packet.keyframe, *tau))
+                        }
+                        _ => None,
+                    };
                     let report = match (&result.keyframe, mp_loop.as_mut()) {
                         (Some(packet), Some(l)) => {
                             Some(unlocked(l).on_keyframe(map, tracker.camera(), packet))
@@ -334,8 +342,9 @@ impl PyTracker {
                     if let Some(Ok(r)) = &report {
                         *tau = r.update.tau;
                     }
-                    let mapped = match (&result.keyframe, mapping.as_mut(), &report) {
-                        (Some(packet), Some(m), Some(Ok(_))) => Some(unlocked(m).on_keyframe(
+                    let mapped = match (&result.keyframe, mapping.as_mut(), &report, carved) {
+                        (_, _, _, Some(Err(e))) => Some(Err(e)),
+                        (Some(packet), Some(m), Some(Ok(_)), _) => Some(unlocked(m).on_keyframe(
                             map,
                             tracker.camera(),
                             packet.keyframe,
@@ -344,6 +353,9 @@ impl PyTracker {
                         )),
                         _ => None,
                     };
+                    if mapped.is_some() {
+                        crate::heap::release_free_pages();
+                    }
                     Ok((result, report, mapped))
                 },
             )
@@ -618,6 +630,30 @@ impl PyTracker {
         self.map.keyframes.keyframes_with_images()
     }
 
+    /// Heap bytes held by keyframes, map points, images, Gaussians and mapping targets.
+    fn memory_report(&mut self) -> PyMemoryReport {
+        let m = self.map.memory();
+        let (target_keyframes, target_bytes) = self
+            .mapping
+            .as_mut()
+            .map(unlocked)
+            .map_or((0, 0), |l| (l.target_keyframes(), l.target_bytes()));
+        PyMemoryReport {
+            keyframes: m.keyframes,
+            keyframes_with_images: m.keyframes_with_images,
+            features: m.features,
+            keyframe_bytes: m.keyframe_bytes,
+            points: m.points,
+            point_bytes: m.point_bytes,
+            image_bytes: m.image_bytes,
+            gaussians: m.gaussians,
+            gaussian_bytes: m.gaussian_bytes,
+            mapping_target_keyframes: target_keyframes,
+            mapping_target_bytes: target_bytes,
+            total_bytes: m.total_bytes() + target_bytes,
+        }
+    }
+
     /// A snapshot of the Gaussian map (numpy copies; M included).
     fn gaussian_map(&self) -> PyGaussianMapView {
         PyGaussianMapView::from_core(&self.map.gaussians)
@@ -760,6 +796,48 @@ impl PyKeyframe {
             self.images.is_some()
         )
     }
+}
+
+/// Heap bytes the tracker's state holds, by component (capacities; allocator overhead and
+/// the Python side not counted).
+#[pyclass(name = "MemoryReport", module = "dags_slam._core", frozen, get_all)]
+#[derive(Debug, Clone)]
+pub struct PyMemoryReport {
+    keyframes: usize,
+    keyframes_with_images: usize,
+    features: usize,
+    keyframe_bytes: usize,
+    points: usize,
+    point_bytes: usize,
+    image_bytes: usize,
+    gaussians: usize,
+    gaussian_bytes: usize,
+    mapping_target_keyframes: usize,
+    mapping_target_bytes: usize,
+    total_bytes: usize,
+}
+
+#[pymethods]
+impl PyMemoryReport {
+    fn __repr__(&self) -> String {
+        format!(
+            "MemoryReport(total={:.1} MiB, keyframes={} ({:.1} MiB), points={} ({:.1} MiB), \
+             images={:.1} MiB, gaussians={} ({:.1} MiB), mapping targets={:.1} MiB)",
+            mib(self.total_bytes),
+            self.keyframes,
+            mib(self.keyframe_bytes),
+            self.points,
+            mib(self.point_bytes),
+            mib(self.image_bytes),
+            self.gaussians,
+            mib(self.gaussian_bytes),
+            mib(self.mapping_target_bytes),
+        )
+    }
+}
+
+fn mib(bytes: usize) -> f64 {
+    bytes as f64 / (1024.0 * 1024.0)
 }
 
 /// A snapshot of the Gaussian map: parameters, M and MP state, origins.
@@ -1099,6 +1177,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     crate::mapping::register(m)?;
     m.add_class::<PyKeyframe>()?;
     m.add_class::<PyGaussianMapView>()?;
+    m.add_class::<PyMemoryReport>()?;
     m.add_function(wrap_pyfunction!(fundamental_from_pose, m)?)?;
     m.add_function(wrap_pyfunction!(fundamental_ransac, m)?)?;
     m.add_function(wrap_pyfunction!(epipolar_verify, m)?)?;

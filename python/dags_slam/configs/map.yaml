@@ -38,3 +38,7 @@ seeding:
 # the slot of the least-contributing one, so the count never exceeds it and memory stays flat.
 # A 640x480 room mapped at the defaults reaches it (README, Mapping).
 max_gaussians: 200000
+# A Gaussian whose pixel's sensor depth lies more than this in front of its mean (m) is occluded
+# at that keyframe and takes no MP observation: a person walking in front of the background is
+# in the image before the map holds them. 0 = off (render-based visibility alone).
+occlusion_margin_m: 0.1

@@ -28,6 +28,10 @@ loss:
   # mp: w(u) = 1 - M blended (stop-gradient); none: w = 1 (ablation); hard_mask: the
   # comparator (w = 0 inside instance masks, nothing seeded there, every Gaussian exported).
   weighting: mp
+  # Under mp weighting a keyframe's later renders use min(w of its first render, current w),
+  # so the pixels where it saw a person stay down-weighted after the person's Gaussians are
+  # carved or fuse towards static (deviation from SPEC's w = 1 - M alone; docs/mapping.md).
+  keyframe_weight_memory: true
   depth_min_alpha: 0.5
   edge_huber_m: 0.02
   # transferred: the edge point's z moved into keyframe j; sensor_i: D_i(u) (SPEC literally).
@@ -74,6 +78,9 @@ densify:
   prune_opacity: 0.005
   prune_world_scale: 0.25
   prune_screen_px: 120.0
-  # At every keyframe remove the dynamic Gaussians (M > tau) whose pixel's sensor depth lies
-  # more than this behind them (m): a person's Gaussians left where they stood; 0 = off.
-  carve_dynamic_margin_m: 0.1
+  # Free-space carving at every keyframe: a Gaussian whose pixel's sensor depth lies more than
+  # carve_margin_m behind its mean (a person's Gaussians left where they stood, a floater) is
+  # removed when it is dynamic (M > tau, under mp weighting) or when carve_free_space_views
+  # keyframes in a row saw through it (0 = dynamic ones only). carve_margin_m 0 = off.
+  carve_margin_m: 0.1
+  carve_free_space_views: 2

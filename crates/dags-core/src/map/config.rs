@@ -96,6 +96,12 @@ pub struct MapConfig {
     /// The hard Gaussian budget: past it, new Gaussians (seeded or densified) take the slots
     /// of the least-contributing ones, so the count never exceeds it.
     pub max_gaussians: usize,
+    /// A Gaussian whose pixel's sensor depth lies more than this in front of its mean (m) is
+    /// occluded at the keyframe and takes no MP observation there: a person walking in front
+    /// of the background is in the image before the map holds them, so the render alone
+    /// counts the background behind them as visible, inside their mask. 0 = off (SPEC's
+    /// render-based visibility alone).
+    pub occlusion_margin_m: f64,
 }
 
 impl Default for MapConfig {
@@ -106,6 +112,7 @@ impl Default for MapConfig {
             images: ImageRetention::default(),
             seeding: SeedingConfig::default(),
             max_gaussians: 200_000,
+            occlusion_margin_m: 0.1,
         }
     }
 }
@@ -178,6 +185,12 @@ impl MapConfig {
             return Err(invalid(
                 "seeding.depth_max_m",
                 format!("must exceed depth_min_m = {}", s.depth_min_m),
+            ));
+        }
+        if !(self.occlusion_margin_m.is_finite() && self.occlusion_margin_m >= 0.0) {
+            return Err(invalid(
+                "occlusion_margin_m",
+                format!("must be finite and >= 0, got {}", self.occlusion_margin_m),
             ));
         }
         Ok(())

@@ -82,6 +82,9 @@ pub struct DensifyStats {
     /// How much the Gaussian contributes: an exponential moving average of its summed blending
     /// weight over the renders it took part in (the budget relocates the smallest first).
     pub contribution: Vec<f32>,
+    /// Consecutive keyframes whose sensor depth saw through the mean (free-space carving;
+    /// reset by a keyframe whose depth agrees with it).
+    pub free_space_views: Vec<u8>,
 }
 
 /// Where each Gaussian came from (diagnostics and evaluation).
@@ -176,11 +179,19 @@ pub fn morton_code(p: [f32; 3], lo: [f32; 3], hi: [f32; 3]) -> u64 {
 }
 
 /// `v` (rows of `width` values) reordered so that row k is old row `order[k]`.
+/// Grows `v`'s capacity to exactly `elements` when it holds fewer.
+fn reserve_to<T>(v: &mut Vec<T>, elements: usize) {
+    if v.capacity() < elements {
+        v.reserve_exact(elements - v.len());
+    }
+}
+
 fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize], width: usize) {
     if v.is_empty() {
         return;
     }
-    let mut out = Vec::with_capacity(v.len());
+    // The capacity stays: a map that shrank refills without reallocating.
+    let mut out = Vec::with_capacity(v.capacity());
     for &i in order {
         out.extend_from_slice(&v[i * width..(i + 1) * width]);
     }
@@ -331,8 +342,47 @@ impl GaussianMap {
         self.densify.views.resize(total, 0);
         self.densify.max_radius.resize(total, 0.0);
         self.densify.contribution.resize(total, NEW_CONTRIBUTION);
+        self.densify.free_space_views.resize(total, 0);
         self.origin.extend_from_slice(origin);
         Ok(())
+    }
+
+    /// Reserves room for `additional` more Gaussians, growing geometrically (as `Vec` does)
+    /// but never past `budget`, so a map at its budget holds the budget's memory and no more.
+    fn reserve_within(&mut self, additional: usize, budget: usize) {
+        let len = self.len();
+        let need = len + additional;
+        if need <= self.params.means.capacity() {
+            return;
+        }
+        let target = need.max((2 * len).min(budget));
+        let c = self.sh_coeffs;
+        let p = &mut self.params;
+        reserve_to(&mut p.means, target);
+        reserve_to(&mut p.log_scales, target);
+        reserve_to(&mut p.quats, target);
+        reserve_to(&mut p.opacity_logits, target);
+        reserve_to(&mut p.sh, target * c);
+        let mp = &mut self.mp;
+        reserve_to(&mut mp.motion_prob, target);
+        reserve_to(&mut mp.last_observation, target);
+        reserve_to(&mut mp.last_observed_keyframe, target);
+        reserve_to(&mut mp.uncertainty, target);
+        reserve_to(&mut mp.alpha, target);
+        reserve_to(&mut mp.dynamic, target);
+        reserve_to(&mut mp.visible_prev, target);
+        for m in self.moments.groups_mut() {
+            let w = m.width;
+            reserve_to(&mut m.first, target * w);
+            reserve_to(&mut m.second, target * w);
+        }
+        let d = &mut self.densify;
+        reserve_to(&mut d.grad_accum, target);
+        reserve_to(&mut d.views, target);
+        reserve_to(&mut d.max_radius, target);
+        reserve_to(&mut d.contribution, target);
+        reserve_to(&mut d.free_space_views, target);
+        reserve_to(&mut self.origin, target);
     }
 
     /// Inserts `new` (as [`Self::extend`]) without exceeding `budget` Gaussians: past it, each
@@ -358,6 +408,7 @@ impl GaussianMap {
         self.check_aligned()?;
         let existing = self.len();
         let room = budget.saturating_sub(existing);
+        self.reserve_within(n.min(room), budget);
         if n <= room {
             self.extend(new, origin)?;
             return Ok(Insertion {
@@ -411,6 +462,7 @@ impl GaussianMap {
             self.densify.views[i] = 0;
             self.densify.max_radius[i] = 0.0;
             self.densify.contribution[i] = NEW_CONTRIBUTION;
+            self.densify.free_space_views[i] = 0;
             self.origin[i] = origin[src];
         }
         Ok(Insertion { slots, replaced })
@@ -462,6 +514,7 @@ impl GaussianMap {
             ("densify.views", d.views.len(), n),
             ("densify.max_radius", d.max_radius.len(), n),
             ("densify.contribution", d.contribution.len(), n),
+            ("densify.free_space_views", d.free_space_views.len(), n),
             ("origin", self.origin.len(), n),
         ];
         for (what, got, expected) in lengths {
@@ -501,6 +554,31 @@ impl GaussianMap {
                 })
             })
             .collect())
+    }
+
+    /// Heap bytes held (capacities): parameters, M state, moments, densification statistics
+    /// and origins.
+    pub fn heap_bytes(&self) -> usize {
+        use super::vec_bytes;
+        let p = &self.params;
+        let params = vec_bytes(&p.means)
+            + vec_bytes(&p.log_scales)
+            + vec_bytes(&p.quats)
+            + vec_bytes(&p.opacity_logits)
+            + vec_bytes(&p.sh)
+            + vec_bytes(&p.motion_prob);
+        let m = &self.moments;
+        let moments: usize = [&m.means, &m.log_scales, &m.quats, &m.opacity_logits, &m.sh]
+            .iter()
+            .map(|g| vec_bytes(&g.first) + vec_bytes(&g.second))
+            .sum();
+        let d = &self.densify;
+        let densify = vec_bytes(&d.grad_accum)
+            + vec_bytes(&d.views)
+            + vec_bytes(&d.max_radius)
+            + vec_bytes(&d.contribution)
+            + vec_bytes(&d.free_space_views);
+        params + self.mp.heap_bytes() + moments + densify + vec_bytes(&self.origin)
     }
 
     /// Sorts storage by the Morton code of the means (ties by old index); returns the
@@ -561,6 +639,7 @@ impl GaussianMap {
         permute(&mut self.densify.views, order, 1);
         permute(&mut self.densify.max_radius, order, 1);
         permute(&mut self.densify.contribution, order, 1);
+        permute(&mut self.densify.free_space_views, order, 1);
         permute(&mut self.origin, order, 1);
     }
 
@@ -637,7 +716,34 @@ mod tests {
             map.densify_stats().grad_accum[i],
             map.densify_stats().views[i],
             map.densify_stats().max_radius[i],
-        )
+        ) + &format!("{}", map.densify_stats().free_space_views[i])
+    }
+
+    #[test]
+    fn memory_at_the_budget_stays_at_the_budget() {
+        // Seed, carve a tenth, refill, reorder: over many rounds the heap never holds more
+        // than a map created at exactly the budget.
+        let budget = 1000;
+        let mut full = GaussianMap::new(0).unwrap();
+        let (g, o) = gaussians(budget, 0.0);
+        full.extend(g, &o).unwrap();
+        let at_budget = full.heap_bytes();
+        let mut map = GaussianMap::new(0).unwrap();
+        for round in 0..60 {
+            let (g, o) = gaussians(97, round as f32);
+            map.insert(g, &o, budget, &[]).unwrap();
+            assert!(map.len() <= budget);
+            let keep: Vec<bool> = (0..map.len()).map(|i| (i + round) % 10 != 0).collect();
+            map.retain(&keep).unwrap();
+            if round % 7 == 0 {
+                map.reorder().unwrap();
+            }
+            assert!(
+                map.heap_bytes() <= at_budget,
+                "round {round}: {} > {at_budget} bytes",
+                map.heap_bytes()
+            );
+        }
     }
 
     fn filled_map(n: usize) -> GaussianMap {

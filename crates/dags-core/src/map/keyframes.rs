@@ -6,9 +6,10 @@
 //! variance, creation of new points, retirement of points no relocalisation keyframe refers to,
 //! and the release of patch references outside the local window.
 //!
-//! Memory: features (~72 B each) are kept for every keyframe; images only for the newest
-//! `images.window` keyframes plus `images.sampled_older` drawn uniformly from the older ones
-//! (reservoir sampling), so image memory is bounded by (window + sampled_older) frames.
+//! Memory: features (~72 B each) only for the newest `relocalisation_keyframes` keyframes (older
+//! ones keep pose and metadata), and with them the points they refer to; images only for the
+//! newest `images.window` keyframes plus `images.sampled_older` drawn uniformly from the older
+//! ones (reservoir sampling). Everything but the per-keyframe metadata (~100 B) is bounded.
 
 use std::collections::{BTreeMap, HashSet};
 
@@ -62,6 +63,7 @@ pub struct Keyframe {
     pub id: usize,
     pub timestamp: f64,
     pub camera_from_world: Pose,
+    /// Emptied once the keyframe leaves the relocalisation set ([`PointRetention`]).
     pub features: Vec<KeyframeFeature>,
     /// The instance prior in force at this keyframe, when one was used (dropped with the
     /// images by the retention rule; `had_prior` remembers it).
@@ -223,6 +225,42 @@ impl KeyframeStore {
             .sum()
     }
 
+    /// Heap bytes of the instance priors still held (they go with the images).
+    pub fn prior_bytes(&self) -> usize {
+        self.keyframes
+            .iter()
+            .filter_map(|k| k.prior.as_ref())
+            .map(InstancePrior::heap_bytes)
+            .sum()
+    }
+
+    /// Heap bytes of the keyframe records and their features.
+    pub fn keyframe_bytes(&self) -> usize {
+        super::vec_bytes(&self.keyframes)
+            + self
+                .keyframes
+                .iter()
+                .map(|k| super::vec_bytes(&k.features))
+                .sum::<usize>()
+            + super::vec_bytes(&self.reservoir)
+    }
+
+    /// Heap bytes of the map points, their Gaussian links and patch references (a B-tree
+    /// node's overhead is not counted).
+    pub fn point_bytes(&self) -> usize {
+        self.points
+            .values()
+            .map(|p| {
+                std::mem::size_of::<MapPoint>()
+                    + super::vec_bytes(&p.gaussian_links)
+                    + p.reference.as_ref().map_or(0, |r| {
+                        std::mem::size_of::<PatchReference>()
+                            + std::mem::size_of_val(r.patch.as_ref())
+                    })
+            })
+            .sum()
+    }
+
     /// Keyframes currently holding images.
     pub fn keyframes_with_images(&self) -> usize {
         self.keyframes.iter().filter(|k| k.images.is_some()).count()
@@ -272,7 +310,7 @@ impl KeyframeStore {
                         last_keyframe: kf_index,
                         anchor_keyframe: kf_index,
                         fusion_weight: *weight,
-                        reference: reference.clone(),
+                        reference: reference.clone().map(Box::new),
                         gaussian_links: Vec::new(),
                     },
                 );
@@ -303,6 +341,13 @@ impl KeyframeStore {
             if p.last_keyframe < oldest {
                 p.reference = None;
             }
+        }
+        // A keyframe leaving the relocalisation set gives its features back: nothing matches
+        // against it any more and the points only it referred to retire below, so keeping
+        // them would grow memory with every keyframe of a long run.
+        if count > retention.relocalisation_keyframes {
+            let leaving = &mut self.keyframes[count - 1 - retention.relocalisation_keyframes];
+            leaving.features = Vec::new();
         }
         // Points no relocalisation keyframe refers to are gone for good.
         if count.is_multiple_of(10) {
@@ -476,6 +521,52 @@ mod tests {
             older, 3,
             "exactly `sampled_older` older keyframes keep images"
         );
+    }
+
+    #[test]
+    fn features_and_points_are_bounded_by_the_relocalisation_set() {
+        // Every keyframe creates 5 points and re-observes none: past the relocalisation set,
+        // the oldest keyframe's features and (at the next retirement) its points go.
+        let retention = PointRetention {
+            local_window: 2,
+            relocalisation_keyframes: 20,
+        };
+        let mut store = KeyframeStore::new(ImageRetention::default());
+        let mut largest = (0usize, 0usize);
+        for i in 0..300 {
+            let created: Vec<FeatureInsert> = (0..5)
+                .map(|j| feature(Some(Vector3::new(j as f64, i as f64, 2.0)), None))
+                .collect();
+            store.insert(
+                i as f64,
+                Pose::identity(),
+                &created,
+                None,
+                false,
+                None,
+                retention,
+            );
+            let features: usize = store.keyframes().iter().map(|k| k.features.len()).sum();
+            assert!(features <= 20 * 5, "keyframe {i}: {features} features kept");
+            // Flat once the set is full; only the keyframe records themselves still grow.
+            let records = super::super::vec_bytes(&store.keyframes);
+            let bytes = (store.keyframe_bytes() - records, store.point_bytes());
+            if i >= 40 {
+                assert!(bytes.0 <= largest.0, "keyframe {i}: feature bytes grew");
+                assert!(bytes.1 <= largest.1, "keyframe {i}: point bytes grew");
+            }
+            largest = (largest.0.max(bytes.0), largest.1.max(bytes.1));
+        }
+        assert_eq!(store.len(), 300);
+        assert!(store.keyframes()[..280]
+            .iter()
+            .all(|k| k.features.is_empty()));
+        assert!(store.keyframes()[280..]
+            .iter()
+            .all(|k| k.features.len() == 5));
+        // Points of the relocalisation set survive (retired every 10 keyframes: ≤ 29 sets).
+        let points = store.points().count();
+        assert!((100..=29 * 5).contains(&points), "{points} points");
     }
 
     #[test]

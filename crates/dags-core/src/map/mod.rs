@@ -33,6 +33,37 @@ pub use points::{GaussianLink, MapPoint, PatchReference};
 
 use crate::error::CoreResult;
 
+/// Heap bytes a vector holds (its capacity, which is what the allocator keeps).
+pub fn vec_bytes<T>(v: &Vec<T>) -> usize {
+    v.capacity() * std::mem::size_of::<T>()
+}
+
+/// Heap bytes held by a map, by component (capacities; what the allocator keeps, not counting
+/// its own overhead). The sum is what a long run must keep flat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MapMemory {
+    pub keyframes: usize,
+    /// Keyframes still holding images.
+    pub keyframes_with_images: usize,
+    pub features: usize,
+    /// Keyframe records and their features.
+    pub keyframe_bytes: usize,
+    pub points: usize,
+    /// Map points with their Gaussian links and patch references.
+    pub point_bytes: usize,
+    /// Keyframe images and instance priors.
+    pub image_bytes: usize,
+    pub gaussians: usize,
+    /// Parameters, M state, optimiser moments, densification statistics and origins.
+    pub gaussian_bytes: usize,
+}
+
+impl MapMemory {
+    pub fn total_bytes(&self) -> usize {
+        self.keyframe_bytes + self.point_bytes + self.image_bytes + self.gaussian_bytes
+    }
+}
+
 /// Keyframes, sparse points and Gaussians of one run.
 #[derive(Debug, Clone)]
 pub struct SlamMap {
@@ -91,6 +122,22 @@ impl SlamMap {
             self.keyframes.remap_gaussians(&remap);
         }
         Ok(insertion)
+    }
+
+    /// Heap bytes held, by component.
+    pub fn memory(&self) -> MapMemory {
+        let store = &self.keyframes;
+        MapMemory {
+            keyframes: store.len(),
+            keyframes_with_images: store.keyframes_with_images(),
+            features: store.keyframes().iter().map(|k| k.features.len()).sum(),
+            keyframe_bytes: store.keyframe_bytes(),
+            points: store.points().count(),
+            point_bytes: store.point_bytes(),
+            image_bytes: store.image_bytes() + store.prior_bytes(),
+            gaussians: self.gaussians.len(),
+            gaussian_bytes: self.gaussians.heap_bytes(),
+        }
     }
 
     /// MP of a map point as tracking uses it under the configured source.

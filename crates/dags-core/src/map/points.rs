@@ -40,8 +40,9 @@ pub struct MapPoint {
     /// `position_world`.
     pub fusion_weight: f64,
     /// Grey patch and viewpoint of the keypoint that created the point, for sub-pixel
-    /// alignment (kept while the point is in the local window).
-    pub reference: Option<PatchReference>,
+    /// alignment (kept while the point is in the local window; boxed so that the points
+    /// outside it, most of a long run's, do not carry its size).
+    pub reference: Option<Box<PatchReference>>,
     /// Gaussians seen at the point's latest keyframe observation (the `map` feature-MP
     /// source); indices into the Gaussian map, remapped by its `reorder` / `retain`.
     pub gaussian_links: Vec<GaussianLink>,

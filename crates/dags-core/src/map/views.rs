@@ -2,12 +2,17 @@
 //!
 //! - [`project_views`]: projected means and SPEC's visibility (in front, inside the image,
 //!   summed blending weight > 0.5), the MP engine's [`crate::mp::GaussianViews`];
+//! - [`depth_agreement`]: where the keyframe's sensor depth puts each mean (seen through,
+//!   agreeing, occluded): the MP loop takes an occluded Gaussian out of the update (SPEC's
+//!   render-based visibility cannot know of a person the map does not hold yet), mapping
+//!   carves what the depth sees through;
 //! - [`feature_links`]: SPEC's Feature-MP rule (the Gaussian → feature direction) evaluated at
 //!   the keyframe's keypoints only: the visible Gaussians whose projected mean lies within r_s
 //!   of the keypoint, with association weight exp(−d²/2σ_s²); where none is, the Gaussians
 //!   blended at the keypoint with their blending weights, so that the weighted mean of M is
 //!   1 − w(u) (over the `top_k` largest contributors the rasteriser records).
 
+use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
 use crate::mp::MpConfig;
@@ -64,6 +69,62 @@ pub fn project_views(
         out.visible.push(inside && weighted);
     }
     out
+}
+
+/// Where a keyframe's sensor depth puts a Gaussian's mean.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DepthAgreement {
+    /// The depth at the mean's pixel lies more than the margin behind it: free space.
+    SeenThrough,
+    /// Within the margin of it.
+    Agrees,
+    /// In front of it by more than the margin: something the map does not hold hides it.
+    Occluded,
+    /// Outside the image, behind the camera or without depth.
+    Unknown,
+}
+
+/// [`DepthAgreement`] of every mean against `depth` (H×W metres, 0 = missing) seen from
+/// `camera_from_world`, at the pixel nearest the projected mean.
+pub fn depth_agreement(
+    means: &[[f32; 3]],
+    camera: &PinholeCamera,
+    camera_from_world: &Pose,
+    depth: &[f32],
+    margin_m: f64,
+) -> CoreResult<Vec<DepthAgreement>> {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    if depth.len() != w * h {
+        return Err(CoreError::Shape {
+            what: "depth agreement: keyframe depth".into(),
+            expected: format!("{} depth pixels", w * h),
+            got: depth.len().to_string(),
+        });
+    }
+    Ok(means
+        .iter()
+        .map(|m| {
+            let pc = camera_from_world
+                * nalgebra::Point3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
+            let Some(uv) = camera.project(&pc.coords) else {
+                return DepthAgreement::Unknown;
+            };
+            let (u, v) = (uv.x.round(), uv.y.round());
+            if !(u >= 0.0 && v >= 0.0 && u < w as f64 && v < h as f64) {
+                return DepthAgreement::Unknown;
+            }
+            let d = f64::from(depth[v as usize * w + u as usize]);
+            if !(d.is_finite() && d > 0.0) {
+                DepthAgreement::Unknown
+            } else if d > pc.z + margin_m {
+                DepthAgreement::SeenThrough
+            } else if d >= pc.z - margin_m {
+                DepthAgreement::Agrees
+            } else {
+                DepthAgreement::Occluded
+            }
+        })
+        .collect())
 }
 
 /// Uniform grid over the visible projected means.

@@ -70,6 +70,11 @@ pub struct LossConfig {
     pub edge: f64,
     pub mp_reliability: MpReliabilityRule,
     pub weighting: StaticWeighting,
+    /// Under `mp` weighting, each keyframe remembers w(u) of its first render (after its
+    /// own MP update and seeding) and its later renders use min(that, the current w). Without
+    /// it, a pixel where that keyframe saw a person turns static once the person's Gaussians
+    /// are carved or fuse towards static, and the background there learns the person.
+    pub keyframe_weight_memory: bool,
     /// L_depth counts pixels with sensor depth and rendered alpha above this (SPEC: 0.5).
     pub depth_min_alpha: f64,
     /// Huber δ of L_edge (m).
@@ -90,6 +95,7 @@ impl Default for LossConfig {
             edge: 300.0,
             mp_reliability: MpReliabilityRule::Scale,
             weighting: StaticWeighting::Mp,
+            keyframe_weight_memory: true,
             depth_min_alpha: 0.5,
             edge_huber_m: 0.02,
             edge_depth: EdgeDepthReference::Transferred,
@@ -184,9 +190,14 @@ pub struct DensifyConfig {
     pub prune_world_scale: f64,
     /// ... or the 3σ screen radius exceeded this many pixels at mapping resolution.
     pub prune_screen_px: f64,
-    /// At every keyframe, remove the dynamic Gaussians (M > τ) its sensor depth sees through
-    /// by more than this (m); 0 switches the carving off (`densify::carve_dynamic`).
-    pub carve_dynamic_margin_m: f64,
+    /// Free-space carving (`densify::free_space_carve_mask`): at every keyframe, a Gaussian
+    /// whose mean its sensor depth sees through by more than this (m) is removed when it is
+    /// dynamic (M > τ) ...; 0 switches carving off.
+    #[serde(alias = "carve_dynamic_margin_m")]
+    pub carve_margin_m: f64,
+    /// ... or when this many keyframes in a row saw through it, whatever its M (0: dynamic
+    /// ones only).
+    pub carve_free_space_views: u8,
 }
 
 impl Default for DensifyConfig {
@@ -200,7 +211,8 @@ impl Default for DensifyConfig {
             prune_opacity: 0.005,
             prune_world_scale: 0.25,
             prune_screen_px: 120.0,
-            carve_dynamic_margin_m: 0.1,
+            carve_margin_m: 0.1,
+            carve_free_space_views: 2,
         }
     }
 }
@@ -349,7 +361,7 @@ impl MappingConfig {
         }
         positive("densify.prune_world_scale", d.prune_world_scale)?;
         positive("densify.prune_screen_px", d.prune_screen_px)?;
-        non_negative("densify.carve_dynamic_margin_m", d.carve_dynamic_margin_m)?;
+        non_negative("densify.carve_margin_m", d.carve_margin_m)?;
         Ok(())
     }
 

@@ -20,6 +20,7 @@ use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::Pose;
 use crate::map::keyframes::splitmix64;
+use crate::map::views::{depth_agreement, DepthAgreement};
 use crate::map::{GaussianOrigin, SlamMap};
 use crate::raster::{Gaussians, ParamGrads, RenderOutput};
 
@@ -79,71 +80,73 @@ pub struct DensifyReport {
     pub relocated: usize,
 }
 
-/// Removes the dynamic Gaussians (`dynamic[i]`, M > τ) that keyframe `depth` sees through
-/// ([`carve_mask`]). A person's Gaussians left where they once stood are such free space:
-/// kept, they would cover the background in every render (w ≈ 0 there, so the background
-/// under them never trains) and fill the budget. Static Gaussians are left to the
-/// optimisation. Returns how many were removed.
-pub fn carve_dynamic(
+/// Free-space carving from one keyframe: updates each Gaussian's streak of keyframes that saw
+/// through it (`streak`, reset where the depth agrees) and returns which to keep. A Gaussian
+/// the depth sees through goes when it is dynamic (`dynamic[i]`, M > τ) or when this is the
+/// `min_views`-th keyframe in a row to see through it (`min_views` = 0: dynamic ones only).
+///
+/// A person's Gaussians left where they once stood are such free space. Kept, they cover the
+/// background in every render, so the background under them never trains and is never
+/// seeded, and they fill the budget. The MP engine does not remove them: once the person has
+/// gone they project onto unmasked background and fuse towards static. Requiring consecutive
+/// views spares a static Gaussian that one keyframe's depth misses (noise, a depth edge).
+pub fn free_space_carve_mask(
+    agreement: &[DepthAgreement],
+    dynamic: &[bool],
+    streak: &mut [u8],
+    min_views: u8,
+) -> CoreResult<Vec<bool>> {
+    let n = agreement.len();
+    if dynamic.len() != n || streak.len() != n {
+        return Err(CoreError::Shape {
+            what: "carving: dynamic labels / free-space streaks".into(),
+            expected: format!("{n} Gaussians"),
+            got: format!("{} / {}", dynamic.len(), streak.len()),
+        });
+    }
+    Ok((0..n)
+        .map(|i| match agreement[i] {
+            DepthAgreement::SeenThrough => {
+                streak[i] = streak[i].saturating_add(1);
+                !(dynamic[i] || (min_views > 0 && streak[i] >= min_views))
+            }
+            DepthAgreement::Agrees => {
+                streak[i] = 0;
+                true
+            }
+            DepthAgreement::Occluded | DepthAgreement::Unknown => true,
+        })
+        .collect())
+}
+
+/// Carves the map against one keyframe's `depth` ([`depth_agreement`],
+/// [`free_space_carve_mask`]); returns how many Gaussians went.
+pub fn carve_free_space(
     map: &mut SlamMap,
     camera: &PinholeCamera,
     camera_from_world: &Pose,
     depth: &[f32],
     dynamic: &[bool],
     margin_m: f64,
+    min_views: u8,
 ) -> CoreResult<usize> {
-    let keep = carve_mask(
+    let agreement = depth_agreement(
         &map.gaussians.params().means,
         camera,
         camera_from_world,
         depth,
-        dynamic,
         margin_m,
+    )?;
+    let keep = free_space_carve_mask(
+        &agreement,
+        dynamic,
+        &mut map.gaussians.densify_stats_mut().free_space_views,
+        min_views,
     )?;
     retain_carved(map, &keep)
 }
 
-/// Which Gaussians [`carve_dynamic`] keeps: all but the dynamic ones whose mean projects inside
-/// the image onto a pixel with sensor depth more than `margin_m` behind it.
-pub fn carve_mask(
-    means: &[[f32; 3]],
-    camera: &PinholeCamera,
-    camera_from_world: &Pose,
-    depth: &[f32],
-    dynamic: &[bool],
-    margin_m: f64,
-) -> CoreResult<Vec<bool>> {
-    let n = means.len();
-    let (w, h) = (camera.width as usize, camera.height as usize);
-    if dynamic.len() != n || depth.len() != w * h {
-        return Err(CoreError::Shape {
-            what: "dynamic carving: labels / keyframe depth".into(),
-            expected: format!("{n} labels, {} depth pixels", w * h),
-            got: format!("{} / {}", dynamic.len(), depth.len()),
-        });
-    }
-    Ok((0..n)
-        .map(|i| {
-            if !dynamic[i] {
-                return true;
-            }
-            let m = means[i];
-            let pc = camera_from_world
-                * nalgebra::Point3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
-            let Some(uv) = camera.project(&pc.coords) else {
-                return true;
-            };
-            let (u, v) = (uv.x.round(), uv.y.round());
-            if !(u >= 0.0 && v >= 0.0 && u < w as f64 && v < h as f64) {
-                return true;
-            }
-            let d = f64::from(depth[v as usize * w + u as usize]);
-            !(d.is_finite() && d > 0.0 && d > pc.z + margin_m)
-        })
-        .collect())
-}
-
-/// Applies a [`carve_mask`] to the map; returns how many Gaussians went.
+/// Applies a carving mask to the map; returns how many Gaussians went.
 pub fn retain_carved(map: &mut SlamMap, keep: &[bool]) -> CoreResult<usize> {
     let removed = keep.iter().filter(|&&k| !k).count();
     if removed > 0 {
@@ -484,7 +487,8 @@ mod tests {
         depth[pixel(0.5)] = 3.0; // seen through
         let labels = [false, true, true, true, false, true];
         let sh_before: Vec<f32> = map.gaussians.params().sh.iter().map(|c| c[0]).collect();
-        let removed = carve_dynamic(&mut map, &cam, &pose, &depth, &labels, 0.1).unwrap();
+        // min_views = 0: only the dynamic ones go, at first sight.
+        let removed = carve_free_space(&mut map, &cam, &pose, &depth, &labels, 0.1, 0).unwrap();
         assert_eq!(removed, 2);
         let sh_after: Vec<f32> = map.gaussians.params().sh.iter().map(|c| c[0]).collect();
         let kept: Vec<f32> = [0, 2, 3, 4].iter().map(|&i| sh_before[i]).collect();
@@ -492,7 +496,60 @@ mod tests {
             sh_after, kept,
             "Gaussians 1 and 5 removed, the rest in order"
         );
-        assert!(carve_dynamic(&mut map, &cam, &pose, &depth[..10], &[false; 4], 0.1).is_err());
+        // The static one the depth saw through carries a streak of 1; the rest 0.
+        assert_eq!(map.gaussians.densify_stats().free_space_views, [0, 0, 0, 1]);
+        assert!(
+            carve_free_space(&mut map, &cam, &pose, &depth[..10], &[false; 4], 0.1, 0).is_err()
+        );
+        assert!(carve_free_space(&mut map, &cam, &pose, &depth, &[false; 3], 0.1, 0).is_err());
+    }
+
+    #[test]
+    fn depth_agreement_classifies_by_the_margin() {
+        let cam = PinholeCamera::new(100.0, 100.0, 50.0, 50.0, 100, 100).unwrap();
+        let depth = vec![2.0f32; 100 * 100];
+        let means = [
+            [0.0, 0.0, 1.85], // depth 0.15 m behind: seen through
+            [0.0, 0.0, 1.95], // within 0.1 m
+            [0.0, 0.0, 2.08],
+            [0.0, 0.0, 2.5],  // depth 0.5 m in front: occluded
+            [0.0, 0.0, -1.0], // behind the camera
+            [5.0, 0.0, 2.0],  // outside the image
+        ];
+        let a = depth_agreement(&means, &cam, &Pose::identity(), &depth, 0.1).unwrap();
+        use DepthAgreement::*;
+        assert_eq!(a, [SeenThrough, Agrees, Agrees, Occluded, Unknown, Unknown]);
+    }
+
+    #[test]
+    fn a_static_gaussian_goes_after_consecutive_free_space_views_only() {
+        use DepthAgreement::*;
+        let mut streak = vec![0u8; 3];
+        let stat = [false; 3];
+        // Gaussian 0: seen through twice in a row; 1: seen through, then agrees, then seen
+        // through; 2: seen through, then occluded (unknown), then seen through.
+        let views = [
+            ([SeenThrough, SeenThrough, SeenThrough], [true, true, true]),
+            ([SeenThrough, Agrees, Unknown], [false, true, true]),
+        ];
+        for (v, expected) in views {
+            let keep = free_space_carve_mask(&v, &stat, &mut streak, 2).unwrap();
+            assert_eq!(keep, expected, "{v:?}");
+        }
+        assert_eq!(streak, [2, 0, 1]);
+        let keep =
+            free_space_carve_mask(&[Agrees, SeenThrough, SeenThrough], &stat, &mut streak, 2)
+                .unwrap();
+        // 1 has a streak of 1 again (kept); 2 reaches 2 across the occluded view (removed).
+        assert_eq!(keep, [true, true, false]);
+        assert_eq!(streak, [0, 1, 2]);
+        // min_views = 0 never removes a static Gaussian.
+        let mut s = vec![200u8];
+        assert_eq!(
+            free_space_carve_mask(&[SeenThrough], &[false], &mut s, 0).unwrap(),
+            [true]
+        );
+        assert!(free_space_carve_mask(&[Agrees], &[false, true], &mut s, 2).is_err());
     }
 
     #[test]

@@ -42,6 +42,11 @@ pub struct InstancePrior {
 }
 
 impl InstancePrior {
+    /// Heap bytes held (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        crate::map::vec_bytes(&self.dense) + crate::map::vec_bytes(&self.instances)
+    }
+
     /// Builds a prior from a row-major id image (`width × height`) and the table id → info.
     /// Every non-zero id in the image needs a table entry; confidences must lie in [0, 1].
     pub fn new(
@@ -174,6 +179,17 @@ pub struct MpState {
 }
 
 impl MpState {
+    /// Heap bytes held (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        crate::map::vec_bytes(&self.motion_prob)
+            + crate::map::vec_bytes(&self.last_observation)
+            + crate::map::vec_bytes(&self.last_observed_keyframe)
+            + crate::map::vec_bytes(&self.uncertainty)
+            + crate::map::vec_bytes(&self.alpha)
+            + crate::map::vec_bytes(&self.dynamic)
+            + crate::map::vec_bytes(&self.visible_prev)
+    }
+
     /// State for `n` Gaussians, all with M = `initial_motion_prob` (which must lie in [0, 1]).
     pub fn new(n: usize, initial_motion_prob: f32) -> CoreResult<Self> {
         let mut s = Self {

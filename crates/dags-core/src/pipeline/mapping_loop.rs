@@ -12,10 +12,21 @@
 //!    backward → sparse Adam on the Gaussians and Adam on the view's pose (the store's first
 //!    keyframe fixed; `refine_poses: false` holds all fixed), with 3DGS statistics;
 //! 4. refined poses written back to the keyframe store ([`crate::map::KeyframeStore::set_pose`]);
-//! 5. the dynamic Gaussians (M > τ) the keyframe's sensor depth sees through removed
-//!    ([`crate::mapping::densify::carve_mask`]); every `densify.every_keyframes` keyframes
-//!    densification and pruning, every
+//! 5. every `densify.every_keyframes` keyframes densification and pruning, every
 //!    `reorder_every_keyframes` the spatial reorder.
+//!
+//! Step 0, before the keyframe's MP update ([`MappingLoop::carve`]): free-space carving
+//! ([`crate::mapping::densify::free_space_carve_mask`]). The Gaussians the keyframe's sensor
+//! depth sees through go when they are dynamic (M > τ of the last update, under MP weighting
+//! only) or when `densify.carve_free_space_views` keyframes in a row saw through them. It
+//! runs before the update because a person's Gaussians left behind project onto unmasked
+//! background there and would fuse towards static first.
+//!
+//! Under `mp` weighting with `loss.keyframe_weight_memory` (the default), a view's w(u) is
+//! min(w of its first render, the current w): the first render follows the keyframe's own MP
+//! update and seeding, so the pixels where it saw a person stay down-weighted after the
+//! person's Gaussians are carved (step 5) or fuse towards static (deviation from SPEC's
+//! w = 1 − M alone, measured in docs/mapping.md).
 //!
 //! λ3 follows the mapped keyframe's reliability 1 − R_t (`loss.mp_reliability: scale`):
 //! λ3_eff = λ3 · (1 − R_t), so an inconsistent keyframe (R_t → 1) pulls static Gaussians back
@@ -29,11 +40,12 @@ use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::Pose;
 use crate::map::keyframes::splitmix64;
+use crate::map::views::depth_agreement;
 use crate::map::{KeyframeImages, SlamMap};
 use crate::mapping::adam::{step_rows, AdamHyper, PoseAdam};
 use crate::mapping::config::{MpReliabilityRule, StaticWeighting};
 use crate::mapping::densify::{
-    accumulate_view, carve_mask, densify_and_prune, retain_carved, DensifyReport,
+    accumulate_view, densify_and_prune, free_space_carve_mask, retain_carved, DensifyReport,
 };
 use crate::mapping::losses::{
     edge_loss, motion_regulariser, photometric_and_depth, pixel_weights, EdgeSamples, FrameTargets,
@@ -51,6 +63,9 @@ use crate::raster::{
 struct KeyframeTargets {
     targets: FrameTargets,
     edges: EdgeSamples,
+    /// w(u) of the view's first render, quantised to u8 (`loss.keyframe_weight_memory`);
+    /// empty until then.
+    first_weight: Vec<u8>,
 }
 
 /// What one keyframe's mapping step did.
@@ -83,6 +98,23 @@ pub struct MappingLoop {
     keyframes_mapped: usize,
     scene_scale: Option<f64>,
     rng: u64,
+    /// Gaussians [`Self::carve`] removed since the last report.
+    carved_pending: usize,
+}
+
+/// `loss.keyframe_weight_memory`: the first call stores `w` (quantised to u8), later ones
+/// lower `w` to the stored value where it is smaller.
+fn remember_first_weight(w: &mut [f64], first: &mut Vec<u8>) {
+    if first.len() != w.len() {
+        *first = w
+            .iter()
+            .map(|&x| (x.clamp(0.0, 1.0) * 255.0).round() as u8)
+            .collect();
+        return;
+    }
+    for (x, &f) in w.iter_mut().zip(first.iter()) {
+        *x = x.min(f64::from(f) / 255.0);
+    }
 }
 
 /// `camera` divided by `s`, pixel centres kept (u' = (u + ½)/s − ½).
@@ -189,6 +221,83 @@ pub fn static_gaussians(
 }
 
 impl MappingLoop {
+    /// Heap bytes of the per-keyframe targets and edge samples it keeps (capacities).
+    pub fn target_bytes(&self) -> usize {
+        use crate::map::vec_bytes;
+        self.targets
+            .values()
+            .map(|t| {
+                vec_bytes(&t.targets.rgb)
+                    + vec_bytes(&t.targets.depth)
+                    + vec_bytes(&t.targets.instance_mask)
+                    + vec_bytes(&t.edges.points)
+                    + vec_bytes(&t.edges.sensor_depth)
+                    + vec_bytes(&t.first_weight)
+            })
+            .sum()
+    }
+
+    /// Keyframes whose targets it keeps.
+    pub fn target_keyframes(&self) -> usize {
+        self.targets.len()
+    }
+
+    /// Free-space carving against keyframe `keyframe`'s sensor depth (module header, step 0):
+    /// to be called once the keyframe is in the store and before its MP update, with `tau` of
+    /// the last update, so that a person's Gaussians the depth now sees through are still
+    /// labelled as they were when they were seen. Returns how many went; the next
+    /// [`Self::on_keyframe`] reports them. A keyframe without images carves nothing.
+    pub fn carve(
+        &mut self,
+        map: &mut SlamMap,
+        camera: &PinholeCamera,
+        keyframe: usize,
+        tau: f32,
+    ) -> CoreResult<usize> {
+        let margin = self.config.densify.carve_margin_m;
+        if margin <= 0.0 {
+            return Ok(0);
+        }
+        // The agreement borrows the keyframe's depth in place; the map changes only after.
+        let agreement = match map.keyframes.get(keyframe) {
+            Some(k) => match &k.images {
+                Some(images) => depth_agreement(
+                    &map.gaussians.params().means,
+                    camera,
+                    &k.camera_from_world,
+                    &images.depth,
+                    margin,
+                )?,
+                None => return Ok(0),
+            },
+            None => {
+                return Err(CoreError::InvalidParameter {
+                    what: "carving keyframe".into(),
+                    reason: format!("keyframe {keyframe} is not in the store"),
+                })
+            }
+        };
+        // Only a mapper that weights by M removes a dynamic Gaussian at first sight.
+        let dynamic: Vec<bool> = match self.config.loss.weighting {
+            StaticWeighting::Mp => map
+                .gaussians
+                .motion_prob()
+                .iter()
+                .map(|&m| m > tau)
+                .collect(),
+            _ => vec![false; agreement.len()],
+        };
+        let keep = free_space_carve_mask(
+            &agreement,
+            &dynamic,
+            &mut map.gaussians.densify_stats_mut().free_space_views,
+            self.config.densify.carve_free_space_views,
+        )?;
+        let carved = retain_carved(map, &keep)?;
+        self.carved_pending += carved;
+        Ok(carved)
+    }
+
     /// Validates the config and builds its rasteriser backend.
     pub fn new(config: MappingConfig) -> CoreResult<Self> {
         config.validate()?;
@@ -209,6 +318,7 @@ impl MappingLoop {
             steps: 0,
             keyframes_mapped: 0,
             scene_scale: None,
+            carved_pending: 0,
             rng,
         }
     }
@@ -334,8 +444,14 @@ impl MappingLoop {
             self.config.loss.canny_low,
             self.config.loss.canny_high,
         )?;
-        self.targets
-            .insert(keyframe, KeyframeTargets { targets, edges });
+        self.targets.insert(
+            keyframe,
+            KeyframeTargets {
+                targets,
+                edges,
+                first_weight: Vec::new(),
+            },
+        );
         self.targets
             .retain(|id, _| map.keyframes.get(*id).is_some_and(|k| k.images.is_some()));
         let scene_scale = self.scene_scale.unwrap_or(1.0);
@@ -413,37 +529,8 @@ impl MappingLoop {
         let targets = &self.targets;
         self.pose_adam.retain(|id, _| targets.contains_key(id));
 
-        // 5. Carve dynamic Gaussians this keyframe sees through; densify / prune, reorder.
-        let margin = self.config.densify.carve_dynamic_margin_m;
-        let mut carved = 0;
-        if margin > 0.0 && self.config.loss.weighting != StaticWeighting::HardMask {
-            // The mask borrows the keyframe's depth in place; the map changes only after.
-            let keep = match map.keyframes.get(keyframe) {
-                Some(k) => match &k.images {
-                    Some(images) => {
-                        let dynamic: Vec<bool> = map
-                            .gaussians
-                            .motion_prob()
-                            .iter()
-                            .map(|&m| m > tau)
-                            .collect();
-                        Some(carve_mask(
-                            &map.gaussians.params().means,
-                            camera,
-                            &k.camera_from_world,
-                            &images.depth,
-                            &dynamic,
-                            margin,
-                        )?)
-                    }
-                    None => None,
-                },
-                None => None,
-            };
-            if let Some(keep) = keep {
-                carved = retain_carved(map, &keep)?;
-            }
-        }
+        // 5. Densify / prune, reorder (carving ran before the keyframe's MP update).
+        let carved = std::mem::take(&mut self.carved_pending);
         self.keyframes_mapped += 1;
         let every = self.config.densify.every_keyframes;
         let densify = if every > 0 && self.keyframes_mapped.is_multiple_of(every) {
@@ -567,6 +654,13 @@ impl MappingLoop {
     ) -> CoreResult<LossTerms> {
         let pose = poses[&view];
         let render_camera = RenderCamera::new(*camera, pose);
+        let remember = self.config.loss.weighting == StaticWeighting::Mp
+            && self.config.loss.keyframe_weight_memory;
+        let mut first_weight = self
+            .targets
+            .get_mut(&view)
+            .map(|t| std::mem::take(&mut t.first_weight))
+            .unwrap_or_default();
         let cfg = &self.config;
         let loss_cfg = &cfg.loss;
         let target = &self.targets[&view];
@@ -589,7 +683,10 @@ impl MappingLoop {
         let targets = &self.targets;
         let (render, grads, mut terms) = map.gaussians.with_render_view(|g| {
             let render = rasterizer.forward(g, &render_camera, options)?;
-            let w = pixel_weights(&render, &target.targets, loss_cfg.weighting);
+            let mut w = pixel_weights(&render, &target.targets, loss_cfg.weighting);
+            if remember {
+                remember_first_weight(&mut w, &mut first_weight);
+            }
             let mut out = OutputGrads::<f32>::default();
             let (pho, depth, depth_pixels) = photometric_and_depth(
                 &render,
@@ -629,6 +726,9 @@ impl MappingLoop {
             let grads = rasterizer.backward(g, &render_camera, options, &out)?;
             Ok::<_, CoreError>((render, grads, terms))
         })?;
+        if let Some(t) = self.targets.get_mut(&view) {
+            t.first_weight = first_weight;
+        }
         let mut grads = grads;
         terms.mp = motion_regulariser(
             &map.gaussians.params().means,
@@ -817,6 +917,32 @@ mod tests {
             }
         }
         ids
+    }
+
+    #[test]
+    fn a_keyframe_remembers_the_weight_of_its_first_render() {
+        let mut first = Vec::new();
+        let mut w = vec![0.0, 0.5, 1.0, 0.2];
+        remember_first_weight(&mut w, &mut first);
+        assert_eq!(first, [0, 128, 255, 51]);
+        assert_eq!(
+            w,
+            [0.0, 0.5, 1.0, 0.2],
+            "the first render's w is used as it is"
+        );
+        // Later: a person's pixel (0) whose Gaussians went stays down; a rise elsewhere is
+        // capped at the first value, a fall is taken.
+        let mut later = vec![1.0, 1.0, 0.3, 0.9];
+        remember_first_weight(&mut later, &mut first);
+        let expected = [0.0, 128.0 / 255.0, 0.3, 51.0 / 255.0];
+        for (a, b) in later.iter().zip(expected) {
+            assert!((a - b).abs() < 1e-12, "{later:?}");
+        }
+        assert_eq!(first, [0, 128, 255, 51], "only the first render is stored");
+        // A view whose size changed starts again.
+        let mut other = vec![0.4; 2];
+        remember_first_weight(&mut other, &mut first);
+        assert_eq!(first, [102, 102]);
     }
 
     #[test]

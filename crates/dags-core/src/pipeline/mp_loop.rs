@@ -18,7 +18,7 @@ use std::time::Instant;
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::map::seeding::seed_from_depth;
-use crate::map::views::{feature_links, project_views};
+use crate::map::views::{depth_agreement, feature_links, project_views, DepthAgreement};
 use crate::map::{KeyframePacket, SlamMap};
 use crate::mp::association::FeatureGrid;
 use crate::mp::{self, GaussianViews, KeyframeInput, MpConfig, MpWorkspace, UpdateReport};
@@ -141,6 +141,19 @@ impl MpLoop {
             render.as_ref().map(|r| r.gaussian_weight.as_slice()),
             self.options.near,
         );
+        let margin = map.config().occlusion_margin_m;
+        if margin > 0.0 {
+            let agreement = depth_agreement(
+                &map.gaussians.params().means,
+                camera,
+                &pose,
+                &images.depth,
+                margin,
+            )?;
+            for (visible, a) in views.visible.iter_mut().zip(agreement) {
+                *visible &= a != DepthAgreement::Occluded;
+            }
+        }
         let prior = kf.prior.as_ref();
         let input = KeyframeInput {
             image_width: w,
