@@ -190,3 +190,37 @@ def test_prior_source_makes_no_gaussians(walking):
             for w, s in ((3, 2), (10, 10))]
     assert len(runs[0].tracker.gaussian_map()) == 0
     np.testing.assert_array_equal(runs[0].world_from_camera, runs[1].world_from_camera)
+
+
+def background_motion_probabilities(walking, occlusion_margin_m):
+    """M of the Gaussians seeded on pixels that the generator's dynamic mask calls background,
+    after the MP loop ran over the sequence with clean masks."""
+    seq = open_sequence(walking)
+    from dags_slam.mapping import load_mapping_config
+
+    settings = settings_for("map")
+    settings.map.set("occlusion_margin_m", occlusion_margin_m)
+    settings.mapping = load_mapping_config()
+    settings.mapping.set("iterations", 2)
+    prior = prior_from_segmenter(make_segmenter(gt_masks=True, sequence_dir=walking), settings)
+    run = track_sequence(seq, prior=prior, settings=settings)
+    g = run.tracker.gaussian_map()
+    frames = [i for i, s in enumerate(run.stats) if s["is_keyframe"]]
+    background = np.array([
+        not seq[frames[k]].dynamic_mask[v, u]
+        for k, (u, v) in zip(g.origin_keyframe, g.origin_pixel)
+    ])
+    return g.motion_prob[background]
+
+
+def test_background_hidden_by_a_person_takes_no_dynamic_observation(tmp_path):
+    # A person walks in front of mapped background before the map holds them: the render
+    # alone calls the background visible inside their mask. With the depth check it is
+    # occluded and keeps its M (40 frames in which the actors cross the mapped room).
+    walking = generate("walking_xyz", tmp_path / "seq", frames=40, size=SIZE, seed=1)
+    with_check = background_motion_probabilities(walking, 0.1)
+    without = background_motion_probabilities(walking, 0.0)
+    assert len(with_check) > 10000
+    share, share_without = float(np.mean(with_check > 0.5)), float(np.mean(without > 0.5))
+    assert share < 0.6 * share_without, (share, share_without)
+    assert share < 0.06

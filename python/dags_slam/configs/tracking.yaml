@@ -38,7 +38,7 @@ keyframe:
   min_tracked_ratio: 0.3    # proposed: ... or < 30 % of the last keyframe's points tracked
   max_frames: 20            # proposed: ... or 20 frames
   local_window: 6           # proposed: points of the last 6 keyframes form the local map
-  max_keyframes: 200        # proposed: keyframes kept for relocalisation
+  max_keyframes: 100        # keyframes kept for relocalisation, with their features and points
 min_inliers: 20             # proposed: pose inlier support sum(1 - MP) below this = lost
 min_relocalisation_inliers: 40  # proposed: inlier support sum(1 - MP) a relocalisation needs
 max_view_angle_deg: 60.0    # ORB-SLAM: relocalisation inliers seen within 60 deg of the keyframe's view

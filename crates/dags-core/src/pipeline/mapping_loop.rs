@@ -909,6 +909,9 @@ mod tests {
             let res = tracker.track(map, &input).unwrap();
             assert_eq!(res.camera_from_world, path(i), "the known pose is kept");
             if let Some(packet) = res.keyframe {
+                mapping
+                    .carve(map, tracker.camera(), packet.keyframe, 0.5)
+                    .unwrap();
                 let rep = mp_loop.on_keyframe(map, tracker.camera(), &packet).unwrap();
                 mapping
                     .on_keyframe(map, tracker.camera(), packet.keyframe, 0.0, rep.update.tau)

@@ -31,7 +31,9 @@ pub struct KeyframeConfig {
     pub max_frames: usize,
     /// Map points whose last keyframe is within this many keyframes form the local map.
     pub local_window: usize,
-    /// Keyframes kept for relocalisation.
+    /// Keyframes kept for relocalisation (newest first). Older ones give back their features
+    /// and the points only they referred to, so this bounds the sparse map's memory: ~0.25 MB
+    /// per keyframe at 320×240, reached after `max_keyframes` keyframes (docs/mapping.md).
     pub max_keyframes: usize,
 }
 
@@ -43,7 +45,7 @@ impl Default for KeyframeConfig {
             min_tracked_ratio: 0.3,
             max_frames: 20,
             local_window: 6,
-            max_keyframes: 200,
+            max_keyframes: 100,
         }
     }
 }
