@@ -7,14 +7,13 @@ use std::borrow::Cow;
 
 use dags_core::geometry::camera::PinholeCamera;
 use dags_core::geometry::se3::Pose;
-use dags_core::map::{FeatureMpSource, MapConfig, SlamMap};
-use dags_core::mapping::StaticWeighting;
-use dags_core::pipeline::{MappingLoop, MpLoop};
+use dags_core::map::MapConfig;
+use dags_core::pipeline::SlamPipeline;
 use dags_core::raster::CpuRasterizer;
 use dags_core::tracking::epipolar::{
     self, EpipolarConfig, GaussianObservation, VerificationMethod,
 };
-use dags_core::tracking::{FrameInput, Tracker, TrackingConfig};
+use dags_core::tracking::{FrameInput, TrackingConfig};
 use nalgebra::{Matrix3, Matrix4, Vector2};
 use numpy::ndarray::{Array1, Array2, Ix1, Ix2, Ix3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyUntypedArrayMethods};
@@ -149,14 +148,9 @@ impl PyTrackingConfig {
 /// refinement, densification, the Gaussian budget) on the same map.
 #[pyclass(name = "Tracker", module = "dags_slam._core")]
 pub struct PyTracker {
-    inner: Tracker,
-    map: SlamMap,
     /// In a Mutex only so the class is Sync (a rasteriser need not be); `&mut self` calls
     /// reach it through `get_mut` without locking.
-    mp_loop: Option<std::sync::Mutex<MpLoop>>,
-    mapping: Option<std::sync::Mutex<MappingLoop>>,
-    /// τ of the MP engine's last update (the static map is M ≤ τ).
-    tau: f32,
+    pipeline: std::sync::Mutex<SlamPipeline>,
     width: usize,
     height: usize,
 }
@@ -192,34 +186,16 @@ impl PyTracker {
     ) -> PyResult<Self> {
         let (width, height) = (u32_arg(width, "width", 1)?, u32_arg(height, "height", 1)?);
         let cam = camera(fx, fy, cx, cy, width, height)?;
-        let cfg = config.map(|c| c.inner).unwrap_or_default();
-        let inner = Tracker::new(cam, cfg).map_err(to_py)?;
-        let map = SlamMap::new(map_config.map(|c| c.inner).unwrap_or_default()).map_err(to_py)?;
-        let mapping = mapping_config
-            .map(|c| MappingLoop::new(c.inner))
-            .transpose()
-            .map_err(to_py)?;
-        let mp_loop = if map.config().feature_mp == FeatureMpSource::Map || mapping.is_some() {
-            let mut l = MpLoop::new(
-                mp_config.map(|c| c.inner).unwrap_or_default(),
-                Box::new(CpuRasterizer::new()),
-            )
-            .map_err(to_py)?;
-            l.set_exclude_instances(
-                mapping
-                    .as_ref()
-                    .is_some_and(|m| m.config().loss.weighting == StaticWeighting::HardMask),
-            );
-            Some(std::sync::Mutex::new(l))
-        } else {
-            None
-        };
+        let pipeline = SlamPipeline::new(
+            cam,
+            config.map(|c| c.inner).unwrap_or_default(),
+            map_config.map(|c| c.inner).unwrap_or_default(),
+            mp_config.map(|c| c.inner).unwrap_or_default(),
+            mapping_config.map(|c| c.inner),
+        )
+        .map_err(to_py)?;
         Ok(Self {
-            inner,
-            map,
-            mp_loop,
-            mapping: mapping.map(std::sync::Mutex::new),
-            tau: 0.5,
+            pipeline: std::sync::Mutex::new(pipeline),
             width: width as usize,
             height: height as usize,
         })
@@ -229,7 +205,7 @@ impl PyTracker {
     #[getter]
     fn config(&self) -> PyTrackingConfig {
         PyTrackingConfig {
-            inner: self.inner.config().clone(),
+            inner: self.locked().tracker().config().clone(),
         }
     }
 
@@ -237,7 +213,7 @@ impl PyTracker {
     #[getter]
     fn map_config(&self) -> PyMapConfig {
         PyMapConfig {
-            inner: self.map.config().clone(),
+            inner: self.locked().map().config().clone(),
         }
     }
 
@@ -301,64 +277,23 @@ impl PyTracker {
             Ok(s) => Cow::Borrowed(s),
             Err(_) => cow(p),
         });
-        let tracker = &mut self.inner;
-        let map = &mut self.map;
-        let mp_loop = &mut self.mp_loop;
-        let mapping = &mut self.mapping;
-        let tau = &mut self.tau;
+        let pipeline = unlocked(&mut self.pipeline);
         let (result, report, mapped) = py
-            .detach(
-                || -> dags_core::CoreResult<(
-                    _,
-                    Option<dags_core::CoreResult<_>>,
-                    Option<dags_core::CoreResult<_>>,
-                )> {
-                    let result = tracker.track(
-                        map,
-                        &FrameInput {
-                            timestamp,
-                            rgb: &rgb,
-                            depth: &depth,
-                            motion_prior: prior.as_deref(),
-                            instance_prior: instance_prior.as_ref(),
-                            prior_refreshed: prior_refreshed && instance_prior.is_some(),
-                            known_camera_from_world: known,
-                        },
-                    )?;
-                    // Free-space carving comes before the keyframe's MP update (mapping
-                    // module header, step 0).
-                    let carved = match (&result.keyframe, mapping.as_mut()) {
-                        (Some(packet), Some(m)) => {
-                            Some(unlocked(m).carve(map, tracker.camera(), packet.keyframe, *tau))
-                        }
-                        _ => None,
-                    };
-                    let report = match (&result.keyframe, mp_loop.as_mut()) {
-                        (Some(packet), Some(l)) => {
-                            Some(unlocked(l).on_keyframe(map, tracker.camera(), packet))
-                        }
-                        _ => None,
-                    };
-                    if let Some(Ok(r)) = &report {
-                        *tau = r.update.tau;
-                    }
-                    let mapped = match (&result.keyframe, mapping.as_mut(), &report, carved) {
-                        (_, _, _, Some(Err(e))) => Some(Err(e)),
-                        (Some(packet), Some(m), Some(Ok(_)), _) => Some(unlocked(m).on_keyframe(
-                            map,
-                            tracker.camera(),
-                            packet.keyframe,
-                            packet.inconsistency,
-                            *tau,
-                        )),
-                        _ => None,
-                    };
-                    if mapped.is_some() {
-                        crate::heap::release_free_pages();
-                    }
-                    Ok((result, report, mapped))
-                },
-            )
+            .detach(|| {
+                let outcome = pipeline.process(&FrameInput {
+                    timestamp,
+                    rgb: &rgb,
+                    depth: &depth,
+                    motion_prior: prior.as_deref(),
+                    instance_prior: instance_prior.as_ref(),
+                    prior_refreshed: prior_refreshed && instance_prior.is_some(),
+                    known_camera_from_world: known,
+                })?;
+                if outcome.mapping.is_some() {
+                    crate::heap::release_free_pages();
+                }
+                Ok::<_, dags_core::CoreError>((outcome.tracking, outcome.mp, outcome.mapping))
+            })
             .map_err(to_py)?;
         let d = PyDict::new(py);
         d.set_item("timestamp", result.timestamp)?;
@@ -444,13 +379,13 @@ impl PyTracker {
     /// Whether the mapping back-end runs (a `mapping_config` was given).
     #[getter]
     fn mapping(&self) -> bool {
-        self.mapping.is_some()
+        self.locked().mapping().is_some()
     }
 
     /// τ of the MP engine's last update: the static map holds the Gaussians with M ≤ τ.
     #[getter]
     fn tau(&self) -> f32 {
-        self.tau
+        self.locked().tau()
     }
 
     /// Renders the map at `camera_from_world` (4, 4) with the tracker's intrinsics divided by
@@ -471,8 +406,8 @@ impl PyTracker {
                 "downscale: must be in 1..=16, got {downscale}"
             )));
         }
-        let cam = dags_core::pipeline::downscaled_camera(self.inner.camera(), downscale)
-            .map_err(to_py)?;
+        let camera = *self.locked().tracker().camera();
+        let cam = dags_core::pipeline::downscaled_camera(&camera, downscale).map_err(to_py)?;
         let gaussians = self.map_gaussians(static_only);
         let out = py
             .detach(|| {
@@ -525,17 +460,19 @@ impl PyTracker {
         py: Python<'py>,
         iterations: Option<usize>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let camera = *self.inner.camera();
-        let map = &mut self.map;
-        let Some(mapping) = self.mapping.as_mut() else {
-            return Err(pyo3::exceptions::PyRuntimeError::new_err(
-                "refine_map: this tracker has no mapping back-end (pass mapping_config)",
-            ));
-        };
-        let mapping = unlocked(mapping);
-        let iterations = iterations.unwrap_or(mapping.config().final_iterations);
+        let pipeline = unlocked(&mut self.pipeline);
+        let iterations = iterations.unwrap_or_else(|| {
+            pipeline
+                .mapping()
+                .map_or(0, |m| m.config().final_iterations)
+        });
         let report = py
-            .detach(|| mapping.refine(map, &camera, iterations))
+            .detach(|| pipeline.refine_map(iterations))
+            .ok_or_else(|| {
+                pyo3::exceptions::PyRuntimeError::new_err(
+                    "refine_map: this tracker has no mapping back-end (pass mapping_config)",
+                )
+            })?
             .map_err(to_py)?;
         crate::mapping::report_dict(py, &report)
     }
@@ -575,7 +512,8 @@ impl PyTracker {
             ));
         }
         let updates: Vec<(u64, f64)> = ids.iter().copied().zip(mp.iter().copied()).collect();
-        self.map
+        unlocked(&mut self.pipeline)
+            .map_mut()
             .keyframes
             .set_point_motion_probabilities(&updates)
             .map_err(to_py)
@@ -592,10 +530,12 @@ impl PyTracker {
         Bound<'py, PyArray2<f64>>,
         Bound<'py, PyArray1<f64>>,
     ) {
-        let pts: Vec<_> = self.map.keyframes.points().collect();
+        let pipeline = self.locked();
+        let map = pipeline.map();
+        let pts: Vec<_> = map.keyframes.points().collect();
         let ids = Array1::from_iter(pts.iter().map(|p| p.id));
         let pos = Array2::from_shape_fn((pts.len(), 3), |(i, c)| pts[i].position_world[c]);
-        let mp = Array1::from_iter(pts.iter().map(|p| self.map.point_motion_prob(p)));
+        let mp = Array1::from_iter(pts.iter().map(|p| map.point_motion_prob(p)));
         (
             ids.into_pyarray(py),
             pos.into_pyarray(py),
@@ -606,12 +546,13 @@ impl PyTracker {
     /// Number of keyframes created so far.
     #[getter]
     fn keyframe_count(&self) -> usize {
-        self.map.keyframes.len()
+        self.locked().map().keyframes.len()
     }
 
     /// The keyframes (snapshots: pose, features, images where still kept).
     fn keyframes(&self) -> Vec<PyKeyframe> {
-        self.map
+        self.locked()
+            .map()
             .keyframes
             .keyframes()
             .iter()
@@ -622,21 +563,20 @@ impl PyTracker {
     /// Bytes held by keyframe images, and how many keyframes hold them.
     #[getter]
     fn keyframe_image_bytes(&self) -> usize {
-        self.map.keyframes.image_bytes()
+        self.locked().map().keyframes.image_bytes()
     }
 
     #[getter]
     fn keyframes_with_images(&self) -> usize {
-        self.map.keyframes.keyframes_with_images()
+        self.locked().map().keyframes.keyframes_with_images()
     }
 
     /// Heap bytes held by keyframes, map points, images, Gaussians and mapping targets.
-    fn memory_report(&mut self) -> PyMemoryReport {
-        let m = self.map.memory();
-        let (target_keyframes, target_bytes) = self
-            .mapping
-            .as_mut()
-            .map(unlocked)
+    fn memory_report(&self) -> PyMemoryReport {
+        let pipeline = self.locked();
+        let m = pipeline.map().memory();
+        let (target_keyframes, target_bytes) = pipeline
+            .mapping()
             .map_or((0, 0), |l| (l.target_keyframes(), l.target_bytes()));
         PyMemoryReport {
             keyframes: m.keyframes,
@@ -656,7 +596,7 @@ impl PyTracker {
 
     /// A snapshot of the Gaussian map (numpy copies; M included).
     fn gaussian_map(&self) -> PyGaussianMapView {
-        PyGaussianMapView::from_core(&self.map.gaussians)
+        PyGaussianMapView::from_core(&self.locked().map().gaussians)
     }
 
     /// Mapping's write-back of a refined keyframe pose (4, 4) camera_from_world; the points
@@ -667,7 +607,8 @@ impl PyTracker {
         camera_from_world: &Bound<'_, PyAny>,
     ) -> PyResult<usize> {
         let pose = pose_from_array("camera_from_world", camera_from_world)?;
-        self.map
+        unlocked(&mut self.pipeline)
+            .map_mut()
             .keyframes
             .set_pose(keyframe_id, pose)
             .map_err(to_py)
@@ -676,8 +617,8 @@ impl PyTracker {
     /// Sorts the Gaussians by Morton order of their means and remaps the map points' links;
     /// returns old → new indices (N,) uint32 for indices held outside.
     fn reorder_gaussians<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u32>>> {
-        Ok(self
-            .map
+        Ok(unlocked(&mut self.pipeline)
+            .map_mut()
             .reorder_gaussians()
             .map_err(to_py)?
             .old_to_new
@@ -948,12 +889,15 @@ impl PyTracker {
     /// The map's Gaussians with M (the static map under the mapping rule unless `static_only`
     /// is false).
     fn map_gaussians(&self, static_only: bool) -> dags_core::raster::Gaussians {
-        let weighting = self.mapping.as_ref().map_or(StaticWeighting::Mp, |m| {
-            m.lock()
-                .map(|m| m.config().loss.weighting)
-                .unwrap_or(StaticWeighting::Mp)
-        });
-        dags_core::pipeline::static_gaussians(&self.map, self.tau, weighting, static_only)
+        self.locked().map_gaussians(static_only)
+    }
+
+    /// The pipeline for a `&self` call (a poisoned lock is taken over: the pipeline holds no
+    /// invariant a panic elsewhere could have broken halfway).
+    fn locked(&self) -> std::sync::MutexGuard<'_, SlamPipeline> {
+        self.pipeline
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 }
 

@@ -5,9 +5,13 @@
 //!   packet → insertion of Gaussians from keyframe depth → feature links back to tracking.
 //! - [`mapping_loop`]: the mapping back-end per keyframe: window → L_G iterations with Adam
 //!   and pose refinement → pose write-back → densification, pruning and the budget.
+//! - [`slam`]: [`SlamPipeline`], one frame through tracking, carving, the MP loop and mapping
+//!   in the deterministic serial order.
 
 pub mod mapping_loop;
 pub mod mp_loop;
+pub mod slam;
 
 pub use mapping_loop::{downscaled_camera, static_gaussians, MappingLoop, MappingReport};
 pub use mp_loop::{KeyframeReport, MpLoop};
+pub use slam::{FrameOutcome, SlamPipeline};
