@@ -1,11 +1,12 @@
 """The hard Gaussian budget over a long sequence: Gaussian count and process RSS at every
 keyframe of `dags-slam map`-style mapping with known poses.
 
-    python benches/map_budget.py SEQ --budget 60000 [--iterations 10] [--downscale 1]
-                                 [--csv OUT.csv] [--plot OUT.png]
+    python benches/map_budget.py SEQ --budget 50000 [--iterations 10] [--downscale 1]
+                                 [--tracking-set KEY=VALUE ...] [--csv OUT.csv] [--plot OUT.png]
 
 Reports when the budget was first reached (share of the sequence), the largest count seen
-(never above the budget), and the RSS growth over the second half of the run.
+(never above the budget), and the RSS growth over the second half of the run. The CSV has,
+per keyframe, the RSS and the engine's own heap bytes by part (`Tracker.memory_report()`).
 """
 
 from __future__ import annotations
