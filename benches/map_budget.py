@@ -49,7 +49,10 @@ def main() -> int:
     for item in args.tracking_set:
         key, _, value = item.partition("=")
         current = settings.tracking.get(key)
-        settings.tracking.set(key, type(current)(value))
+        if isinstance(current, bool):
+            settings.tracking.set(key, value.lower() in ("1", "true", "yes"))
+        else:
+            settings.tracking.set(key, type(current)(value))
     mapping = load_mapping_config()
     mapping.set("iterations", args.iterations)
     mapping.set("downscale", args.downscale)

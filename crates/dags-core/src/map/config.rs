@@ -100,7 +100,8 @@ pub struct MapConfig {
     /// occluded at the keyframe and takes no MP observation there: a person walking in front
     /// of the background is in the image before the map holds them, so the render alone
     /// counts the background behind them as visible, inside their mask. 0 = off (SPEC's
-    /// render-based visibility alone).
+    /// render-based visibility alone). Such a Gaussian is also out of the within-r_s feature
+    /// links; the links' fallback to the render's contributors at a keypoint still counts it.
     pub occlusion_margin_m: f64,
 }
 

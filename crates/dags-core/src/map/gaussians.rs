@@ -178,7 +178,6 @@ pub fn morton_code(p: [f32; 3], lo: [f32; 3], hi: [f32; 3]) -> u64 {
     spread_bits(q(0)) | (spread_bits(q(1)) << 1) | (spread_bits(q(2)) << 2)
 }
 
-/// `v` (rows of `width` values) reordered so that row k is old row `order[k]`.
 /// Grows `v`'s capacity to exactly `elements` when it holds fewer.
 fn reserve_to<T>(v: &mut Vec<T>, elements: usize) {
     if v.capacity() < elements {
@@ -186,6 +185,7 @@ fn reserve_to<T>(v: &mut Vec<T>, elements: usize) {
     }
 }
 
+/// `v` (rows of `width` values) reordered so that row k is old row `order[k]`.
 fn permute<T: Copy>(v: &mut Vec<T>, order: &[usize], width: usize) {
     if v.is_empty() {
         return;

@@ -342,10 +342,11 @@ impl KeyframeStore {
                 p.reference = None;
             }
         }
-        // A keyframe leaving the relocalisation set gives its features back: nothing matches
-        // against it any more and the points only it referred to retire below, so keeping
-        // them would grow memory with every keyframe of a long run.
-        if count > retention.relocalisation_keyframes {
+        // A keyframe leaving the relocalisation set gives its features back: relocalisation
+        // no longer matches against it and the points only it referred to retire below, so
+        // keeping them would grow memory with every keyframe of a long run. (Mapping's
+        // co-visibility then scores such a keyframe 0; it can still join a window at random.)
+        if retention.relocalisation_keyframes > 0 && count > retention.relocalisation_keyframes {
             let leaving = &mut self.keyframes[count - 1 - retention.relocalisation_keyframes];
             leaving.features = Vec::new();
         }

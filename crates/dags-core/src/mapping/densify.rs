@@ -298,6 +298,8 @@ pub fn densify_and_prune(
                 }
             }
             map.gaussians.reset_moments(i);
+            // The parent's slot holds a new Gaussian: its free-space streak starts afresh.
+            map.gaussians.densify_stats_mut().free_space_views[i] = 0;
             report.split += 1;
         }
     }
@@ -527,10 +529,10 @@ mod tests {
         let mut streak = vec![0u8; 3];
         let stat = [false; 3];
         // Gaussian 0: seen through twice in a row; 1: seen through, then agrees, then seen
-        // through; 2: seen through, then occluded (unknown), then seen through.
+        // through; 2: seen through, then occluded, then seen through.
         let views = [
             ([SeenThrough, SeenThrough, SeenThrough], [true, true, true]),
-            ([SeenThrough, Agrees, Unknown], [false, true, true]),
+            ([SeenThrough, Agrees, Occluded], [false, true, true]),
         ];
         for (v, expected) in views {
             let keep = free_space_carve_mask(&v, &stat, &mut streak, 2).unwrap();

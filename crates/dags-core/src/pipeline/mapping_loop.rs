@@ -1,5 +1,6 @@
-//! The mapping back-end at one keyframe (paper §C–§D; SPEC, Mapping), run after the MP loop
-//! ([`super::MpLoop`]: M update and insertion) on the same [`SlamMap`]:
+//! The mapping back-end at one keyframe (paper §C–§D; SPEC, Mapping) on the same [`SlamMap`]
+//! as the MP loop ([`super::MpLoop`]: M update and insertion): its carving (step 0 below)
+//! runs before the MP loop, steps 1–5 after it ([`super::SlamPipeline`] keeps that order):
 //!
 //! 1. the keyframe's targets at mapping resolution (image ÷ `downscale`: box-averaged RGB and
 //!    grey, depth averaged where all samples agree within 5 cm, else missing) and its Canny
@@ -25,7 +26,7 @@
 //! Under `mp` weighting with `loss.keyframe_weight_memory` (the default), a view's w(u) is
 //! min(w of its first render, the current w): the first render follows the keyframe's own MP
 //! update and seeding, so the pixels where it saw a person stay down-weighted after the
-//! person's Gaussians are carved (step 5) or fuse towards static (deviation from SPEC's
+//! person's Gaussians are carved (step 0) or fuse towards static (deviation from SPEC's
 //! w = 1 − M alone, measured in docs/mapping.md).
 //!
 //! λ3 follows the mapped keyframe's reliability 1 − R_t (`loss.mp_reliability: scale`):
@@ -681,7 +682,7 @@ impl MappingLoop {
         let rasterizer = &mut self.rasterizer;
         let options = &self.options;
         let targets = &self.targets;
-        let (render, grads, mut terms) = map.gaussians.with_render_view(|g| {
+        let rendered = map.gaussians.with_render_view(|g| {
             let render = rasterizer.forward(g, &render_camera, options)?;
             let mut w = pixel_weights(&render, &target.targets, loss_cfg.weighting);
             if remember {
@@ -725,10 +726,13 @@ impl MappingLoop {
             }
             let grads = rasterizer.backward(g, &render_camera, options, &out)?;
             Ok::<_, CoreError>((render, grads, terms))
-        })?;
+        });
+        // Put the memory back before any error leaves: a reset would make the next render
+        // the "first" one, after the keyframe's people may have been carved.
         if let Some(t) = self.targets.get_mut(&view) {
             t.first_weight = first_weight;
         }
+        let (render, grads, mut terms) = rendered?;
         let mut grads = grads;
         terms.mp = motion_regulariser(
             &map.gaussians.params().means,

@@ -3,7 +3,7 @@
 //! [`SlamMap`]. This is the deterministic order the threaded pipeline must reproduce; the
 //! Python `Tracker` and the CLI commands drive it.
 //!
-//! Per keyframe (docs/mapping.md, step 0 and the MP loop):
+//! Per keyframe (docs/mapping.md; [`super::mapping_loop`], step 0):
 //! 1. carving runs before the MP update, with τ of the last update;
 //! 2. the MP loop updates M and seeds Gaussians; its τ becomes the pipeline's;
 //! 3. mapping optimises the window when the MP loop succeeded.
