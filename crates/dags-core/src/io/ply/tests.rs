@@ -9,8 +9,33 @@ use ply_rs_bw::ply::{DefaultElement, Property};
 
 use super::*;
 
-/// A fresh path under the system temp dir (no tempfile crate in the workspace).
-fn temp_path(name: &str) -> PathBuf {
+/// A fresh path under the system temp dir (no tempfile crate in the workspace); its
+/// directory goes when the value is dropped.
+struct TempPath {
+    dir: PathBuf,
+    path: PathBuf,
+}
+
+impl Drop for TempPath {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+impl std::ops::Deref for TempPath {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+impl AsRef<std::path::Path> for TempPath {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+fn temp_path(name: &str) -> TempPath {
     static NEXT: AtomicUsize = AtomicUsize::new(0);
     let dir = std::env::temp_dir().join(format!(
         "dags-core-ply-{}-{}",
@@ -18,7 +43,8 @@ fn temp_path(name: &str) -> PathBuf {
         NEXT.fetch_add(1, Ordering::Relaxed)
     ));
     std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    let path = dir.join(name);
+    TempPath { dir, path }
 }
 
 /// `n` Gaussians at SH degree `degree` with awkward values (negative zero, subnormals, large
