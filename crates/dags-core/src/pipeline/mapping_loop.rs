@@ -856,23 +856,16 @@ mod tests {
     use crate::mp::MpConfig;
     use crate::pipeline::MpLoop;
     use crate::raster::CpuRasterizer;
-    use crate::tracking::test_scene::render;
+    use crate::tracking::test_scene::{render, small_camera, small_path};
     use crate::tracking::{FrameInput, Tracker, TrackingConfig};
     use nalgebra::Vector6;
 
     fn camera() -> PinholeCamera {
-        PinholeCamera::new(200.0, 200.0, 79.5, 59.5, 160, 120).unwrap()
+        small_camera().unwrap()
     }
 
     fn path(i: usize) -> Pose {
-        se3::exp(&Vector6::new(
-            0.02 * i as f64,
-            0.005 * i as f64,
-            0.0,
-            0.0,
-            0.01 * i as f64,
-            0.0,
-        ))
+        small_path(i)
     }
 
     /// L_pho + L_depth of the map at a keyframe's store pose against its own images.

@@ -160,24 +160,15 @@ impl SlamPipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::se3;
     use crate::geometry::Pose;
-    use crate::tracking::test_scene::render;
-    use nalgebra::Vector6;
+    use crate::tracking::test_scene::{render, small_camera, small_path};
 
     fn camera() -> PinholeCamera {
-        PinholeCamera::new(200.0, 200.0, 79.5, 59.5, 160, 120).unwrap()
+        small_camera().unwrap()
     }
 
     fn path(i: usize) -> Pose {
-        se3::exp(&Vector6::new(
-            0.02 * i as f64,
-            0.004 * i as f64,
-            0.0,
-            0.0,
-            0.01 * i as f64,
-            0.0,
-        ))
+        small_path(i)
     }
 
     /// Runs `frames` frames (tracked, not given poses) and returns every pose, the keyframes

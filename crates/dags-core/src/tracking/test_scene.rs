@@ -154,3 +154,21 @@ pub fn world_point(
 ) -> Vector3<f64> {
     (camera_from_world.inverse() * Point3::from(camera.unproject(u, v, z))).coords
 }
+
+/// The small camera (160×120) the pipeline tests render this scene with.
+pub fn small_camera() -> crate::error::CoreResult<PinholeCamera> {
+    PinholeCamera::new(200.0, 200.0, 79.5, 59.5, 160, 120)
+}
+
+/// Frame `i` of the pipeline tests' path: 2 cm / 5 mm of translation and 0.01 rad of yaw per
+/// frame.
+pub fn small_path(i: usize) -> Pose {
+    crate::geometry::se3::exp(&nalgebra::Vector6::new(
+        0.02 * i as f64,
+        0.005 * i as f64,
+        0.0,
+        0.0,
+        0.01 * i as f64,
+        0.0,
+    ))
+}
