@@ -53,6 +53,10 @@ pub enum CoreError {
     /// data, a value out of range); `reason` names the offending field.
     #[error("{path}: {reason}")]
     FileFormat { path: String, reason: String },
+    /// A stage of the running system failed or stopped (a segmenter error, a thread that
+    /// ended); `stage` names it.
+    #[error("{stage}: {reason}")]
+    Stage { stage: String, reason: String },
 }
 
 /// Result alias for `dags-core`.

@@ -13,6 +13,7 @@ pub mod mapping;
 pub mod mp;
 pub mod pipeline;
 pub mod raster;
+pub mod system;
 pub mod tracking;
 
 pub use error::{CoreError, CoreResult};

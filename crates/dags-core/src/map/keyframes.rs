@@ -397,6 +397,38 @@ impl KeyframeStore {
         }
     }
 
+    /// Replaces the instance prior of keyframe `id` with one segmented for it after it was
+    /// created (the threaded system's semantic thread), marking it refreshed. The features'
+    /// per-pixel prior MP stays what tracking saw. A keyframe whose images were released keeps
+    /// no prior (an error).
+    pub fn set_prior(&mut self, id: usize, prior: InstancePrior) -> CoreResult<()> {
+        let count = self.keyframes.len();
+        let kf = self
+            .keyframes
+            .get_mut(id)
+            .ok_or_else(|| CoreError::InvalidParameter {
+                what: "keyframe id".into(),
+                reason: format!("{id} is not a keyframe (the store has {count})"),
+            })?;
+        let Some(images) = kf.images.as_ref() else {
+            return Err(CoreError::InvalidParameter {
+                what: format!("prior of keyframe {id}"),
+                reason: "its images were already released by the retention rule".into(),
+            });
+        };
+        if (prior.width(), prior.height()) != (images.width, images.height) {
+            return Err(CoreError::Shape {
+                what: format!("prior of keyframe {id}"),
+                expected: format!("{}x{}", images.height, images.width),
+                got: format!("{}x{}", prior.height(), prior.width()),
+            });
+        }
+        kf.prior = Some(prior);
+        kf.had_prior = true;
+        kf.prior_refreshed = true;
+        Ok(())
+    }
+
     /// Mapping's write-back of a refined keyframe pose. The points this keyframe created move
     /// rigidly with it (re-expressed: p ← T_wc,new · T_cw,old · p) and so do the patch
     /// references taken in it; returns how many points moved.

@@ -88,6 +88,42 @@ pub struct MappingReport {
     pub ms_per_iteration: f64,
 }
 
+/// A keyframe being mapped: its window, working poses and the iterations done
+/// ([`MappingLoop::begin_keyframe`] → [`MappingLoop::iterate`] → [`MappingLoop::finish_keyframe`]).
+#[derive(Debug)]
+pub struct KeyframeJob {
+    keyframe: usize,
+    start: Instant,
+    mapping_camera: PinholeCamera,
+    window: Vec<usize>,
+    first_keyframe: Option<usize>,
+    poses: HashMap<usize, Pose>,
+    previous_means: Vec<[f32; 3]>,
+    lambda_mp: f64,
+    scene_scale: f64,
+    iterations: usize,
+    done: usize,
+    sum: LossTerms,
+    iter_ms: f64,
+}
+
+impl KeyframeJob {
+    /// The keyframe being mapped.
+    pub fn keyframe(&self) -> usize {
+        self.keyframe
+    }
+
+    /// Iterations done so far.
+    pub fn done(&self) -> usize {
+        self.done
+    }
+
+    /// Ends the job after the iterations done so far (the threaded system's back-log rule).
+    pub fn stop(&mut self) {
+        self.iterations = self.done;
+    }
+}
+
 /// Mapping state across keyframes.
 pub struct MappingLoop {
     config: MappingConfig,
@@ -394,7 +430,9 @@ impl MappingLoop {
     }
 
     /// Maps keyframe `keyframe` of `map` (module header). `inconsistency` is its R_t; `tau`
-    /// the MP engine's last τ (for the dynamic labels of densification).
+    /// the MP engine's last τ (for the dynamic labels of densification). The same as
+    /// [`Self::begin_keyframe`], [`Self::iterate`] until it returns false, then
+    /// [`Self::finish_keyframe`] (the threaded system locks the map per iteration that way).
     pub fn on_keyframe(
         &mut self,
         map: &mut SlamMap,
@@ -403,6 +441,19 @@ impl MappingLoop {
         inconsistency: f64,
         tau: f32,
     ) -> CoreResult<MappingReport> {
+        let mut job = self.begin_keyframe(map, camera, keyframe, inconsistency)?;
+        while self.iterate(map, &mut job)? {}
+        self.finish_keyframe(map, job, tau)
+    }
+
+    /// Steps 1–2 (module header) for keyframe `keyframe`: targets, window and working poses.
+    pub fn begin_keyframe(
+        &mut self,
+        map: &SlamMap,
+        camera: &PinholeCamera,
+        keyframe: usize,
+        inconsistency: f64,
+    ) -> CoreResult<KeyframeJob> {
         let start = Instant::now();
         let s = self.config.downscale;
         let mapping_camera = downscaled_camera(camera, s)?;
@@ -460,7 +511,7 @@ impl MappingLoop {
         // 2. Window and working poses.
         let window = self.window(map, keyframe);
         let first_keyframe = map.keyframes.keyframes().first().map(|k| k.id);
-        let mut poses: HashMap<usize, Pose> = window
+        let poses: HashMap<usize, Pose> = window
             .iter()
             .filter_map(|&id| map.keyframes.get(id).map(|k| (id, k.camera_from_world)))
             .collect();
@@ -469,38 +520,88 @@ impl MappingLoop {
             MpReliabilityRule::Scale => self.config.loss.mp * (1.0 - inconsistency.clamp(0.0, 1.0)),
             MpReliabilityRule::Constant => self.config.loss.mp,
         };
-
-        // 3. Iterations.
-        let mut sum = LossTerms::default();
         let iterations = if map.gaussians.is_empty() || window.is_empty() {
             0
         } else {
             self.config.iterations
         };
-        let t_iter = Instant::now();
-        for it in 0..iterations {
-            // Every other iteration on the new keyframe (its Gaussians are untrained), the
-            // rest cycling through the window.
-            let view = if it % 2 == 0 || window.len() == 1 {
-                window[0]
-            } else {
-                window[1 + (it / 2) % (window.len() - 1)]
-            };
-            let terms = self.step(
-                map,
-                &mapping_camera,
-                view,
-                &mut poses,
-                &previous_means,
-                lambda_mp,
-                scene_scale,
-                first_keyframe == Some(view),
-            )?;
-            sum.add(&terms);
-        }
-        let iter_ms = t_iter.elapsed().as_secs_f64() * 1e3;
-        sum.average(iterations);
+        Ok(KeyframeJob {
+            keyframe,
+            start,
+            mapping_camera,
+            window,
+            first_keyframe,
+            poses,
+            previous_means,
+            lambda_mp,
+            scene_scale,
+            iterations,
+            done: 0,
+            sum: LossTerms::default(),
+            iter_ms: 0.0,
+        })
+    }
 
+    /// Step 3 (module header): one optimisation iteration of `job`; false (and nothing done)
+    /// once its iterations are done. The map's Gaussians must be the ones `job` began with
+    /// (only mapping and the MP loop change them).
+    pub fn iterate(&mut self, map: &mut SlamMap, job: &mut KeyframeJob) -> CoreResult<bool> {
+        if job.done >= job.iterations {
+            return Ok(false);
+        }
+        if job.previous_means.len() != map.gaussians.len() {
+            return Err(CoreError::InvalidParameter {
+                what: format!("mapping keyframe {}", job.keyframe),
+                reason: "the Gaussians changed between iterations".into(),
+            });
+        }
+        let t = Instant::now();
+        let it = job.done;
+        // Every other iteration on the new keyframe (its Gaussians are untrained), the rest
+        // cycling through the window.
+        let window = &job.window;
+        let view = if it.is_multiple_of(2) || window.len() == 1 {
+            window[0]
+        } else {
+            window[1 + (it / 2) % (window.len() - 1)]
+        };
+        let camera = job.mapping_camera;
+        let terms = self.step(
+            map,
+            &camera,
+            view,
+            &mut job.poses,
+            &job.previous_means,
+            job.lambda_mp,
+            job.scene_scale,
+            job.first_keyframe == Some(view),
+        )?;
+        job.sum.add(&terms);
+        job.done += 1;
+        job.iter_ms += t.elapsed().as_secs_f64() * 1e3;
+        Ok(job.done < job.iterations)
+    }
+
+    /// Steps 4–5 (module header) after `job`'s iterations (those done so far: a job may stop
+    /// early, [`KeyframeJob::stop`]).
+    pub fn finish_keyframe(
+        &mut self,
+        map: &mut SlamMap,
+        job: KeyframeJob,
+        tau: f32,
+    ) -> CoreResult<MappingReport> {
+        let KeyframeJob {
+            keyframe,
+            start,
+            window,
+            poses,
+            done: iterations,
+            mut sum,
+            iter_ms,
+            scene_scale,
+            ..
+        } = job;
+        sum.average(iterations);
         // 4. Pose write-back.
         let mut max_update = 0.0f64;
         if self.config.refine_poses {

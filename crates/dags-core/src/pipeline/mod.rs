@@ -12,6 +12,8 @@ pub mod mapping_loop;
 pub mod mp_loop;
 pub mod slam;
 
-pub use mapping_loop::{downscaled_camera, static_gaussians, MappingLoop, MappingReport};
+pub use mapping_loop::{
+    downscaled_camera, static_gaussians, KeyframeJob, MappingLoop, MappingReport,
+};
 pub use mp_loop::{KeyframeReport, MpLoop};
-pub use slam::{FrameOutcome, SlamPipeline};
+pub use slam::{FrameOutcome, PipelineParts, SlamPipeline};

@@ -40,7 +40,20 @@ pub struct SlamPipeline {
     mapping: Option<MappingLoop>,
     /// τ of the MP engine's last update (the static map is M ≤ τ).
     tau: f32,
+    /// The MP configuration (class priors and scheduler for the system, also without a loop).
+    mp_config: MpConfig,
 }
+
+/// A pipeline taken apart for the threaded system: tracker, map, MP loop, mapping, τ and the
+/// MP configuration.
+pub type PipelineParts = (
+    Tracker,
+    SlamMap,
+    Option<MpLoop>,
+    Option<MappingLoop>,
+    f32,
+    MpConfig,
+);
 
 impl SlamPipeline {
     /// The MP loop runs when the map reads feature MP from the Gaussians or mapping runs
@@ -55,6 +68,8 @@ impl SlamPipeline {
         let tracker = Tracker::new(camera, tracking)?;
         let map = SlamMap::new(map)?;
         let mapping = mapping.map(MappingLoop::new).transpose()?;
+        mp.validate()?;
+        let mp_config = mp.clone();
         let mp_loop = if map.config().feature_mp == FeatureMpSource::Map || mapping.is_some() {
             let mut l = MpLoop::new(mp, Box::new(CpuRasterizer::new()))?;
             l.set_exclude_instances(
@@ -72,7 +87,44 @@ impl SlamPipeline {
             mp_loop,
             mapping,
             tau: 0.5,
+            mp_config,
         })
+    }
+
+    /// The parts, for [`crate::system::System`].
+    pub fn into_parts(self) -> PipelineParts {
+        (
+            self.tracker,
+            self.map,
+            self.mp_loop,
+            self.mapping,
+            self.tau,
+            self.mp_config,
+        )
+    }
+
+    /// Reassembles [`Self::into_parts`]' parts.
+    pub fn from_parts(
+        tracker: Tracker,
+        map: SlamMap,
+        mp_loop: Option<MpLoop>,
+        mapping: Option<MappingLoop>,
+        tau: f32,
+        mp_config: MpConfig,
+    ) -> Self {
+        Self {
+            tracker,
+            map,
+            mp_loop,
+            mapping,
+            tau,
+            mp_config,
+        }
+    }
+
+    /// The MP configuration.
+    pub fn mp_config(&self) -> &MpConfig {
+        &self.mp_config
     }
 
     /// Tracks one frame and, at a keyframe, runs carving, the MP loop and mapping (module

@@ -1,0 +1,255 @@
+//! The system against the serial pipeline (a second driver of the same stages), repeated
+//! runs, the concurrent runner and its failure paths.
+
+use super::*;
+use crate::geometry::camera::PinholeCamera;
+use crate::map::MapConfig;
+use crate::mapping::MappingConfig;
+use crate::mp::{InstanceInfo, InstancePrior, MpConfig};
+use crate::tracking::test_scene::{render, small_camera, small_path, Actor};
+use crate::tracking::{FrameInput, TrackingConfig};
+use nalgebra::Vector3;
+
+fn camera() -> PinholeCamera {
+    small_camera().unwrap()
+}
+
+fn actor() -> Actor {
+    Actor {
+        min: Vector3::new(-0.3, -0.4, 1.8),
+        max: Vector3::new(0.1, 0.4, 2.1),
+    }
+}
+
+fn frame(i: usize) -> FrameData {
+    let r = render(&camera(), &small_path(i), Some(&actor()));
+    FrameData {
+        index: i,
+        timestamp: i as f64 / 30.0,
+        rgb: r.rgb,
+        depth: r.depth,
+        known_camera_from_world: None,
+    }
+}
+
+fn pipeline() -> SlamPipeline {
+    let mapping = MappingConfig {
+        iterations: 4,
+        ..MappingConfig::default()
+    };
+    SlamPipeline::new(
+        camera(),
+        TrackingConfig::default(),
+        MapConfig::default(),
+        MpConfig::default(),
+        Some(mapping),
+    )
+    .unwrap()
+}
+
+/// The actor's mask as a person (class 0), computed from the scene; fails or panics on
+/// request.
+struct ActorSegmenter {
+    calls: Vec<usize>,
+    fail_at: Option<usize>,
+    panic: bool,
+}
+
+impl ActorSegmenter {
+    fn new() -> Self {
+        Self {
+            calls: Vec::new(),
+            fail_at: None,
+            panic: false,
+        }
+    }
+}
+
+fn actor_prior(i: usize) -> InstancePrior {
+    let cam = camera();
+    let r = render(&cam, &small_path(i), Some(&actor()));
+    let ids: Vec<u16> = r.actor_mask.iter().map(|&m| u16::from(m)).collect();
+    let info = InstanceInfo {
+        class_id: 0,
+        confidence: 0.9,
+    };
+    InstancePrior::new(cam.width as usize, cam.height as usize, &ids, &[(1, info)]).unwrap()
+}
+
+impl Segmenter for ActorSegmenter {
+    fn segment(&mut self, request: &SegmentationRequest<'_>) -> CoreResult<InstancePrior> {
+        self.calls.push(request.frame_index);
+        if self.panic {
+            panic!("segmenter exploded");
+        }
+        if self.fail_at == Some(request.frame_index) {
+            return Err(CoreError::FileFormat {
+                path: format!("masks/{}.png", request.frame_index),
+                reason: "corrupt".into(),
+            });
+        }
+        Ok(actor_prior(request.frame_index))
+    }
+}
+
+struct Run {
+    poses: Vec<Pose>,
+    failed: Vec<usize>,
+    mapped: Vec<MappedKeyframe>,
+    finished: Finished,
+}
+
+fn run(mode: ExecutionMode, segmenter: Option<ActorSegmenter>, frames: usize) -> Run {
+    let config = SystemConfig {
+        mode,
+        ..SystemConfig::default()
+    };
+    let seg = segmenter.map(|s| Box::new(s) as Box<dyn Segmenter>);
+    let mut system = System::start(pipeline(), seg, config, None).unwrap();
+    let mut events = Vec::new();
+    for i in 0..frames {
+        let mut f = frame(i);
+        if i == 3 {
+            f.depth.pop(); // a frame of the wrong size
+        }
+        system.push(f).unwrap();
+        events.extend(system.poll());
+    }
+    let finished = system.finish().unwrap();
+    events.extend(finished.events.iter().cloned());
+    let (mut poses, mut failed, mut mapped) = (Vec::new(), Vec::new(), Vec::new());
+    for e in events {
+        match e {
+            SystemEvent::Tracked(t) => poses.push(t.result.camera_from_world),
+            SystemEvent::FrameFailed { index, .. } => failed.push(index),
+            SystemEvent::Mapped(m) => mapped.push(*m),
+        }
+    }
+    Run {
+        poses,
+        failed,
+        mapped,
+        finished,
+    }
+}
+
+#[test]
+fn deterministic_mode_equals_the_serial_pipeline_without_a_prior() {
+    let frames = 8;
+    let system = run(ExecutionMode::Deterministic, None, frames);
+    assert_eq!(
+        system.failed,
+        vec![3],
+        "the short depth image fails its frame only"
+    );
+    let mut serial = pipeline();
+    let mut poses = Vec::new();
+    for i in (0..frames).filter(|&i| i != 3) {
+        let f = frame(i);
+        let out = serial
+            .process(&FrameInput::new(f.timestamp, &f.rgb, &f.depth))
+            .unwrap();
+        poses.push(out.tracking.camera_from_world);
+    }
+    assert_eq!(system.poses, poses);
+    let p = &system.finished.pipeline;
+    assert_eq!(
+        p.map().gaussians.params().means,
+        serial.map().gaussians.params().means
+    );
+    assert_eq!(system.mapped.len(), serial.map().keyframes.len());
+    assert!(system
+        .mapped
+        .iter()
+        .all(|m| matches!(m.mapping, Some(Ok(_)))));
+}
+
+#[test]
+fn deterministic_runs_with_a_segmenter_are_bit_identical() {
+    let a = run(
+        ExecutionMode::Deterministic,
+        Some(ActorSegmenter::new()),
+        10,
+    );
+    let b = run(
+        ExecutionMode::Deterministic,
+        Some(ActorSegmenter::new()),
+        10,
+    );
+    assert_eq!(a.poses, b.poses);
+    assert_eq!(
+        a.finished.pipeline.map().gaussians.params().means,
+        b.finished.pipeline.map().gaussians.params().means
+    );
+    let stats = &a.finished.stats;
+    assert!(stats.segmentation_calls >= 1);
+    assert!(stats.segmentation_calls <= stats.keyframes + 1);
+    assert_eq!(a.finished.decisions.len(), stats.keyframes);
+    // The first keyframe's prior is its own frame's; every keyframe that asked got its own.
+    let store = &a.finished.pipeline.map().keyframes;
+    assert!(store
+        .get(0)
+        .is_some_and(|k| k.prior_refreshed && k.had_prior));
+    for m in &a.mapped {
+        assert!(m.segmentation_error.is_none());
+        assert!(matches!(m.mp, Some(Ok(_))));
+    }
+}
+
+#[test]
+fn concurrent_mode_tracks_and_maps_every_keyframe() {
+    let r = run(ExecutionMode::Concurrent, Some(ActorSegmenter::new()), 12);
+    assert_eq!(r.failed, vec![3]);
+    assert_eq!(r.poses.len(), 11);
+    let stats = &r.finished.stats;
+    assert_eq!(r.mapped.len(), stats.keyframes);
+    assert_eq!(stats.keyframes, r.finished.pipeline.map().keyframes.len());
+    assert!(stats.max_mapping_queue <= SystemConfig::default().max_mapping_queue);
+    for m in &r.mapped {
+        assert!(matches!(m.mapping, Some(Ok(_))), "{:?}", m.mapping);
+    }
+    let frames: Vec<usize> = (0..12).filter(|&i| i != 3).collect();
+    for (pose, &i) in r.poses.iter().zip(&frames) {
+        let err =
+            (pose.inverse().translation.vector - small_path(i).inverse().translation.vector).norm();
+        assert!(err < 0.03, "frame {i}: {err} m");
+    }
+}
+
+#[test]
+fn a_failed_segmentation_keeps_the_prior_and_the_run() {
+    for mode in [ExecutionMode::Deterministic, ExecutionMode::Concurrent] {
+        // Frame 0's segmentation fails: frame 0 fails, frame 1 is segmented instead.
+        let mut seg = ActorSegmenter::new();
+        seg.fail_at = Some(0);
+        let r = run(mode, Some(seg), 6);
+        assert_eq!(r.failed, vec![0, 3], "{mode:?}");
+        assert!(!r.poses.is_empty());
+        assert!(r.mapped.iter().all(|m| m.segmentation_error.is_none()));
+    }
+}
+
+#[test]
+fn a_panicking_segmenter_stops_the_concurrent_system_with_an_error() {
+    let mut seg = ActorSegmenter::new();
+    seg.panic = true;
+    let config = SystemConfig::default();
+    let mut system = System::start(pipeline(), Some(Box::new(seg)), config, None).unwrap();
+    // The first frame waits for the (dead) semantic thread: it fails, nothing hangs.
+    let mut pushed = 0;
+    for i in 0..4 {
+        if system.push(frame(i)).is_err() {
+            break;
+        }
+        pushed += 1;
+    }
+    assert!(pushed >= 1);
+    match system.finish() {
+        Err(CoreError::Stage { stage, reason }) => {
+            assert!(stage.contains("semantic"), "{stage}");
+            assert!(reason.contains("exploded"), "{reason}");
+        }
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => panic!("a panicked stage must fail finish"),
+    }
+}

@@ -1,0 +1,14 @@
+# System scheduling (dags-core system::SystemConfig). Every field is optional; these are the
+# defaults.
+
+# concurrent: tracking, semantic and mapping threads joined by channels (tracking goes on
+# while a keyframe is segmented and mapped); deterministic: the same stages one after the
+# other, each frame finished before the next (repeated runs are bit-identical).
+mode: concurrent
+# Keyframes waiting for the mapping thread at most; tracking waits past it.
+max_mapping_queue: 2
+# Frames waiting for the tracking thread at most; the caller's push waits past it.
+input_queue: 2
+# With another keyframe waiting, mapping ends the current keyframe's iterations once this many
+# are done (0 = never cut; concurrent mode only).
+backlog_iterations: 2
