@@ -135,3 +135,70 @@ where
     validate(&updated)?;
     Ok(updated)
 }
+
+/// The methods every serde config class shares: defaults, YAML in and out, dotted-path
+/// get/set (validated), equality and repr. `$label` names the config in errors.
+#[macro_export]
+macro_rules! config_methods {
+    ($py_type:ident, $core:ty, $label:literal, $name:literal) => {
+        #[pymethods]
+        impl $py_type {
+            /// The defaults (identical to the shipped YAML).
+            #[new]
+            fn new() -> Self {
+                Self {
+                    inner: <$core>::default(),
+                }
+            }
+
+            /// Reads and validates a YAML file (errors name the file and the field).
+            #[staticmethod]
+            fn from_yaml(path: std::path::PathBuf) -> PyResult<Self> {
+                Ok(Self {
+                    inner: <$core>::from_yaml_file(&path).map_err($crate::errors::to_py)?,
+                })
+            }
+
+            /// Parses and validates YAML text; `origin` names the source in errors.
+            #[staticmethod]
+            #[pyo3(signature = (text, origin = "<string>"))]
+            fn from_yaml_str(text: &str, origin: &str) -> PyResult<Self> {
+                Ok(Self {
+                    inner: <$core>::from_yaml_str(text, origin)
+                        .map_err($crate::errors::to_py)?,
+                })
+            }
+
+            /// The whole configuration as YAML text.
+            fn to_yaml(&self) -> PyResult<String> {
+                self.inner.to_yaml_string().map_err($crate::errors::to_py)
+            }
+
+            /// The value at a dotted path.
+            fn get(&self, py: Python<'_>, key: &str) -> PyResult<Py<PyAny>> {
+                $crate::config_tree::get_path(py, &self.inner, $label, key)
+            }
+
+            /// Sets the value at a dotted path; the result is validated.
+            fn set(&mut self, key: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+                self.inner = $crate::config_tree::set_path(
+                    &self.inner,
+                    $label,
+                    key,
+                    value,
+                    None,
+                    |c: &$core| c.validate().map_err($crate::errors::to_py),
+                )?;
+                Ok(())
+            }
+
+            fn __eq__(&self, other: &Self) -> bool {
+                self.inner == other.inner
+            }
+
+            fn __repr__(&self) -> String {
+                format!(concat!($name, "({:?})"), self.inner)
+            }
+        }
+    };
+}

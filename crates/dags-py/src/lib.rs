@@ -14,6 +14,7 @@ mod io;
 mod mapping;
 mod mp;
 mod raster;
+mod system;
 mod tracking;
 mod undistort;
 
@@ -25,6 +26,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     io::register(m)?;
     mp::register(m)?;
     raster::register(m)?;
+    system::register(m)?;
     tracking::register(m)?;
     undistort::register(m)?;
     Ok(())

@@ -28,12 +28,12 @@ use crate::errors::{
 use crate::mapping::{report_dict, PyMappingConfig};
 use crate::mp::{instance_prior_arg, InstanceTable, PyMpConfig};
 
-fn pose_to_array(pose: &Pose) -> Array2<f64> {
+pub(crate) fn pose_to_array(pose: &Pose) -> Array2<f64> {
     let m = pose.to_homogeneous();
     Array2::from_shape_fn((4, 4), |(r, c)| m[(r, c)])
 }
 
-fn pose_from_array(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Pose> {
+pub(crate) fn pose_from_array(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Pose> {
     let a = array_arg::<f64, Ix2>(obj, name, "(4, 4)")?;
     let m = a.as_array();
     if m.shape() != [4, 4] {
@@ -53,6 +53,72 @@ fn uv_rows(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<Vec<Vector2<f64>>> {
         .into_iter()
         .map(|r| Vector2::new(r[0], r[1]))
         .collect())
+}
+
+/// The per-frame tracking result's entries (Tracker.track and System's `tracked` events).
+pub(crate) fn fill_frame_result(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    result: &dags_core::tracking::FrameResult,
+) -> PyResult<()> {
+    d.set_item("timestamp", result.timestamp)?;
+    d.set_item(
+        "camera_from_world",
+        pose_to_array(&result.camera_from_world).into_pyarray(py),
+    )?;
+    d.set_item(
+        "world_from_camera",
+        pose_to_array(&result.camera_from_world.inverse()).into_pyarray(py),
+    )?;
+    d.set_item("state", result.state.name())?;
+    d.set_item("is_keyframe", result.is_keyframe)?;
+    d.set_item("n_features", result.n_features)?;
+    d.set_item("n_projected", result.n_projected)?;
+    d.set_item("n_matches", result.n_matches)?;
+    d.set_item("n_inliers", result.n_inliers)?;
+    d.set_item("inlier_support", result.inlier_support)?;
+    d.set_item("n_rejected_dynamic", result.n_rejected_dynamic)?;
+    d.set_item("tau", result.tau)?;
+    d.set_item("mean_verified_error_px", result.mean_verified_error_px)?;
+    d.set_item("inconsistency", result.inconsistency)?;
+    d.set_item("features_ms", result.features_ms)?;
+    d.set_item("matching_ms", result.matching_ms)?;
+    d.set_item("pose_ms", result.pose_ms)?;
+    d.set_item("total_ms", result.total_ms)?;
+    let uv_array = |rows: &[[f32; 2]]| {
+        Array2::from_shape_fn((rows.len(), 2), |(i, j)| rows[i][j]).into_pyarray(py)
+    };
+    d.set_item("keypoints", uv_array(&result.keypoints))?;
+    d.set_item("correspondence_uv", uv_array(&result.correspondence_uv))?;
+    d.set_item(
+        "correspondence_inlier",
+        result.correspondence_inlier.clone().into_pyarray(py),
+    )?;
+    Ok(())
+}
+
+/// A keyframe's MP-loop report as a dict.
+pub(crate) fn mp_report_dict<'py>(
+    py: Python<'py>,
+    r: &dags_core::pipeline::KeyframeReport,
+) -> PyResult<Bound<'py, PyDict>> {
+    let m = PyDict::new(py);
+    m.set_item("keyframe", r.update.keyframe)?;
+    m.set_item("tau", r.update.tau)?;
+    m.set_item("median_uncertainty", r.update.median_uncertainty)?;
+    m.set_item("visible", r.update.visible)?;
+    m.set_item("observed", r.update.observed)?;
+    m.set_item("visible_dynamic", r.update.visible_dynamic)?;
+    m.set_item("flip_ratio", r.update.flip_ratio)?;
+    m.set_item("gaussians_before", r.gaussians_before)?;
+    m.set_item("seeded", r.seeded)?;
+    m.set_item("linked_points", r.linked_points)?;
+    m.set_item("unlinked_points", r.unlinked_points)?;
+    m.set_item("render_ms", r.render_ms)?;
+    m.set_item("mp_ms", r.mp_ms)?;
+    m.set_item("seed_ms", r.seed_ms)?;
+    m.set_item("link_ms", r.link_ms)?;
+    Ok(m)
 }
 
 fn camera(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> PyResult<PinholeCamera> {
@@ -153,6 +219,18 @@ pub struct PyTracker {
     pipeline: std::sync::Mutex<SlamPipeline>,
     width: usize,
     height: usize,
+}
+
+impl PyTracker {
+    /// A tracker over a finished system's pipeline.
+    pub(crate) fn from_pipeline(pipeline: SlamPipeline) -> Self {
+        let camera = *pipeline.tracker().camera();
+        Self {
+            pipeline: std::sync::Mutex::new(pipeline),
+            width: camera.width as usize,
+            height: camera.height as usize,
+        }
+    }
 }
 
 fn unlocked<T>(m: &mut std::sync::Mutex<T>) -> &mut T {
@@ -296,39 +374,7 @@ impl PyTracker {
             })
             .map_err(to_py)?;
         let d = PyDict::new(py);
-        d.set_item("timestamp", result.timestamp)?;
-        d.set_item(
-            "camera_from_world",
-            pose_to_array(&result.camera_from_world).into_pyarray(py),
-        )?;
-        d.set_item(
-            "world_from_camera",
-            pose_to_array(&result.camera_from_world.inverse()).into_pyarray(py),
-        )?;
-        d.set_item("state", result.state.name())?;
-        d.set_item("is_keyframe", result.is_keyframe)?;
-        d.set_item("n_features", result.n_features)?;
-        d.set_item("n_projected", result.n_projected)?;
-        d.set_item("n_matches", result.n_matches)?;
-        d.set_item("n_inliers", result.n_inliers)?;
-        d.set_item("inlier_support", result.inlier_support)?;
-        d.set_item("n_rejected_dynamic", result.n_rejected_dynamic)?;
-        d.set_item("tau", result.tau)?;
-        d.set_item("mean_verified_error_px", result.mean_verified_error_px)?;
-        d.set_item("inconsistency", result.inconsistency)?;
-        d.set_item("features_ms", result.features_ms)?;
-        d.set_item("matching_ms", result.matching_ms)?;
-        d.set_item("pose_ms", result.pose_ms)?;
-        d.set_item("total_ms", result.total_ms)?;
-        let uv_array = |rows: &[[f32; 2]]| {
-            Array2::from_shape_fn((rows.len(), 2), |(i, j)| rows[i][j]).into_pyarray(py)
-        };
-        d.set_item("keypoints", uv_array(&result.keypoints))?;
-        d.set_item("correspondence_uv", uv_array(&result.correspondence_uv))?;
-        d.set_item(
-            "correspondence_inlier",
-            result.correspondence_inlier.clone().into_pyarray(py),
-        )?;
+        fill_frame_result(py, &d, &result)?;
         if let Some(packet) = &result.keyframe {
             d.set_item("keyframe_id", packet.keyframe)?;
             d.set_item("covisible_keyframe", packet.covisible_keyframe)?;
@@ -350,23 +396,7 @@ impl PyTracker {
             None => None,
         };
         if let Some(r) = report {
-            let m = PyDict::new(py);
-            m.set_item("keyframe", r.update.keyframe)?;
-            m.set_item("tau", r.update.tau)?;
-            m.set_item("median_uncertainty", r.update.median_uncertainty)?;
-            m.set_item("visible", r.update.visible)?;
-            m.set_item("observed", r.update.observed)?;
-            m.set_item("visible_dynamic", r.update.visible_dynamic)?;
-            m.set_item("flip_ratio", r.update.flip_ratio)?;
-            m.set_item("gaussians_before", r.gaussians_before)?;
-            m.set_item("seeded", r.seeded)?;
-            m.set_item("linked_points", r.linked_points)?;
-            m.set_item("unlinked_points", r.unlinked_points)?;
-            m.set_item("render_ms", r.render_ms)?;
-            m.set_item("mp_ms", r.mp_ms)?;
-            m.set_item("seed_ms", r.seed_ms)?;
-            m.set_item("link_ms", r.link_ms)?;
-            d.set_item("mp", m)?;
+            d.set_item("mp", mp_report_dict(py, &r)?)?;
         }
         match mapped {
             Some(Ok(r)) => d.set_item("mapping", report_dict(py, &r)?)?,

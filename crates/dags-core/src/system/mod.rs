@@ -63,6 +63,8 @@ pub struct TrackedFrame {
     pub timestamp: f64,
     /// The tracker's result (its keyframe packet went to the back).
     pub result: FrameResult,
+    /// The keyframe this frame became, if it did.
+    pub keyframe: Option<usize>,
     /// Reference keyframe (its own at a keyframe, else the newest) and camera_from_reference
     /// at tracking time: the trajectory re-expresses the frame on the refined keyframe.
     pub reference: Option<(usize, Pose)>,

@@ -117,6 +117,7 @@ impl Front {
         let tracked = TrackedFrame {
             index: frame.index,
             timestamp: frame.timestamp,
+            keyframe: work.as_ref().map(|w| w.packet.keyframe),
             result,
             reference,
             decision,

@@ -205,6 +205,7 @@ fn concurrent_mode_tracks_and_maps_every_keyframe() {
     assert_eq!(r.mapped.len(), stats.keyframes);
     assert_eq!(stats.keyframes, r.finished.pipeline.map().keyframes.len());
     assert!(stats.max_mapping_queue <= SystemConfig::default().max_mapping_queue);
+    assert!(r.mapped.iter().all(|m| m.latency_ms >= 0.0));
     for m in &r.mapped {
         assert!(matches!(m.mapping, Some(Ok(_))), "{:?}", m.mapping);
     }
@@ -251,5 +252,51 @@ fn a_panicking_segmenter_stops_the_concurrent_system_with_an_error() {
         }
         Err(e) => panic!("unexpected error {e}"),
         Ok(_) => panic!("a panicked stage must fail finish"),
+    }
+}
+
+#[test]
+fn the_mapping_queue_stays_bounded_and_backlog_cuts_iterations() {
+    let mapping = MappingConfig {
+        iterations: 60,
+        ..MappingConfig::default()
+    };
+    let pipeline = SlamPipeline::new(
+        camera(),
+        TrackingConfig::default(),
+        MapConfig::default(),
+        MpConfig::default(),
+        Some(mapping),
+    )
+    .unwrap();
+    let config = SystemConfig {
+        max_mapping_queue: 1,
+        ..SystemConfig::default()
+    };
+    let mut system = System::start(pipeline, None, config, None).unwrap();
+    let mut queues = Vec::new();
+    for i in 0..16 {
+        system.push(frame(i)).unwrap();
+    }
+    let finished = system.finish().unwrap();
+    for e in &finished.events {
+        if let SystemEvent::Tracked(t) = e {
+            queues.push(t.mapping_queue);
+        }
+    }
+    let stats = &finished.stats;
+    assert!(stats.max_mapping_queue <= 1, "{stats:?}");
+    assert!(queues.iter().all(|&q| q <= 1), "{queues:?}");
+    assert_eq!(stats.keyframes, finished.pipeline.map().keyframes.len());
+    // Mapping (60 iterations a keyframe) is far slower than tracking 160×120 frames: keyframes
+    // queue up and the back-log rule cuts them (after at least `backlog_iterations`).
+    assert!(stats.cut_keyframes >= 1, "{stats:?}");
+    for e in &finished.events {
+        if let SystemEvent::Mapped(m) = e {
+            if m.stopped_early {
+                let its = m.mapping.as_ref().unwrap().as_ref().unwrap().iterations;
+                assert!(its >= SystemConfig::default().backlog_iterations && its < 60, "{its}");
+            }
+        }
     }
 }

@@ -129,7 +129,9 @@ impl Threaded {
         let shared = Arc::new(Shared::new(map, back.tau));
         let (input_tx, input_rx) = sync_channel::<FrameData>(config.input_queue);
         let (event_tx, event_rx) = channel::<SystemEvent>();
-        let (map_tx, map_rx) = sync_channel::<MapJob>(config.max_mapping_queue);
+        // A job blocked in `send` counts as waiting too: `max_mapping_queue - 1` buffered plus
+        // that one.
+        let (map_tx, map_rx) = sync_channel::<MapJob>(config.max_mapping_queue - 1);
         let (width, height) = (back.camera.width as usize, back.camera.height as usize);
 
         let (seg_tx, semantic) = match segmenter {
