@@ -57,6 +57,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)
     except SystemExit as exit_:  # --help, --version, or argparse's usage error (exit 2)
         code = exit_.code
         return code if isinstance(code, int) else (0 if code is None else 2)

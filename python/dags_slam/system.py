@@ -35,6 +35,8 @@ from dags_slam.frames import FrameRecord, status_counts, write_run
 PathLike = Union[str, Path]
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+#: The system's run profile over the subsystem defaults.
+RUN_PROFILE = CONFIG_DIR / "slam.yaml"
 SECTIONS = ("tracking", "mp", "map", "mapping", "system")
 
 class StageError(DagsError):
@@ -63,8 +65,8 @@ class SlamConfig:
     system: Any
 
     @classmethod
-    def default(cls) -> SlamConfig:
-        """The shipped defaults (``configs/*.yaml``)."""
+    def subsystem_defaults(cls) -> SlamConfig:
+        """Each subsystem's shipped defaults (``configs/<section>.yaml``)."""
         from dags_slam import _core
 
         return cls(
@@ -76,13 +78,24 @@ class SlamConfig:
         )
 
     @classmethod
+    def default(cls) -> SlamConfig:
+        """The system's run profile: the subsystem defaults with ``configs/slam.yaml``
+        applied (real-time mapping budget, M fed back to tracking)."""
+        return cls.subsystem_defaults().apply_yaml(RUN_PROFILE)
+
+    @classmethod
     def from_yaml(cls, path: Optional[PathLike] = None) -> SlamConfig:
-        """The defaults overridden by ``path``: a YAML mapping whose keys are sections of
-        :data:`SECTIONS`, each holding that subsystem's fields (``mapping: null`` switches
-        mapping off). Errors name the file, the section and the field."""
+        """The run profile (:meth:`default`) overridden by ``path``: a YAML mapping whose
+        keys are sections of :data:`SECTIONS`, each holding that subsystem's fields
+        (``mapping: null`` switches mapping off). Errors name the file, the section and the
+        field."""
         config = cls.default()
-        if path is None:
-            return config
+        return config if path is None else config.apply_yaml(path)
+
+    def apply_yaml(self, path: PathLike) -> SlamConfig:
+        """Applies the sections of the YAML file ``path`` to this config (in place; returns
+        it)."""
+        config = self
         import yaml
 
         path = Path(path)

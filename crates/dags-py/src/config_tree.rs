@@ -164,8 +164,7 @@ macro_rules! config_methods {
             #[pyo3(signature = (text, origin = "<string>"))]
             fn from_yaml_str(text: &str, origin: &str) -> PyResult<Self> {
                 Ok(Self {
-                    inner: <$core>::from_yaml_str(text, origin)
-                        .map_err($crate::errors::to_py)?,
+                    inner: <$core>::from_yaml_str(text, origin).map_err($crate::errors::to_py)?,
                 })
             }
 

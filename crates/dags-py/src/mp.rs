@@ -347,7 +347,10 @@ pub struct PyMpScheduler {
     inner: Scheduler,
 }
 
-pub(crate) fn decision_dict<'py>(py: Python<'py>, d: &mp::Decision) -> PyResult<Bound<'py, PyDict>> {
+pub(crate) fn decision_dict<'py>(
+    py: Python<'py>,
+    d: &mp::Decision,
+) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
     out.set_item("keyframe", d.keyframe)?;
     out.set_item("score", d.score)?;

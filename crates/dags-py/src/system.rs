@@ -23,8 +23,8 @@ use crate::errors::{array_arg, shape_error, to_py, u32_arg};
 use crate::mapping::{report_dict, PyMappingConfig};
 use crate::mp::{decision_dict, instance_prior_arg, InstanceTable, PyMpConfig};
 use crate::tracking::{
-    fill_frame_result, mp_report_dict, pose_from_array, pose_to_array, PyMapConfig,
-    PyTracker, PyTrackingConfig,
+    fill_frame_result, mp_report_dict, pose_from_array, pose_to_array, PyMapConfig, PyTracker,
+    PyTrackingConfig,
 };
 
 /// System scheduling (`configs/system.yaml`): `mode` (concurrent | deterministic),
@@ -35,7 +35,12 @@ pub struct PySystemConfig {
     pub inner: SystemConfig,
 }
 
-crate::config_methods!(PySystemConfig, SystemConfig, "system config", "SystemConfig");
+crate::config_methods!(
+    PySystemConfig,
+    SystemConfig,
+    "system config",
+    "SystemConfig"
+);
 
 /// A Python callable `segment(frame_index, timestamp, rgb) -> (instance_ids, instances)` or
 /// None (no instance), called from the semantic thread.
@@ -56,7 +61,10 @@ fn segmenter_error(py: Python<'_>, frame: usize, e: PyErr) -> CoreError {
 }
 
 impl Segmenter for PySegmenter {
-    fn segment(&mut self, request: &SegmentationRequest<'_>) -> dags_core::CoreResult<InstancePrior> {
+    fn segment(
+        &mut self,
+        request: &SegmentationRequest<'_>,
+    ) -> dags_core::CoreResult<InstancePrior> {
         let (w, h) = (request.width, request.height);
         Python::attach(|py| {
             let fail = |e: PyErr| segmenter_error(py, request.frame_index, e);
@@ -69,7 +77,10 @@ impl Segmenter for PySegmenter {
             })?;
             let out = self
                 .callable
-                .call1(py, (request.frame_index, request.timestamp, rgb.into_pyarray(py)))
+                .call1(
+                    py,
+                    (request.frame_index, request.timestamp, rgb.into_pyarray(py)),
+                )
                 .map_err(fail)?;
             let out = out.bind(py);
             let prior = if out.is_none() {
@@ -81,8 +92,13 @@ impl Segmenter for PySegmenter {
                             "must return (instance_ids, instances) or None: {e}"
                         )))
                     })?;
-                instance_prior_arg(Some(&ids), table.or_else(|| Some(InstanceTable::new())), w, h)
-                    .map_err(fail)?
+                instance_prior_arg(
+                    Some(&ids),
+                    table.or_else(|| Some(InstanceTable::new())),
+                    w,
+                    h,
+                )
+                .map_err(fail)?
             };
             match prior {
                 Some(p) => Ok(p),
@@ -118,7 +134,10 @@ fn event_dict<'py>(py: Python<'py>, event: &SystemEvent) -> PyResult<Bound<'py, 
             match &t.reference {
                 Some((id, pose)) => {
                     d.set_item("reference_keyframe", id)?;
-                    d.set_item("camera_from_reference", pose_to_array(pose).into_pyarray(py))?;
+                    d.set_item(
+                        "camera_from_reference",
+                        pose_to_array(pose).into_pyarray(py),
+                    )?;
                 }
                 None => {
                     d.set_item("reference_keyframe", py.None())?;
@@ -132,7 +151,6 @@ fn event_dict<'py>(py: Python<'py>, event: &SystemEvent) -> PyResult<Bound<'py, 
             d.set_item("segmentation_requested", t.segmentation_requested)?;
             d.set_item("prior_frame", t.prior_frame)?;
             d.set_item("track_ms", t.track_ms)?;
-            d.set_item("mapping_queue", t.mapping_queue)?;
         }
         SystemEvent::Mapped(m) => {
             d.set_item("event", "mapped")?;
@@ -155,6 +173,8 @@ fn event_dict<'py>(py: Python<'py>, event: &SystemEvent) -> PyResult<Bound<'py, 
             }
             d.set_item("u_bar", m.u_bar)?;
             d.set_item("mp_ms", m.mp_ms)?;
+            d.set_item("carved", m.carved)?;
+            d.set_item("mapping_queue", m.mapping_queue)?;
             d.set_item("stopped_early", m.stopped_early)?;
             d.set_item("latency_ms", m.latency_ms)?;
         }
@@ -200,15 +220,20 @@ impl PySystem {
             .map_err(to_py)?;
         let pipeline = SlamPipeline::new(
             camera,
-            config.map(|c| c.inner).unwrap_or_else(TrackingConfig::default),
-            map_config.map(|c| c.inner).unwrap_or_else(MapConfig::default),
+            config
+                .map(|c| c.inner)
+                .unwrap_or_else(TrackingConfig::default),
+            map_config
+                .map(|c| c.inner)
+                .unwrap_or_else(MapConfig::default),
             mp_config.map(|c| c.inner).unwrap_or_default(),
             mapping_config.map(|c| c.inner),
         )
         .map_err(to_py)?;
         let system_config = system_config.map(|c| c.inner).unwrap_or_default();
         let deterministic = system_config.mode == dags_core::system::ExecutionMode::Deterministic;
-        let segmenter = segmenter.map(|callable| Box::new(PySegmenter { callable }) as Box<dyn Segmenter>);
+        let segmenter =
+            segmenter.map(|callable| Box::new(PySegmenter { callable }) as Box<dyn Segmenter>);
         let system = System::start(
             pipeline,
             segmenter,
@@ -266,9 +291,13 @@ impl PySystem {
         };
         let slot = &self.system;
         py.detach(|| {
-            let mut guard = slot.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let mut guard = slot
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             match guard.as_mut() {
-                Some(s) => s.push(frame).map_err(|e| PyRuntimeError::new_err(e.to_string())),
+                Some(s) => s
+                    .push(frame)
+                    .map_err(|e| PyRuntimeError::new_err(e.to_string())),
                 None => Err(finished_error()),
             }
         })
@@ -279,7 +308,10 @@ impl PySystem {
     /// keyframe's segmentation, MP update and mapping report) or "failed" (`error`).
     fn poll<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let events = {
-            let mut guard = self.system.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let mut guard = self
+                .system
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             guard.as_mut().ok_or_else(finished_error)?.poll()
         };
         events_list(py, &events)
@@ -289,7 +321,9 @@ impl PySystem {
     fn map_counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let slot = &self.system;
         let (g, k, tau) = py.detach(|| {
-            let guard = slot.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let guard = slot
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
             guard
                 .as_ref()
                 .map(|s| s.with_map(|m, tau| (m.gaussians.len(), m.keyframes.len(), tau)))
@@ -310,7 +344,12 @@ impl PySystem {
     fn finish<'py>(
         &self,
         py: Python<'py>,
-    ) -> PyResult<(PyTracker, Bound<'py, PyList>, Bound<'py, PyDict>, Bound<'py, PyList>)> {
+    ) -> PyResult<(
+        PyTracker,
+        Bound<'py, PyList>,
+        Bound<'py, PyDict>,
+        Bound<'py, PyList>,
+    )> {
         let system = self
             .system
             .lock()

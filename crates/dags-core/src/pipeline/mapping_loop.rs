@@ -88,6 +88,57 @@ pub struct MappingReport {
     pub ms_per_iteration: f64,
 }
 
+/// [`MappingLoop::carve`] with `config` (the threaded system carves in the tracking thread,
+/// apart from the mapping loop).
+pub fn carve_keyframe(
+    map: &mut SlamMap,
+    camera: &PinholeCamera,
+    keyframe: usize,
+    tau: f32,
+    config: &MappingConfig,
+) -> CoreResult<usize> {
+    let margin = config.densify.carve_margin_m;
+    if margin <= 0.0 {
+        return Ok(0);
+    }
+    // The agreement borrows the keyframe's depth in place; the map changes only after.
+    let agreement = match map.keyframes.get(keyframe) {
+        Some(k) => match &k.images {
+            Some(images) => depth_agreement(
+                &map.gaussians.params().means,
+                camera,
+                &k.camera_from_world,
+                &images.depth,
+                margin,
+            )?,
+            None => return Ok(0),
+        },
+        None => {
+            return Err(CoreError::InvalidParameter {
+                what: "carving keyframe".into(),
+                reason: format!("keyframe {keyframe} is not in the store"),
+            })
+        }
+    };
+    // Only a mapper that weights by M removes a dynamic Gaussian at first sight.
+    let dynamic: Vec<bool> = match config.loss.weighting {
+        StaticWeighting::Mp => map
+            .gaussians
+            .motion_prob()
+            .iter()
+            .map(|&m| m > tau)
+            .collect(),
+        _ => vec![false; agreement.len()],
+    };
+    let keep = free_space_carve_mask(
+        &agreement,
+        &dynamic,
+        &mut map.gaussians.densify_stats_mut().free_space_views,
+        config.densify.carve_free_space_views,
+    )?;
+    retain_carved(map, &keep)
+}
+
 /// A keyframe being mapped: its window, working poses and the iterations done
 /// ([`MappingLoop::begin_keyframe`] → [`MappingLoop::iterate`] → [`MappingLoop::finish_keyframe`]).
 #[derive(Debug)]
@@ -121,6 +172,12 @@ impl KeyframeJob {
     /// Ends the job after the iterations done so far (the threaded system's back-log rule).
     pub fn stop(&mut self) {
         self.iterations = self.done;
+    }
+
+    /// Takes the map's current means as the L_MP reference: the Gaussians changed under the
+    /// job (the threaded system's tracking thread carved or seeded between two iterations).
+    pub fn rebase(&mut self, map: &SlamMap) {
+        self.previous_means = map.gaussians.params().means.clone();
     }
 }
 
@@ -291,46 +348,7 @@ impl MappingLoop {
         keyframe: usize,
         tau: f32,
     ) -> CoreResult<usize> {
-        let margin = self.config.densify.carve_margin_m;
-        if margin <= 0.0 {
-            return Ok(0);
-        }
-        // The agreement borrows the keyframe's depth in place; the map changes only after.
-        let agreement = match map.keyframes.get(keyframe) {
-            Some(k) => match &k.images {
-                Some(images) => depth_agreement(
-                    &map.gaussians.params().means,
-                    camera,
-                    &k.camera_from_world,
-                    &images.depth,
-                    margin,
-                )?,
-                None => return Ok(0),
-            },
-            None => {
-                return Err(CoreError::InvalidParameter {
-                    what: "carving keyframe".into(),
-                    reason: format!("keyframe {keyframe} is not in the store"),
-                })
-            }
-        };
-        // Only a mapper that weights by M removes a dynamic Gaussian at first sight.
-        let dynamic: Vec<bool> = match self.config.loss.weighting {
-            StaticWeighting::Mp => map
-                .gaussians
-                .motion_prob()
-                .iter()
-                .map(|&m| m > tau)
-                .collect(),
-            _ => vec![false; agreement.len()],
-        };
-        let keep = free_space_carve_mask(
-            &agreement,
-            &dynamic,
-            &mut map.gaussians.densify_stats_mut().free_space_views,
-            self.config.densify.carve_free_space_views,
-        )?;
-        let carved = retain_carved(map, &keep)?;
+        let carved = carve_keyframe(map, camera, keyframe, tau, &self.config)?;
         self.carved_pending += carved;
         Ok(carved)
     }

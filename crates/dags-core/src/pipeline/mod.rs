@@ -13,7 +13,7 @@ pub mod mp_loop;
 pub mod slam;
 
 pub use mapping_loop::{
-    downscaled_camera, static_gaussians, KeyframeJob, MappingLoop, MappingReport,
+    carve_keyframe, downscaled_camera, static_gaussians, KeyframeJob, MappingLoop, MappingReport,
 };
 pub use mp_loop::{KeyframeReport, MpLoop};
 pub use slam::{FrameOutcome, PipelineParts, SlamPipeline};

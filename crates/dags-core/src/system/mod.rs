@@ -27,7 +27,6 @@ mod stages;
 mod threads;
 
 use std::collections::VecDeque;
-use std::sync::Arc;
 
 pub use config::{ExecutionMode, SystemConfig};
 pub use prior::{motion_prior_image, PriorInForce, SegmentationRequest, Segmenter};
@@ -40,7 +39,7 @@ use crate::mp::Decision;
 use crate::pipeline::{KeyframeReport, MappingReport, SlamPipeline};
 use crate::tracking::FrameResult;
 
-use stages::{segment, Back, Front};
+use stages::{segment, Back, Front, MpStage};
 
 /// One input frame, owned (it travels between threads).
 #[derive(Debug, Clone)]
@@ -75,8 +74,6 @@ pub struct TrackedFrame {
     /// The frame whose segmentation the tracking used.
     pub prior_frame: Option<usize>,
     pub track_ms: f64,
-    /// Keyframes waiting for mapping when this frame's keyframe was queued.
-    pub mapping_queue: usize,
 }
 
 /// A keyframe through the back: segmentation, MP update, mapping.
@@ -92,9 +89,13 @@ pub struct MappedKeyframe {
     pub u_bar: Option<f32>,
     /// Carving and the MP update (ms).
     pub mp_ms: f64,
+    /// Gaussians free-space carving removed before the MP update.
+    pub carved: usize,
     pub mapping: Option<CoreResult<MappingReport>>,
     /// Whether the back-log rule cut the iterations.
     pub stopped_early: bool,
+    /// Keyframes waiting for mapping when this one was queued (0 in deterministic mode).
+    pub mapping_queue: usize,
     /// From queueing to the end of mapping (ms).
     pub latency_ms: f64,
 }
@@ -161,25 +162,28 @@ impl System {
         let (tracker, map, mp_loop, mapping, tau, mp_config) = pipeline.into_parts();
         let camera = *tracker.camera();
         let front = Front::new(tracker, mp_config, segmenter.is_some());
-        let back = Back {
+        let stage = MpStage {
             camera,
             mp_loop,
-            mapping,
+            carving: mapping.as_ref().map(|m| m.config().clone()),
             tau,
+            u_bar: None,
         };
+        let back = Back { camera, mapping };
         let runner = match config.mode {
             ExecutionMode::Deterministic => Runner::Serial(Box::new(Serial {
                 front,
+                stage,
                 map,
                 back,
                 segmenter,
                 events: VecDeque::new(),
                 stats: SystemStats::default(),
-                u_bar: None,
                 after_mapping,
             })),
             ExecutionMode::Concurrent => Runner::Threaded(threads::Threaded::spawn(
                 front,
+                stage,
                 map,
                 back,
                 segmenter,
@@ -214,7 +218,7 @@ impl System {
     /// Reads the map (and τ) while the system runs.
     pub fn with_map<R>(&self, f: impl FnOnce(&SlamMap, f32) -> R) -> R {
         match &self.runner {
-            Runner::Serial(s) => f(&s.map, s.back.tau),
+            Runner::Serial(s) => f(&s.map, s.stage.tau),
             Runner::Threaded(t) => t.with_map(f),
         }
     }
@@ -232,12 +236,12 @@ impl System {
 /// The deterministic runner: every stage in order in the caller's thread.
 struct Serial {
     front: Front,
+    stage: MpStage,
     map: SlamMap,
     back: Back,
     segmenter: Option<Box<dyn Segmenter>>,
     events: VecDeque<SystemEvent>,
     stats: SystemStats,
-    u_bar: Option<f32>,
     after_mapping: Option<MappedHook>,
 }
 
@@ -267,7 +271,8 @@ impl Serial {
                 }
             }
         }
-        let (tracked, work) = match self.front.track(&mut self.map, &frame, self.u_bar) {
+        let tracked = self.front.track(&mut self.map, &frame, self.stage.u_bar);
+        let (tracked, work) = match tracked {
             Ok(x) => x,
             Err(error) => {
                 self.events
@@ -292,27 +297,9 @@ impl Serial {
             }
             _ => None,
         };
-        let prepared = self.back.prepare(&mut self.map, &work, prior);
-        let mut report = prepared.report;
-        if report.u_bar.is_some() {
-            self.u_bar = report.u_bar;
-        }
-        if let Some(mut job) = prepared.job {
-            let mut failed = None;
-            loop {
-                match self.back.iterate(&mut self.map, &mut job) {
-                    Ok(true) => {}
-                    Ok(false) => break,
-                    Err(e) => {
-                        failed = Some(e);
-                        break;
-                    }
-                }
-            }
-            report.mapping = match failed {
-                Some(e) => Some(Err(e)),
-                None => self.back.finish(&mut self.map, job),
-            };
+        let work = self.stage.run(&mut self.map, &work, prior);
+        let mut report = map_serially(&mut self.back, &mut self.map, work);
+        if report.mapping.is_some() {
             if let Some(hook) = self.after_mapping {
                 hook();
             }
@@ -327,9 +314,9 @@ impl Serial {
         let pipeline = SlamPipeline::from_parts(
             self.front.tracker,
             self.map,
-            self.back.mp_loop,
+            self.stage.mp_loop,
             self.back.mapping,
-            self.back.tau,
+            self.stage.tau,
             self.front.mp_config,
         );
         Finished {
@@ -341,11 +328,32 @@ impl Serial {
     }
 }
 
-/// Shared between the runner's threads: the newest prior and the scheduler's Ū input.
-#[derive(Default)]
-pub(crate) struct SharedPrior {
-    pub latest: Option<Arc<PriorInForce>>,
-    pub u_bar: Option<f32>,
+/// Maps one keyframe start to end on `map` (the serial runner's back).
+fn map_serially(back: &mut Back, map: &mut SlamMap, work: stages::MapWork) -> MappedKeyframe {
+    let begun = back.begin(map, &work);
+    let mut report = work.report;
+    match begun {
+        None => {}
+        Some(Err(e)) => report.mapping = Some(Err(e)),
+        Some(Ok(mut job)) => {
+            let mut failed = None;
+            loop {
+                match back.iterate(map, &mut job) {
+                    Ok(true) => {}
+                    Ok(false) => break,
+                    Err(e) => {
+                        failed = Some(e);
+                        break;
+                    }
+                }
+            }
+            report.mapping = match failed {
+                Some(e) => Some(Err(e)),
+                None => back.finish(map, job, work.tau),
+            };
+        }
+    }
+    report
 }
 
 #[cfg(test)]

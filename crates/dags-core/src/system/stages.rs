@@ -1,7 +1,9 @@
-//! The three stages as values that either runner drives ([`super::System`]): the front
-//! (tracking and the scheduler's decision at each keyframe), the semantic call, and the back
-//! (prior write-back, free-space carving, the MP loop, mapping). The serial runner calls them
-//! in order on one map; the threaded one gives each its thread and locks the map per step.
+//! The stages as values that either runner drives ([`super::System`]): the front (tracking
+//! and the scheduler's decision at each keyframe), the semantic call, the MP stage (the
+//! keyframe's prior, free-space carving, the MP update and insertion) and the back (mapping).
+//! The serial runner calls them in order on one map; the threaded one runs front and MP stage
+//! in the tracking thread, the segmenter and mapping in threads of their own, and locks the
+//! map per step.
 
 use std::time::Instant;
 
@@ -9,8 +11,11 @@ use crate::error::CoreResult;
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::Pose;
 use crate::map::{KeyframePacket, SlamMap};
+use crate::mapping::MappingConfig;
 use crate::mp::{Decision, MpConfig, Scheduler};
-use crate::pipeline::{KeyframeJob, KeyframeReport, MappingLoop, MappingReport, MpLoop};
+use crate::pipeline::{
+    carve_keyframe, KeyframeJob, KeyframeReport, MappingLoop, MappingReport, MpLoop,
+};
 use crate::tracking::{FrameInput, Tracker};
 
 use super::prior::{PriorInForce, SegmentationRequest, Segmenter};
@@ -124,7 +129,6 @@ impl Front {
             segmentation_requested: work.as_ref().is_some_and(|w| w.segment),
             prior_frame: prior.as_ref().map(|p| p.frame_index),
             track_ms: ms(t),
-            mapping_queue: 0,
         };
         Ok((tracked, work))
     }
@@ -158,30 +162,39 @@ pub(crate) fn segment(
     Ok((Arc::new(prior), ms(t)))
 }
 
-/// Prior write-back, carving, the MP loop and mapping.
-pub(crate) struct Back {
+/// What the front's MP stage hands the back: the keyframe to map and its report so far.
+pub(crate) struct MapWork {
+    pub report: MappedKeyframe,
+    pub inconsistency: f64,
+    /// τ after the keyframe's MP update.
+    pub tau: f32,
+    /// Whether the MP update succeeded (mapping runs only then).
+    pub map: bool,
+    /// Whether carving or seeding changed the Gaussian set.
+    pub changed: bool,
+}
+
+/// The keyframe half of the MP loop in the front: the keyframe's own prior, free-space
+/// carving and the MP update with insertion. It runs where tracking runs, so the next frame
+/// already reads the keyframe's M (feature links) whatever mapping is doing.
+pub(crate) struct MpStage {
     pub camera: PinholeCamera,
     pub mp_loop: Option<MpLoop>,
-    pub mapping: Option<MappingLoop>,
+    /// The mapping config, for carving (None without mapping: no carving).
+    pub carving: Option<MappingConfig>,
     /// τ of the MP engine's last update.
     pub tau: f32,
+    /// Ū of the last update (the scheduler's input).
+    pub u_bar: Option<f32>,
 }
 
-/// What [`Back::prepare`] leaves for the mapping iterations.
-pub(crate) struct Prepared {
-    pub report: MappedKeyframe,
-    pub job: Option<KeyframeJob>,
-}
-
-impl Back {
-    /// The keyframe's prior (when it has one of its own), carving, the MP update, and the
-    /// mapping job's start (when the MP update succeeded).
-    pub fn prepare(
+impl MpStage {
+    pub fn run(
         &mut self,
         map: &mut SlamMap,
         work: &KeyframeWork,
         prior: Option<CoreResult<(Arc<PriorInForce>, f64)>>,
-    ) -> Prepared {
+    ) -> MapWork {
         let keyframe = work.packet.keyframe;
         let mut report = MappedKeyframe {
             frame_index: work.frame_index,
@@ -206,32 +219,58 @@ impl Back {
         }
         let t = Instant::now();
         let camera = self.camera;
+        let before = map.gaussians.len();
         let carved = self
-            .mapping
-            .as_mut()
-            .map(|m| m.carve(map, &camera, keyframe, self.tau));
+            .carving
+            .as_ref()
+            .map(|c| carve_keyframe(map, &camera, keyframe, self.tau, c));
         let mp: Option<CoreResult<KeyframeReport>> = self
             .mp_loop
             .as_mut()
             .map(|l| l.on_keyframe(map, &camera, &work.packet));
+        let mut changed = map.gaussians.len() != before;
         if let Some(Ok(r)) = &mp {
             self.tau = r.update.tau;
-            report.u_bar = Some(r.update.median_uncertainty);
+            self.u_bar = Some(r.update.median_uncertainty);
+            report.u_bar = self.u_bar;
+            changed |= r.seeded > 0;
         }
         report.mp_ms = ms(t);
-        let mut job = None;
-        match (self.mapping.as_mut(), &mp, carved) {
-            (_, _, Some(Err(e))) => report.mapping = Some(Err(e)),
-            (Some(m), Some(Ok(_)), _) => {
-                match m.begin_keyframe(map, &camera, keyframe, work.packet.inconsistency) {
-                    Ok(j) => job = Some(j),
-                    Err(e) => report.mapping = Some(Err(e)),
-                }
+        let mut map_it = matches!(mp, Some(Ok(_)));
+        match carved {
+            Some(Ok(n)) => report.carved = n,
+            Some(Err(e)) => {
+                report.mapping = Some(Err(e));
+                map_it = false;
             }
-            _ => {}
+            None => {}
         }
         report.mp = mp;
-        Prepared { report, job }
+        MapWork {
+            report,
+            inconsistency: work.packet.inconsistency,
+            tau: self.tau,
+            map: map_it,
+            changed,
+        }
+    }
+}
+
+/// The mapping back-end's iterations, pose write-back and densification.
+pub(crate) struct Back {
+    pub camera: PinholeCamera,
+    pub mapping: Option<MappingLoop>,
+}
+
+impl Back {
+    pub fn begin(&mut self, map: &SlamMap, work: &MapWork) -> Option<CoreResult<KeyframeJob>> {
+        let camera = self.camera;
+        match self.mapping.as_mut() {
+            Some(m) if work.map => {
+                Some(m.begin_keyframe(map, &camera, work.report.keyframe, work.inconsistency))
+            }
+            _ => None,
+        }
     }
 
     /// One mapping iteration; false when the job is done (or there is no mapping).
@@ -247,8 +286,8 @@ impl Back {
         &mut self,
         map: &mut SlamMap,
         job: KeyframeJob,
+        tau: f32,
     ) -> Option<CoreResult<MappingReport>> {
-        let tau = self.tau;
         self.mapping
             .as_mut()
             .map(|m| m.finish_keyframe(map, job, tau))

@@ -280,8 +280,8 @@ fn the_mapping_queue_stays_bounded_and_backlog_cuts_iterations() {
     }
     let finished = system.finish().unwrap();
     for e in &finished.events {
-        if let SystemEvent::Tracked(t) = e {
-            queues.push(t.mapping_queue);
+        if let SystemEvent::Mapped(m) = e {
+            queues.push(m.mapping_queue);
         }
     }
     let stats = &finished.stats;
@@ -295,7 +295,10 @@ fn the_mapping_queue_stays_bounded_and_backlog_cuts_iterations() {
         if let SystemEvent::Mapped(m) = e {
             if m.stopped_early {
                 let its = m.mapping.as_ref().unwrap().as_ref().unwrap().iterations;
-                assert!(its >= SystemConfig::default().backlog_iterations && its < 60, "{its}");
+                assert!(
+                    its >= SystemConfig::default().backlog_iterations && its < 60,
+                    "{its}"
+                );
             }
         }
     }

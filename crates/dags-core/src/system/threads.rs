@@ -1,17 +1,24 @@
-//! The concurrent runner: tracking, semantic and mapping threads joined by channels
-//! (module header of [`super`]). The map is shared under a mutex that tracking takes per
-//! frame and mapping per MP update and per optimisation iteration.
+//! The concurrent runner (module header of [`super`]): the tracking thread runs tracking, the
+//! scheduler and the MP stage (carving, MP update, insertion), the semantic thread the
+//! segmenter, the mapping thread the optimisation. The map is shared under a mutex that
+//! tracking takes per frame and per MP update, mapping per optimisation iteration.
+//!
+//! A keyframe that requested segmentation waits for it before its MP update; tracking goes on
+//! meanwhile and runs that update as soon as the prior arrives (checked before each frame),
+//! or before the next keyframe's at the latest. When carving or insertion change the Gaussian
+//! set under a mapping job, the job takes the new means as its L_MP reference
+//! ([`crate::pipeline::KeyframeJob::rebase`]).
 
-use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
-use std::sync::mpsc::{channel, sync_channel, Receiver, SyncSender, TryRecvError};
+use std::sync::atomic::{AtomicU32, AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc::{channel, sync_channel, Receiver, Sender, SyncSender, TryRecvError};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
-use super::stages::{ms, segment, Back, Front, KeyframeWork};
+use super::stages::{ms, segment, Back, Front, KeyframeWork, MapWork, MpStage};
 use super::{
-    Finished, FrameData, MappedHook, PriorInForce, Segmenter, SharedPrior, SystemConfig,
-    SystemEvent, SystemStats,
+    Finished, FrameData, MappedHook, PriorInForce, Segmenter, SystemConfig, SystemEvent,
+    SystemStats,
 };
 use crate::error::{CoreError, CoreResult};
 use crate::map::SlamMap;
@@ -25,40 +32,25 @@ struct SegJob {
 }
 
 struct MapJob {
-    work: KeyframeWork,
-    prior: Option<Receiver<PriorReply>>,
+    work: MapWork,
     queued: Instant,
 }
 
 /// State every thread reads.
 struct Shared {
     map: Mutex<SlamMap>,
-    prior: Mutex<SharedPrior>,
+    /// Bumped by the tracking thread whenever it changes the Gaussian set.
+    epoch: AtomicU64,
+    /// τ of the last MP update (f32 bits).
     tau_bits: AtomicU32,
     /// Keyframes queued for mapping and not yet taken.
     waiting: AtomicUsize,
     max_waiting: AtomicUsize,
     calls: AtomicUsize,
-    /// Σ segmentation ms ×1000 (µs).
+    /// Σ segmentation time (µs).
     seg_us: AtomicUsize,
     cut: AtomicUsize,
     mapped: AtomicUsize,
-}
-
-impl Shared {
-    fn new(map: SlamMap, tau: f32) -> Self {
-        Self {
-            map: Mutex::new(map),
-            prior: Mutex::new(SharedPrior::default()),
-            tau_bits: AtomicU32::new(tau.to_bits()),
-            waiting: AtomicUsize::new(0),
-            max_waiting: AtomicUsize::new(0),
-            calls: AtomicUsize::new(0),
-            seg_us: AtomicUsize::new(0),
-            cut: AtomicUsize::new(0),
-            mapped: AtomicUsize::new(0),
-        }
-    }
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -78,7 +70,7 @@ pub(crate) struct Threaded {
 /// the input and lets the threads drain and end, discarding their results.
 struct Threads {
     input: Option<SyncSender<FrameData>>,
-    tracking: Option<JoinHandle<Front>>,
+    tracking: Option<JoinHandle<(Front, MpStage)>>,
     semantic: Option<JoinHandle<()>>,
     mapping: Option<JoinHandle<Back>>,
 }
@@ -117,16 +109,232 @@ fn joined<T>(handle: Option<JoinHandle<T>>, stage: &str) -> CoreResult<Option<T>
     }
 }
 
+/// The tracking thread's state.
+struct TrackingThread {
+    front: Front,
+    stage: MpStage,
+    shared: Arc<Shared>,
+    events: Sender<SystemEvent>,
+    seg_tx: Option<Sender<SegJob>>,
+    map_tx: Option<SyncSender<MapJob>>,
+    /// A keyframe waiting for its segmentation.
+    pending: Option<(KeyframeWork, Receiver<PriorReply>, Instant)>,
+}
+
+impl TrackingThread {
+    fn request(&self, frame: &Arc<FrameData>) -> Option<Receiver<PriorReply>> {
+        let tx = self.seg_tx.as_ref()?;
+        let (reply, rx) = sync_channel(1);
+        tx.send(SegJob {
+            frame: Arc::clone(frame),
+            reply,
+        })
+        .ok()?;
+        Some(rx)
+    }
+
+    fn run(mut self, input: Receiver<FrameData>) -> (Front, MpStage) {
+        while let Ok(frame) = input.recv() {
+            let index = frame.index;
+            let frame = Arc::new(frame);
+            self.settle_pending(false);
+            if self.front.needs_initial_prior() {
+                let r = self
+                    .request(&frame)
+                    .ok_or_else(|| stopped("semantic stage"))
+                    .and_then(|rx| rx.recv().unwrap_or_else(|_| Err(stopped("semantic stage"))));
+                match r {
+                    Ok((p, _)) => self.front.prior = Some(p),
+                    Err(error) => {
+                        let _ = self.events.send(SystemEvent::FrameFailed { index, error });
+                        continue;
+                    }
+                }
+            }
+            let tracked = {
+                let mut map = lock(&self.shared.map);
+                self.front.track(&mut map, &frame, self.stage.u_bar)
+            };
+            let (tracked, work) = match tracked {
+                Ok(x) => x,
+                Err(error) => {
+                    let _ = self.events.send(SystemEvent::FrameFailed { index, error });
+                    continue;
+                }
+            };
+            let _ = self.events.send(SystemEvent::Tracked(Box::new(tracked)));
+            let Some(work) = work else { continue };
+            // One keyframe waits for segmentation at a time: the previous one goes first.
+            self.settle_pending(true);
+            let reply = if work.segment {
+                self.request(&frame)
+            } else {
+                None
+            };
+            match reply {
+                Some(rx) => self.pending = Some((work, rx, Instant::now())),
+                None => self.mp_update(work, None, Instant::now()),
+            }
+        }
+        self.settle_pending(true);
+        (self.front, self.stage)
+    }
+
+    /// Runs the pending keyframe's MP update once its prior arrived (`wait`: block for it).
+    fn settle_pending(&mut self, wait: bool) {
+        let Some((work, rx, queued)) = self.pending.take() else {
+            return;
+        };
+        let reply = if wait {
+            rx.recv().unwrap_or_else(|_| Err(stopped("semantic stage")))
+        } else {
+            match rx.try_recv() {
+                Ok(r) => r,
+                Err(TryRecvError::Empty) => {
+                    self.pending = Some((work, rx, queued));
+                    return;
+                }
+                Err(TryRecvError::Disconnected) => Err(stopped("semantic stage")),
+            }
+        };
+        if let Ok((p, _)) = &reply {
+            if self
+                .front
+                .prior
+                .as_ref()
+                .is_none_or(|q| q.frame_index < p.frame_index)
+            {
+                self.front.prior = Some(Arc::clone(p));
+            }
+        }
+        self.mp_update(work, Some(reply), queued);
+    }
+
+    fn mp_update(&mut self, work: KeyframeWork, prior: Option<PriorReply>, queued: Instant) {
+        let done = {
+            let mut map = lock(&self.shared.map);
+            let done = self.stage.run(&mut map, &work, prior);
+            // Under the lock: the mapping thread's next iteration sees the change and the
+            // new epoch together.
+            if done.changed {
+                self.shared.epoch.fetch_add(1, Ordering::SeqCst);
+            }
+            done
+        };
+        self.shared
+            .tau_bits
+            .store(self.stage.tau.to_bits(), Ordering::Relaxed);
+        let waiting = self.shared.waiting.fetch_add(1, Ordering::SeqCst) + 1;
+        self.shared.max_waiting.fetch_max(waiting, Ordering::SeqCst);
+        let mut done = done;
+        done.report.mapping_queue = waiting;
+        let sent = self
+            .map_tx
+            .as_ref()
+            .is_some_and(|tx| tx.send(MapJob { work: done, queued }).is_ok());
+        if !sent {
+            // The mapping thread stopped: tracking goes on alone.
+            self.shared.waiting.fetch_sub(1, Ordering::SeqCst);
+            self.map_tx = None;
+        }
+    }
+}
+
+fn mapping_thread(
+    mut back: Back,
+    shared: Arc<Shared>,
+    jobs: Receiver<MapJob>,
+    events: Sender<SystemEvent>,
+    backlog: usize,
+    after_mapping: Option<MappedHook>,
+) -> Back {
+    while let Ok(job) = jobs.recv() {
+        shared.waiting.fetch_sub(1, Ordering::SeqCst);
+        let work = job.work;
+        let (begun, mut epoch) = {
+            let map = lock(&shared.map);
+            (back.begin(&map, &work), shared.epoch.load(Ordering::SeqCst))
+        };
+        let tau = work.tau;
+        let mut report = work.report;
+        match begun {
+            None => {}
+            Some(Err(e)) => report.mapping = Some(Err(e)),
+            Some(Ok(mut j)) => {
+                let mut failed = None;
+                loop {
+                    let step = {
+                        let mut map = lock(&shared.map);
+                        let now = shared.epoch.load(Ordering::SeqCst);
+                        if now != epoch {
+                            j.rebase(&map);
+                            epoch = now;
+                        }
+                        back.iterate(&mut map, &mut j)
+                    };
+                    match step {
+                        Ok(true) => {}
+                        Ok(false) => break,
+                        Err(e) => {
+                            failed = Some(e);
+                            break;
+                        }
+                    }
+                    if backlog > 0
+                        && j.done() >= backlog
+                        && shared.waiting.load(Ordering::SeqCst) > 0
+                    {
+                        j.stop();
+                        report.stopped_early = true;
+                        shared.cut.fetch_add(1, Ordering::Relaxed);
+                        break;
+                    }
+                }
+                report.mapping = match failed {
+                    Some(e) => Some(Err(e)),
+                    None => {
+                        let mut map = lock(&shared.map);
+                        if shared.epoch.load(Ordering::SeqCst) != epoch {
+                            j.rebase(&map);
+                        }
+                        back.finish(&mut map, j, tau)
+                    }
+                };
+                if let Some(hook) = after_mapping {
+                    hook();
+                }
+            }
+        }
+        report.latency_ms = ms(job.queued);
+        shared.mapped.fetch_add(1, Ordering::Relaxed);
+        if events.send(SystemEvent::Mapped(Box::new(report))).is_err() {
+            break;
+        }
+    }
+    back
+}
+
 impl Threaded {
     pub fn spawn(
         front: Front,
+        stage: MpStage,
         map: SlamMap,
         back: Back,
         segmenter: Option<Box<dyn Segmenter>>,
         config: SystemConfig,
         after_mapping: Option<MappedHook>,
     ) -> CoreResult<Self> {
-        let shared = Arc::new(Shared::new(map, back.tau));
+        let shared = Arc::new(Shared {
+            map: Mutex::new(map),
+            epoch: AtomicU64::new(0),
+            tau_bits: AtomicU32::new(stage.tau.to_bits()),
+            waiting: AtomicUsize::new(0),
+            max_waiting: AtomicUsize::new(0),
+            calls: AtomicUsize::new(0),
+            seg_us: AtomicUsize::new(0),
+            cut: AtomicUsize::new(0),
+            mapped: AtomicUsize::new(0),
+        });
         let (input_tx, input_rx) = sync_channel::<FrameData>(config.input_queue);
         let (event_tx, event_rx) = channel::<SystemEvent>();
         // A job blocked in `send` counts as waiting too: `max_mapping_queue - 1` buffered plus
@@ -142,19 +350,11 @@ impl Threaded {
                 let handle = spawn("dags-semantic", move || {
                     while let Ok(job) = rx.recv() {
                         let r = segment(seg.as_mut(), &job.frame, width, height, &mp);
-                        if let Ok((p, t)) = &r {
+                        if let Ok((_, t)) = &r {
                             shared.calls.fetch_add(1, Ordering::Relaxed);
                             shared
                                 .seg_us
                                 .fetch_add((t * 1e3) as usize, Ordering::Relaxed);
-                            let mut slot = lock(&shared.prior);
-                            if slot
-                                .latest
-                                .as_ref()
-                                .is_none_or(|l| l.frame_index < p.frame_index)
-                            {
-                                slot.latest = Some(Arc::clone(p));
-                            }
                         }
                         // The requester may have stopped; nothing else to do then.
                         let _ = job.reply.send(r);
@@ -169,162 +369,21 @@ impl Threaded {
             let shared = Arc::clone(&shared);
             let events = event_tx.clone();
             let backlog = config.backlog_iterations;
-            let mut back = back;
             spawn("dags-mapping", move || {
-                while let Ok(job) = map_rx.recv() {
-                    shared.waiting.fetch_sub(1, Ordering::SeqCst);
-                    let prior = job
-                        .prior
-                        .map(|rx| rx.recv().unwrap_or_else(|_| Err(stopped("semantic stage"))));
-                    let prepared = {
-                        let mut map = lock(&shared.map);
-                        back.prepare(&mut map, &job.work, prior)
-                    };
-                    shared.tau_bits.store(back.tau.to_bits(), Ordering::Relaxed);
-                    let mut report = prepared.report;
-                    if report.u_bar.is_some() {
-                        lock(&shared.prior).u_bar = report.u_bar;
-                    }
-                    if let Some(mut j) = prepared.job {
-                        let mut failed = None;
-                        loop {
-                            let step = {
-                                let mut map = lock(&shared.map);
-                                back.iterate(&mut map, &mut j)
-                            };
-                            match step {
-                                Ok(true) => {}
-                                Ok(false) => break,
-                                Err(e) => {
-                                    failed = Some(e);
-                                    break;
-                                }
-                            }
-                            if backlog > 0
-                                && j.done() >= backlog
-                                && shared.waiting.load(Ordering::SeqCst) > 0
-                            {
-                                j.stop();
-                                report.stopped_early = true;
-                                shared.cut.fetch_add(1, Ordering::Relaxed);
-                                break;
-                            }
-                        }
-                        report.mapping = match failed {
-                            Some(e) => Some(Err(e)),
-                            None => {
-                                let mut map = lock(&shared.map);
-                                back.finish(&mut map, j)
-                            }
-                        };
-                        if let Some(hook) = after_mapping {
-                            hook();
-                        }
-                    }
-                    report.latency_ms = ms(job.queued);
-                    shared.mapped.fetch_add(1, Ordering::Relaxed);
-                    if events.send(SystemEvent::Mapped(Box::new(report))).is_err() {
-                        break;
-                    }
-                }
-                back
+                mapping_thread(back, shared, map_rx, events, backlog, after_mapping)
             })?
         };
 
-        let tracking = {
-            let shared = Arc::clone(&shared);
-            let events = event_tx;
-            let mut front = front;
-            spawn("dags-tracking", move || {
-                let mut seg_tx = seg_tx;
-                let mut map_tx = Some(map_tx);
-                while let Ok(frame) = input_rx.recv() {
-                    let index = frame.index;
-                    let frame = Arc::new(frame);
-                    let u_bar = {
-                        let slot = lock(&shared.prior);
-                        if let Some(p) = &slot.latest {
-                            if front
-                                .prior
-                                .as_ref()
-                                .is_none_or(|q| q.frame_index < p.frame_index)
-                            {
-                                front.prior = Some(Arc::clone(p));
-                            }
-                        }
-                        slot.u_bar
-                    };
-                    if front.needs_initial_prior() {
-                        if let Some(tx) = &seg_tx {
-                            let (reply, rx) = sync_channel(1);
-                            let r = tx
-                                .send(SegJob {
-                                    frame: Arc::clone(&frame),
-                                    reply,
-                                })
-                                .map_err(|_| stopped("semantic stage"))
-                                .and_then(|_| {
-                                    rx.recv().unwrap_or_else(|_| Err(stopped("semantic stage")))
-                                });
-                            match r {
-                                Ok((p, _)) => front.prior = Some(p),
-                                Err(error) => {
-                                    let _ = events.send(SystemEvent::FrameFailed { index, error });
-                                    continue;
-                                }
-                            }
-                        }
-                    }
-                    let tracked = {
-                        let mut map = lock(&shared.map);
-                        front.track(&mut map, &frame, u_bar)
-                    };
-                    let (mut tracked, work) = match tracked {
-                        Ok(x) => x,
-                        Err(error) => {
-                            let _ = events.send(SystemEvent::FrameFailed { index, error });
-                            continue;
-                        }
-                    };
-                    let Some(work) = work else {
-                        let _ = events.send(SystemEvent::Tracked(Box::new(tracked)));
-                        continue;
-                    };
-                    let prior = if work.segment {
-                        seg_tx.as_ref().and_then(|tx| {
-                            let (reply, rx) = sync_channel(1);
-                            tx.send(SegJob {
-                                frame: Arc::clone(&frame),
-                                reply,
-                            })
-                            .ok()
-                            .map(|_| rx)
-                        })
-                    } else {
-                        None
-                    };
-                    let waiting = shared.waiting.fetch_add(1, Ordering::SeqCst) + 1;
-                    shared.max_waiting.fetch_max(waiting, Ordering::SeqCst);
-                    tracked.mapping_queue = waiting;
-                    let _ = events.send(SystemEvent::Tracked(Box::new(tracked)));
-                    let sent = map_tx.as_ref().is_some_and(|tx| {
-                        tx.send(MapJob {
-                            work,
-                            prior,
-                            queued: Instant::now(),
-                        })
-                        .is_ok()
-                    });
-                    if !sent {
-                        // The mapping thread stopped: tracking goes on alone.
-                        shared.waiting.fetch_sub(1, Ordering::SeqCst);
-                        map_tx = None;
-                    }
-                }
-                seg_tx.take();
-                front
-            })?
+        let state = TrackingThread {
+            front,
+            stage,
+            shared: Arc::clone(&shared),
+            events: event_tx,
+            seg_tx,
+            map_tx: Some(map_tx),
+            pending: None,
         };
+        let tracking = spawn("dags-tracking", move || state.run(input_rx))?;
 
         Ok(Self {
             threads: Threads {
@@ -352,12 +411,10 @@ impl Threaded {
 
     pub fn poll(&mut self) -> Vec<SystemEvent> {
         let mut out = Vec::new();
-        loop {
-            match self.events.try_recv() {
-                Ok(e) => out.push(e),
-                Err(TryRecvError::Empty | TryRecvError::Disconnected) => return out,
-            }
+        while let Ok(e) = self.events.try_recv() {
+            out.push(e);
         }
+        out
     }
 
     pub fn with_map<R>(&self, f: impl FnOnce(&SlamMap, f32) -> R) -> R {
@@ -375,7 +432,7 @@ impl Threaded {
         let semantic = joined(self.threads.semantic.take(), "semantic stage");
         let (front, back) = (front?, back?);
         semantic?;
-        let (Some(front), Some(back)) = (front, back) else {
+        let (Some((front, stage)), Some(back)) = (front, back) else {
             return Err(stopped("system"));
         };
         let events = self.poll();
@@ -384,10 +441,9 @@ impl Threaded {
             .map
             .into_inner()
             .unwrap_or_else(PoisonError::into_inner);
-        let keyframes = shared.mapped.load(Ordering::Relaxed);
         let stats = SystemStats {
             frames: self.frames,
-            keyframes,
+            keyframes: shared.mapped.load(Ordering::Relaxed),
             segmentation_calls: shared.calls.load(Ordering::Relaxed),
             segmentation_ms: shared.seg_us.load(Ordering::Relaxed) as f64 / 1e3,
             max_mapping_queue: shared.max_waiting.load(Ordering::Relaxed),
@@ -397,9 +453,9 @@ impl Threaded {
         let pipeline = SlamPipeline::from_parts(
             front.tracker,
             map,
-            back.mp_loop,
+            stage.mp_loop,
             back.mapping,
-            back.tau,
+            stage.tau,
             front.mp_config,
         );
         Ok(Finished {

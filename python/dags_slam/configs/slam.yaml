@@ -1,0 +1,21 @@
+# The run profile of the system (dags_slam.System, `dags-slam run`, `dags-slam demo`): overrides
+# of the subsystem defaults in configs/<section>.yaml, in the format of `dags-slam run --config`
+# (sections tracking / mp / map / mapping / system, each optional). A user's --config file is
+# applied on top of this one. Numbers behind each choice: docs/system.md.
+
+map:
+  # M flows back to tracking through the Gaussians' feature links (SPEC, data flow), not only
+  # from the last segmentation.
+  feature_mp: map
+  seeding:
+    # One Gaussian per 4x4 pixels where the map does not explain the keyframe (2 in the
+    # offline mapping profile): the per-iteration cost grows with the Gaussian count.
+    stride: 4
+
+mapping:
+  # Real-time budget: 4 iterations a keyframe at half resolution.
+  iterations: 4
+  downscale: 2
+  # At this budget, refining keyframe poses raised the ATE (docs/system.md); the offline
+  # profile (configs/offline.yaml) turns it back on.
+  refine_poses: false

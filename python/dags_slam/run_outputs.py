@@ -1,0 +1,176 @@
+"""What ``dags-slam run`` writes into ``--out`` from a :class:`~dags_slam.system.SlamRun`.
+
+* ``trajectory.txt`` (TUM, tracked frames; keyframes at their refined poses, other frames
+  re-expressed relative to their reference keyframe) and ``frames.tsv`` (every input frame's
+  status, :mod:`dags_slam.frames`);
+* ``map.ply``: the static map (M ≤ τ), INRIA 3DGS layout plus ``motion_prob``;
+* ``metrics.json`` (keys in :data:`METRIC_KEYS`);
+* ``report.md`` with ``trajectory.png``, ``ate_over_time.png`` (ground truth only) and
+  ``mp_scheduler.png`` (M and the scheduler's decisions per keyframe);
+* ``frames/``: renders beside the input for a few held-out frames (``dags_slam.mapping``).
+"""
+
+from __future__ import annotations
+
+import resource
+from pathlib import Path
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+#: metrics.json, documented (a key is absent when its input is: no ground truth, no
+#: actor-free frames, no mapping).
+METRIC_KEYS: Dict[str, str] = {
+    "sequence": "the input folder",
+    "frames": "input frames",
+    "frames_tracked": "frames with a pose (tracked, recovered or relocalised)",
+    "tracked_share": "frames_tracked / frames",
+    "keyframes": "keyframes mapped",
+    "mode": "concurrent or deterministic",
+    "wall_s": "wall time of the run (loading, tracking, segmentation, mapping; not the "
+              "evaluation)",
+    "fps": "frames / wall_s",
+    "latency_ms": "mean ms: tracking per frame; segmentation, MP update and mapping per "
+                  "keyframe; keyframe latency from queueing to mapped",
+    "segmentation_calls": "segmenter calls (the scheduler's refreshes plus the first)",
+    "max_mapping_queue": "most keyframes waiting for mapping at once",
+    "cut_keyframes": "keyframes whose iterations the back-log rule cut",
+    "mapping_iterations_per_keyframe": "mean optimisation iterations per mapped keyframe",
+    "mapping_downscale": "mapping resolution = image / this",
+    "gaussians": "Gaussians in the map at the end",
+    "static_gaussians": "Gaussians written to map.ply (M <= tau)",
+    "tau": "tau of the last MP update",
+    "flip_ratio": "mean share of Gaussians whose static/dynamic label flipped between "
+                  "consecutive MP updates",
+    "peak_rss_mb": "peak resident memory of the process (MiB)",
+    "ate_rmse_cm": "ATE RMSE against groundtruth.txt (SE(3) alignment, TUM protocol)",
+    "ate_mean_cm": "mean ATE",
+    "ate_max_cm": "max ATE",
+    "ate_pairs": "poses associated with ground truth",
+    "psnr": "PSNR of the static map rendered at held-out frames against the input",
+    "ssim": "SSIM of the same",
+    "static_psnr": "PSNR against the actor-free static/ frames (generated sequences)",
+    "static_ssim": "SSIM against the actor-free frames",
+    "depth_l1_cm": "depth L1 against the noise-free depth (generated sequences)",
+    "sensor_depth_l1_cm": "depth L1 against the sensor depth",
+    "errors": "keyframes whose segmentation, MP update or mapping failed (frame, message)",
+}
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run_metrics(run, sequence, mode: str, mapping_downscale: Optional[int]) -> Dict[str, Any]:
+    """The metrics that need no rendering (module header)."""
+    flips = [k["mp"]["flip_ratio"] for k in run.keyframes
+             if "mp" in k and k["mp"].get("flip_ratio") is not None]
+    gm = run.tracker.gaussian_map()
+    static = int(np.count_nonzero(~np.asarray(gm.dynamic))) if len(gm) else 0
+    m: Dict[str, Any] = {
+        "sequence": str(sequence.path),
+        "frames": len(run.frames),
+        "frames_tracked": len(run.tracked_frames),
+        "tracked_share": len(run.tracked_frames) / len(run.frames) if run.frames else 0.0,
+        "keyframes": len(run.keyframes),
+        "mode": mode,
+        "wall_s": run.wall_s,
+        "fps": run.fps,
+        "latency_ms": run.latency_ms(),
+        "segmentation_calls": int(run.stats.get("segmentation_calls", 0)),
+        "max_mapping_queue": int(run.stats.get("max_mapping_queue", 0)),
+        "cut_keyframes": int(run.stats.get("cut_keyframes", 0)),
+        "mapping_iterations_per_keyframe": run.mapping_iterations(),
+        "gaussians": len(gm),
+        "static_gaussians": static,
+        "tau": float(run.tracker.tau),
+        "peak_rss_mb": peak_rss_mb(),
+        "errors": [list(e) for e in run.errors],
+    }
+    if mapping_downscale is not None:
+        m["mapping_downscale"] = int(mapping_downscale)
+    if flips:
+        m["flip_ratio"] = float(np.mean(flips))
+    gt = sequence.groundtruth
+    if gt is not None and run.tracked_frames:
+        from dags_slam.eval import ate
+
+        result = ate(gt[0], gt[1], run.timestamps, run.world_from_camera)
+        m.update(ate_rmse_cm=100 * result.rmse, ate_mean_cm=100 * result.mean,
+                 ate_max_cm=100 * result.max, ate_pairs=result.pairs)
+        m["_ate_result"] = result
+    return m
+
+
+def map_metrics(run, sequence, out: Path, hold_out_every: int = 10) -> Dict[str, Any]:
+    """Static-map metrics on held-out frames at their estimated poses (the map lives in the
+    estimated world), renders into ``out/frames``."""
+    from dags_slam.mapping import MapRun, evaluate_map
+
+    poses = {f.index: np.linalg.inv(f.world_from_camera) for f in run.tracked_frames}
+    mapped = MapRun(tracker=run.tracker, keyframe_frames=run.keyframe_frames,
+                    tracked_frames=sorted(poses), frames=len(run.frames))
+    metrics = evaluate_map(mapped, sequence, poses, hold_out_every=hold_out_every,
+                           renders_dir=out / "frames")
+    metrics["rendered"] = "static map (M <= tau), at each held-out frame's estimated pose"
+    return metrics
+
+
+def plot_mp_scheduler(path: Path, run) -> None:
+    """Per keyframe: share of visible Gaussians labelled dynamic, Ū, the scheduler's score
+    with its segment decisions."""
+    from dags_slam.eval.report import _pyplot
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.5), dpi=100)
+    kf = [k for k in run.keyframes if "mp" in k]
+    if kf:
+        x = np.arange(len(kf))
+        dyn = [k["mp"]["visible_dynamic"] / max(k["mp"]["visible"], 1) for k in kf]
+        ax.plot(x, dyn, color="tab:red", label="dynamic share of visible Gaussians")
+        ax.plot(x, [k["mp"]["median_uncertainty"] for k in kf], color="tab:blue",
+                label="Ū (median uncertainty)")
+    if run.decisions:
+        d = run.decisions
+        ax.plot([e["keyframe"] for e in d], [e["score"] for e in d], color="tab:gray",
+                linewidth=0.8, label="scheduler score S")
+        seg = [e for e in d if e["segment"]]
+        ax.scatter([e["keyframe"] for e in seg], [e["score"] for e in seg], color="black",
+                   marker="v", s=18, label="segmented", zorder=3)
+    ax.set_xlabel("keyframe")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(loc="upper right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_report(out: Path, metrics: Dict[str, Any], run, command: str) -> Path:
+    """``report.md`` with the plots beside it."""
+    from dags_slam.eval.report import plot_error_over_time, plot_trajectory_top_view
+
+    lines = ["# dags-slam run", "", f"`{command}`", "", "| metric | value |", "|---|---|"]
+    for key in METRIC_KEYS:
+        if key in metrics and key not in ("errors", "latency_ms", "sequence"):
+            v = metrics[key]
+            lines.append(f"| {key} | {v:.4g} |" if isinstance(v, float) else f"| {key} | {v} |")
+    for k, v in metrics.get("latency_ms", {}).items():
+        lines.append(f"| latency: {k} | {v:.1f} |")
+    lines.append("")
+    result = metrics.get("_ate_result")
+    if result is not None:
+        plot_trajectory_top_view(out / "trajectory.png", result, plane="xz")
+        plot_error_over_time(out / "ate_over_time.png", result.stamps, result.errors)
+        lines += ["![trajectory](trajectory.png)", "", "![ATE over time](ate_over_time.png)", ""]
+    plot_mp_scheduler(out / "mp_scheduler.png", run)
+    lines += ["![M and scheduler](mp_scheduler.png)", ""]
+    renders = sorted((out / "frames").glob("*.png")) if (out / "frames").is_dir() else []
+    if renders:
+        lines += ["Renders of the static map beside the input (input | render | actor-free "
+                  "reference when the sequence has one):", ""]
+        lines += [f"![{p.stem}](frames/{p.name})" for p in renders]
+    if metrics.get("errors"):
+        lines += ["", "## Errors", ""] + [f"- frame {f}: {m}" for f, m in metrics["errors"]]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
