@@ -5,13 +5,11 @@
 
 use std::sync::Mutex;
 
-use dags_core::map::MapConfig;
 use dags_core::mp::InstancePrior;
 use dags_core::pipeline::SlamPipeline;
 use dags_core::system::{
     FrameData, SegmentationRequest, Segmenter, System, SystemConfig, SystemEvent,
 };
-use dags_core::tracking::TrackingConfig;
 use dags_core::CoreError;
 use numpy::ndarray::{Array3, Ix2, Ix3};
 use numpy::{IntoPyArray, PyUntypedArrayMethods};
@@ -220,12 +218,8 @@ impl PySystem {
             .map_err(to_py)?;
         let pipeline = SlamPipeline::new(
             camera,
-            config
-                .map(|c| c.inner)
-                .unwrap_or_else(TrackingConfig::default),
-            map_config
-                .map(|c| c.inner)
-                .unwrap_or_else(MapConfig::default),
+            config.map(|c| c.inner).unwrap_or_default(),
+            map_config.map(|c| c.inner).unwrap_or_default(),
             mp_config.map(|c| c.inner).unwrap_or_default(),
             mapping_config.map(|c| c.inner),
         )
