@@ -183,9 +183,12 @@ def evaluate_map(
     hold_out_every: int = 10,
     renders_dir: Optional[Path] = None,
     renders: int = 4,
+    reference_from_world: Optional[np.ndarray] = None,
 ) -> Dict[str, object]:
     """Metrics of the final static map (module header); writes ``renders`` side-by-side PNGs
-    (input | render | actor-free reference when present) into ``renders_dir``."""
+    (input | render | actor-free reference when present) into ``renders_dir``.
+    ``reference_from_world`` (4, 4) maps the map's world into ``static_cloud.ply``'s (the
+    ATE alignment of an estimated trajectory; identity for given poses)."""
     import cv2
 
     from dags_slam.eval.image_metrics import depth_l1, psnr, ssim
@@ -256,7 +259,8 @@ def evaluate_map(
             view = tracker.render(kf.camera_from_world, static_only=True, downscale=2)
             # Pixels the map barely covers carry no surface: left out of the fused cloud.
             depths.append(np.where(view["alpha"] >= 0.5, view["depth"], 0.0))
-            world_from_cameras.append(kf.world_from_camera)
+            world_from_cameras.append(kf.world_from_camera if reference_from_world is None
+                                      else reference_from_world @ kf.world_from_camera)
         fused = fuse_depth_maps(depths, world_from_cameras, _halved(sequence.intrinsics),
                                 voxel=0.01)
         if fused.shape[0] > 0:

@@ -102,16 +102,18 @@ def run_metrics(run, sequence, mode: str, mapping_downscale: Optional[int]) -> D
     return m
 
 
-def map_metrics(run, sequence, out: Path, hold_out_every: int = 10) -> Dict[str, Any]:
+def map_metrics(run, sequence, out: Path, hold_out_every: int = 10,
+                reference_from_world: Optional[np.ndarray] = None) -> Dict[str, Any]:
     """Static-map metrics on held-out frames at their estimated poses (the map lives in the
-    estimated world), renders into ``out/frames``."""
+    estimated world), renders into ``out/frames``; the reconstruction is compared with
+    ``static_cloud.ply`` after ``reference_from_world`` (the ATE alignment)."""
     from dags_slam.mapping import MapRun, evaluate_map
 
     poses = {f.index: np.linalg.inv(f.world_from_camera) for f in run.tracked_frames}
     mapped = MapRun(tracker=run.tracker, keyframe_frames=run.keyframe_frames,
                     tracked_frames=sorted(poses), frames=len(run.frames))
     metrics = evaluate_map(mapped, sequence, poses, hold_out_every=hold_out_every,
-                           renders_dir=out / "frames")
+                           renders_dir=out / "frames", reference_from_world=reference_from_world)
     metrics["rendered"] = "static map (M <= tau), at each held-out frame's estimated pose"
     return metrics
 

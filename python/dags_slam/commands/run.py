@@ -166,7 +166,9 @@ def execute(args: argparse.Namespace, command: str) -> dict:
     if not args.no_eval and run_.keyframes and len(run_.tracker.gaussian_map()):
         start = time.perf_counter()
         try:
-            metrics.update(map_metrics(run_, seq, out))
+            result = metrics.get("_ate_result")
+            metrics.update(map_metrics(run_, seq, out, reference_from_world=(
+                result.gt_from_est if result is not None else None)))
         except DagsError as exc:
             warn(f"map metrics skipped: {exc}")
         metrics["eval_s"] = time.perf_counter() - start

@@ -12,3 +12,7 @@ input_queue: 2
 # With another keyframe waiting, mapping ends the current keyframe's iterations once this many
 # are done (0 = never cut; concurrent mode only).
 backlog_iterations: 2
+# Concurrent mode: tracking waits for a keyframe's requested segmentation and its MP update
+# before the next frame (false: the semantic call overlaps tracking, and the frames tracked
+# meanwhile read the new map points' creation prior instead of M).
+wait_for_segmentation: true

@@ -143,8 +143,47 @@ impl SlamMap {
     /// MP of a map point as tracking uses it under the configured source.
     pub fn point_motion_prob(&self, point: &MapPoint) -> f64 {
         match self.config.feature_mp {
+            // A point not linked yet (its keyframe's MP update has not run: the threaded
+            // system's tracking is ahead of it) keeps the prior it was created with.
+            FeatureMpSource::Map if point.gaussian_links.is_empty() => point.motion_prob,
             FeatureMpSource::Map => point.linked_motion_prob(self.gaussians.motion_prob()),
             FeatureMpSource::Prior => point.motion_prob,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::points::GaussianLink;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn map_source_reads_linked_m_and_falls_back_to_the_creation_prior() {
+        let map = SlamMap::new(MapConfig {
+            feature_mp: FeatureMpSource::Map,
+            ..MapConfig::default()
+        })
+        .unwrap();
+        let mut point = MapPoint {
+            id: 0,
+            position_world: Vector3::zeros(),
+            descriptor: [0; 32],
+            octave: 0,
+            motion_prob: 0.7,
+            last_keyframe: 0,
+            anchor_keyframe: 0,
+            fusion_weight: 1.0,
+            reference: None,
+            gaussian_links: Vec::new(),
+        };
+        // Not linked yet: the prior it was created with.
+        assert_eq!(map.point_motion_prob(&point), 0.7);
+        // Linked to a Gaussian missing from the (empty) map: weightless, so M reads 0.
+        point.gaussian_links.push(GaussianLink {
+            gaussian: 3,
+            weight: 1.0,
+        });
+        assert_eq!(map.point_motion_prob(&point), 0.0);
     }
 }

@@ -35,6 +35,10 @@ pub struct SystemConfig {
     /// With another keyframe waiting, the mapping thread ends the current keyframe's
     /// iterations once this many are done (concurrent mode; 0 = never cut).
     pub backlog_iterations: usize,
+    /// Concurrent mode: whether tracking waits for a keyframe's requested segmentation (and
+    /// its MP update) before the next frame. Without it the semantic call overlaps tracking,
+    /// and the frames tracked meanwhile read the new points' creation prior instead of M.
+    pub wait_for_segmentation: bool,
 }
 
 impl Default for SystemConfig {
@@ -44,6 +48,7 @@ impl Default for SystemConfig {
             max_mapping_queue: 2,
             input_queue: 2,
             backlog_iterations: 2,
+            wait_for_segmentation: true,
         }
     }
 }

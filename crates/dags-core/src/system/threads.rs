@@ -3,9 +3,11 @@
 //! segmenter, the mapping thread the optimisation. The map is shared under a mutex that
 //! tracking takes per frame and per MP update, mapping per optimisation iteration.
 //!
-//! A keyframe that requested segmentation waits for it before its MP update; tracking goes on
-//! meanwhile and runs that update as soon as the prior arrives (checked before each frame),
-//! or before the next keyframe's at the latest. When carving or insertion change the Gaussian
+//! A keyframe that requested segmentation waits for it before its MP update. With
+//! `wait_for_segmentation` (the default) tracking waits too, so the next frame reads the
+//! keyframe's M as in deterministic mode; without it tracking goes on and runs that update as
+//! soon as the prior arrives (checked before each frame), or before the next keyframe's at
+//! the latest. When carving or insertion change the Gaussian
 //! set under a mapping job, the job takes the new means as its L_MP reference
 //! ([`crate::pipeline::KeyframeJob::rebase`]).
 
@@ -119,6 +121,8 @@ struct TrackingThread {
     map_tx: Option<SyncSender<MapJob>>,
     /// A keyframe waiting for its segmentation.
     pending: Option<(KeyframeWork, Receiver<PriorReply>, Instant)>,
+    /// `SystemConfig::wait_for_segmentation`.
+    wait_for_segmentation: bool,
 }
 
 impl TrackingThread {
@@ -172,7 +176,12 @@ impl TrackingThread {
                 None
             };
             match reply {
-                Some(rx) => self.pending = Some((work, rx, Instant::now())),
+                Some(rx) => {
+                    self.pending = Some((work, rx, Instant::now()));
+                    if self.wait_for_segmentation {
+                        self.settle_pending(true);
+                    }
+                }
                 None => self.mp_update(work, None, Instant::now()),
             }
         }
@@ -382,6 +391,7 @@ impl Threaded {
             seg_tx,
             map_tx: Some(map_tx),
             pending: None,
+            wait_for_segmentation: config.wait_for_segmentation,
         };
         let tracking = spawn("dags-tracking", move || state.run(input_rx))?;
 
