@@ -266,8 +266,8 @@ class System:
         self._core = None
         self._intrinsics = None
         self._run = SlamRun()
-        self._records: "OrderedDict[int, FrameRecord]" = OrderedDict()
-        self._recent: "OrderedDict[int, Any]" = OrderedDict()
+        self._records: OrderedDict[int, FrameRecord] = OrderedDict()
+        self._recent: OrderedDict[int, Any] = OrderedDict()
         self._start = 0.0
         #: The last :meth:`run`'s result, also when it stopped early or was interrupted.
         self.last_run: Optional[SlamRun] = None

@@ -23,6 +23,7 @@ import sys
 from pathlib import Path
 
 from dags_slam.commands._args import positive_int, seed_int, size_type
+from dags_slam.commands._output import output_dir
 from dags_slam.commands.run import add_run_arguments, execute
 
 
@@ -48,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     args.sequence = args.preset
     args.dataset = "synth"
+    output_dir(args.out, "--out")
     if not (args.seg_model or args.masks or args.gt_masks):
         args.gt_masks = True
         if args.prior_corruption == "none":

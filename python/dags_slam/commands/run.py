@@ -116,8 +116,8 @@ class Progress:
 
 def execute(args: argparse.Namespace, command: str) -> dict:
     """Runs the system as ``args`` say and writes every output; returns metrics.json's dict."""
-    from dags_slam.run_outputs import map_metrics, run_metrics, write_report
     from dags_slam.eval.report import write_json
+    from dags_slam.run_outputs import map_metrics, run_metrics, write_report
     from dags_slam.semantics.factory import segmenter_from_args
     from dags_slam.system import SlamConfig, System
 
