@@ -411,7 +411,7 @@ def epipolar_verify(
 # --- mp (motion-probability engine and scheduler) ---
 
 import os  # noqa: E402
-from typing import Any  # noqa: E402
+from typing import Any, Callable  # noqa: E402
 
 class MpConfig:
     """MP engine and scheduler configuration with SPEC's defaults (``configs/mp.yaml``)."""
@@ -574,3 +574,69 @@ def write_points_ply(
     encoding: str = "binary_little_endian",
 ) -> None:
     """Write (N, 3) float32 points as a PLY with float x y z."""
+
+class SystemConfig:
+    """System scheduling (``configs/system.yaml``): ``mode`` ('concurrent' | 'deterministic'),
+    ``max_mapping_queue``, ``input_queue``, ``backlog_iterations``, ``wait_for_segmentation``."""
+
+    def __init__(self) -> None: ...
+    @staticmethod
+    def from_yaml(path: str | os.PathLike[str]) -> SystemConfig: ...
+    @staticmethod
+    def from_yaml_str(text: str, origin: str = "<string>") -> SystemConfig: ...
+    def to_yaml(self) -> str: ...
+    def get(self, key: str) -> object:
+        """The value at a dotted path, e.g. ``"mode"``."""
+    def set(self, key: str, value: object) -> None:
+        """Set and validate a dotted path (ValueError naming the field, KeyError if unknown)."""
+
+class System:
+    """The three-stage engine (dags-core ``system``): tracking, the semantic stage and the
+    mapping back-end, in threads joined by channels (``mode: concurrent``) or serialised
+    (``deterministic``). ``segmenter(frame_index, timestamp, rgb (H, W, 3) uint8)`` returns
+    ``(instance_ids (H, W) uint16, {id: (COCO class, confidence)})`` or None, and is called
+    from the semantic thread on the scheduler's requests (the GIL taken only for that call).
+    Use :class:`dags_slam.System` (Python) unless you drive frames yourself."""
+
+    def __init__(
+        self,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        config: TrackingConfig | None = None,
+        map_config: MapConfig | None = None,
+        mp_config: MpConfig | None = None,
+        mapping_config: MappingConfig | None = None,
+        system_config: SystemConfig | None = None,
+        segmenter: Callable[[int, float, npt.NDArray[np.uint8]], object] | None = None,
+    ) -> None: ...
+    @property
+    def deterministic(self) -> bool: ...
+    def push(
+        self,
+        index: int,
+        timestamp: float,
+        rgb: npt.NDArray[np.uint8],
+        depth: npt.NDArray[np.float32],
+        camera_from_world: npt.NDArray[np.float64] | None = None,
+    ) -> None:
+        """Feed one frame (deterministic: processed on return; concurrent: queued). ValueError
+        on wrong shapes; RuntimeError when a stage stopped."""
+    def poll(self) -> list[dict[str, object]]:
+        """Events since the last call: ``event`` = 'tracked' (Tracker.track's keys plus
+        ``index``, ``keyframe_id``, ``reference_keyframe``, ``camera_from_reference``,
+        ``decision``, ``segmentation_requested``, ``prior_frame``, ``track_ms``), 'mapped'
+        (``index``, ``keyframe_id``, ``segmentation_ms``, ``segmentation_error``, ``mp`` or
+        ``mp_error``, ``mapping`` or ``mapping_error``, ``u_bar``, ``mp_ms``, ``carved``,
+        ``mapping_queue``, ``stopped_early``, ``latency_ms``) or 'failed' (``index``,
+        ``error``)."""
+    def map_counts(self) -> dict[str, float]:
+        """``gaussians``, ``keyframes`` and ``tau`` now (while running)."""
+    def finish(
+        self,
+    ) -> tuple[Tracker, list[dict[str, object]], dict[str, float], list[dict[str, object]]]:
+        """Wait for all queued work; (tracker holding the map, remaining events, stats,
+        scheduler decisions). RuntimeError when a stage failed."""

@@ -42,3 +42,21 @@ max_gaussians: 200000
 # at that keyframe and takes no MP observation: a person walking in front of the background is
 # in the image before the map holds them. 0 = off (render-based visibility alone).
 occlusion_margin_m: 0.1
+
+# Epipolar verification and static recovery (paper §C; docs/map.md, "Static recovery"):
+# dynamic Gaussians inside the keyframe's instance masks (dilated by boundary_px) whose nearby
+# features' depth-transfer error e(p) has a median below threshold_px on `keyframes`
+# consecutive keyframes take geometry-only observations (rate alpha) until a check fails, and
+# the uncovered mask pixels near passing features are densified every densify_stride px.
+# enabled: false is the paper's "w/o epi-verify" ablation.
+recovery:
+  enabled: true
+  threshold_px: 1.5
+  radius_px: 10.0
+  boundary_px: 10
+  min_features: 2
+  keyframes: 2
+  alpha: 0.5
+  densify_stride: 4
+  instance_pass_ratio: 0.9
+  instance_min_checks: 10

@@ -8,9 +8,11 @@ map:
   # from the last segmentation.
   feature_mp: map
   seeding:
-    # One Gaussian per 4x4 pixels where the map does not explain the keyframe (2 in the
-    # offline mapping profile): the per-iteration cost grows with the Gaussian count.
-    stride: 4
+    # One Gaussian per 8x8 pixels where the map does not explain the keyframe (2 in the
+    # offline profile): mapping's cost per iteration grows with the Gaussian count, and
+    # mapping sets the pace (150 frames of walking_xyz at 640x480: stride 4 11.5 FPS, stride 8
+    # 18.0 FPS, ATE 0.44 / 0.22 cm).
+    stride: 8
 
 mapping:
   # Real-time budget: 4 iterations a keyframe at half resolution.

@@ -103,6 +103,8 @@ pub struct MapConfig {
     /// render-based visibility alone). Such a Gaussian is also out of the within-r_s feature
     /// links; the links' fallback to the render's contributors at a keypoint still counts it.
     pub occlusion_margin_m: f64,
+    /// Epipolar verification and static recovery in the MP loop ([`super::recovery`]).
+    pub recovery: super::recovery::RecoveryConfig,
 }
 
 impl Default for MapConfig {
@@ -114,6 +116,7 @@ impl Default for MapConfig {
             seeding: SeedingConfig::default(),
             max_gaussians: 200_000,
             occlusion_margin_m: 0.1,
+            recovery: super::recovery::RecoveryConfig::default(),
         }
     }
 }
@@ -194,7 +197,7 @@ impl MapConfig {
                 format!("must be finite and >= 0, got {}", self.occlusion_margin_m),
             ));
         }
-        Ok(())
+        self.recovery.validate()
     }
 
     /// Parses YAML text (missing fields keep the defaults) and validates it; `origin` names

@@ -85,6 +85,9 @@ pub struct DensifyStats {
     /// Consecutive keyframes whose sensor depth saw through the mean (free-space carving;
     /// reset by a keyframe whose depth agrees with it).
     pub free_space_views: Vec<u8>,
+    /// Consecutive keyframes whose epipolar (depth-transfer) check found the Gaussian static
+    /// while M labelled it dynamic (static recovery, paper §C; reset by a failed check).
+    pub recovered_views: Vec<u8>,
 }
 
 /// Where each Gaussian came from (diagnostics and evaluation).
@@ -343,6 +346,7 @@ impl GaussianMap {
         self.densify.max_radius.resize(total, 0.0);
         self.densify.contribution.resize(total, NEW_CONTRIBUTION);
         self.densify.free_space_views.resize(total, 0);
+        self.densify.recovered_views.resize(total, 0);
         self.origin.extend_from_slice(origin);
         Ok(())
     }
@@ -382,6 +386,7 @@ impl GaussianMap {
         reserve_to(&mut d.max_radius, target);
         reserve_to(&mut d.contribution, target);
         reserve_to(&mut d.free_space_views, target);
+        reserve_to(&mut d.recovered_views, target);
         reserve_to(&mut self.origin, target);
     }
 
@@ -463,6 +468,7 @@ impl GaussianMap {
             self.densify.max_radius[i] = 0.0;
             self.densify.contribution[i] = NEW_CONTRIBUTION;
             self.densify.free_space_views[i] = 0;
+            self.densify.recovered_views[i] = 0;
             self.origin[i] = origin[src];
         }
         Ok(Insertion { slots, replaced })
@@ -515,6 +521,7 @@ impl GaussianMap {
             ("densify.max_radius", d.max_radius.len(), n),
             ("densify.contribution", d.contribution.len(), n),
             ("densify.free_space_views", d.free_space_views.len(), n),
+            ("densify.recovered_views", d.recovered_views.len(), n),
             ("origin", self.origin.len(), n),
         ];
         for (what, got, expected) in lengths {
@@ -577,7 +584,8 @@ impl GaussianMap {
             + vec_bytes(&d.views)
             + vec_bytes(&d.max_radius)
             + vec_bytes(&d.contribution)
-            + vec_bytes(&d.free_space_views);
+            + vec_bytes(&d.free_space_views)
+            + vec_bytes(&d.recovered_views);
         params + self.mp.heap_bytes() + moments + densify + vec_bytes(&self.origin)
     }
 
@@ -640,6 +648,7 @@ impl GaussianMap {
         permute(&mut self.densify.max_radius, order, 1);
         permute(&mut self.densify.contribution, order, 1);
         permute(&mut self.densify.free_space_views, order, 1);
+        permute(&mut self.densify.recovered_views, order, 1);
         permute(&mut self.origin, order, 1);
     }
 
@@ -716,7 +725,11 @@ mod tests {
             map.densify_stats().grad_accum[i],
             map.densify_stats().views[i],
             map.densify_stats().max_radius[i],
-        ) + &format!("{}", map.densify_stats().free_space_views[i])
+        ) + &format!(
+            "{} {}",
+            map.densify_stats().free_space_views[i],
+            map.densify_stats().recovered_views[i]
+        )
     }
 
     #[test]

@@ -22,6 +22,7 @@ pub mod gaussians;
 pub mod keyframes;
 pub mod packet;
 pub mod points;
+pub mod recovery;
 pub mod seeding;
 pub mod views;
 
@@ -30,6 +31,7 @@ pub use gaussians::{GaussianMap, GaussianOrigin, Insertion, Permutation};
 pub use keyframes::{Keyframe, KeyframeFeature, KeyframeImages, KeyframeStore};
 pub use packet::{KeyframePacket, PacketMatch};
 pub use points::{GaussianLink, MapPoint, PatchReference};
+pub use recovery::RecoveryConfig;
 
 use crate::error::CoreResult;
 

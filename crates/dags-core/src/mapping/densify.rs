@@ -299,7 +299,9 @@ pub fn densify_and_prune(
             }
             map.gaussians.reset_moments(i);
             // The parent's slot holds a new Gaussian: its free-space streak starts afresh.
-            map.gaussians.densify_stats_mut().free_space_views[i] = 0;
+            let stats = map.gaussians.densify_stats_mut();
+            stats.free_space_views[i] = 0;
+            stats.recovered_views[i] = 0;
             report.split += 1;
         }
     }

@@ -17,9 +17,11 @@ use std::time::Instant;
 
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
+use crate::map::recovery;
 use crate::map::seeding::seed_from_depth;
 use crate::map::views::{depth_agreement, feature_links, project_views, DepthAgreement};
 use crate::map::{KeyframePacket, SlamMap};
+use crate::mapping::densify::densify_recovered_region;
 use crate::mp::association::FeatureGrid;
 use crate::mp::{self, GaussianViews, KeyframeInput, MpConfig, MpWorkspace, UpdateReport};
 use crate::raster::{PixelContributors, Rasterizer, RenderCamera, RenderOptions};
@@ -34,6 +36,12 @@ pub struct KeyframeReport {
     /// Map points whose links were refreshed, and how many of them found no Gaussian.
     pub linked_points: usize,
     pub unlinked_points: usize,
+    /// Static recovery ([`crate::map::recovery`]): candidates checked, checks passed,
+    /// Gaussians under geometry-only observation, Gaussians densified in recovered regions.
+    pub recovery_checked: usize,
+    pub recovery_passed: usize,
+    pub recovered: usize,
+    pub recovery_densified: usize,
     pub render_ms: f64,
     pub mp_ms: f64,
     pub seed_ms: f64,
@@ -48,6 +56,8 @@ pub struct MpLoop {
     options: RenderOptions,
     /// Seed nothing inside the keyframe's instance masks (the hard-mask comparator).
     exclude_instances: bool,
+    /// τ of the last update (static recovery's candidates are M > τ).
+    tau: f32,
 }
 
 fn ms(t: Instant) -> f64 {
@@ -64,6 +74,7 @@ impl MpLoop {
             rasterizer,
             options: RenderOptions::default(),
             exclude_instances: false,
+            tau: 0.5,
         })
     }
 
@@ -155,6 +166,28 @@ impl MpLoop {
             }
         }
         let prior = kf.prior.as_ref();
+        // Static recovery, steps 1–3: recovered Gaussians take no fused observation.
+        let recovery = map.config().recovery.clone();
+        let checks = match prior {
+            Some(p) if recovery.enabled => {
+                let motion = map.gaussians.motion_prob().to_vec();
+                let c = recovery::check_candidates(
+                    &recovery,
+                    &motion,
+                    self.tau,
+                    &views.uv,
+                    &views.visible,
+                    &packet.features,
+                    p,
+                    &mut map.gaussians.densify_stats_mut().recovered_views,
+                )?;
+                for (v, &r) in views.visible.iter_mut().zip(&c.recovered) {
+                    *v &= !r;
+                }
+                Some(c)
+            }
+            _ => None,
+        };
         let input = KeyframeInput {
             image_width: w,
             image_height: h,
@@ -172,6 +205,29 @@ impl MpLoop {
             &input,
             &mut self.workspace,
         )?;
+        self.tau = update.tau;
+        // Step 4: their geometry-only observation.
+        let recovered = match (checks.as_ref(), prior) {
+            (Some(c), Some(p)) => {
+                let state = map.gaussians.mp_mut();
+                let n = recovery::geometry_only_update(
+                    &recovery,
+                    &c.recovered,
+                    &views.uv,
+                    &packet.features,
+                    &update.features,
+                    p,
+                    &mut state.motion_prob,
+                );
+                for (i, &r) in c.recovered.iter().enumerate() {
+                    if r {
+                        state.dynamic[i] = state.motion_prob[i] > update.tau;
+                    }
+                }
+                n
+            }
+            _ => 0,
+        };
         let mp_ms = ms(t);
 
         // 4. Seeding with the keyframe's observation as initial M.
@@ -257,12 +313,50 @@ impl MpLoop {
             unlinked += usize::from(links.is_empty());
             p.gaussian_links = links;
         }
+        // Step 5: densify the recovered regions the render left uncovered.
+        let mut recovery_densified = 0;
+        if let Some(c) = checks
+            .as_ref()
+            .filter(|c| c.passed > 0 && recovery.densify_stride > 0)
+        {
+            let region = map.keyframes.get(packet.keyframe).and_then(|k| {
+                let region = recovery::recovered_region(
+                    &recovery,
+                    k.prior.as_ref()?,
+                    &packet.features,
+                    &c.passing_features,
+                    render.as_ref().map(|r| r.alpha.as_slice()),
+                );
+                let images = k.images.as_ref()?;
+                region
+                    .iter()
+                    .any(|&r| r)
+                    .then(|| (region, images.rgb.clone(), images.depth.clone()))
+            });
+            if let Some((region, rgb, depth)) = region {
+                recovery_densified = densify_recovered_region(
+                    map,
+                    camera,
+                    &pose,
+                    packet.keyframe as u32,
+                    &rgb,
+                    &depth,
+                    &region,
+                    recovery.densify_stride,
+                    self.config.semantic.background,
+                )?;
+            }
+        }
         Ok(KeyframeReport {
             update,
             gaussians_before,
             seeded: n_seeded,
             linked_points: linked,
             unlinked_points: unlinked,
+            recovery_checked: checks.as_ref().map_or(0, |c| c.checked),
+            recovery_passed: checks.as_ref().map_or(0, |c| c.passed),
+            recovered,
+            recovery_densified,
             render_ms,
             mp_ms,
             seed_ms,

@@ -303,3 +303,109 @@ fn the_mapping_queue_stays_bounded_and_backlog_cuts_iterations() {
         }
     }
 }
+
+/// Share of the Gaussians whose means lie in (or within 3 cm of) `box_` that are static
+/// (M ≤ τ), and how many there are.
+fn static_share_in(p: &SlamPipeline, box_: &Actor) -> (f64, usize) {
+    let g = &p.map().gaussians;
+    let tau = p.tau();
+    let (mut inside, mut static_) = (0usize, 0usize);
+    for (m, &mp) in g.params().means.iter().zip(g.motion_prob()) {
+        let v = Vector3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
+        let near = (0..3).all(|k| v[k] >= box_.min[k] - 0.03 && v[k] <= box_.max[k] + 0.03);
+        if near {
+            inside += 1;
+            static_ += usize::from(mp <= tau);
+        }
+    }
+    (static_ as f64 / inside.max(1) as f64, inside)
+}
+
+/// The actor as a person segmented at every frame; `moving`: it slides sideways 2 cm a frame.
+struct PersonSegmenter {
+    moving: bool,
+}
+
+fn person_actor(i: usize, moving: bool) -> Actor {
+    let shift = if moving { 0.02 * i as f64 } else { 0.0 };
+    Actor {
+        min: Vector3::new(-0.3 + shift, -0.4, 1.8),
+        max: Vector3::new(0.1 + shift, 0.4, 2.1),
+    }
+}
+
+impl Segmenter for PersonSegmenter {
+    fn segment(&mut self, request: &SegmentationRequest<'_>) -> CoreResult<InstancePrior> {
+        let cam = camera();
+        let i = request.frame_index;
+        let r = render(&cam, &small_path(i), Some(&person_actor(i, self.moving)));
+        let ids: Vec<u16> = r.actor_mask.iter().map(|&m| u16::from(m)).collect();
+        let info = InstanceInfo {
+            class_id: 0,
+            confidence: 0.9,
+        };
+        InstancePrior::new(cam.width as usize, cam.height as usize, &ids, &[(1, info)])
+    }
+}
+
+/// Deterministic system, known poses, the person segmented at every keyframe.
+fn run_person(moving: bool, recovery: bool, frames: usize) -> SlamPipeline {
+    let map = MapConfig {
+        recovery: crate::map::RecoveryConfig {
+            enabled: recovery,
+            ..crate::map::RecoveryConfig::default()
+        },
+        ..MapConfig::default()
+    };
+    let mut mp = MpConfig::default();
+    mp.scheduler.policy = crate::mp::config::SchedulerPolicy::Always;
+    let mapping = MappingConfig {
+        iterations: 2,
+        ..MappingConfig::default()
+    };
+    let pipeline =
+        SlamPipeline::new(camera(), TrackingConfig::default(), map, mp, Some(mapping)).unwrap();
+    let config = SystemConfig {
+        mode: ExecutionMode::Deterministic,
+        ..SystemConfig::default()
+    };
+    let seg = Box::new(PersonSegmenter { moving });
+    let mut system = System::start(pipeline, Some(seg), config, None).unwrap();
+    for i in 0..frames {
+        let r = render(&camera(), &small_path(i), Some(&person_actor(i, moving)));
+        system
+            .push(FrameData {
+                index: i,
+                timestamp: i as f64 / 30.0,
+                rgb: r.rgb,
+                depth: r.depth,
+                known_camera_from_world: Some(small_path(i)),
+            })
+            .unwrap();
+    }
+    system.finish().unwrap().pipeline
+}
+
+#[test]
+fn epipolar_recovery_makes_a_static_detected_person_static_and_leaves_a_mover_dynamic() {
+    let frames = 40;
+    let last = person_actor(frames - 1, false);
+    let (with, n_with) = static_share_in(&run_person(false, true, frames), &last);
+    let (without, n_without) = static_share_in(&run_person(false, false, frames), &last);
+    eprintln!("static person: static share {with:.3} ({n_with}) with recovery, {without:.3} ({n_without}) without");
+    assert!(n_with > 20 && n_without > 20);
+    // Recovery needs `keyframes` (2) passed checks in a row and then a few geometry-only
+    // updates; the Gaussians seeded in the last keyframes before the box leaves the view
+    // have not had them (the 80 % target is over a long sequence: docs/map.md).
+    assert!(with >= 0.6, "with recovery: {with}");
+    assert!(without <= 0.2, "without recovery: {without}");
+    // The volume the mover swept (its Gaussians left behind stay dynamic or are carved).
+    let swept = Actor {
+        min: person_actor(0, true).min,
+        max: person_actor(frames - 1, true).max,
+    };
+    let (mover, n_mover) = static_share_in(&run_person(true, true, frames), &swept);
+    assert!(n_mover > 20, "{n_mover} Gaussians on the mover");
+    eprintln!("moving person: static share {mover:.3} ({n_mover}) with recovery");
+    assert!(mover <= 0.2, "a mover recovered: {mover}");
+}
