@@ -421,7 +421,7 @@ class MpConfig:
     def from_yaml(path: str | os.PathLike[str]) -> MpConfig:
         """Reads a YAML file; ValueError names bad fields, missing ones keep defaults."""
     @staticmethod
-    def from_yaml_str(text: str) -> MpConfig:
+    def from_yaml_str(text: str, origin: str = "<string>") -> MpConfig:
         """Parses YAML text (same rules as ``from_yaml``)."""
     def to_yaml(self) -> str:
         """The whole configuration as YAML text."""

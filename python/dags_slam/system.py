@@ -39,6 +39,10 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 RUN_PROFILE = CONFIG_DIR / "slam.yaml"
 SECTIONS = ("tracking", "mp", "map", "mapping", "system")
 
+#: Keys of a "tracked" event that SlamRun does not keep.
+_BULKY = frozenset({"keypoints", "correspondence_uv", "correspondence_inlier", "feature_errors"})
+
+
 class StageError(DagsError):
     """A stage of the engine stopped (a segmenter that raised in the semantic thread, a
     thread that ended); the message names it."""
@@ -334,7 +338,9 @@ class System:
             index = int(e["index"])
             record = self._records.get(index)
             if e["event"] == "tracked":
-                self._run.tracked[index] = e
+                # Per-frame keypoint arrays (~20 KB a frame) are not kept: a long run would
+                # grow by them (the event returned to the caller still has them).
+                self._run.tracked[index] = {k: v for k, v in e.items() if k not in _BULKY}
                 if record is not None:
                     record.status = _STATUS_OF_STATE.get(e["state"], "lost")
                     record.note = ""

@@ -128,9 +128,17 @@ def test_frames_fed_one_by_one_equal_a_sequence_run(walking):
 
 def test_config_sections_and_their_errors(tmp_path):
     cfg = SlamConfig.from_yaml(_config(tmp_path, "mapping: {iterations: 7}\n"
-                                       "system: {max_mapping_queue: 3}\n"))
+                                       "system: {max_mapping_queue: 3}\n"
+                                       "mp: {scheduler: {policy: always}}\n"
+                                       "tracking: {pose: {use_motion_prob: false}}\n"
+                                       "map: {recovery: {enabled: false}}\n"))
     assert cfg.mapping.get("iterations") == 7
     assert cfg.system.get("max_mapping_queue") == 3
+    assert str(cfg.mp.get("scheduler.policy")) == "always"
+    assert cfg.tracking.get("pose.use_motion_prob") is False
+    assert cfg.map.get("recovery.enabled") is False
+    with pytest.raises(DagsError, match=r"cfg\.yaml.*section `mp`.*polcy"):
+        SlamConfig.from_yaml(_config(tmp_path, "mp: {scheduler: {polcy: always}}\n"))
     # The run profile sits under the user's file.
     assert str(cfg.map.get("feature_mp")) == "map"
     assert SlamConfig.from_yaml(_config(tmp_path, "mapping: null\n")).mapping is None

@@ -43,11 +43,12 @@ impl PyMpConfig {
         })
     }
 
-    /// Parses and validates YAML text.
+    /// Parses and validates YAML text; `origin` names the source in errors.
     #[staticmethod]
-    fn from_yaml_str(text: &str) -> PyResult<Self> {
+    #[pyo3(signature = (text, origin = "<string>"))]
+    fn from_yaml_str(text: &str, origin: &str) -> PyResult<Self> {
         Ok(Self {
-            inner: MpConfig::from_yaml_str(text, "<string>").map_err(to_py)?,
+            inner: MpConfig::from_yaml_str(text, origin).map_err(to_py)?,
         })
     }
 
