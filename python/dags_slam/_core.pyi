@@ -330,7 +330,8 @@ class Tracker:
         covisible_keyframe (t*, None for the first), feature_errors (F,) float32 e(p) per
         keypoint (NaN without), and under the MP loop ``mp``: keyframe, tau,
         median_uncertainty, visible, observed, visible_dynamic, flip_ratio, gaussians_before,
-        seeded, linked_points, unlinked_points, render_ms, mp_ms, seed_ms, link_ms; with
+        seeded, linked_points, unlinked_points, render_ms, mp_ms, seed_ms, link_ms,
+        recovery_checked, recovery_passed, recovered, recovery_densified (static recovery); with
         mapping ``mapping``: keyframe, iterations, window, loss_pho, loss_depth, loss_mp,
         loss_edge, loss_total, edge_samples, gaussians, max_pose_update_m, ms,
         ms_per_iteration and (when it ran) densify {pruned, cloned, split, relocated}, or

@@ -63,7 +63,9 @@ def test_mp_loop_fills_the_gaussian_map(loop_run):
     keyframes = [s for s in run.stats if s["is_keyframe"]]
     assert len(reports) == len(keyframes) == run.tracker.keyframe_count >= 3
     g = run.tracker.gaussian_map()
-    assert len(g) == sum(r["seeded"] for r in reports) > 1000
+    # Every Gaussian was seeded from keyframe depth or densified in a region static recovery
+    # verified (docs/map.md).
+    assert len(g) == sum(r["seeded"] + r["recovery_densified"] for r in reports) > 1000
     m = g.motion_prob
     assert m.shape == (len(g),) and np.all((m >= 0) & (m <= 1))
     # Gaussians seeded from the people (class 0 masks, mu = 1) carry a high M, the room a low

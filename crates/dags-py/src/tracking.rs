@@ -118,6 +118,10 @@ pub(crate) fn mp_report_dict<'py>(
     m.set_item("mp_ms", r.mp_ms)?;
     m.set_item("seed_ms", r.seed_ms)?;
     m.set_item("link_ms", r.link_ms)?;
+    m.set_item("recovery_checked", r.recovery_checked)?;
+    m.set_item("recovery_passed", r.recovery_passed)?;
+    m.set_item("recovered", r.recovered)?;
+    m.set_item("recovery_densified", r.recovery_densified)?;
     Ok(m)
 }
 
