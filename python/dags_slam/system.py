@@ -31,6 +31,7 @@ import numpy as np
 
 from dags_slam.errors import DagsError
 from dags_slam.frames import FrameRecord, status_counts, write_run
+from dags_slam.tracking import STATUS_OF_STATE
 
 PathLike = Union[str, Path]
 
@@ -48,13 +49,6 @@ class StageError(DagsError):
     thread that ended); the message names it."""
 
 
-_STATUS_OF_STATE = {
-    "initialised": "tracked",
-    "tracking": "tracked",
-    "recovered": "recovered",
-    "relocalised": "relocalised",
-    "lost": "lost",
-}
 
 
 @dataclass
@@ -342,7 +336,7 @@ class System:
                 # grow by them (the event returned to the caller still has them).
                 self._run.tracked[index] = {k: v for k, v in e.items() if k not in _BULKY}
                 if record is not None:
-                    record.status = _STATUS_OF_STATE.get(e["state"], "lost")
+                    record.status = STATUS_OF_STATE.get(e["state"], "lost")
                     record.note = ""
             elif e["event"] == "failed":
                 if record is not None:

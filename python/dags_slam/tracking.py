@@ -245,7 +245,7 @@ class TrackingRun:
         return {k: float(np.mean([s[k] for s in rows])) for k in keys}
 
 
-_STATUS_OF_STATE = {
+STATUS_OF_STATE = {
     "initialised": "tracked",
     "tracking": "tracked",
     "recovered": "recovered",
@@ -381,7 +381,7 @@ def track_sequence(
                 warn(f"frame {index}: tracked, but mapping failed at its keyframe: "
                      f"{result['mapping_error']}")
             result["frame_index"] = index
-            status = _STATUS_OF_STATE.get(result["state"], "lost")
+            status = STATUS_OF_STATE.get(result["state"], "lost")
             pose = result["world_from_camera"] if status != "lost" else None
             run.frames.append(FrameRecord(index, frame.timestamp, frame.rgb_path.name, status,
                                           world_from_camera=pose))

@@ -6,7 +6,6 @@
 use std::sync::Mutex;
 
 use dags_core::mp::InstancePrior;
-use dags_core::pipeline::SlamPipeline;
 use dags_core::system::{
     FrameData, SegmentationRequest, Segmenter, System, SystemConfig, SystemEvent,
 };
@@ -17,12 +16,12 @@ use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use crate::errors::{array_arg, shape_error, to_py, u32_arg};
+use crate::errors::{array_arg, shape_error, to_py};
 use crate::mapping::{report_dict, PyMappingConfig};
 use crate::mp::{decision_dict, instance_prior_arg, InstanceTable, PyMpConfig};
 use crate::tracking::{
-    fill_frame_result, mp_report_dict, pose_from_array, pose_to_array, PyMapConfig, PyTracker,
-    PyTrackingConfig,
+    fill_frame_result, mp_report_dict, pipeline_arg, pose_from_array, pose_to_array, PyMapConfig,
+    PyTracker, PyTrackingConfig,
 };
 
 /// System scheduling (`configs/system.yaml`): `mode` (concurrent | deterministic),
@@ -213,17 +212,17 @@ impl PySystem {
         system_config: Option<PySystemConfig>,
         segmenter: Option<Py<PyAny>>,
     ) -> PyResult<Self> {
-        let (width, height) = (u32_arg(width, "width", 1)?, u32_arg(height, "height", 1)?);
-        let camera = dags_core::geometry::camera::PinholeCamera::new(fx, fy, cx, cy, width, height)
-            .map_err(to_py)?;
-        let pipeline = SlamPipeline::new(
-            camera,
-            config.map(|c| c.inner).unwrap_or_default(),
-            map_config.map(|c| c.inner).unwrap_or_default(),
-            mp_config.map(|c| c.inner).unwrap_or_default(),
-            mapping_config.map(|c| c.inner),
-        )
-        .map_err(to_py)?;
+        let pipeline = pipeline_arg(
+            [fx, fy, cx, cy],
+            width,
+            height,
+            config,
+            map_config,
+            mp_config,
+            mapping_config,
+        )?;
+        let camera = *pipeline.tracker().camera();
+        let (width, height) = (camera.width, camera.height);
         let system_config = system_config.map(|c| c.inner).unwrap_or_default();
         let deterministic = system_config.mode == dags_core::system::ExecutionMode::Deterministic;
         let segmenter =

@@ -225,6 +225,28 @@ pub struct PyTracker {
     height: usize,
 }
 
+/// The pipeline `Tracker(...)` and `System(...)` build from their arguments (intrinsics
+/// fx, fy, cx, cy; size; the subsystem configs, defaults where None).
+pub(crate) fn pipeline_arg(
+    [fx, fy, cx, cy]: [f64; 4],
+    width: &Bound<'_, PyAny>,
+    height: &Bound<'_, PyAny>,
+    config: Option<PyTrackingConfig>,
+    map_config: Option<PyMapConfig>,
+    mp_config: Option<PyMpConfig>,
+    mapping_config: Option<PyMappingConfig>,
+) -> PyResult<SlamPipeline> {
+    let (width, height) = (u32_arg(width, "width", 1)?, u32_arg(height, "height", 1)?);
+    SlamPipeline::new(
+        camera(fx, fy, cx, cy, width, height)?,
+        config.map(|c| c.inner).unwrap_or_default(),
+        map_config.map(|c| c.inner).unwrap_or_default(),
+        mp_config.map(|c| c.inner).unwrap_or_default(),
+        mapping_config.map(|c| c.inner),
+    )
+    .map_err(to_py)
+}
+
 impl PyTracker {
     /// A tracker over a finished system's pipeline.
     pub(crate) fn from_pipeline(pipeline: SlamPipeline) -> Self {
@@ -266,21 +288,16 @@ impl PyTracker {
         mp_config: Option<PyMpConfig>,
         mapping_config: Option<PyMappingConfig>,
     ) -> PyResult<Self> {
-        let (width, height) = (u32_arg(width, "width", 1)?, u32_arg(height, "height", 1)?);
-        let cam = camera(fx, fy, cx, cy, width, height)?;
-        let pipeline = SlamPipeline::new(
-            cam,
-            config.map(|c| c.inner).unwrap_or_default(),
-            map_config.map(|c| c.inner).unwrap_or_default(),
-            mp_config.map(|c| c.inner).unwrap_or_default(),
-            mapping_config.map(|c| c.inner),
-        )
-        .map_err(to_py)?;
-        Ok(Self {
-            pipeline: std::sync::Mutex::new(pipeline),
-            width: width as usize,
-            height: height as usize,
-        })
+        let pipeline = pipeline_arg(
+            [fx, fy, cx, cy],
+            width,
+            height,
+            config,
+            map_config,
+            mp_config,
+            mapping_config,
+        )?;
+        Ok(Self::from_pipeline(pipeline))
     }
 
     /// The configuration in use (a copy).

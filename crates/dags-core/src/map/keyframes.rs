@@ -397,19 +397,23 @@ impl KeyframeStore {
         }
     }
 
+    /// Keyframe `id`, or an error naming it.
+    fn keyframe_mut(&mut self, id: usize) -> CoreResult<&mut Keyframe> {
+        let count = self.keyframes.len();
+        self.keyframes
+            .get_mut(id)
+            .ok_or_else(|| CoreError::InvalidParameter {
+                what: "keyframe id".into(),
+                reason: format!("{id} is not a keyframe (the store has {count})"),
+            })
+    }
+
     /// Replaces the instance prior of keyframe `id` with one segmented for it after it was
     /// created (the threaded system's semantic thread), marking it refreshed. The features'
     /// per-pixel prior MP stays what tracking saw. A keyframe whose images were released keeps
     /// no prior (an error).
     pub fn set_prior(&mut self, id: usize, prior: InstancePrior) -> CoreResult<()> {
-        let count = self.keyframes.len();
-        let kf = self
-            .keyframes
-            .get_mut(id)
-            .ok_or_else(|| CoreError::InvalidParameter {
-                what: "keyframe id".into(),
-                reason: format!("{id} is not a keyframe (the store has {count})"),
-            })?;
+        let kf = self.keyframe_mut(id)?;
         let Some(images) = kf.images.as_ref() else {
             return Err(CoreError::InvalidParameter {
                 what: format!("prior of keyframe {id}"),
@@ -433,14 +437,7 @@ impl KeyframeStore {
     /// rigidly with it (re-expressed: p ← T_wc,new · T_cw,old · p) and so do the patch
     /// references taken in it; returns how many points moved.
     pub fn set_pose(&mut self, id: usize, camera_from_world: Pose) -> CoreResult<usize> {
-        let count = self.keyframes.len();
-        let kf = self
-            .keyframes
-            .get_mut(id)
-            .ok_or_else(|| CoreError::InvalidParameter {
-                what: "keyframe id".into(),
-                reason: format!("{id} is not a keyframe (the store has {count})"),
-            })?;
+        let kf = self.keyframe_mut(id)?;
         let values = camera_from_world.to_homogeneous();
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
             return Err(CoreError::NonFinite {
