@@ -30,7 +30,6 @@ use std::collections::VecDeque;
 
 pub use config::{ExecutionMode, SystemConfig};
 pub use prior::{motion_prior_image, PriorInForce, SegmentationRequest, Segmenter};
-pub use stages::pose_from_reference;
 
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::Pose;

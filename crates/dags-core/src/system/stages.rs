@@ -9,7 +9,6 @@ use std::time::Instant;
 
 use crate::error::CoreResult;
 use crate::geometry::camera::PinholeCamera;
-use crate::geometry::Pose;
 use crate::map::{KeyframePacket, SlamMap};
 use crate::mapping::MappingConfig;
 use crate::mp::{Decision, MpConfig, Scheduler};
@@ -292,9 +291,4 @@ impl Back {
             .as_mut()
             .map(|m| m.finish_keyframe(map, job, tau))
     }
-}
-
-/// `camera_from_reference` of a frame and its reference keyframe's pose → the frame's pose.
-pub fn pose_from_reference(camera_from_reference: &Pose, reference_from_world: &Pose) -> Pose {
-    camera_from_reference * reference_from_world
 }
