@@ -636,6 +636,8 @@ class System:
         ``error``)."""
     def map_counts(self) -> dict[str, float]:
         """``gaussians``, ``keyframes`` and ``tau`` now (while running)."""
+    def gaussian_map(self) -> GaussianMapView:
+        """A copy of the Gaussian map now (while running; read under the map's lock)."""
     def finish(
         self,
     ) -> tuple[Tracker, list[dict[str, object]], dict[str, float], list[dict[str, object]]]:

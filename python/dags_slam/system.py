@@ -349,6 +349,17 @@ class System:
                         self._run.errors.append((index, f"{key.split('_')[0]}: {e[key]}"))
         return events
 
+    def gaussian_map(self):
+        """A copy of the Gaussian map now (``means``, ``motion_prob``, ...: a
+        ``GaussianMapView``), while frames are still being fed."""
+        if self._core is None:
+            raise DagsError("System.gaussian_map: the system is not running (give `intrinsics` "
+                            "and feed a frame first; after finish, use the run's tracker)")
+        try:
+            return self._core.gaussian_map()
+        except RuntimeError as exc:
+            raise StageError(str(exc)) from exc
+
     def finish(self, final_iterations: Optional[int] = None) -> SlamRun:
         """Waits for every queued frame and keyframe, runs the closing refinement
         (``mapping.final_iterations`` unless given) and returns the :class:`SlamRun`."""

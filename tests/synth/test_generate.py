@@ -40,7 +40,10 @@ def test_same_seed_same_bytes_other_seed_other_scene(tmp_path):
     assert any(fa[k] != fc[k] for k in fa if k.startswith("rgb/"))
 
 
-@pytest.mark.parametrize("preset", [p for p in PRESETS if p != "people_photo"])
+PHOTO_PRESETS = ("people_photo", "people_posters")
+
+
+@pytest.mark.parametrize("preset", [p for p in PRESETS if p not in PHOTO_PRESETS])
 def test_every_preset_renders_a_loadable_sequence(tmp_path, preset):
     out = generate(preset, tmp_path / preset, frames=3, size=TINY, start=4.0, cloud_views=1)
     seq = open_sequence(out)
@@ -75,8 +78,78 @@ def test_people_photo_uses_the_real_cutouts(tmp_path, shared):
 
 
 def test_people_photo_without_photos_is_a_clear_error(tmp_path):
-    with pytest.raises(DatasetError, match="people_photo needs the RGBA person photos"):
+    with pytest.raises(DatasetError, match="cutouts needs the RGBA person photos"):
         prepare("people_photo", frames=2, size=TINY, people_dir=tmp_path / "missing")
+    with pytest.raises(DatasetError, match="posters needs the RGBA person photos"):
+        prepare("people_posters", frames=2, size=TINY, people_dir=tmp_path / "missing")
+
+
+def _poster_cards(seq):
+    from dags_slam.synth.raycast import Card
+
+    return [(name, p) for name, p in seq.layout.furniture
+            if name.startswith("person_poster:") and isinstance(p, Card)]
+
+
+def test_people_posters_hang_static_photos_on_the_front_wall(tmp_path, shared):
+    people = shared / "data" / "images" / "people"
+    out = generate("people_posters", tmp_path / "pp", frames=3, size=(160, 120),
+                   people_dir=people, cloud_views=2)
+    seq = prepare("people_posters", frames=3, size=(160, 120), people_dir=people)
+    cards = _poster_cards(seq)
+    assert len(cards) >= 2
+    hi = seq.layout.room.hi
+    for name, card in cards:
+        assert name.split(":", 1)[1] in {p.name for p in people.glob("*.png")}
+        assert abs(card.centre[0] - (hi[0] - 0.01)) < 1e-9  # flat on the front wall
+        assert np.allclose(card.normal, [-1, 0, 0])  # facing into the room
+    data = open_sequence(out)
+    cam = seq.camera
+    hits = 0
+    for i, frame in enumerate(data):
+        world_from_camera = seq.poses[i]
+        origin = world_from_camera[:3, 3]
+        for _, card in cards:
+            # The poster's centre column, a quarter down from its top: on the photo's opaque
+            # body for the photos in ../shared.
+            target = card.centre + 0.25 * card.size[1] * card.up
+            p = np.linalg.inv(world_from_camera) @ np.append(target, 1.0)
+            if p[2] <= 0:
+                continue
+            u = int(round(cam.fx * p[0] / p[2] + cam.cx))
+            v = int(round(cam.fy * p[1] / p[2] + cam.cy))
+            if not (0 <= u < cam.width and 0 <= v < cam.height):
+                continue
+            ray = world_from_camera[:3, :3] @ np.array([(u - cam.cx) / cam.fx,
+                                                        (v - cam.cy) / cam.fy, 1.0])
+            # Ray-plane depth (z) of the poster plane at that pixel.
+            t = (card.centre - origin) @ card.normal / (ray @ card.normal)
+            # The actor-free depth there is the poster plane's ...
+            assert frame.static_depth_clean[v, u] == pytest.approx(t, abs=2e-3)
+            if frame.depth_clean[v, u] < t - 0.05:
+                continue  # a walker in front
+            hits += 1
+            # ... and, with no walker in front, no actor pixel: the poster is static.
+            assert not frame.dynamic_mask[v, u]
+            assert frame.depth_clean[v, u] == pytest.approx(t, abs=2e-3)
+    assert hits >= 3
+    # The static cloud samples the posters' opaque texels (1 cm in front of the wall).
+    from dags_slam.io import read_point_cloud
+
+    cloud = read_point_cloud(out / "static_cloud.ply")
+    on_plane = np.abs(cloud[:, 0] - (hi[0] - 0.01)) < 1e-4
+    assert on_plane.sum() > 1000
+
+
+def test_the_lateral_walker_paces_across_the_view(shared):
+    seq = prepare("people_posters", frames=150, size=TINY,
+                  people_dir=shared / "data" / "images" / "people")
+    pos = seq.actors.actors[0].table.pos
+    assert np.ptp(pos[:, 0]) < 1e-9  # one line across the mean view direction (+x) ...
+    assert np.ptp(pos[:, 1]) > 1.5  # ... walked from end to end
+    eye = seq.layout.camera_xy.mean(axis=0)
+    assert 1.3 <= pos[0, 0] - eye[0] <= 2.0
+    assert seq.actors.actors[0].kind == "cutout_person"  # a photo: the detector sees it
 
 
 def _detect_people(session, rgb):
@@ -273,3 +346,36 @@ def test_synth_never_needs_the_compiled_core():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          cwd=REPO, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_a_real_coco_detector_finds_the_posters(shared):
+    import onnxruntime as ort
+    model = shared / "models" / "yolov8n_seg_320.onnx"
+    if not model.is_file():
+        pytest.skip(f"{model} absent")
+    session = ort.InferenceSession(str(model), providers=["CPUExecutionProvider"])
+    seq = prepare("people_posters", frames=300, size=(320, 240),
+                  people_dir=shared / "data" / "images" / "people")
+    cam = seq.camera
+    found = total = 0
+    for i in range(0, 300, 15):
+        frame = seq.sensor(i)
+        dets = _detect_people(session, frame.rgb)
+        camera_from_world = np.linalg.inv(seq.poses[i])
+        for _, card in _poster_cards(seq):
+            corners = card.bounding_points() @ camera_from_world[:3, :3].T \
+                + camera_from_world[:3, 3]
+            u = cam.fx * corners[:, 0] / corners[:, 2] + cam.cx
+            v = cam.fy * corners[:, 1] / corners[:, 2] + cam.cy
+            if u.min() < 0 or v.min() < 0 or u.max() >= cam.width or v.max() >= cam.height:
+                continue  # not wholly in view
+            # The photo's opaque texels as seen (not hidden by a walker): its box.
+            box_pixels = np.zeros(frame.instance.shape, bool)
+            box_pixels[int(v.min()):int(v.max()) + 1, int(u.min()):int(u.max()) + 1] = True
+            if (frame.instance[box_pixels] > 0).mean() > 0.1:
+                continue  # a walker in front
+            total += 1
+            box = np.array([u.min(), v.min(), u.max(), v.max()])
+            found += bool(len(dets)) and _iou(box, dets).max() >= 0.4
+    assert total >= 10
+    assert found / total >= 0.7, f"{found}/{total} posters detected"

@@ -118,12 +118,26 @@ def test_frames_fed_one_by_one_equal_a_sequence_run(walking):
     system = System(cfg, segmenter=make_segmenter(gt_masks=True, sequence_dir=walking,
                                                   frames=seq),
                     intrinsics=seq.intrinsics, frames=seq.__getitem__)
+    mapped = 0
     for index in range(len(seq)):
-        system.track(seq[index], index)
+        for event in system.track(seq[index], index):
+            if event["event"] == "mapped":
+                # Deterministic: the live copy is the map right after this keyframe's stages.
+                live = system.gaussian_map()
+                assert len(live) == event["mapping"]["gaussians"]
+                assert live.motion_prob.shape == (len(live),)
+                mapped += 1
+    assert mapped >= 2
+    last_live = system.gaussian_map()
     one_by_one = system.finish()
     np.testing.assert_array_equal(one_by_one.world_from_camera, whole.world_from_camera)
     assert one_by_one.stats["segmentation_calls"] == whole.stats["segmentation_calls"]
     assert len(one_by_one.tracker.gaussian_map()) == len(whole.tracker.gaussian_map())
+    final = one_by_one.tracker.gaussian_map()
+    np.testing.assert_array_equal(last_live.means, final.means)
+    np.testing.assert_array_equal(last_live.motion_prob, final.motion_prob)
+    with pytest.raises(DagsError, match="not running"):
+        system.gaussian_map()
 
 
 def test_config_sections_and_their_errors(tmp_path):

@@ -19,6 +19,7 @@ use pyo3::types::{PyDict, PyList};
 use crate::errors::{array_arg, shape_error, to_py};
 use crate::mapping::{report_dict, PyMappingConfig};
 use crate::mp::{decision_dict, instance_prior_arg, InstanceTable, PyMpConfig};
+use crate::tracking::PyGaussianMapView;
 use crate::tracking::{
     fill_frame_result, mp_report_dict, pipeline_arg, pose_from_array, pose_to_array, PyMapConfig,
     PyTracker, PyTrackingConfig,
@@ -327,6 +328,21 @@ impl PySystem {
         d.set_item("keyframes", k)?;
         d.set_item("tau", tau)?;
         Ok(d)
+    }
+
+    /// A copy of the Gaussian map now (means, M, ...; read under the map's lock), for live
+    /// views while the run goes on.
+    fn gaussian_map(&self, py: Python<'_>) -> PyResult<PyGaussianMapView> {
+        let slot = &self.system;
+        py.detach(|| {
+            let guard = slot
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            guard
+                .as_ref()
+                .map(|s| s.with_map(|m, _| PyGaussianMapView::from_core(&m.gaussians)))
+                .ok_or_else(finished_error)
+        })
     }
 
     /// Ends input and waits for every queued frame and keyframe (GIL released). Returns

@@ -844,7 +844,7 @@ pub struct PyGaussianMapView {
 }
 
 impl PyGaussianMapView {
-    fn from_core(g: &dags_core::map::GaussianMap) -> Self {
+    pub(crate) fn from_core(g: &dags_core::map::GaussianMap) -> Self {
         Self {
             params: g.params().clone(),
             motion_prob: g.motion_prob().to_vec(),

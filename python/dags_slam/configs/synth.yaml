@@ -23,6 +23,8 @@ person_tracking: false # preset person_tracking: one person kept 1.15 m ahead of
 balloon: false         # preset balloon: a drifting balloon, COCO class -1 (BONN balloon-like)
 carried_box: false     # preset moving_box: a walker carries a box, class -1 (BONN moving_box)
 cutouts: false         # preset people_photo: real RGBA person photos on cards
+posters: false         # preset people_posters: the person photos hung static on the front wall
+lateral_walker: false  # preset people_posters: the first walker (or walking photo) paces sideways
 
 # --- shading -----------------------------------------------------------------------------------
 ambient: 0.45          # proposed: Lambertian ambient term

@@ -35,6 +35,8 @@ class SynthConfig:
     balloon: bool = False
     carried_box: bool = False
     cutouts: bool = False
+    posters: bool = False
+    lateral_walker: bool = False
     # Shading.
     ambient: float = 0.45
     diffuse: float = 0.55
@@ -146,6 +148,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "balloon": dict(trajectory="walking_xyz", people=1, balloon=True),
     "moving_box": dict(trajectory="walking_xyz", people=1, carried_box=True),
     "people_photo": dict(trajectory="walking_xyz", people=0, cutouts=True),
+    "people_posters": dict(trajectory="walking_xyz", people=0, cutouts=True, posters=True,
+                           lateral_walker=True),
 }
 
 PRESET_HELP = {
@@ -159,6 +163,8 @@ PRESET_HELP = {
     "balloon": "a drifting balloon (class -1) and one person (BONN balloon-like)",
     "moving_box": "a person carrying a box (box class -1) (BONN moving_box-like)",
     "people_photo": "real person photos on cards (needs --people-dir), detectable by COCO models",
+    "people_posters": "people_photo's moving photo cards, one pacing sideways along the "
+                      "epipolar lines, and the same photos hung static on the front wall",
 }
 
 

@@ -33,8 +33,15 @@ import numpy as np
 from dags_slam.datasets import write_trajectory
 from dags_slam.errors import DatasetError
 from dags_slam.synth.config import TUM_SEQUENCES, SynthConfig, preset_config
-from dags_slam.synth.raycast import Box, Camera, Ellipsoid, RoomBox, world_dirs
-from dags_slam.synth.scene import FrameRender, SyntheticScene, build_actors, build_layout
+from dags_slam.synth.raycast import Box, Camera, Card, Ellipsoid, RoomBox, world_dirs
+from dags_slam.synth.scene import (
+    FrameRender,
+    SyntheticScene,
+    build_actors,
+    build_layout,
+    hang_posters,
+    load_cutouts,
+)
 from dags_slam.synth.sensor import ColourModel, DepthModel, motion_blur
 from dags_slam.synth.trajectory import (
     procedural_trajectory,
@@ -216,6 +223,13 @@ def sample_static_surfaces(primitives, spacing: float) -> np.ndarray:
                     axis=1,
                 )
                 chunks.append(prim.world_from_local(unit))
+        elif isinstance(prim, Card):
+            a, b = grid(prim.size[0], prim.size[1])
+            row, col = prim._texel(a / prim.size[0], b / prim.size[1])
+            keep = prim.opaque[row, col]
+            local = np.stack([a[keep] / prim.size[0], b[keep] / prim.size[1],
+                              np.zeros(int(keep.sum()))], axis=1)
+            chunks.append(prim.world_from_local(local))
     return np.concatenate(chunks) if chunks else np.zeros((0, 3))
 
 
@@ -324,8 +338,10 @@ class SynthSequence:
         def cam_forward(times):
             return np.stack([np.interp(times, tau, poses[:, i, 2]) for i in range(3)], axis=1)
 
-        if cfg.cutouts and people_dir is None:
+        if (cfg.cutouts or cfg.posters) and people_dir is None:
             people_dir = default_people_dir()
+        if cfg.posters:
+            hang_posters(self.layout, load_cutouts(people_dir, "posters"))
         self.actors = build_actors(
             cfg,
             self.layout,

@@ -42,6 +42,7 @@ from dags_slam.synth.config import SynthConfig
 from dags_slam.synth.raycast import (
     Box,
     Camera,
+    Card,
     Ellipsoid,
     Primitive,
     RoomBox,
@@ -95,6 +96,10 @@ class Layout:
 
 
 def _prim_summary(p: Primitive) -> dict:
+    if isinstance(p, Card):
+        return {"type": "card", "centre": p.centre.round(4).tolist(),
+                "right": p.right.round(6).tolist(), "up": p.up.round(6).tolist(),
+                "size": [round(p.size[0], 4), round(p.size[1], 4)]}
     if isinstance(p, Box):
         return {"type": "box", "centre": p.centre.round(4).tolist(),
                 "half": p.half.round(4).tolist(), "rotation": p.rotation.round(6).tolist()}
@@ -102,6 +107,68 @@ def _prim_summary(p: Primitive) -> dict:
         return {"type": "ellipsoid", "centre": p.centre.round(4).tolist(),
                 "radii": p.radii.round(4).tolist()}
     return {"type": type(p).__name__}
+
+
+# Person photos hung on the front wall (``posters``): a full-body photo this tall, an upper-body
+# one this tall (m), tops at POSTER_TOP_M; the first hangs left of the front shelf.
+POSTER_FULL_HEIGHT_M = 1.5
+POSTER_UPPER_HEIGHT_M = 0.9
+POSTER_TOP_M = 2.25
+POSTER_GAP_M = 0.2
+
+
+def hang_posters(layout: Layout, photos: list[tuple[str, np.ndarray]]) -> list[str]:
+    """Hang ``photos`` flat on the front wall (x = hi), facing the camera, from the front
+    shelf's left end (-y) outwards, as many as fit; they are static scene primitives named
+    ``person_poster:<photo>``. Returns the names hung."""
+    lo, hi = layout.room.lo, layout.room.hi
+    shelf = [p for name, p in layout.furniture if name == "shelf_front_side"]
+    right_edge = min((float(p.centre[1]) for p in shelf), default=0.5) - POSTER_GAP_M
+    # A viewer facing +x has -y on the right; the card's normal (right x up) faces -x.
+    right_vec, up = np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    hung = []
+    edge = right_edge
+    for name, rgba in photos:
+        aspect = rgba.shape[1] / rgba.shape[0]
+        height = POSTER_FULL_HEIGHT_M if aspect < 1 / 1.8 else POSTER_UPPER_HEIGHT_M
+        width = height * aspect
+        if edge - width < lo[1] + 0.3:
+            break
+        centre = np.array([hi[0] - 0.01, edge - width / 2, POSTER_TOP_M - height / 2])
+        layout.furniture.append((f"person_poster:{name}",
+                                 Card(centre, right_vec, up, (width, height), rgba)))
+        hung.append(name)
+        edge -= width + POSTER_GAP_M
+    return hung
+
+
+def lateral_script(layout: Layout, rng, duration: float, speed: float,
+                   ahead: Optional[tuple[float, float]] = None) -> Script:
+    """Pace side to side across the mean view direction (along y), ``ahead`` metres ahead of
+    the mean camera: under the camera's sideways motion the walker's image motion runs along
+    the epipolar lines, which only a depth-aware check tells apart from a static surface
+    (default band: ``LATERAL_PERSON_AHEAD``)."""
+    ahead = LATERAL_PERSON_AHEAD if ahead is None else ahead
+    eye = layout.camera_xy.mean(axis=0)
+    for _ in range(200):
+        x = eye[0] + rng.uniform(*ahead)
+        a, b = np.array([x, eye[1] + 0.9]), np.array([x, eye[1] - 0.9])
+        if _path_free(layout, a, b):
+            break
+    else:
+        raise DatasetError("synth: no free lateral path for the lateral walker in this room")
+    script = Script(start=a, heading=-np.pi / 2)
+    t = 0.0
+    leg = 1.5 * float(np.linalg.norm(b - a)) / speed
+    targets = (b, a)
+    k = 0
+    while t < duration:
+        target = targets[k % 2]
+        script.segments.append(("walk", leg, {"to": target}))
+        script.segments.append(("turn", 1.3, {"to": np.pi / 2 if k % 2 == 0 else -np.pi / 2}))
+        t += leg + 1.3
+        k += 1
+    return script
 
 
 def _box(centre, half, texture, yaw=0.0) -> Box:
@@ -220,6 +287,10 @@ def build_layout(cam_positions: np.ndarray, rng: np.random.Generator) -> Layout:
 # walking 1 m from the camera hid the others behind them.
 WALKER_VIEW_DISTANCE = (0.9, 2.8)
 CARD_VIEW_DISTANCE = (1.1, 3.4)
+# How far ahead of the mean camera the lateral walker paces (``lateral_walker``): a person
+# walker, or a photo card (taller in the image at the same distance, so farther).
+LATERAL_PERSON_AHEAD = (1.3, 1.7)
+LATERAL_CARD_AHEAD = (1.6, 2.0)
 
 
 def _random_free_point(layout: Layout, rng, near: Optional[np.ndarray] = None,
@@ -352,11 +423,13 @@ def follower_table(camera_position: Callable[[np.ndarray], np.ndarray],
     return StateTable(t_begin, target, heading, phase, amp, np.zeros(n))
 
 
-def load_cutouts(people_dir: Optional[Path]) -> list[tuple[str, np.ndarray]]:
-    """RGBA person cut-outs (float, alpha = mask) from ``people_dir`` (*.png, sorted by name)."""
+def load_cutouts(people_dir: Optional[Path],
+                 option: str = "cutouts") -> list[tuple[str, np.ndarray]]:
+    """RGBA person cut-outs (float, alpha = mask) from ``people_dir`` (*.png, sorted by name);
+    ``option`` names the synth option that needs them in the error."""
     if people_dir is None or not Path(people_dir).is_dir():
         raise DatasetError(
-            f"preset people_photo needs the RGBA person photos: folder {people_dir} not found "
+            f"synth option {option} needs the RGBA person photos: folder {people_dir} not found "
             "(pass --people-dir DIR with *.png cut-outs whose alpha is the person mask)"
         )
     out = []
@@ -392,8 +465,15 @@ def build_actors(cfg: SynthConfig, layout: Layout, rng: np.random.Generator, t_b
         table = follower_table(camera_position, camera_forward, t_begin, t_end + 1.0, 1.15,
                                cfg.walk_speed)
         actors.append(Person(rng, table, height=1.78))
-    for _ in range(cfg.people):
-        add_walker()
+    for k in range(cfg.people):
+        if k == 0 and cfg.lateral_walker:
+            speed = cfg.walk_speed * rng.uniform(0.85, 1.1)
+            script = lateral_script(layout, rng, duration, speed)
+            table = tabulate(script, t_begin, t_end + 1.0, cfg.walk_speed)
+            actors.append(Person(rng, table, height=float(rng.uniform(1.6, 1.88)),
+                                 script=script))
+        else:
+            add_walker()
     if cfg.carried_box:
         carrier = add_walker(carrying=True)
         actors.append(CarriedBox(rng, carrier))
@@ -401,13 +481,17 @@ def build_actors(cfg: SynthConfig, layout: Layout, rng: np.random.Generator, t_b
         centre = np.array([layout.front + 1.2, 0.0, 1.4])
         actors.append(Balloon(rng, centre, np.array([0.5, 1.0, 0.35])))
     if cfg.cutouts:
-        photos = load_cutouts(people_dir)
+        photos = load_cutouts(people_dir, "cutouts")
         look_at = np.mean(layout.camera_xy, axis=0)
         full = [p for p in photos if p[1].shape[0] > 1.8 * p[1].shape[1]]
         upper = [p for p in photos if p not in full]
-        for name, rgba in full:
-            script = walker_script(layout, rng, duration, 0.8 * cfg.walk_speed, None,
-                                   view_distance=CARD_VIEW_DISTANCE)
+        for k, (name, rgba) in enumerate(full):
+            if k == 0 and cfg.lateral_walker and cfg.people == 0:
+                script = lateral_script(layout, rng, duration, 0.8 * cfg.walk_speed,
+                                        ahead=LATERAL_CARD_AHEAD)
+            else:
+                script = walker_script(layout, rng, duration, 0.8 * cfg.walk_speed, None,
+                                       view_distance=CARD_VIEW_DISTANCE)
             table = tabulate(script, t_begin, t_end + 1.0, cfg.walk_speed)
             actors.append(CutoutPerson(rgba, name, float(rng.uniform(1.65, 1.8)), table,
                                        look_at, script=script))
