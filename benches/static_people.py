@@ -29,6 +29,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "python"))
@@ -74,6 +75,9 @@ def run_cell(seq, seq_dir: Path, args, recovery: bool) -> dict:
     from dags_slam.system import SlamConfig, System
 
     config = SlamConfig.from_yaml(None)
+    for item in args.set:
+        key, _, value = item.partition("=")
+        config.set(key, yaml.safe_load(value))
     config.set("map.recovery.enabled", recovery)
     if args.deterministic:
         config.set("system.mode", "deterministic")
@@ -167,6 +171,8 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=None)
     parser.add_argument("--cells", default="recovery,wo_recovery")
     parser.add_argument("--deterministic", action="store_true")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                        help="a config override (repeatable), e.g. map.recovery.keyframes=4")
     args = parser.parse_args()
     from dags_slam.datasets import open_sequence
     from dags_slam.synth.generator import default_people_dir

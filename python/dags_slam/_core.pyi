@@ -359,6 +359,9 @@ class Tracker:
         """Heap bytes held by keyframes, map points, images, Gaussians and mapping targets."""
     def gaussian_map(self) -> GaussianMapView:
         """A snapshot of the Gaussian map, M included."""
+    def save_session(self, path: str | os.PathLike[str], extra: bytes | None = None) -> None:
+        """Writes the whole state (tracker, map, MP, mapping; for a system run's tracker the
+        scheduler and prior in force) with ``extra`` bytes beside it (``System.load``)."""
     def set_keyframe_pose(
         self, keyframe_id: int, camera_from_world: npt.NDArray[np.float64]
     ) -> int:
@@ -638,6 +641,14 @@ class System:
         """``gaussians``, ``keyframes`` and ``tau`` now (while running)."""
     def gaussian_map(self) -> GaussianMapView:
         """A copy of the Gaussian map now (while running; read under the map's lock)."""
+    @staticmethod
+    def load(
+        path: str,
+        system_config: SystemConfig | None = None,
+        segmenter: Callable[[int, float, npt.NDArray[np.uint8]], object] | None = None,
+    ) -> tuple[System, bytes, dict[str, float]]:
+        """A system continuing a saved session: (system, the session's extra bytes, the
+        saved run's counters). Errors name the file."""
     def finish(
         self,
     ) -> tuple[Tracker, list[dict[str, object]], dict[str, float], list[dict[str, object]]]:

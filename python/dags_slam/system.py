@@ -13,13 +13,17 @@ mode (``configs/system.yaml``). This module gives it a Python front door:
 * :class:`SlamRun` holds the result: one :class:`~dags_slam.frames.FrameRecord` per input
   frame with its pose (keyframes at their refined poses, other frames re-expressed relative to
   their reference keyframe), the keyframe reports, the scheduler's decisions, counters and
-  timings, and the map (``run.tracker``: render, Gaussians with M, keyframes, PLY).
+  timings, and the map (``run.tracker``: render, Gaussians with M, keyframes, PLY);
+* sessions: :meth:`SlamRun.save` writes the whole state of a finished run to one file and
+  :meth:`System.load` continues from it (a deterministic run continued this way gives the
+  uninterrupted run's trajectory bit for bit).
 
 The compiled core is imported lazily so this module loads without it.
 """
 
 from __future__ import annotations
 
+import json
 import time
 import warnings
 from collections import OrderedDict
@@ -159,6 +163,17 @@ def _merge(base: dict, override: dict) -> dict:
     return out
 
 
+def _combined_stats(saved: Dict[str, Any], now: Dict[str, Any]) -> Dict[str, Any]:
+    """The counters of a saved run and its continuation together."""
+    out = dict(now)
+    for key, value in saved.items():
+        if key == "max_mapping_queue":
+            out[key] = max(value, now.get(key, 0))
+        elif isinstance(value, (int, float)):
+            out[key] = value + now.get(key, 0)
+    return out
+
+
 def _prior_callable(segmenter, frames) -> Callable:
     """The core's ``segment(frame_index, timestamp, rgb)`` from a :mod:`dags_slam.semantics`
     segmenter; ``frames(index)`` gives the sequence frame (mask folders read by its name)."""
@@ -235,10 +250,54 @@ class SlamRun:
         return {"tracking_ms": mean(track), "segmentation_ms": mean(seg), "mp_ms": mean(mp),
                 "mapping_ms": mean(mapping), "keyframe_latency_ms": mean(latency)}
 
+    def save(self, path: PathLike) -> Path:
+        """Writes the session (tracker, map, MP and mapping state, scheduler, prior in force,
+        and this run's frame records) to ``path``; :meth:`System.load` continues from it.
+        Continuing equals the uninterrupted run when no closing refinement ran
+        (``mapping.final_iterations: 0``, the run profile's default). Errors name the file."""
+        if self.tracker is None:
+            raise DagsError("SlamRun.save: the run has no engine state (it did not finish)")
+        path = Path(path)
+        extra = json.dumps({"format": _SESSION_FORMAT, "run": _run_state(self)},
+                           default=_encode_json)
+        try:
+            self.tracker.save_session(path, extra.encode())
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise DagsError(str(exc)) from exc
+        return path
+
     def mapping_iterations(self) -> float:
         """Mean optimisation iterations per mapped keyframe."""
         its = [k["mapping"]["iterations"] for k in self.keyframes if "mapping" in k]
         return float(np.mean(its)) if its else 0.0
+
+
+_SESSION_FORMAT = 1
+
+
+def _encode_json(value):
+    if isinstance(value, np.ndarray):
+        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot save {type(value).__name__} in a session")
+
+
+def _decode_json(obj: dict):
+    if "__ndarray__" in obj:
+        return np.asarray(obj["__ndarray__"], dtype=obj["dtype"])
+    return obj
+
+
+def _run_state(run: SlamRun) -> dict:
+    return {
+        "frames": [[f.index, f.timestamp, f.rgb, f.status, f.note] for f in run.frames],
+        "tracked": [[k, v] for k, v in run.tracked.items()],
+        "keyframes": run.keyframes,
+        "errors": [list(e) for e in run.errors],
+        "stats": run.stats,
+        "wall_s": run.wall_s,
+    }
 
 
 class System:
@@ -267,6 +326,8 @@ class System:
         self._records: OrderedDict[int, FrameRecord] = OrderedDict()
         self._recent: OrderedDict[int, Any] = OrderedDict()
         self._start = 0.0
+        #: Counters and wall time of the saved run a loaded system continues.
+        self._saved: Optional[dict] = None
         #: The last :meth:`run`'s result, also when it stopped early or was interrupted.
         self.last_run: Optional[SlamRun] = None
         if intrinsics is not None:
@@ -292,6 +353,43 @@ class System:
             raise DagsError(str(exc)) from exc
         self._intrinsics = intrinsics
         self._start = time.perf_counter()
+
+    @classmethod
+    def load(cls, path: PathLike, config: Union[SlamConfig, PathLike, None] = None,
+             segmenter=None, frames: Optional[Callable[[int], Any]] = None) -> System:
+        """A system continuing the session saved at ``path`` (:meth:`SlamRun.save`): feed it
+        the next frames (:meth:`track`, or :meth:`run` which starts after the saved frames).
+        The tracking / mp / map / mapping settings are the saved ones; ``config`` supplies
+        the ``system`` section (mode, queues). Errors name the file (missing, not a session,
+        another format, truncated)."""
+        from dags_slam import _core
+
+        system = cls(config, segmenter, frames=frames)
+        callable_ = None
+        if segmenter is not None:
+            callable_ = _prior_callable(segmenter, system._frame)
+        try:
+            core, extra, saved = _core.System.load(str(path), system.config.system, callable_)
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise DagsError(str(exc)) from exc
+        try:
+            state = json.loads(bytes(extra).decode(), object_hook=_decode_json)
+            if state.get("format") != _SESSION_FORMAT:
+                raise ValueError(f"front-end format {state.get('format')!r}")
+            run = state["run"]
+            for index, timestamp, rgb, status, note in run["frames"]:
+                system._records[int(index)] = FrameRecord(int(index), float(timestamp), rgb,
+                                                          status, note)
+            system._run.tracked = {int(k): v for k, v in run["tracked"]}
+            system._run.keyframes = list(run["keyframes"])
+            system._run.errors = [tuple(e) for e in run["errors"]]
+            system._saved = {"stats": dict(run["stats"]), "wall_s": float(run["wall_s"])}
+        except (ValueError, KeyError, TypeError) as exc:
+            raise DagsError(f"{path}: the session's frame records are unreadable ({exc})") \
+                from exc
+        system._core = core
+        system._start = time.perf_counter()
+        return system
 
     def _frame(self, index: int):
         if index in self._recent:
@@ -372,6 +470,8 @@ class System:
             raise StageError(str(exc)) from exc
         self._absorb(events)
         run = self._run
+        if self._saved is not None:
+            stats = _combined_stats(self._saved["stats"], stats)
         run.tracker, run.stats, run.decisions = tracker, stats, decisions
         final = final_iterations
         if final is None and self.config.mapping is not None:
@@ -384,6 +484,8 @@ class System:
         run.frames = list(self._records.values())
         self._final_poses(run)
         run.wall_s = time.perf_counter() - self._start
+        if self._saved is not None:
+            run.wall_s += self._saved["wall_s"]
         return run
 
     def _final_poses(self, run: SlamRun) -> None:
@@ -408,7 +510,8 @@ class System:
             progress: Optional[Callable[[int, List[dict]], None]] = None,
             warn: Optional[Callable[[str], None]] = None,
             poses: Optional[Callable[[Any, int], Optional[np.ndarray]]] = None) -> SlamRun:
-        """Runs the first ``limit`` frames (default all) of an opened sequence and finishes.
+        """Runs the frames of an opened sequence up to ``limit`` (default all) and finishes;
+        it starts after the frames already fed (a loaded session continues where it stopped).
 
         A frame that cannot be read or tracked stops the run (``on_bad_frame="stop"``: the
         error says where; :attr:`last_run` keeps what was computed) or is recorded as
@@ -428,9 +531,10 @@ class System:
         if self._core is None:
             self._open(sequence.intrinsics)
         count = len(sequence) if limit is None else min(int(limit), len(sequence))
+        first = max(self._records) + 1 if self._records else 0
         seen_errors = 0
         try:
-            for index in range(count):
+            for index in range(first, count):
                 frame = sequence[index]
                 try:
                     known = poses(frame, index) if poses is not None else None

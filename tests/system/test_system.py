@@ -78,6 +78,15 @@ def test_deterministic_runs_write_identical_trajectories(walking, tmp_path):
     assert conc["tracked_share"] == 1.0
     # Concurrent mode reorders work, not the method: same accuracy class.
     assert conc["ate_rmse_cm"] < max(2 * det["ate_rmse_cm"], det["ate_rmse_cm"] + 0.5)
+    # Saved after half the frames and resumed: the uninterrupted run's trajectory file.
+    half, rest = tmp_path / "half", tmp_path / "rest"
+    session = tmp_path / "half.session"
+    assert run_cli(walking, half, "--gt-masks", "--deterministic", "--no-eval",
+                   "--frames", str(FRAMES // 2), "--save-session", str(session)) == 0
+    assert run_cli(walking, rest, "--gt-masks", "--deterministic", "--no-eval",
+                   "--resume", str(session)) == 0
+    assert (rest / "trajectory.txt").read_bytes() == (a / "trajectory.txt").read_bytes()
+    assert (rest / "frames.tsv").read_bytes() == (a / "frames.tsv").read_bytes()
 
 
 def _config(tmp_path, text):
@@ -240,3 +249,39 @@ def test_demo_runs_the_full_system(tmp_path, capsys):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["prior"] == "gt-masks" and metrics["prior_corruption"] == "mild"
     assert (out / "sequence" / "groundtruth.txt").is_file()
+
+
+def test_a_saved_session_continues_as_the_uninterrupted_run(walking, tmp_path):
+    seq = open_sequence(walking)
+    cfg = SlamConfig.default()
+    cfg.set("system.mode", "deterministic")
+
+    def seg():
+        return make_segmenter(gt_masks=True, sequence_dir=walking, frames=seq)
+
+    whole = System(cfg, segmenter=seg()).run(seq)
+    first = System(cfg, segmenter=seg()).run(seq, limit=FRAMES // 2)
+    path = first.save(tmp_path / "half.session")
+    resumed = System.load(path, cfg, segmenter=seg(), frames=seq.__getitem__)
+    rest = resumed.run(seq)
+    np.testing.assert_array_equal(rest.world_from_camera, whole.world_from_camera)
+    assert [f.status for f in rest.frames] == [f.status for f in whole.frames]
+    assert rest.keyframe_frames == whole.keyframe_frames
+    assert rest.stats["segmentation_calls"] == whole.stats["segmentation_calls"]
+    assert rest.stats["frames"] == whole.stats["frames"] == FRAMES
+    np.testing.assert_array_equal(rest.tracker.gaussian_map().means,
+                                  whole.tracker.gaussian_map().means)
+    a, b = rest.write(tmp_path / "a" / "trajectory.txt"), whole.write(
+        tmp_path / "b" / "trajectory.txt")
+    assert a.read_bytes() == b.read_bytes()
+
+    # Damaged or foreign files are refused with the file named.
+    data = path.read_bytes()
+    (tmp_path / "cut.session").write_bytes(data[: len(data) // 3])
+    with pytest.raises(DagsError, match="cut.session.*truncated"):
+        System.load(tmp_path / "cut.session", cfg)
+    (tmp_path / "notes.session").write_text("hello")
+    with pytest.raises(DagsError, match="not a dags-slam session"):
+        System.load(tmp_path / "notes.session", cfg)
+    with pytest.raises(DagsError, match="missing.session"):
+        System.load(tmp_path / "missing.session", cfg)

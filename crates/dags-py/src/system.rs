@@ -6,6 +6,7 @@
 use std::sync::Mutex;
 
 use dags_core::mp::InstancePrior;
+use dags_core::system::Session;
 use dags_core::system::{
     FrameData, SegmentationRequest, Segmenter, System, SystemConfig, SystemEvent,
 };
@@ -382,10 +383,55 @@ impl PySystem {
             decisions.append(decision_dict(py, d)?)?;
         }
         Ok((
-            PyTracker::from_pipeline(finished.pipeline),
+            PyTracker::from_finished(finished.pipeline, finished.front, finished.stats),
             events,
             stats,
             decisions,
+        ))
+    }
+
+    /// A system continuing a saved session (`Tracker.save_session`): its tracker, map, MP,
+    /// mapping, scheduler and prior state; the subsystem configs are the saved ones, the
+    /// system config (mode, queues) is `system_config`. Returns (system, the session's extra
+    /// bytes, the saved run's counters). Errors name the file (missing, not a session,
+    /// another format version, truncated).
+    #[staticmethod]
+    #[pyo3(signature = (path, system_config = None, segmenter = None))]
+    fn load<'py>(
+        py: Python<'py>,
+        path: std::path::PathBuf,
+        system_config: Option<PySystemConfig>,
+        segmenter: Option<Py<PyAny>>,
+    ) -> PyResult<(Self, Vec<u8>, Bound<'py, PyDict>)> {
+        let mut session = py.detach(|| Session::read(&path)).map_err(to_py)?;
+        let extra = std::mem::take(&mut session.extra);
+        let (pipeline, front, saved) = session.into_pipeline().map_err(to_py)?;
+        let camera = *pipeline.tracker().camera();
+        let system_config = system_config.map(|c| c.inner).unwrap_or_default();
+        let deterministic = system_config.mode == dags_core::system::ExecutionMode::Deterministic;
+        let segmenter =
+            segmenter.map(|callable| Box::new(PySegmenter { callable }) as Box<dyn Segmenter>);
+        let system = System::resume(
+            pipeline,
+            front,
+            segmenter,
+            system_config,
+            Some(crate::heap::release_free_pages),
+        )
+        .map_err(to_py)?;
+        let stats = PyDict::new(py);
+        stats.set_item("frames", saved.frames)?;
+        stats.set_item("keyframes", saved.keyframes)?;
+        stats.set_item("segmentation_calls", saved.segmentation_calls)?;
+        Ok((
+            Self {
+                system: Mutex::new(Some(system)),
+                width: camera.width as usize,
+                height: camera.height as usize,
+                deterministic,
+            },
+            extra,
+            stats,
         ))
     }
 }

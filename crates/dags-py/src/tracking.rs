@@ -10,6 +10,7 @@ use dags_core::geometry::se3::Pose;
 use dags_core::map::MapConfig;
 use dags_core::pipeline::SlamPipeline;
 use dags_core::raster::CpuRasterizer;
+use dags_core::system::{FrontState, Session, SystemStats};
 use dags_core::tracking::epipolar::{
     self, EpipolarConfig, GaussianObservation, VerificationMethod,
 };
@@ -223,6 +224,9 @@ pub struct PyTracker {
     pipeline: std::sync::Mutex<SlamPipeline>,
     width: usize,
     height: usize,
+    /// The scheduler / prior state and counters of the system run that produced it (what a
+    /// saved session continues from); None for a plain `Tracker`.
+    front: Option<(FrontState, SystemStats)>,
 }
 
 /// The pipeline `Tracker(...)` and `System(...)` build from their arguments (intrinsics
@@ -255,6 +259,19 @@ impl PyTracker {
             pipeline: std::sync::Mutex::new(pipeline),
             width: camera.width as usize,
             height: camera.height as usize,
+            front: None,
+        }
+    }
+
+    /// A finished system run's pipeline, with what a saved session needs to continue it.
+    pub(crate) fn from_finished(
+        pipeline: SlamPipeline,
+        front: FrontState,
+        stats: SystemStats,
+    ) -> Self {
+        Self {
+            front: Some((front, stats)),
+            ..Self::from_pipeline(pipeline)
         }
     }
 }
@@ -648,6 +665,23 @@ impl PyTracker {
     /// A snapshot of the Gaussian map (numpy copies; M included).
     fn gaussian_map(&self) -> PyGaussianMapView {
         PyGaussianMapView::from_core(&self.locked().map().gaussians)
+    }
+
+    /// Saves the whole state (tracker, map, MP and mapping state, and for a system run's
+    /// tracker the scheduler and prior in force) to `path`, with `extra` bytes kept beside
+    /// it; `System.load` continues from it. The GIL is released while writing.
+    #[pyo3(signature = (path, extra = None))]
+    fn save_session(
+        &mut self,
+        py: Python<'_>,
+        path: std::path::PathBuf,
+        extra: Option<Vec<u8>>,
+    ) -> PyResult<()> {
+        let (front, stats) = self.front.clone().unwrap_or_default();
+        let pipeline = unlocked(&mut self.pipeline);
+        let mut session = Session::from_pipeline(pipeline, front, stats);
+        session.extra = extra.unwrap_or_default();
+        py.detach(|| session.write(&path)).map_err(to_py)
     }
 
     /// Mapping's write-back of a refined keyframe pose (4, 4) camera_from_world; the points

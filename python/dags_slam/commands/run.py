@@ -6,7 +6,9 @@ SEQ is a TUM-layout folder (TUM RGB-D, BONN, or any folder with intrinsics.yaml)
 ``--dataset synth`` (or when SEQ is a preset name and no such folder exists) a preset of the
 generator, written to ``DIR/sequence`` first. Writes into ``--out`` (default ./dags-slam-run):
 ``trajectory.txt``, ``frames.tsv``, ``map.ply``, ``metrics.json``, ``report.md`` with its
-plots and ``frames/`` (dags_slam.run_outputs); with ``--rerun`` a rerun recording."""
+plots and ``frames/`` (dags_slam.run_outputs); with ``--rerun`` a rerun recording.
+``--save-session FILE`` saves the finished run's whole state; ``--resume FILE`` continues it
+on SEQ from the frame after the saved ones (the outputs then cover every frame)."""
 
 from __future__ import annotations
 
@@ -53,6 +55,12 @@ def add_run_arguments(parser: argparse.ArgumentParser, out_default: str = "dags-
                         help="also write a rerun recording (rerun-sdk) here")
     parser.add_argument("--no-eval", action="store_true",
                         help="skip the rendered-map metrics and renders")
+    parser.add_argument("--save-session", type=Path, default=None, metavar="FILE",
+                        help="after the run, save its whole state here (continue with "
+                        "--resume)")
+    parser.add_argument("--resume", type=Path, default=None, metavar="FILE",
+                        help="continue a saved session on SEQ from the frame after its last "
+                        "(its tracking/mp/map/mapping settings are the saved ones)")
     parser.add_argument("--size", type=size_type, default=(640, 480),
                         help="synth only: image size WxH (default 640x480)")
     parser.add_argument("--seed", type=seed_int, default=0, help="synth only: seed (default 0)")
@@ -124,6 +132,8 @@ def execute(args: argparse.Namespace, command: str) -> dict:
     out = output_dir(args.out, "--out")
     if args.rerun is not None:
         output_file(args.rerun, "--rerun")
+    if args.save_session is not None:
+        output_file(args.save_session, "--save-session")
     config = SlamConfig.from_yaml(args.config)
     if args.deterministic:
         config.set("system.mode", "deterministic")
@@ -137,7 +147,11 @@ def execute(args: argparse.Namespace, command: str) -> dict:
     def warn(message: str) -> None:
         print(f"dags-slam run: warning: {message}", file=sys.stderr)
 
-    system = System(config, segmenter=segmenter)
+    if args.resume is not None:
+        system = System.load(args.resume, config, segmenter=segmenter,
+                             frames=seq.__getitem__)
+    else:
+        system = System(config, segmenter=segmenter)
     count = len(seq) if args.frames is None else min(args.frames, len(seq))
     progress = Progress(count)
     try:
@@ -155,6 +169,8 @@ def execute(args: argparse.Namespace, command: str) -> dict:
         raise
     progress.close()
     run_.write(out / "trajectory.txt")
+    if args.save_session is not None:
+        run_.save(args.save_session)
     written = run_.tracker.write_ply(out / "map.ply", static_only=True)
     mode = str(config.system.get("mode"))
     downscale = int(config.mapping.get("downscale")) if config.mapping is not None else None

@@ -10,7 +10,7 @@ use super::se3;
 use crate::error::{CoreError, CoreResult};
 
 /// Pinhole intrinsics and image size.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PinholeCamera {
     pub fx: f64,
     pub fy: f64,

@@ -16,7 +16,7 @@ use crate::mp::MpState;
 use crate::raster::{Gaussians, Rasterizer, RenderCamera, RenderOptions, RenderOutput};
 
 /// Adam's first and second moments of one parameter group, `width` floats per Gaussian.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Moments {
     pub width: usize,
     pub first: Vec<f32>,
@@ -38,7 +38,7 @@ impl Moments {
 }
 
 /// Adam moments of every optimised parameter group.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OptimiserMoments {
     pub means: Moments,
     pub log_scales: Moments,
@@ -71,7 +71,7 @@ impl OptimiserMoments {
 }
 
 /// 3DGS densification statistics per Gaussian.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DensifyStats {
     /// Σ ‖∂L/∂(projected mean)‖ over the views it was visible in.
     pub grad_accum: Vec<f32>,
@@ -91,7 +91,7 @@ pub struct DensifyStats {
 }
 
 /// Where each Gaussian came from (diagnostics and evaluation).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct GaussianOrigin {
     /// The keyframe it was created at.
     pub keyframe: u32,
@@ -127,7 +127,7 @@ fn select(g: &Gaussians, keep: &[usize], c: usize) -> Gaussians {
 }
 
 /// The Gaussian map.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct GaussianMap {
     /// Parameters; `params.motion_prob` is empty at rest (M lives in `mp`).
     params: Gaussians,

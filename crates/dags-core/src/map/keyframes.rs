@@ -23,7 +23,7 @@ use crate::mp::InstancePrior;
 use crate::tracking::features::Descriptor;
 
 /// One ORB feature of a keyframe.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KeyframeFeature {
     /// Keypoint in level-0 pixels.
     pub uv: [f32; 2],
@@ -37,7 +37,7 @@ pub struct KeyframeFeature {
 }
 
 /// The images of a keyframe (row-major).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct KeyframeImages {
     pub width: usize,
     pub height: usize,
@@ -57,7 +57,7 @@ impl KeyframeImages {
 }
 
 /// A keyframe.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Keyframe {
     /// Creation index (0 = the first frame).
     pub id: usize,
@@ -113,7 +113,7 @@ pub struct PointRetention {
 }
 
 /// Keyframes and map points.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct KeyframeStore {
     retention: ImageRetention,
     keyframes: Vec<Keyframe>,

@@ -67,7 +67,7 @@ impl MapMemory {
 }
 
 /// Keyframes, sparse points and Gaussians of one run.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct SlamMap {
     config: MapConfig,
     pub keyframes: KeyframeStore,

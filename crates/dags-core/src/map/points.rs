@@ -16,14 +16,14 @@ use crate::tracking::features::Descriptor;
 /// One Gaussian a map point is linked to, and the weight of the link: the association weight
 /// exp(−d²/2σ_s²) when the Gaussian's projected mean lies within r_s of the keypoint, else the
 /// Gaussian's blending weight at the keypoint (so the weighted mean of M is 1 − w(u)).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GaussianLink {
     pub gaussian: u32,
     pub weight: f32,
 }
 
 /// A 3D point of the map with its descriptor and motion probability.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MapPoint {
     pub id: u64,
     pub position_world: Vector3<f64>,
@@ -69,7 +69,7 @@ impl MapPoint {
 }
 
 /// Where a map point was first seen: the reference of its sub-pixel alignment.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PatchReference {
     pub camera_from_world: Pose,
     /// Keypoint (level-0 px) and its sensor depth (m) in that view.

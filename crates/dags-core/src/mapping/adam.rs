@@ -58,7 +58,7 @@ pub fn step_rows(
 }
 
 /// Adam state of one keyframe pose.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct PoseAdam {
     pub first: [f64; 6],
     pub second: [f64; 6],

@@ -31,7 +31,7 @@ use crate::raster::real::Real;
 use crate::raster::{OutputGrads, RenderOutput};
 
 /// One keyframe's targets at mapping resolution.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct FrameTargets {
     pub width: usize,
     pub height: usize,
@@ -70,7 +70,7 @@ impl FrameTargets {
 }
 
 /// Edge pixels of keyframe i with sensor depth (SPEC, L_edge), in camera i's frame.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct EdgeSamples {
     /// Back-projected edge points in camera i (m).
     pub points: Vec<[f64; 3]>,

@@ -14,7 +14,7 @@ use super::equations::trigger_score;
 use crate::error::{CoreError, CoreResult};
 
 /// Why a keyframe did or did not segment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DecisionReason {
     /// First keyframe: no prior yet.
@@ -32,7 +32,7 @@ pub enum DecisionReason {
 }
 
 /// One recorded decision (for logs and plots).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Decision {
     /// Keyframe index.
     pub keyframe: u32,
@@ -47,7 +47,7 @@ pub struct Decision {
 }
 
 /// Scheduler state: counters and the decision log.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Scheduler {
     cfg: SchedulerConfig,
     since_refresh: Option<u32>,

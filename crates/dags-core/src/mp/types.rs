@@ -21,7 +21,7 @@ pub struct FeatureObservation {
 }
 
 /// One detected instance: COCO class id (0-based, −1 = no class) and detector confidence c_k.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InstanceInfo {
     pub class_id: i32,
     pub confidence: f32,
@@ -29,7 +29,7 @@ pub struct InstanceInfo {
 
 /// Instance prior of a keyframe: a per-pixel instance-id image (0 = background, the
 /// `masks/<stem>.png` format) plus the class and confidence of each id.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InstancePrior {
     width: usize,
     height: usize,
@@ -158,7 +158,7 @@ pub struct GaussianViews<'a> {
 }
 
 /// Per-Gaussian MP state stored beside the Gaussians (structure of arrays, index = Gaussian).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MpState {
     /// M ∈ [0, 1].
     pub motion_prob: Vec<f32>,

@@ -60,7 +60,7 @@ use crate::raster::{
 };
 
 /// A keyframe's optimisation targets at mapping resolution.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct KeyframeTargets {
     targets: FrameTargets,
     edges: EdgeSamples,
@@ -193,6 +193,20 @@ pub struct MappingLoop {
     scene_scale: Option<f64>,
     rng: u64,
     /// Gaussians [`Self::carve`] removed since the last report.
+    carved_pending: usize,
+}
+
+/// What a [`MappingLoop`] carries between keyframes (a saved session): targets, pose
+/// moments, counters and the random state; the rasteriser is rebuilt from `config.backend`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct MappingLoopState {
+    config: MappingConfig,
+    targets: Vec<(usize, KeyframeTargets)>,
+    pose_adam: Vec<(usize, PoseAdam)>,
+    steps: u64,
+    keyframes_mapped: usize,
+    scene_scale: Option<f64>,
+    rng: u64,
     carved_pending: usize,
 }
 
@@ -359,6 +373,38 @@ impl MappingLoop {
         let choice: BackendChoice = config.backend.parse()?;
         let rasterizer = create_rasterizer(choice)?;
         Ok(Self::with_rasterizer(config, rasterizer))
+    }
+
+    /// The loop's state, for a saved session (maps in key order, so equal states write
+    /// equal bytes).
+    pub fn state(&self) -> MappingLoopState {
+        let mut targets: Vec<_> = self.targets.iter().map(|(&k, t)| (k, t.clone())).collect();
+        targets.sort_by_key(|(k, _)| *k);
+        let mut pose_adam: Vec<_> = self.pose_adam.iter().map(|(&k, a)| (k, *a)).collect();
+        pose_adam.sort_by_key(|(k, _)| *k);
+        MappingLoopState {
+            config: self.config.clone(),
+            targets,
+            pose_adam,
+            steps: self.steps,
+            keyframes_mapped: self.keyframes_mapped,
+            scene_scale: self.scene_scale,
+            rng: self.rng,
+            carved_pending: self.carved_pending,
+        }
+    }
+
+    /// A loop continuing from `state` (its backend created as [`Self::new`] does).
+    pub fn from_state(state: MappingLoopState) -> CoreResult<Self> {
+        let mut mapping = Self::new(state.config)?;
+        mapping.targets = state.targets.into_iter().collect();
+        mapping.pose_adam = state.pose_adam.into_iter().collect();
+        mapping.steps = state.steps;
+        mapping.keyframes_mapped = state.keyframes_mapped;
+        mapping.scene_scale = state.scene_scale;
+        mapping.rng = state.rng;
+        mapping.carved_pending = state.carved_pending;
+        Ok(mapping)
     }
 
     /// As [`Self::new`] with a given rasteriser (tests, shared backends).

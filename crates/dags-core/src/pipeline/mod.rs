@@ -13,7 +13,8 @@ pub mod mp_loop;
 pub mod slam;
 
 pub use mapping_loop::{
-    carve_keyframe, downscaled_camera, static_gaussians, KeyframeJob, MappingLoop, MappingReport,
+    carve_keyframe, downscaled_camera, static_gaussians, KeyframeJob, MappingLoop,
+    MappingLoopState, MappingReport,
 };
-pub use mp_loop::{KeyframeReport, MpLoop};
+pub use mp_loop::{KeyframeReport, MpLoop, MpLoopState};
 pub use slam::{FrameOutcome, PipelineParts, SlamPipeline};

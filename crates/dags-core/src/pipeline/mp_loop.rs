@@ -60,6 +60,15 @@ pub struct MpLoop {
     tau: f32,
 }
 
+/// What an [`MpLoop`] carries between keyframes (a saved session); the workspace is scratch
+/// and the rasteriser is given again.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MpLoopState {
+    config: MpConfig,
+    exclude_instances: bool,
+    tau: f32,
+}
+
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -76,6 +85,23 @@ impl MpLoop {
             exclude_instances: false,
             tau: 0.5,
         })
+    }
+
+    /// The loop's state, for a saved session.
+    pub fn state(&self) -> MpLoopState {
+        MpLoopState {
+            config: self.config.clone(),
+            exclude_instances: self.exclude_instances,
+            tau: self.tau,
+        }
+    }
+
+    /// A loop continuing from `state`, rendering with `rasterizer`.
+    pub fn from_state(state: MpLoopState, rasterizer: Box<dyn Rasterizer>) -> CoreResult<Self> {
+        let mut mp_loop = Self::new(state.config, rasterizer)?;
+        mp_loop.exclude_instances = state.exclude_instances;
+        mp_loop.tau = state.tau;
+        Ok(mp_loop)
     }
 
     /// Whether seeding skips pixels inside the keyframe's instance masks (the hard-mask

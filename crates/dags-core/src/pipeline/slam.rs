@@ -203,6 +203,10 @@ impl SlamPipeline {
         self.mapping.as_ref()
     }
 
+    pub fn mp_loop(&self) -> Option<&MpLoop> {
+        self.mp_loop.as_ref()
+    }
+
     /// τ of the MP engine's last update.
     pub fn tau(&self) -> f32 {
         self.tau

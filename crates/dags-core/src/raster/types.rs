@@ -39,7 +39,7 @@ pub const GRAD_ABS_MAX: f64 = 1e10;
 /// Gaussian `i`), K = (degree + 1)², coefficient 0 the DC term f_dc (colour = 0.5 + C0·f_dc at
 /// degree 0, the INRIA convention). Quaternions are (w, x, y, z) and need not be unit: they are
 /// normalised inside (gradients are with respect to the stored, unnormalised values).
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Gaussians<T: Real = f32> {
     pub means: Vec<[T; 3]>,
     pub log_scales: Vec<[T; 3]>,

@@ -23,6 +23,7 @@
 
 pub mod config;
 pub mod prior;
+pub mod session;
 mod stages;
 mod threads;
 
@@ -30,6 +31,8 @@ use std::collections::VecDeque;
 
 pub use config::{ExecutionMode, SystemConfig};
 pub use prior::{motion_prior_image, PriorInForce, SegmentationRequest, Segmenter};
+pub use session::Session;
+pub use stages::FrontState;
 
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::Pose;
@@ -114,7 +117,7 @@ pub enum SystemEvent {
 }
 
 /// Counters of a run.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SystemStats {
     pub frames: usize,
     pub keyframes: usize,
@@ -133,6 +136,8 @@ pub struct Finished {
     pub events: Vec<SystemEvent>,
     pub decisions: Vec<Decision>,
     pub stats: SystemStats,
+    /// The scheduler and prior state a continuation resumes from ([`System::resume`]).
+    pub front: FrontState,
 }
 
 /// Called after each mapped keyframe (the Python binding returns freed pages to the OS).
@@ -157,16 +162,36 @@ impl System {
         config: SystemConfig,
         after_mapping: Option<MappedHook>,
     ) -> CoreResult<Self> {
+        Self::resume(
+            pipeline,
+            FrontState::default(),
+            segmenter,
+            config,
+            after_mapping,
+        )
+    }
+
+    /// As [`Self::start`], continuing a finished run ([`Finished::front`], or a loaded
+    /// [`Session`]): the scheduler, the prior in force and Ū carry over, so a deterministic
+    /// run continued this way equals the uninterrupted one.
+    pub fn resume(
+        pipeline: SlamPipeline,
+        front: FrontState,
+        segmenter: Option<Box<dyn Segmenter>>,
+        config: SystemConfig,
+        after_mapping: Option<MappedHook>,
+    ) -> CoreResult<Self> {
         config.validate()?;
         let (tracker, map, mp_loop, mapping, tau, mp_config) = pipeline.into_parts();
         let camera = *tracker.camera();
-        let front = Front::new(tracker, mp_config, segmenter.is_some());
+        let u_bar = front.u_bar;
+        let front = Front::resume(tracker, mp_config, segmenter.is_some(), front);
         let stage = MpStage {
             camera,
             mp_loop,
             carving: mapping.as_ref().map(|m| m.config().clone()),
             tau,
-            u_bar: None,
+            u_bar,
         };
         let back = Back { camera, mapping };
         let runner = match config.mode {
@@ -309,6 +334,7 @@ impl Serial {
 
     fn finish(mut self) -> Finished {
         let decisions = self.front.decisions().to_vec();
+        let front = self.front.state(self.stage.u_bar);
         let events = self.events.drain(..).collect();
         let pipeline = SlamPipeline::from_parts(
             self.front.tracker,
@@ -323,6 +349,7 @@ impl Serial {
             events,
             decisions,
             stats: self.stats,
+            front,
         }
     }
 }

@@ -32,7 +32,7 @@ pub trait Segmenter: Send {
 }
 
 /// A prior that arrived, with its per-pixel MP image for tracking.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct PriorInForce {
     /// The frame it was segmented from.
     pub frame_index: usize,

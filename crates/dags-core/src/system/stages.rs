@@ -35,6 +35,17 @@ pub(crate) struct KeyframeWork {
     pub prior: Option<Arc<PriorInForce>>,
 }
 
+/// What the front and the MP stage carry from a run to its continuation (a saved session,
+/// [`super::Session`]): the scheduler, the prior in force, the keyframe count it decided for,
+/// and Ū of the last MP update.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+pub struct FrontState {
+    pub scheduler: Option<Scheduler>,
+    pub prior: Option<PriorInForce>,
+    pub decided: u32,
+    pub u_bar: Option<f32>,
+}
+
 /// Tracking and the scheduler.
 pub(crate) struct Front {
     pub tracker: Tracker,
@@ -60,6 +71,35 @@ impl Front {
     }
 
     /// Whether the next frame must be segmented before it is tracked (no prior yet).
+    /// As [`Self::new`], continuing from `state` (a scheduler without a segmenter is
+    /// dropped; one with a segmenter but no saved scheduler starts fresh).
+    pub fn resume(
+        tracker: Tracker,
+        mp_config: MpConfig,
+        segmenting: bool,
+        state: FrontState,
+    ) -> Self {
+        let mut front = Self::new(tracker, mp_config, segmenting);
+        if segmenting {
+            if let Some(scheduler) = state.scheduler {
+                front.scheduler = Some(scheduler);
+            }
+            front.prior = state.prior.map(Arc::new);
+        }
+        front.decided = state.decided;
+        front
+    }
+
+    /// The state [`Self::resume`] continues from; `u_bar` is the MP stage's.
+    pub fn state(&self, u_bar: Option<f32>) -> FrontState {
+        FrontState {
+            scheduler: self.scheduler.clone(),
+            prior: self.prior.as_deref().cloned(),
+            decided: self.decided,
+            u_bar,
+        }
+    }
+
     pub fn needs_initial_prior(&self) -> bool {
         self.scheduler.is_some() && self.prior.is_none()
     }

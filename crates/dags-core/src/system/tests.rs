@@ -409,3 +409,93 @@ fn epipolar_recovery_makes_a_static_detected_person_static_and_leaves_a_mover_dy
     eprintln!("moving person: static share {mover:.3} ({n_mover}) with recovery");
     assert!(mover <= 0.2, "a mover recovered: {mover}");
 }
+
+fn tracked_poses(events: impl IntoIterator<Item = SystemEvent>) -> Vec<Pose> {
+    events
+        .into_iter()
+        .filter_map(|e| match e {
+            SystemEvent::Tracked(t) => Some(t.result.camera_from_world),
+            _ => None,
+        })
+        .collect()
+}
+
+fn feed(system: &mut System, frames: std::ops::Range<usize>) -> Vec<SystemEvent> {
+    let mut events = Vec::new();
+    for i in frames {
+        let mut f = frame(i);
+        if i == 3 {
+            f.depth.pop(); // as `run` does
+        }
+        system.push(f).unwrap();
+        events.extend(system.poll());
+    }
+    events
+}
+
+#[test]
+fn a_saved_session_continues_as_the_uninterrupted_run() {
+    let (frames, cut) = (12, 6);
+    let whole = run(
+        ExecutionMode::Deterministic,
+        Some(ActorSegmenter::new()),
+        frames,
+    );
+    let config = SystemConfig {
+        mode: ExecutionMode::Deterministic,
+        ..SystemConfig::default()
+    };
+    let seg = || Some(Box::new(ActorSegmenter::new()) as Box<dyn Segmenter>);
+    let mut first = System::start(pipeline(), seg(), config.clone(), None).unwrap();
+    let mut events = feed(&mut first, 0..cut);
+    let finished = first.finish().unwrap();
+    events.extend(finished.events.iter().cloned());
+    let dir = std::env::temp_dir().join(format!("dags-session-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("run.session");
+    Session::from_finished(&finished).write(&path).unwrap();
+    drop(finished);
+
+    let (pipeline, front, stats) = Session::read(&path).unwrap().into_pipeline().unwrap();
+    assert_eq!(stats.frames, cut);
+    let mut second = System::resume(pipeline, front, seg(), config, None).unwrap();
+    events.extend(feed(&mut second, cut..frames));
+    let done = second.finish().unwrap();
+    events.extend(done.events.iter().cloned());
+
+    assert_eq!(tracked_poses(events), whole.poses);
+    let (a, b) = (done.pipeline.map(), whole.finished.pipeline.map());
+    assert_eq!(a.gaussians.params().means, b.gaussians.params().means);
+    assert_eq!(a.gaussians.motion_prob(), b.gaussians.motion_prob());
+    assert_eq!(a.keyframes.len(), b.keyframes.len());
+    // The scheduler carried over: the continued run's decisions are the uninterrupted run's.
+    assert_eq!(done.decisions, whole.finished.decisions);
+
+    // Damaged files are refused with the file named.
+    let bytes = std::fs::read(&path).unwrap();
+    let cut_file = dir.join("cut.session");
+    std::fs::write(&cut_file, &bytes[..bytes.len() / 2]).unwrap();
+    let err = Session::read(&cut_file).unwrap_err().to_string();
+    assert!(
+        err.contains("cut.session") && err.contains("truncated"),
+        "{err}"
+    );
+    let other = dir.join("other.session");
+    std::fs::write(&other, b"PK\x03\x04 not a session").unwrap();
+    let err = Session::read(&other).unwrap_err().to_string();
+    assert!(err.contains("not a dags-slam session"), "{err}");
+    let mut newer = bytes.clone();
+    newer[8] = 99;
+    std::fs::write(&other, &newer).unwrap();
+    let err = Session::read(&other).unwrap_err().to_string();
+    assert!(err.contains("format version 99"), "{err}");
+    let err = Session::read(&dir.join("missing.session")).unwrap_err();
+    assert!(matches!(
+        err,
+        CoreError::Io {
+            kind: std::io::ErrorKind::NotFound,
+            ..
+        }
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

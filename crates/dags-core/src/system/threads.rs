@@ -460,6 +460,7 @@ impl Threaded {
             cut_keyframes: shared.cut.load(Ordering::Relaxed),
         };
         let decisions = front.decisions().to_vec();
+        let front_state = front.state(stage.u_bar);
         let pipeline = SlamPipeline::from_parts(
             front.tracker,
             map,
@@ -473,6 +474,7 @@ impl Threaded {
             events,
             decisions,
             stats,
+            front: front_state,
         })
     }
 }

@@ -166,6 +166,21 @@ pub struct Tracker {
     frame_index: usize,
 }
 
+/// Everything a [`Tracker`] carries from frame to frame (a saved session,
+/// [`crate::system::Session`]); the ORB extractor is rebuilt from the config.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrackerState {
+    camera: PinholeCamera,
+    config: TrackingConfig,
+    last_keyframe_pose: Pose,
+    last_keyframe_points: usize,
+    frames_since_keyframe: usize,
+    last_pose: Option<Pose>,
+    velocity: Pose,
+    lost: bool,
+    frame_index: usize,
+}
+
 /// The map point id and feature index behind a correspondence.
 type MatchOwner = (u64, usize);
 
@@ -215,6 +230,34 @@ fn check_principal_point(camera: &PinholeCamera) -> CoreResult<()> {
 
 impl Tracker {
     /// Builds a tracker; validates the configuration.
+    /// The tracker's state, for a saved session.
+    pub fn state(&self) -> TrackerState {
+        TrackerState {
+            camera: self.camera,
+            config: self.config.clone(),
+            last_keyframe_pose: self.last_keyframe_pose,
+            last_keyframe_points: self.last_keyframe_points,
+            frames_since_keyframe: self.frames_since_keyframe,
+            last_pose: self.last_pose,
+            velocity: self.velocity,
+            lost: self.lost,
+            frame_index: self.frame_index,
+        }
+    }
+
+    /// A tracker continuing from `state` (validated as [`Self::new`] validates).
+    pub fn from_state(state: TrackerState) -> CoreResult<Self> {
+        let mut tracker = Self::new(state.camera, state.config)?;
+        tracker.last_keyframe_pose = state.last_keyframe_pose;
+        tracker.last_keyframe_points = state.last_keyframe_points;
+        tracker.frames_since_keyframe = state.frames_since_keyframe;
+        tracker.last_pose = state.last_pose;
+        tracker.velocity = state.velocity;
+        tracker.lost = state.lost;
+        tracker.frame_index = state.frame_index;
+        Ok(tracker)
+    }
+
     pub fn new(camera: PinholeCamera, config: TrackingConfig) -> CoreResult<Self> {
         config.validate()?;
         check_principal_point(&camera)?;
