@@ -6,10 +6,10 @@
 use std::sync::Mutex;
 
 use dags_core::mp::InstancePrior;
-use dags_core::system::Session;
 use dags_core::system::{
     FrameData, SegmentationRequest, Segmenter, System, SystemConfig, SystemEvent,
 };
+use dags_core::system::{FrontState, Session};
 use dags_core::CoreError;
 use numpy::ndarray::{Array3, Ix2, Ix3};
 use numpy::{IntoPyArray, PyUntypedArrayMethods};
@@ -223,25 +223,7 @@ impl PySystem {
             mp_config,
             mapping_config,
         )?;
-        let camera = *pipeline.tracker().camera();
-        let (width, height) = (camera.width, camera.height);
-        let system_config = system_config.map(|c| c.inner).unwrap_or_default();
-        let deterministic = system_config.mode == dags_core::system::ExecutionMode::Deterministic;
-        let segmenter =
-            segmenter.map(|callable| Box::new(PySegmenter { callable }) as Box<dyn Segmenter>);
-        let system = System::start(
-            pipeline,
-            segmenter,
-            system_config,
-            Some(crate::heap::release_free_pages),
-        )
-        .map_err(to_py)?;
-        Ok(Self {
-            system: Mutex::new(Some(system)),
-            width: width as usize,
-            height: height as usize,
-            deterministic,
-        })
+        Self::started(pipeline, FrontState::default(), system_config, segmenter)
     }
 
     /// Whether stages run serialised (the deterministic mode).
@@ -406,6 +388,23 @@ impl PySystem {
         let mut session = py.detach(|| Session::read(&path)).map_err(to_py)?;
         let extra = std::mem::take(&mut session.extra);
         let (pipeline, front, saved) = session.into_pipeline().map_err(to_py)?;
+        let system = Self::started(pipeline, front, system_config, segmenter)?;
+        let stats = PyDict::new(py);
+        stats.set_item("frames", saved.frames)?;
+        stats.set_item("keyframes", saved.keyframes)?;
+        stats.set_item("segmentation_calls", saved.segmentation_calls)?;
+        Ok((system, extra, stats))
+    }
+}
+
+impl PySystem {
+    /// The engine started on `pipeline`, continuing `front` (default: a fresh run).
+    fn started(
+        pipeline: dags_core::pipeline::SlamPipeline,
+        front: FrontState,
+        system_config: Option<PySystemConfig>,
+        segmenter: Option<Py<PyAny>>,
+    ) -> PyResult<Self> {
         let camera = *pipeline.tracker().camera();
         let system_config = system_config.map(|c| c.inner).unwrap_or_default();
         let deterministic = system_config.mode == dags_core::system::ExecutionMode::Deterministic;
@@ -419,20 +418,12 @@ impl PySystem {
             Some(crate::heap::release_free_pages),
         )
         .map_err(to_py)?;
-        let stats = PyDict::new(py);
-        stats.set_item("frames", saved.frames)?;
-        stats.set_item("keyframes", saved.keyframes)?;
-        stats.set_item("segmentation_calls", saved.segmentation_calls)?;
-        Ok((
-            Self {
-                system: Mutex::new(Some(system)),
-                width: camera.width as usize,
-                height: camera.height as usize,
-                deterministic,
-            },
-            extra,
-            stats,
-        ))
+        Ok(Self {
+            system: Mutex::new(Some(system)),
+            width: camera.width as usize,
+            height: camera.height as usize,
+            deterministic,
+        })
     }
 }
 

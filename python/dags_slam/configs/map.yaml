@@ -33,6 +33,10 @@ seeding:
   scale_factor: 0.5
   depth_min_m: 0.1
   depth_max_m: 8.0
+  # Lowest initial M where the sensor sees something in front of a surface the map renders
+  # there (space the map saw through is now occupied: a free-space violation). 0 = the
+  # keyframe's observation alone; the run profile (configs/slam.yaml) raises it.
+  in_front_motion_prob: 0.0
 
 # Hard Gaussian budget (docs/mapping.md): past it, a new Gaussian (seeded or densified) takes
 # the slot of the least-contributing one, so the count never exceeds it and memory stays flat.

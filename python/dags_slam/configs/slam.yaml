@@ -13,6 +13,9 @@ map:
     # mapping sets the pace (150 frames of walking_xyz at 640x480: stride 4 11.5 FPS, stride 8
     # 18.0 FPS, ATE 0.44 / 0.22 cm).
     stride: 8
+    # Between segmentations the masks in force are the last ones, and a walker has moved out
+    # of them: what is seeded in front of the mapped scene starts dynamic (docs/system.md).
+    in_front_motion_prob: 0.7
 
 mapping:
   # Real-time budget: 4 iterations a keyframe at half resolution.

@@ -66,6 +66,11 @@ pub struct SeedingConfig {
     /// Depth range seeded from (m).
     pub depth_min_m: f32,
     pub depth_max_m: f32,
+    /// Lowest initial M of a Gaussian seeded where the sensor sees something in front of a
+    /// surface the map renders there (alpha ≥ `min_alpha`): space the map saw through is now
+    /// occupied, a free-space violation, which a static scene does not produce. 0 = the
+    /// keyframe's observation alone.
+    pub in_front_motion_prob: f32,
 }
 
 impl Default for SeedingConfig {
@@ -79,6 +84,7 @@ impl Default for SeedingConfig {
             scale_factor: 0.5,
             depth_min_m: 0.1,
             depth_max_m: 8.0,
+            in_front_motion_prob: 0.0,
         }
     }
 }
@@ -161,6 +167,12 @@ impl MapConfig {
             return Err(invalid(
                 "seeding.min_alpha",
                 format!("must be in [0, 1], got {}", s.min_alpha),
+            ));
+        }
+        if !(0.0..=1.0).contains(&s.in_front_motion_prob) {
+            return Err(invalid(
+                "seeding.in_front_motion_prob",
+                format!("must be in [0, 1], got {}", s.in_front_motion_prob),
             ));
         }
         if !(s.opacity > 0.0 && s.opacity < 1.0) {

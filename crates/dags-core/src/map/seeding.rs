@@ -31,7 +31,7 @@ pub fn seed_from_depth(
     rgb: &[u8],
     depth: &[f32],
     render: Option<&RenderOutput>,
-    initial_motion_prob: impl Fn([f32; 2]) -> f32,
+    initial_motion_prob: impl Fn([f32; 2], bool) -> f32,
     exclude: impl Fn([f32; 2]) -> bool,
     static_alpha: bool,
 ) -> CoreResult<(Gaussians, Vec<GaussianOrigin>)> {
@@ -107,6 +107,7 @@ pub fn seed_from_depth(
             if !in_range(z) || exclude([u as f32, v as f32]) {
                 continue;
             }
+            let mut in_front = false;
             if let Some(r) = render {
                 // Only the static part of the map explains a pixel in full: alpha
                 // Σ wᵢ(1 − Mᵢ) = A · w(u). Where dynamic Gaussians carry the coverage, the
@@ -131,6 +132,8 @@ pub fn seed_from_depth(
                 if explained {
                     continue;
                 }
+                // Something now stands in space the map saw through: a free-space violation.
+                in_front = alpha >= cfg.min_alpha && z + gap < expected_depth;
             }
             let pc = camera.unproject(u as f64, v as f64, f64::from(z));
             let pw = world_from_camera * Point3::from(pc);
@@ -142,7 +145,7 @@ pub fn seed_from_depth(
             let c = |k: usize| (f32::from(rgb[3 * i + k]) / 255.0 - 0.5) / SH_C0 as f32;
             g.sh.push([c(0), c(1), c(2)]);
             g.motion_prob
-                .push(initial_motion_prob([u as f32, v as f32]).clamp(0.0, 1.0));
+                .push(initial_motion_prob([u as f32, v as f32], in_front).clamp(0.0, 1.0));
             origin.push(GaussianOrigin {
                 keyframe,
                 pixel: [u as u32, v as u32],
@@ -174,7 +177,7 @@ mod tests {
             &rgb,
             &depth,
             None,
-            |_| 0.25,
+            |_, _| 0.25,
             |_| false,
             false,
         )
@@ -201,6 +204,9 @@ mod tests {
             ..RenderOutput::default()
         };
         r.depth[10 * 16 + 10] = 2.5;
+        // ... and one the map does not cover (alpha 0): seeded, but not "in front".
+        r.alpha[6 * 16 + 2] = 0.0;
+        r.depth[6 * 16 + 2] = 0.0;
         let (g, origin) = seed_from_depth(
             &cfg,
             &k,
@@ -209,13 +215,16 @@ mod tests {
             &rgb,
             &depth,
             Some(&r),
-            |_| 0.0,
+            |_, in_front| if in_front { 0.9 } else { 0.1 },
             |_| false,
             false,
         )
         .unwrap();
-        assert_eq!(g.len(), 1);
-        assert_eq!(origin[0].pixel, [10, 10]);
+        assert_eq!(g.len(), 2);
+        assert_eq!(origin[0].pixel, [2, 6]);
+        assert_eq!(origin[1].pixel, [10, 10]);
+        // The free-space violation is told apart from the uncovered pixel.
+        assert_eq!(g.motion_prob, vec![0.1, 0.9]);
         let short = seed_from_depth(
             &cfg,
             &k,
@@ -224,7 +233,7 @@ mod tests {
             &rgb[..10],
             &depth,
             None,
-            |_| 0.0,
+            |_, _| 0.0,
             |_| false,
             false,
         );
@@ -238,7 +247,7 @@ mod tests {
             &rgb,
             &depth,
             None,
-            |_| 0.0,
+            |_, _| 0.0,
             |uv| uv[0] < 8.0,
             false,
         )
@@ -267,7 +276,7 @@ mod tests {
                 &rgb,
                 &depth,
                 Some(&r),
-                |_| 0.0,
+                |_, _| 0.0,
                 |_| false,
                 false,
             )
@@ -299,7 +308,7 @@ mod tests {
                 &rgb,
                 &depth,
                 Some(&dynamic(rendered)),
-                |_| 0.0,
+                |_, _| 0.0,
                 |_| false,
                 static_alpha,
             )
@@ -324,7 +333,7 @@ mod tests {
             &rgb,
             &depth,
             Some(&mostly_static),
-            |_| 0.0,
+            |_, _| 0.0,
             |_| false,
             true,
         )

@@ -353,7 +353,7 @@ pub fn densify_recovered_region(
         rgb,
         depth,
         None,
-        |_| motion_prob,
+        |_, _| motion_prob,
         |uv| !region[uv[1] as usize * w + uv[0] as usize],
         false,
     )?;

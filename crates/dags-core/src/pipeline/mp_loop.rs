@@ -8,7 +8,10 @@
 //! 4. insertion: Gaussians seeded from the keyframe's depth where the map does not explain it,
 //!    within the map's Gaussian budget (relocating the least-contributing ones past it), initial M = the keyframe's observation at the pixel: the
 //!    association-weighted M_p of the features within r_s, else MP_ins of the covering
-//!    instance, else μ(bg) (the engine's own observation rule);
+//!    instance, else μ(bg) (the engine's own observation rule); without a feature nearby,
+//!    where the sensor sees something in front of a surface the map renders (a free-space
+//!    violation), at least `map.seeding.in_front_motion_prob` (a feature's fused M carries
+//!    its geometric evidence and is kept);
 //! 5. each map point seen by the keyframe is linked to its Gaussians (association weights, or
 //!    the blend weights at the keypoint: [`crate::map::views::feature_links`]); tracking reads
 //!    its MP live from M through those links until the point's next keyframe.
@@ -260,11 +263,17 @@ impl MpLoop {
         let t = Instant::now();
         let grid = FeatureGrid::build(&self.config, w, h, &packet.features, &update.features);
         let semantic = &self.config.semantic;
-        let initial = |uv: [f32; 2]| {
+        let in_front_floor = map.config().seeding.in_front_motion_prob;
+        let initial = |uv: [f32; 2], in_front: bool| {
             grid.associate(uv).observation().unwrap_or_else(|| {
-                prior
+                let semantic_mp = prior
                     .and_then(|p| p.instance_at(uv).map(|k| p.instances()[k].1.class_id))
-                    .map_or(semantic.background, |class| semantic.class_prior(class))
+                    .map_or(semantic.background, |class| semantic.class_prior(class));
+                if in_front {
+                    semantic_mp.max(in_front_floor)
+                } else {
+                    semantic_mp
+                }
             })
         };
         let (seeded, origin) = seed_from_depth(
