@@ -88,7 +88,6 @@ impl Session {
     /// renders on the CPU (as [`SlamPipeline::new`] builds it); mapping rebuilds the backend
     /// its config names.
     pub fn into_pipeline(self) -> CoreResult<(SlamPipeline, FrontState, SystemStats)> {
-        let _ = &self.extra;
         let tracker = Tracker::from_state(self.tracker)?;
         let mp_loop = self
             .mp_loop
