@@ -646,9 +646,9 @@ class System:
         path: str,
         system_config: SystemConfig | None = None,
         segmenter: Callable[[int, float, npt.NDArray[np.uint8]], object] | None = None,
-    ) -> tuple[System, bytes, dict[str, float]]:
-        """A system continuing a saved session: (system, the session's extra bytes, the
-        saved run's counters). Errors name the file."""
+    ) -> tuple[System, bytes]:
+        """A system continuing a saved session: (system, the session's extra bytes). Errors
+        name the file."""
     def finish(
         self,
     ) -> tuple[Tracker, list[dict[str, object]], dict[str, float], list[dict[str, object]]]:

@@ -53,8 +53,6 @@ class StageError(DagsError):
     thread that ended); the message names it."""
 
 
-
-
 @dataclass
 class SlamConfig:
     """Every subsystem's config (the engine's serde types). ``mapping=None`` runs tracking
@@ -369,7 +367,7 @@ class System:
         if segmenter is not None:
             callable_ = _prior_callable(segmenter, system._frame)
         try:
-            core, extra, saved = _core.System.load(str(path), system.config.system, callable_)
+            core, extra = _core.System.load(str(path), system.config.system, callable_)
         except (OSError, ValueError, RuntimeError) as exc:
             raise DagsError(str(exc)) from exc
         try:

@@ -375,25 +375,23 @@ impl PySystem {
     /// A system continuing a saved session (`Tracker.save_session`): its tracker, map, MP,
     /// mapping, scheduler and prior state; the subsystem configs are the saved ones, the
     /// system config (mode, queues) is `system_config`. Returns (system, the session's extra
-    /// bytes, the saved run's counters). Errors name the file (missing, not a session,
-    /// another format version, truncated).
+    /// bytes). Errors name the file (missing, not a session, another format version,
+    /// truncated).
     #[staticmethod]
     #[pyo3(signature = (path, system_config = None, segmenter = None))]
-    fn load<'py>(
-        py: Python<'py>,
+    fn load(
+        py: Python<'_>,
         path: std::path::PathBuf,
         system_config: Option<PySystemConfig>,
         segmenter: Option<Py<PyAny>>,
-    ) -> PyResult<(Self, Vec<u8>, Bound<'py, PyDict>)> {
+    ) -> PyResult<(Self, Vec<u8>)> {
         let mut session = py.detach(|| Session::read(&path)).map_err(to_py)?;
         let extra = std::mem::take(&mut session.extra);
-        let (pipeline, front, saved) = session.into_pipeline().map_err(to_py)?;
-        let system = Self::started(pipeline, front, system_config, segmenter)?;
-        let stats = PyDict::new(py);
-        stats.set_item("frames", saved.frames)?;
-        stats.set_item("keyframes", saved.keyframes)?;
-        stats.set_item("segmentation_calls", saved.segmentation_calls)?;
-        Ok((system, extra, stats))
+        let (pipeline, front, _) = session.into_pipeline().map_err(to_py)?;
+        Ok((
+            Self::started(pipeline, front, system_config, segmenter)?,
+            extra,
+        ))
     }
 }
 

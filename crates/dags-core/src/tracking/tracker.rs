@@ -156,6 +156,12 @@ pub struct Tracker {
     camera: PinholeCamera,
     config: TrackingConfig,
     extractor: OrbExtractor,
+    motion: MotionState,
+}
+
+/// What the tracker carries from frame to frame: the motion model and its counters.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct MotionState {
     last_keyframe_pose: Pose,
     /// Map points the last keyframe observed (covisibility reference).
     last_keyframe_points: usize,
@@ -166,19 +172,27 @@ pub struct Tracker {
     frame_index: usize,
 }
 
+impl Default for MotionState {
+    fn default() -> Self {
+        Self {
+            last_keyframe_pose: Pose::identity(),
+            last_keyframe_points: 0,
+            frames_since_keyframe: 0,
+            last_pose: None,
+            velocity: Pose::identity(),
+            lost: false,
+            frame_index: 0,
+        }
+    }
+}
+
 /// Everything a [`Tracker`] carries from frame to frame (a saved session,
 /// [`crate::system::Session`]); the ORB extractor is rebuilt from the config.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrackerState {
     camera: PinholeCamera,
     config: TrackingConfig,
-    last_keyframe_pose: Pose,
-    last_keyframe_points: usize,
-    frames_since_keyframe: usize,
-    last_pose: Option<Pose>,
-    velocity: Pose,
-    lost: bool,
-    frame_index: usize,
+    motion: MotionState,
 }
 
 /// The map point id and feature index behind a correspondence.
@@ -230,34 +244,6 @@ fn check_principal_point(camera: &PinholeCamera) -> CoreResult<()> {
 
 impl Tracker {
     /// Builds a tracker; validates the configuration.
-    /// The tracker's state, for a saved session.
-    pub fn state(&self) -> TrackerState {
-        TrackerState {
-            camera: self.camera,
-            config: self.config.clone(),
-            last_keyframe_pose: self.last_keyframe_pose,
-            last_keyframe_points: self.last_keyframe_points,
-            frames_since_keyframe: self.frames_since_keyframe,
-            last_pose: self.last_pose,
-            velocity: self.velocity,
-            lost: self.lost,
-            frame_index: self.frame_index,
-        }
-    }
-
-    /// A tracker continuing from `state` (validated as [`Self::new`] validates).
-    pub fn from_state(state: TrackerState) -> CoreResult<Self> {
-        let mut tracker = Self::new(state.camera, state.config)?;
-        tracker.last_keyframe_pose = state.last_keyframe_pose;
-        tracker.last_keyframe_points = state.last_keyframe_points;
-        tracker.frames_since_keyframe = state.frames_since_keyframe;
-        tracker.last_pose = state.last_pose;
-        tracker.velocity = state.velocity;
-        tracker.lost = state.lost;
-        tracker.frame_index = state.frame_index;
-        Ok(tracker)
-    }
-
     pub fn new(camera: PinholeCamera, config: TrackingConfig) -> CoreResult<Self> {
         config.validate()?;
         check_principal_point(&camera)?;
@@ -266,14 +252,24 @@ impl Tracker {
             camera,
             config,
             extractor,
-            last_keyframe_pose: Pose::identity(),
-            last_keyframe_points: 0,
-            frames_since_keyframe: 0,
-            last_pose: None,
-            velocity: Pose::identity(),
-            lost: false,
-            frame_index: 0,
+            motion: MotionState::default(),
         })
+    }
+
+    /// The tracker's state, for a saved session.
+    pub fn state(&self) -> TrackerState {
+        TrackerState {
+            camera: self.camera,
+            config: self.config.clone(),
+            motion: self.motion.clone(),
+        }
+    }
+
+    /// A tracker continuing from `state` (validated as [`Self::new`] validates).
+    pub fn from_state(state: TrackerState) -> CoreResult<Self> {
+        let mut tracker = Self::new(state.camera, state.config)?;
+        tracker.motion = state.motion;
+        Ok(tracker)
     }
 
     /// The configuration in use.
@@ -402,7 +398,7 @@ impl Tracker {
             got: format!("{} bytes", gray_buf.len()),
         })?;
         let features_ms = ms(t_start);
-        self.frame_index += 1;
+        self.motion.frame_index += 1;
 
         let mut result = FrameResult {
             timestamp: frame.timestamp,
@@ -428,7 +424,7 @@ impl Tracker {
             keyframe: None,
         };
 
-        let Some(last_pose) = self.last_pose else {
+        let Some(last_pose) = self.motion.last_pose else {
             // First frame: it defines the world frame (unless a pose is given).
             let pose = frame.known_camera_from_world.unwrap_or_else(Pose::identity);
             result.camera_from_world = pose;
@@ -442,7 +438,7 @@ impl Tracker {
                 mean_verified_error_px: 0.0,
             };
             result.keyframe = Some(self.insert_keyframe(map, &pose, frame, &keyframe));
-            self.last_pose = Some(pose);
+            self.motion.last_pose = Some(pose);
             result.is_keyframe = true;
             result.total_ms = ms(t_start);
             return Ok(result);
@@ -450,7 +446,7 @@ impl Tracker {
 
         let predicted = frame
             .known_camera_from_world
-            .unwrap_or_else(|| renormalised(&(self.velocity * last_pose)));
+            .unwrap_or_else(|| renormalised(&(self.motion.velocity * last_pose)));
         let mut matched = Matched::new();
         // The correspondences the pose came from (keyframe MP update and packet).
         let mut used: Option<(Vec<Correspondence>, Vec<MatchOwner>)> = None;
@@ -458,7 +454,7 @@ impl Tracker {
         let mut estimate: Option<PoseEstimate> = None;
         let mut state = TrackingState::Tracking;
 
-        if !self.lost {
+        if !self.motion.lost {
             // Guided matching at the normal window, then at a 3× wider one (fast turns).
             for radius_scale in [1.0, 3.0] {
                 let t_match = Instant::now();
@@ -525,9 +521,9 @@ impl Tracker {
             result.state = TrackingState::Tracking;
             result.inconsistency = 1.0;
             result.mean_verified_error_px = f64::NAN;
-            self.last_pose = Some(known);
-            self.lost = false;
-            self.frames_since_keyframe += 1;
+            self.motion.last_pose = Some(known);
+            self.motion.lost = false;
+            self.motion.frames_since_keyframe += 1;
             if self.needs_keyframe(&known, None) {
                 let keyframe = KeyframeContext {
                     features: &features,
@@ -557,14 +553,14 @@ impl Tracker {
                 result.tau = est.tau;
                 result.mean_verified_error_px = est.mean_verified_error_px;
                 result.inconsistency = est.inconsistency;
-                self.velocity = if state == TrackingState::Tracking {
+                self.motion.velocity = if state == TrackingState::Tracking {
                     renormalised(&(pose * last_pose.inverse()))
                 } else {
                     Pose::identity()
                 };
-                self.last_pose = Some(pose);
-                self.lost = false;
-                self.frames_since_keyframe += 1;
+                self.motion.last_pose = Some(pose);
+                self.motion.lost = false;
+                self.motion.frames_since_keyframe += 1;
                 if self.needs_keyframe(&pose, Some(matched.len())) {
                     // MP updates are counted in keyframes (SPEC): under the prior source a
                     // point takes the prior of its latest geometrically verified observation.
@@ -598,9 +594,9 @@ impl Tracker {
                 result.camera_from_world = predicted;
                 result.inconsistency = 1.0;
                 result.mean_verified_error_px = f64::NAN;
-                self.last_pose = Some(predicted);
-                self.velocity = Pose::identity();
-                self.lost = true;
+                self.motion.last_pose = Some(predicted);
+                self.motion.velocity = Pose::identity();
+                self.motion.lost = true;
             }
         }
         result.total_ms = ms(t_start);
@@ -789,7 +785,7 @@ impl Tracker {
                 if corrs.len() < self.config.min_relocalisation_inliers {
                     return Ok(None);
                 }
-                let seed = self.frame_index as u64;
+                let seed = self.motion.frame_index as u64;
                 let Some((init, support)) =
                     ransac_pose(&self.camera, &corrs, None, &self.config.pose, seed)?
                 else {
@@ -832,13 +828,14 @@ impl Tracker {
     /// frame count decide then.
     fn needs_keyframe(&self, pose: &Pose, n_tracked: Option<usize>) -> bool {
         let kc = &self.config.keyframe;
-        let rel = pose * self.last_keyframe_pose.inverse();
+        let rel = pose * self.motion.last_keyframe_pose.inverse();
         let moved = rel.inverse().translation.vector.norm() > kc.max_translation_m;
         let turned = rel.rotation.angle().to_degrees() > kc.max_rotation_deg;
         // Covisibility: the frame shares too few points with the last keyframe's.
-        let thin = n_tracked
-            .is_some_and(|n| (n as f64) < kc.min_tracked_ratio * self.last_keyframe_points as f64);
-        moved || turned || thin || self.frames_since_keyframe >= kc.max_frames
+        let thin = n_tracked.is_some_and(|n| {
+            (n as f64) < kc.min_tracked_ratio * self.motion.last_keyframe_points as f64
+        });
+        moved || turned || thin || self.motion.frames_since_keyframe >= kc.max_frames
     }
 
     /// Makes the frame a keyframe: hands the store what each feature observed (fusion of
@@ -974,11 +971,11 @@ impl Tracker {
             Some(images),
             self.point_retention(),
         );
-        self.last_keyframe_pose = *pose;
-        self.last_keyframe_points = map.keyframes.last().map_or(0, |k| {
+        self.motion.last_keyframe_pose = *pose;
+        self.motion.last_keyframe_points = map.keyframes.last().map_or(0, |k| {
             k.features.iter().filter(|f| f.point_id.is_some()).count()
         });
-        self.frames_since_keyframe = 0;
+        self.motion.frames_since_keyframe = 0;
         KeyframePacket {
             keyframe: id,
             timestamp: frame.timestamp,
