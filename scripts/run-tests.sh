@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs everything the test suite needs on a fresh Debian machine, then runs every check:
-# cargo fmt, clippy, Rust tests, the wheel build, ruff and pytest. Prints each step's duration.
+# cargo fmt, clippy, Rust tests, the wheel build, ruff, pytest, and the wheel's auditwheel and
+# clean-venv smoke checks (oldest and newest Python). Prints each step's duration.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -36,13 +37,28 @@ install_rust_components() {
 }
 
 build_and_install_wheel() {
-  "$PYTHON" -m pip install -q "maturin>=1.7,<2"
+  # The release wheel itself (scripts/release.sh): manylinux_2_28 abi3, linked by zig.
+  "$PYTHON" -m pip install -q "maturin>=1.7,<2" ziglang
   rm -rf target/wheels-test
-  "$PYTHON" -m maturin build --release --quiet -o target/wheels-test
+  "$PYTHON" -m maturin build --release --quiet --zig --compatibility manylinux_2_28 \
+    -o target/wheels-test
   local wheel
   wheel=$(ls target/wheels-test/dags_slam-*.whl)
   "$PYTHON" -m pip install -q --force-reinstall --no-deps "$wheel"
   "$PYTHON" -m pip install -q "${wheel}[test]"
+}
+
+check_wheel_and_smoke() {
+  # The wheel pytest ran on: auditwheel show (manylinux_2_28 or older, no external library),
+  # size and contents, the sdist's contents; then clean venvs of the oldest and newest Python
+  # the package claims (pyenv interpreters; a missing one fails with a message).
+  "$PYTHON" -m pip install -q auditwheel
+  rm -f target/wheels-test/dags_slam-*.tar.gz
+  "$PYTHON" -m maturin sdist -o target/wheels-test >/dev/null
+  local wheel
+  wheel=$(ls target/wheels-test/dags_slam-*.whl)
+  "$PYTHON" scripts/check_dist.py "$wheel" --sdist "$(ls target/wheels-test/dags_slam-*.tar.gz)"
+  bash scripts/smoke-pythons.sh "$wheel"
 }
 
 run_pytest() {
@@ -67,6 +83,7 @@ step "cargo test" cargo test --workspace --release
 step "wheel build + pip install" build_and_install_wheel
 step "ruff check" "$PYTHON" -m ruff check python tests benches
 step "pytest" run_pytest
+step "wheel check + venv smoke" check_wheel_and_smoke
 
 echo
 echo "Step timings:"

@@ -18,10 +18,19 @@ import os
 import sys
 from typing import Optional, Sequence
 
-from dags_slam import __version__
+import dags_slam
 from dags_slam.errors import DagsError
 
 COMMANDS = ("demo", "synth", "eval", "track", "map", "segment", "run")
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: looks the version up only when asked (``dags_slam.__version__`` may import
+    the compiled core in a source tree, which other commands must not need)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        sys.stdout.write(f"dags-slam {dags_slam.__version__}\n")
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -29,7 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="dags-slam",
         description="Dynamic-aware 3D Gaussian Splatting SLAM for RGB-D cameras.",
     )
-    parser.add_argument("--version", action="version", version=f"dags-slam {__version__}")
+    parser.add_argument("--version", action=_VersionAction, nargs=0,
+                        help="show program's version number and exit")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
     for name in COMMANDS:

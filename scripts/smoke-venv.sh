@@ -1,0 +1,98 @@
+#!/usr/bin/env bash
+# Smoke test of a built wheel in a clean virtual environment:
+#   bash scripts/smoke-venv.sh PYTHON WHEEL
+# creates a fresh venv with the interpreter PYTHON in a temporary folder, pip installs WHEEL
+# with its runtime dependencies (from PyPI, or whatever pip is configured to use), then, from
+# a folder outside the checkout (so nothing of the source tree is imported), checks:
+#   import dags_slam, dags_slam._core; dags-slam --version == the wheel's version;
+#   dags-slam synth (12 frames 160x120) -> track --gt-masks -> eval, each exit 0 with its files.
+# Prints one line per stage with its duration and a final "smoke ok" line with the total.
+# Command output goes to log files in the temporary folder, printed only when a stage fails.
+# KEEP_SMOKE=1 keeps the temporary folder.
+set -euo pipefail
+
+if [ "$#" -ne 2 ]; then
+  echo "usage: $0 PYTHON WHEEL" >&2
+  exit 2
+fi
+PY="$1"
+WHEEL="$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"
+[ -f "$WHEEL" ] || { echo "smoke-venv: no wheel at $2" >&2; exit 2; }
+command -v "$PY" >/dev/null 2>&1 || { echo "smoke-venv: no interpreter $PY" >&2; exit 2; }
+
+# The wheel's version from its file name: dags_slam-<version>-<tags>.whl
+WHEEL_VERSION="$(basename "$WHEEL" | cut -d- -f2)"
+
+WORK="$(mktemp -d "${TMPDIR:-/tmp}/dags-smoke.XXXXXX")"
+if [ "${KEEP_SMOKE:-0}" != 1 ]; then
+  trap 'rm -rf "$WORK"' EXIT
+fi
+export PIP_DISABLE_PIP_VERSION_CHECK=1
+# Nothing from the caller's environment or the checkout (no fixtures: synth's camera path is
+# procedural unless a TUM file happens to lie in the temporary folder's parent).
+unset PYTHONPATH VIRTUAL_ENV DAGS_SHARED DAGS_TUM_GT
+
+total_start=$SECONDS
+stage() {
+  local name="$1"; shift
+  local log="$WORK/$name.log"
+  local start=$SECONDS
+  if ! "$@" >"$log" 2>&1; then
+    echo "smoke-venv: '$name' failed ($PY); its output:" >&2
+    tail -n 40 "$log" >&2
+    exit 1
+  fi
+  printf '  %-10s %4ds\n' "$name" "$((SECONDS - start))"
+}
+
+echo "smoke-venv: $("$PY" -c 'import sys; print(sys.version.split()[0])') ($PY), $(basename "$WHEEL")"
+stage venv "$PY" -m venv "$WORK/venv"
+VPY="$WORK/venv/bin/python"
+stage install "$VPY" -m pip install -q "$WHEEL"
+
+cd "$WORK"  # outside the checkout: imports resolve to the installed wheel only
+check_import() {
+  "$VPY" - <<'EOF'
+import pathlib
+import sys
+
+import dags_slam
+import dags_slam._core as core
+
+site = pathlib.Path(sys.prefix)
+for module in (dags_slam, core):
+    path = pathlib.Path(module.__file__).resolve()
+    if site.resolve() not in path.parents:
+        sys.exit(f"{module.__name__} imported from {path}, not from the venv {site}")
+if dags_slam.__version__ != core.__version__:
+    sys.exit(f"__version__ {dags_slam.__version__} != _core.__version__ {core.__version__}")
+print(dags_slam.__version__, core.__file__)
+EOF
+}
+stage import check_import
+check_version() {
+  local out
+  out="$("$WORK/venv/bin/dags-slam" --version)"
+  echo "$out"
+  [ "$out" = "dags-slam $WHEEL_VERSION" ] || {
+    echo "expected 'dags-slam $WHEEL_VERSION', got '$out'"; return 1; }
+}
+stage version check_version
+DS="$WORK/venv/bin/dags-slam"
+check_synth() {
+  "$DS" synth --preset walking_xyz --frames 12 --size 160x120 --out seq --quiet
+  test -s seq/groundtruth.txt && test -s seq/rgb.txt && test -s seq/depth.txt
+  [ "$(ls seq/rgb | wc -l)" -eq 12 ]
+}
+stage synth check_synth
+check_track() {
+  "$DS" track seq --gt-masks --out track/trajectory.txt
+  test -s track/trajectory.txt && test -s track/frames.tsv
+}
+stage track check_track
+check_eval() {
+  "$DS" eval --gt seq/groundtruth.txt --est track/trajectory.txt --out report
+  test -s report/ate.json && test -s report/rpe.json
+}
+stage eval check_eval
+echo "smoke ok: Python $("$VPY" -c 'import sys; print(sys.version.split()[0])'), $((SECONDS - total_start))s"
