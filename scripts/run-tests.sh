@@ -48,6 +48,24 @@ build_and_install_wheel() {
   "$PYTHON" -m pip install -q "${wheel}[test]"
 }
 
+run_torch_tests() {
+  # dags_slam.torch and examples/quickstart.ipynb (docs/torch.md): PyPI's torch with its CUDA
+  # libraries (~90 s, ~5 GB here), then the torch tests and the notebook under nbclient; the
+  # durations line shows the notebook's time.
+  local wheel
+  wheel=$(ls target/wheels-test/dags_slam-*.whl)
+  "$PYTHON" -m pip install -q "${wheel}[torch,notebook]"
+  set +e
+  "$PYTHON" -m pytest -q tests/torch_interop --durations=5
+  local rc=$?
+  set -e
+  if [ "$rc" -eq 5 ]; then
+    echo "pytest collected no torch tests: failing (tests/torch_interop is never empty)"
+    return 1
+  fi
+  return "$rc"
+}
+
 check_wheel_and_smoke() {
   # The wheel pytest ran on: auditwheel show (manylinux_2_28 or older, no external library),
   # size and contents, the sdist's contents; then clean venvs of the oldest and newest Python
@@ -65,7 +83,9 @@ run_pytest() {
   # pytest exits 5 when it collects no test: for this suite that means a broken collection, so
   # it fails the run with a message instead of passing silently.
   set +e
-  "$PYTHON" -m pytest -q tests
+  # tests/torch_interop needs torch: it runs in its own step, after this one has shown that
+  # the rest of the suite does not.
+  "$PYTHON" -m pytest -q tests --ignore=tests/torch_interop
   local rc=$?
   set -e
   if [ "$rc" -eq 5 ]; then
@@ -81,8 +101,9 @@ step "cargo fmt --check" cargo fmt --all -- --check
 step "cargo clippy" cargo clippy --workspace --all-targets --release -- -D warnings
 step "cargo test" cargo test --workspace --release
 step "wheel build + pip install" build_and_install_wheel
-step "ruff check" "$PYTHON" -m ruff check python tests benches
+step "ruff check" "$PYTHON" -m ruff check python tests benches examples scripts
 step "pytest" run_pytest
+step "torch + notebook" run_torch_tests
 step "wheel check + venv smoke" check_wheel_and_smoke
 
 echo
