@@ -25,7 +25,13 @@ from __future__ import annotations
 from typing import Any, Mapping, Optional
 
 import numpy as np
-import torch
+
+try:
+    import torch
+except ImportError as exc:  # torch is an optional extra
+    raise ImportError(
+        "dags_slam.torch needs PyTorch: pip install 'dags-slam[torch]' (or any torch >= 2.1)"
+    ) from exc
 
 from dags_slam import raster
 
