@@ -81,12 +81,23 @@ def check_needed(so_bytes: bytes, problems: list[str]) -> None:
             out = subprocess.run(["readelf", "-d", tmp.name], capture_output=True, text=True,
                                  check=True).stdout
         except (OSError, subprocess.CalledProcessError) as err:
-            print(f"readelf unavailable ({err}): NEEDED entries not listed")
+            problems.append(f"readelf failed ({err}): the core's NEEDED entries are unchecked "
+                            "(install binutils)")
             return
     needed = re.findall(r"\(NEEDED\)\s+Shared library: \[([^\]]+)\]", out)
     print("_core NEEDED: " + ", ".join(needed))
     if any("vulkan" in lib for lib in needed):
         problems.append("the core links the Vulkan loader (it must be opened at run time)")
+
+
+def check_optional_torch(meta: str, problems: list[str]) -> None:
+    """torch (several GB from PyPI) may only come with the ``torch`` extra."""
+    torch_lines = re.findall(r"^Requires-Dist: torch\b.*$", meta, re.MULTILINE)
+    if not torch_lines:
+        problems.append("METADATA lists no torch extra (pip install dags-slam[torch])")
+    for line in torch_lines:
+        if "extra == 'torch'" not in line and 'extra == "torch"' not in line:
+            problems.append(f"torch is not confined to the torch extra: {line}")
 
 
 def forbidden(path: str) -> bool:
@@ -123,6 +134,7 @@ def check_wheel(wheel: Path, problems: list[str]) -> None:
             found = re.search(r"^Version: (\S+)$", meta, re.MULTILINE)
             if not found or found.group(1) != version:
                 problems.append(f"METADATA version {found and found.group(1)} != Cargo {version}")
+            check_optional_torch(meta, problems)
         for info in infos:
             path = info.filename
             if path.endswith("/") or ".dist-info/" in path or path == "dags_slam/_core.abi3.so":

@@ -49,25 +49,38 @@ build() {
 }
 
 check() {
-  "$PYTHON" scripts/check_dist.py "$(wheel_path dist)" --sdist "$(ls dist/dags_slam-*.tar.gz)"
+  local wheel sdist
+  wheel=$(one_file dist/dags_slam-*-abi3-*manylinux_2_28_x86_64.whl)
+  sdist=$(one_file dist/dags_slam-*.tar.gz)
+  "$PYTHON" scripts/check_dist.py "$wheel" --sdist "$sdist"
 }
 
-wheel_path() {
-  local found
-  found=$(ls "$1"/dags_slam-*-abi3-*manylinux_2_28_x86_64.whl)
-  [ "$(echo "$found" | wc -l)" -eq 1 ] || { echo "expected one wheel in $1: $found" >&2; return 1; }
-  echo "$found"
+# The one file a glob matches, else an error naming the pattern. Callers assign its output to a
+# variable first (`x=$(one_file ...)` fails under set -e; inside an argument it would not).
+one_file() {
+  local files=()
+  local f
+  for f in "$@"; do
+    if [ -e "$f" ]; then files+=("$f"); fi
+  done
+  if [ "${#files[@]}" -ne 1 ]; then
+    echo "expected one file matching $*, found ${#files[@]}" >&2
+    return 1
+  fi
+  echo "${files[0]}"
 }
 
 wheel_from_sdist() {
   local work sdist
   work=$(mktemp -d)
-  sdist=$(ls "$PWD"/dist/dags_slam-*.tar.gz)
+  sdist=$(one_file "$PWD"/dist/dags_slam-*.tar.gz)
   tar -xzf "$sdist" -C "$work"
   # Only the unpacked sdist: a file it misses fails this build. Own target dir: a cold build.
   (cd "$work"/dags_slam-* && CARGO_TARGET_DIR="$work/target" "$PYTHON" -m maturin build \
     --release --quiet --zig --compatibility manylinux_2_28 -o "$work/wheels")
-  "$PYTHON" scripts/check_dist.py "$(wheel_path "$work/wheels")"
+  local rebuilt
+  rebuilt=$(one_file "$work"/wheels/dags_slam-*-abi3-*manylinux_2_28_x86_64.whl)
+  "$PYTHON" scripts/check_dist.py "$rebuilt"
   rm -rf "$work"
 }
 
@@ -75,7 +88,8 @@ step "tools" install_tools
 step "build wheel + sdist" build
 step "check artefacts" check
 if [ "$smoke" = 1 ]; then
-  step "venv smoke" bash scripts/smoke-pythons.sh "$(wheel_path dist)"
+  released=$(one_file dist/dags_slam-*-abi3-*manylinux_2_28_x86_64.whl)
+  step "venv smoke" bash scripts/smoke-pythons.sh "$released"
 fi
 if [ "$build_from_sdist" = 1 ]; then
   step "wheel from sdist" wheel_from_sdist

@@ -56,7 +56,7 @@ run_torch_tests() {
   wheel=$(ls target/wheels-test/dags_slam-*.whl)
   "$PYTHON" -m pip install -q "${wheel}[torch,notebook]"
   set +e
-  "$PYTHON" -m pytest -q tests/torch_interop --durations=5
+  DAGS_REQUIRE_TORCH=1 "$PYTHON" -m pytest -q tests/torch_interop --durations=5
   local rc=$?
   set -e
   if [ "$rc" -eq 5 ]; then
@@ -75,7 +75,9 @@ check_wheel_and_smoke() {
   "$PYTHON" -m maturin sdist -o target/wheels-test >/dev/null
   local wheel
   wheel=$(ls target/wheels-test/dags_slam-*.whl)
-  "$PYTHON" scripts/check_dist.py "$wheel" --sdist "$(ls target/wheels-test/dags_slam-*.tar.gz)"
+  local sdist
+  sdist=$(ls target/wheels-test/dags_slam-*.tar.gz)
+  "$PYTHON" scripts/check_dist.py "$wheel" --sdist "$sdist"
   bash scripts/smoke-pythons.sh "$wheel"
 }
 
@@ -85,7 +87,7 @@ run_pytest() {
   set +e
   # tests/torch_interop needs torch: it runs in its own step, after this one has shown that
   # the rest of the suite does not.
-  "$PYTHON" -m pytest -q tests --ignore=tests/torch_interop
+  DAGS_BLOCK_TORCH=1 "$PYTHON" -m pytest -q tests --ignore=tests/torch_interop
   local rc=$?
   set -e
   if [ "$rc" -eq 5 ]; then

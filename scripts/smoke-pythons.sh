@@ -44,5 +44,5 @@ find_python() {
 py_old=$(find_python "$oldest")
 py_new=$(find_python "$newest")
 echo "smoke-pythons: oldest $oldest ($py_old), newest $newest ($py_new)"
-bash scripts/smoke-venv.sh "$py_old" "$WHEEL"
-bash scripts/smoke-venv.sh "$py_new" "$WHEEL"
+bash scripts/smoke-venv.sh "$py_old" "$WHEEL" "$oldest"
+bash scripts/smoke-venv.sh "$py_new" "$WHEEL" "$newest"

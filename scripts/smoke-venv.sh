@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Smoke test of a built wheel in a clean virtual environment:
-#   bash scripts/smoke-venv.sh PYTHON WHEEL
+#   bash scripts/smoke-venv.sh PYTHON WHEEL [EXPECTED_3.X]
 # creates a fresh venv with the interpreter PYTHON in a temporary folder, pip installs WHEEL
 # with its runtime dependencies (from PyPI, or whatever pip is configured to use), then, from
 # a folder outside the checkout (so nothing of the source tree is imported), checks:
@@ -11,11 +11,12 @@
 # KEEP_SMOKE=1 keeps the temporary folder.
 set -euo pipefail
 
-if [ "$#" -ne 2 ]; then
-  echo "usage: $0 PYTHON WHEEL" >&2
+if [ "$#" -lt 2 ] || [ "$#" -gt 3 ]; then
+  echo "usage: $0 PYTHON WHEEL [EXPECTED_3.X]" >&2
   exit 2
 fi
 PY="$1"
+EXPECTED_MINOR="${3:-}"
 WHEEL="$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"
 [ -f "$WHEEL" ] || { echo "smoke-venv: no wheel at $2" >&2; exit 2; }
 command -v "$PY" >/dev/null 2>&1 || { echo "smoke-venv: no interpreter $PY" >&2; exit 2; }
@@ -46,6 +47,11 @@ stage() {
 }
 
 echo "smoke-venv: $("$PY" -c 'import sys; print(sys.version.split()[0])') ($PY), $(basename "$WHEEL")"
+if [ -n "$EXPECTED_MINOR" ]; then
+  got="$("$PY" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
+  [ "$got" = "$EXPECTED_MINOR" ] || {
+    echo "smoke-venv: $PY is Python $got, not the $EXPECTED_MINOR it stands for" >&2; exit 1; }
+fi
 stage venv "$PY" -m venv "$WORK/venv"
 VPY="$WORK/venv/bin/python"
 stage install "$VPY" -m pip install -q "$WHEEL"
@@ -70,29 +76,50 @@ print(dags_slam.__version__, core.__file__)
 EOF
 }
 stage import check_import
+check_no_torch() {
+  # The core wheel does not pull torch in; dags_slam.torch then says how to get it.
+  "$VPY" - <<'EOF'
+import importlib.util
+import sys
+
+if importlib.util.find_spec("torch") is not None:
+    sys.exit("installing the wheel installed torch: it must stay an extra (dags-slam[torch])")
+try:
+    import dags_slam.torch  # noqa: F401
+except ImportError as exc:
+    if "pip install 'dags-slam[torch]'" not in str(exc):
+        sys.exit(f"unexpected message: {exc}")
+    print("dags_slam.torch without torch:", exc)
+else:
+    sys.exit("dags_slam.torch imported without torch")
+EOF
+}
+stage no-torch check_no_torch
 check_version() {
   local out
-  out="$("$WORK/venv/bin/dags-slam" --version)"
+  out="$("$WORK/venv/bin/dags-slam" --version)" || return 1
   echo "$out"
   [ "$out" = "dags-slam $WHEEL_VERSION" ] || {
     echo "expected 'dags-slam $WHEEL_VERSION', got '$out'"; return 1; }
 }
 stage version check_version
 DS="$WORK/venv/bin/dags-slam"
+# Each check chains its commands with &&: inside `stage`'s `if !`, bash ignores set -e, so a
+# failing command would otherwise pass as long as the check's last line did.
 check_synth() {
-  "$DS" synth --preset walking_xyz --frames 12 --size 160x120 --out seq --quiet
-  test -s seq/groundtruth.txt && test -s seq/rgb.txt && test -s seq/depth.txt
-  [ "$(ls seq/rgb | wc -l)" -eq 12 ]
+  "$DS" synth --preset walking_xyz --frames 12 --size 160x120 --out seq --quiet &&
+    test -s seq/groundtruth.txt && test -s seq/rgb.txt && test -s seq/depth.txt &&
+    [ "$(ls seq/rgb | wc -l)" -eq 12 ]
 }
 stage synth check_synth
 check_track() {
-  "$DS" track seq --gt-masks --out track/trajectory.txt
-  test -s track/trajectory.txt && test -s track/frames.tsv
+  "$DS" track seq --gt-masks --out track/trajectory.txt &&
+    test -s track/trajectory.txt && test -s track/frames.tsv
 }
 stage track check_track
 check_eval() {
-  "$DS" eval --gt seq/groundtruth.txt --est track/trajectory.txt --out report
-  test -s report/ate.json && test -s report/rpe.json
+  "$DS" eval --gt seq/groundtruth.txt --est track/trajectory.txt --out report &&
+    test -s report/ate.json && test -s report/rpe.json
 }
 stage eval check_eval
 echo "smoke ok: Python $("$VPY" -c 'import sys; print(sys.version.split()[0])'), $((SECONDS - total_start))s"

@@ -1,11 +1,19 @@
-"""Shared pytest fixtures: where the read-only shared material lives."""
+"""Shared pytest fixtures: where the read-only shared material lives.
+
+``DAGS_BLOCK_TORCH=1`` (the CI run of everything but ``tests/torch_interop``) makes ``import
+torch`` fail in this process, so that run shows the suite needs no torch even on a machine that
+has it."""
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
+
+if os.environ.get("DAGS_BLOCK_TORCH") == "1":
+    sys.modules["torch"] = None  # type: ignore[assignment]  # import torch -> ImportError
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -88,8 +89,15 @@ def test_version_lookup_does_not_import_the_core_in_an_install():
         "import sys, dags_slam; v = dags_slam.__version__;"
         "print(v, 'dags_slam._core' in sys.modules, dags_slam.__file__)"
     )
+    # cwd="/" so nothing is imported from the working directory; a relative PYTHONPATH (a
+    # source-tree run, PYTHONPATH=python) is made absolute so it still points at the sources.
+    env = dict(os.environ)
+    if env.get("PYTHONPATH"):
+        env["PYTHONPATH"] = os.pathsep.join(
+            os.path.abspath(p) for p in env["PYTHONPATH"].split(os.pathsep) if p
+        )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd="/")
+                         check=True, cwd="/", env=env)
     version, core_loaded, init_file = out.stdout.split()
     assert version == cargo_workspace_version()
     try:

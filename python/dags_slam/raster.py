@@ -43,15 +43,20 @@ def _float_array(name: str, value: Any, dtype: type) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=dtype)
 
 
-def _gaussians(gaussians: Mapping[str, Any]) -> dict[str, np.ndarray]:
+def _check_gaussian_keys(gaussians: Any, kind: str = "arrays") -> None:
+    """A dict with SPEC's Gaussian keys (``motion_prob`` optional), else ``ValueError``."""
     if not isinstance(gaussians, Mapping):
-        raise ValueError(f"gaussians: expected a dict of arrays, got {type(gaussians).__name__}")
+        raise ValueError(f"gaussians: expected a dict of {kind}, got {type(gaussians).__name__}")
     unknown = set(gaussians) - set(GAUSSIAN_KEYS)
     if unknown:
         raise ValueError(f"gaussians: unknown keys {sorted(unknown)}; expected {GAUSSIAN_KEYS}")
     missing = [k for k in GAUSSIAN_KEYS[:-1] if k not in gaussians]
     if missing:
         raise ValueError(f"gaussians: missing keys {missing}")
+
+
+def _gaussians(gaussians: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    _check_gaussian_keys(gaussians)
     return {k: _float_array(f"gaussians['{k}']", v, np.float32) for k, v in gaussians.items()}
 
 
@@ -63,7 +68,12 @@ def _camera(camera: Mapping[str, Any]) -> dict[str, Any]:
         raise ValueError(f"camera: missing keys {missing}")
     out = {k: camera[k] for k in CAMERA_KEYS}
     for k in ("fx", "fy", "cx", "cy", "width", "height"):
-        out[k] = float(np.asarray(out[k]).item())
+        value = np.asarray(out[k])
+        if value.size != 1 or not (
+            np.issubdtype(value.dtype, np.floating) or np.issubdtype(value.dtype, np.integer)
+        ):
+            raise ValueError(f"camera['{k}']: expected one number, got {value.dtype} {value.shape}")
+        out[k] = float(value.item())
     out["world_from_camera"] = _float_array(
         "camera['world_from_camera']", out["world_from_camera"], np.float64
     )

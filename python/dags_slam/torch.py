@@ -38,12 +38,8 @@ from dags_slam import raster
 __all__ = ["render", "se3_left_jacobian"]
 
 OUTPUT_KEYS = ("color", "depth", "alpha", "static_weight", "gaussian_weight")
-
-
-def _core() -> Any:
-    from dags_slam import _core
-
-    return _core
+FLOAT_OR_INT = (torch.float16, torch.bfloat16, torch.float32, torch.float64, torch.int32,
+                torch.int64)
 
 
 def _hat(v: np.ndarray) -> np.ndarray:
@@ -67,37 +63,24 @@ def se3_left_jacobian(xi: np.ndarray, terms: int = 40) -> np.ndarray:
     return jac
 
 
-def _cpu_array(name: str, value: torch.Tensor, dtype: torch.dtype) -> np.ndarray:
+def _check_tensor(name: str, value: Any, dtypes: tuple) -> torch.Tensor:
+    if not isinstance(value, torch.Tensor):
+        raise ValueError(f"{name}: expected a torch.Tensor, got {type(value).__name__}")
     if value.device.type != "cpu":
         raise ValueError(
             f"{name}: expected a CPU tensor, got one on {value.device} (the renderer runs "
             "without CUDA: move it with .cpu())"
         )
-    if value.dtype != dtype:
-        raise ValueError(f"{name}: expected a {dtype} tensor, got {value.dtype}")
-    # .numpy() shares memory; only a non-contiguous tensor is copied.
-    return value.detach().contiguous().numpy()
+    if value.dtype not in dtypes:
+        wanted = " or ".join(str(d).replace("torch.", "") for d in dtypes)
+        raise ValueError(f"{name}: expected a {wanted} tensor, got {value.dtype}")
+    return value
 
 
-def _gaussian_arrays(gaussians: Mapping[str, Any]) -> dict[str, np.ndarray]:
-    if not isinstance(gaussians, Mapping):
-        raise ValueError(f"gaussians: expected a dict of tensors, got {type(gaussians).__name__}")
-    unknown = set(gaussians) - set(raster.GAUSSIAN_KEYS)
-    if unknown:
-        raise ValueError(
-            f"gaussians: unknown keys {sorted(unknown)}; expected {raster.GAUSSIAN_KEYS}"
-        )
-    missing = [k for k in raster.GAUSSIAN_KEYS[:-1] if k not in gaussians]
-    if missing:
-        raise ValueError(f"gaussians: missing keys {missing}")
-    out = {}
-    for key, value in gaussians.items():
-        if not isinstance(value, torch.Tensor):
-            raise ValueError(
-                f"gaussians['{key}']: expected a torch.Tensor, got {type(value).__name__}"
-            )
-        out[key] = _cpu_array(f"gaussians['{key}']", value, torch.float32)
-    return out
+def _contiguous(tensors) -> list:
+    """Tensors whose ``.numpy()`` shares their memory: a copy only where one is not contiguous
+    (or carries a lazy negation / conjugation)."""
+    return [t.detach().resolve_conj().resolve_neg().contiguous() for t in tensors]
 
 
 def _camera_dict(camera: Mapping[str, Any]) -> dict[str, Any]:
@@ -106,48 +89,51 @@ def _camera_dict(camera: Mapping[str, Any]) -> dict[str, Any]:
     plain = {}
     for key, value in camera.items():
         if isinstance(value, torch.Tensor):
-            if value.device.type != "cpu":
-                raise ValueError(f"camera['{key}']: expected a CPU tensor, got {value.device}")
-            value = value.detach().numpy()
+            if value.requires_grad:
+                raise ValueError(
+                    f"camera['{key}']: the camera is not differentiable; optimise the pose "
+                    "through pose_delta"
+                )
+            _check_tensor(f"camera['{key}']", value, FLOAT_OR_INT)
+            value = value.detach().to(torch.float64).numpy()
         plain[key] = value
     return raster._camera(plain)
 
 
 class _Render(torch.autograd.Function):
-    """Forward: the rasteriser. Backward: ``render_backward`` at the same inputs."""
+    """Forward: the rasteriser. Backward: ``render_backward`` at the same inputs, read again
+    from the saved tensors (so an in-place change in between raises torch's error instead of
+    giving the gradients of other values)."""
 
     @staticmethod
-    def forward(ctx, arrays, camera, backend, pose_delta, *tensors):  # noqa: ARG004
-        outputs = _core().raster_render(arrays, camera, backend)
-        ctx.arrays = arrays
-        ctx.camera = camera
-        ctx.backend = backend
-        ctx.keys = tuple(arrays)
-        ctx.pose_delta = (
-            None if pose_delta is None else pose_delta.detach().to(torch.float64).numpy()
-        )
+    def forward(ctx, keys, camera, backend, xi, pose_delta, *tensors):
+        arrays = dict(zip(keys, (a.numpy() for a in _contiguous(tensors))))
+        outputs = raster._core().raster_render(arrays, camera, backend)
+        ctx.save_for_backward(*tensors)
+        ctx.keys, ctx.camera, ctx.backend, ctx.xi = keys, camera, backend, xi
         ctx.pose_dtype = None if pose_delta is None else pose_delta.dtype
         result = tuple(torch.from_numpy(outputs[k]) for k in OUTPUT_KEYS)
         ctx.mark_non_differentiable(result[3], result[4])
         return result
 
     @staticmethod
+    @torch.autograd.function.once_differentiable
     def backward(ctx, grad_color, grad_depth, grad_alpha, _grad_static, _grad_weight):
+        arrays = dict(zip(ctx.keys, (a.numpy() for a in _contiguous(ctx.saved_tensors))))
         grads = {}
         for key, g in (("color", grad_color), ("depth", grad_depth), ("alpha", grad_alpha)):
             if g is not None:
-                grads[key] = g.detach().to(torch.float32).contiguous().numpy()
-        param = _core().raster_render_backward(ctx.arrays, ctx.camera, grads, ctx.backend)
+                grads[key] = g.to(torch.float32).contiguous().numpy()
+        param = raster._core().raster_render_backward(arrays, ctx.camera, grads, ctx.backend)
         pose_grad = None
-        if ctx.pose_delta is not None and ctx.needs_input_grad[3]:
-            jac = se3_left_jacobian(ctx.pose_delta)
-            pose = jac.T @ param["pose"].astype(np.float64)
+        if ctx.xi is not None and ctx.needs_input_grad[4]:
+            pose = se3_left_jacobian(ctx.xi).T @ param["pose"].astype(np.float64)
             pose_grad = torch.from_numpy(pose).to(ctx.pose_dtype)
         per_tensor = [
-            torch.from_numpy(param[k]) if ctx.needs_input_grad[4 + i] else None
+            torch.from_numpy(param[k]) if ctx.needs_input_grad[5 + i] else None
             for i, k in enumerate(ctx.keys)
         ]
-        return (None, None, None, pose_grad, *per_tensor)
+        return (None, None, None, None, pose_grad, *per_tensor)
 
 
 def render(
@@ -169,19 +155,13 @@ def render(
     ``dags_slam.raster.render``. Wrong devices, dtypes, shapes or NaN values raise
     ``ValueError`` naming the field.
     """
-    arrays = _gaussian_arrays(gaussians)
+    raster._check_gaussian_keys(gaussians, "tensors")
+    for key, value in gaussians.items():
+        _check_tensor(f"gaussians['{key}']", value, (torch.float32,))
     cam = _camera_dict(camera)
+    xi = None
     if pose_delta is not None:
-        if not isinstance(pose_delta, torch.Tensor):
-            raise ValueError(
-                f"pose_delta: expected a torch.Tensor, got {type(pose_delta).__name__}"
-            )
-        if pose_delta.device.type != "cpu":
-            raise ValueError(f"pose_delta: expected a CPU tensor, got {pose_delta.device}")
-        if pose_delta.dtype not in (torch.float32, torch.float64):
-            raise ValueError(
-                f"pose_delta: expected a float32 or float64 tensor, got {pose_delta.dtype}"
-            )
+        _check_tensor("pose_delta", pose_delta, (torch.float32, torch.float64))
         if tuple(pose_delta.shape) != (6,):
             raise ValueError(f"pose_delta: expected shape (6,), got {tuple(pose_delta.shape)}")
         xi = pose_delta.detach().to(torch.float64).numpy()
@@ -191,6 +171,6 @@ def render(
 
         # camera_from_world <- exp(xi) camera_from_world  <=>  world_from_camera exp(-xi).
         cam["world_from_camera"] = cam["world_from_camera"] @ se3_exp(-xi)
-    tensors = [gaussians[k] for k in arrays]
-    outputs = _Render.apply(arrays, cam, backend, pose_delta, *tensors)
+    keys = tuple(gaussians)
+    outputs = _Render.apply(keys, cam, backend, xi, pose_delta, *(gaussians[k] for k in keys))
     return dict(zip(OUTPUT_KEYS, outputs))

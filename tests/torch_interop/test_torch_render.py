@@ -118,20 +118,25 @@ def cosine(a, b):
 
 @pytest.mark.parametrize("scene_kind", ["wide", "small"])
 def test_gradients_agree_with_finite_differences(scene_kind):
+    # A camera away from the identity: there a left and a right perturbation differ, so the
+    # test tells on which side pose_delta is composed.
+    away = se3_exp(np.array([0.1, -0.05, 0.1, 0.15, -0.1, 0.2]))
     if scene_kind == "wide":
         scene = wide_scene()
-        cam = camera()
+        cam = camera(world_from_camera=away)
     else:
         # Gaussians of a few pixels, some near the 3-sigma cut-off: relative errors only for the
         # parameters that do not move the footprint's support.
         scene = random_scene(12, seed=4, spread=(0.4, 0.3))
         scene["motion_prob"] = np.full(12, 0.5)
-        cam = camera(width=32, height=24, f=40.0)
+        cam = camera(width=32, height=24, f=40.0, world_from_camera=away)
     xi0 = np.array([0.01, -0.02, 0.015, 0.02, -0.01, 0.03])  # a non-zero pose_delta
     weights = upstream(7, cam["height"], cam["width"])
     g = tensors(scene)
     pose_delta = torch.tensor(xi0, dtype=torch.float64, requires_grad=True)
-    weighted_loss(dtorch.render(g, cam, pose_delta=pose_delta, backend="cpu"), weights).backward()
+    out = dtorch.render(g, cam, pose_delta=pose_delta, backend="cpu")
+    assert (out["gaussian_weight"] > 0).sum() >= (3 if scene_kind == "wide" else 8)
+    weighted_loss(out, weights).backward()
 
     def loss_of(params, xi):
         with torch.no_grad():
@@ -159,9 +164,10 @@ def test_gradients_agree_with_finite_differences(scene_kind):
         else:
             # Scales and rotations move a small footprint's 3-sigma edge: a pixel crossing it
             # is a jump in the loss that a few finite-difference entries see and the analytic
-            # gradient does not.
-            agree = np.abs(analytic - numeric) <= 2e-2 * scale
-            assert agree.mean() >= 0.8 and cosine(analytic, numeric) > 0.9, key
+            # gradient does not; the jumps inflate those entries, so the tolerance is scaled by
+            # the analytic gradient and most entries must agree.
+            agree = np.abs(analytic - numeric) <= 2e-2 * np.abs(analytic).max()
+            assert agree.mean() >= 0.8, key
     numeric = numeric_gradient(lambda xi: loss_of(scene, xi), xi0, h)
     analytic = pose_delta.grad.numpy()
     assert cosine(analytic, numeric) > (0.999 if scene_kind == "wide" else 0.99)
@@ -277,7 +283,8 @@ def test_bad_inputs_raise_value_errors_naming_the_field():
         return g
 
     cases = [
-        (with_("means", torch.tensor(scene["means"], dtype=torch.float64)), "gaussians['means']"),
+        (with_("means", torch.tensor(scene["means"], dtype=torch.float64)),
+         "gaussians['means']: expected a float32 tensor, got torch.float64"),
         (with_("sh", torch.zeros(3, 4, 3, device="meta")), "CPU tensor"),
         (with_("quats", scene["quats"]), "torch.Tensor"),
         (with_("opacity_logits", torch.zeros(4)), "opacity"),
@@ -293,6 +300,20 @@ def test_bad_inputs_raise_value_errors_naming_the_field():
         dtorch.render(g, cam, pose_delta=torch.zeros(6, dtype=torch.int64))
     with pytest.raises(ValueError, match="pose_delta: contains NaN"):
         dtorch.render(g, cam, pose_delta=torch.full((6,), float("nan")))
+    with pytest.raises(ValueError, match="pose_delta: expected a CPU tensor"):
+        dtorch.render(g, cam, pose_delta=torch.zeros(6, device="meta"))
+    with pytest.raises(ValueError, match=r"camera\['world_from_camera'\]: expected a CPU"):
+        dtorch.render(g, dict(cam, world_from_camera=torch.eye(4, device="meta")))
+    with pytest.raises(ValueError, match="the camera is not differentiable"):
+        dtorch.render(g, dict(cam, world_from_camera=torch.eye(4, dtype=torch.float64,
+                                                                 requires_grad=True)))
+    with pytest.raises(ValueError, match=r"camera\['fx'\]: expected one number"):
+        dtorch.render(g, dict(cam, fx=torch.tensor([30.0, 31.0])))
+    # A camera given as tensors (any float dtype) is the same camera.
+    as_tensors = {k: torch.tensor(np.asarray(v), dtype=torch.bfloat16 if k == "fx" else None)
+                  for k, v in cam.items()}
+    assert torch.equal(dtorch.render(g, as_tensors, backend="cpu")["alpha"],
+                       dtorch.render(g, cam, backend="cpu")["alpha"])
     with pytest.raises(ValueError, match="unknown keys"):
         dtorch.render(dict(g, colors=torch.zeros(3, 3)), cam)
     with pytest.raises(ValueError, match="camera: missing keys"):
@@ -314,3 +335,21 @@ def test_two_renders_before_one_backward_get_their_own_gradients():
         bare = raster.render_backward(scene, cam, weights, backend="cpu")
         for key in KEYS:
             np.testing.assert_array_equal(t[key].grad.numpy(), bare[key], err_msg=key)
+
+
+def test_an_in_place_change_before_backward_is_an_error_not_wrong_gradients():
+    g = tensors(wide_scene())
+    out = dtorch.render(g, camera(), backend="cpu")
+    with torch.no_grad():
+        g["opacity_logits"].mul_(0.5)
+    with pytest.raises(RuntimeError, match="modified by an inplace operation"):
+        out["color"].sum().backward()
+
+
+def test_second_derivatives_are_refused():
+    g = tensors(wide_scene())
+    out = dtorch.render(g, camera(), backend="cpu")
+    loss = (out["color"] ** 2).sum()  # its upstream gradient depends on the render
+    (first,) = torch.autograd.grad(loss, g["means"], create_graph=True)
+    with pytest.raises(RuntimeError, match="once_differentiable|twice"):
+        first.sum().backward()
