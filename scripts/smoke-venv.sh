@@ -122,4 +122,28 @@ check_eval() {
     test -s report/ate.json && test -s report/rpe.json
 }
 stage eval check_eval
+check_no_vulkan() {
+  # The core does not link the Vulkan loader (check_dist.py reads its NEEDED entries); here the
+  # loader is hidden (bind-mounted /dev/null in a private mount namespace) and the wheel must
+  # still render and track on the CPU backend.
+  local libs
+  libs=$(ldconfig -p | sed -n 's/.*libvulkan\.so\.1 .*=> \(.*\)$/\1/p' | sort -u | tr '\n' ' ')
+  # shellcheck disable=SC2016
+  unshare -m sh -ec '
+    for lib in '"$libs"'; do mount --bind /dev/null "$lib"; done
+    "$0" -c "
+from dags_slam import raster
+assert raster.backend_name(\"auto\") == \"cpu\", raster.backend_name(\"auto\")
+print(\"auto backend without a Vulkan loader: cpu\")
+"
+    "$1" track seq --gt-masks --out novulkan/trajectory.txt
+    test -s novulkan/trajectory.txt
+  ' "$VPY" "$DS"
+}
+if [ "$(id -u)" = 0 ] && command -v unshare >/dev/null 2>&1 && unshare -m true 2>/dev/null; then
+  stage no-vulkan check_no_vulkan
+else
+  echo "  no-vulkan  not run: hiding the Vulkan loader needs root and unshare -m (the core's" \
+    "NEEDED entries, checked by check_dist.py, hold no Vulkan library)"
+fi
 echo "smoke ok: Python $("$VPY" -c 'import sys; print(sys.version.split()[0])'), $((SECONDS - total_start))s"
