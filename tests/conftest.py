@@ -6,14 +6,28 @@ has it."""
 
 from __future__ import annotations
 
+import importlib.abc
 import os
 import sys
 from pathlib import Path
 
 import pytest
 
+
+class _NoTorch(importlib.abc.MetaPathFinder):
+    """``import torch`` raises ModuleNotFoundError, as on a machine without torch (libraries
+    that probe for torch catch that exception, not a bare ImportError)."""
+
+    def find_spec(self, name, path, target=None):
+        if name == "torch" or name.startswith("torch."):
+            raise ModuleNotFoundError(f"No module named '{name}' (DAGS_BLOCK_TORCH=1)",
+                                      name=name)
+        return None
+
+
 if os.environ.get("DAGS_BLOCK_TORCH") == "1":
-    sys.modules["torch"] = None  # type: ignore[assignment]  # import torch -> ImportError
+    sys.modules.pop("torch", None)
+    sys.meta_path.insert(0, _NoTorch())
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
