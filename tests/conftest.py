@@ -6,30 +6,31 @@ has it."""
 
 from __future__ import annotations
 
-import importlib.abc
+import importlib.machinery
 import os
 import sys
 from pathlib import Path
 
 import pytest
 
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
-class _NoTorch(importlib.abc.MetaPathFinder):
-    """``import torch`` raises ModuleNotFoundError, as on a machine without torch (libraries
-    that probe for torch catch that exception, not a bare ImportError)."""
 
-    def find_spec(self, name, path, target=None):
-        if name == "torch" or name.startswith("torch."):
-            raise ModuleNotFoundError(f"No module named '{name}' (DAGS_BLOCK_TORCH=1)",
-                                      name=name)
-        return None
+class _PathFinderWithoutTorch(importlib.machinery.PathFinder):
+    """The standard path finder, blind to torch: ``import torch`` raises ModuleNotFoundError
+    and ``importlib.util.find_spec("torch")`` is None, as on a machine without torch."""
+
+    @classmethod
+    def find_spec(cls, fullname, path=None, target=None):
+        if fullname == "torch" or fullname.startswith("torch."):
+            return None
+        return super().find_spec(fullname, path, target)
 
 
 if os.environ.get("DAGS_BLOCK_TORCH") == "1":
     sys.modules.pop("torch", None)
-    sys.meta_path.insert(0, _NoTorch())
-
-REPO_ROOT = Path(__file__).resolve().parents[1]
+    sys.meta_path[:] = [_PathFinderWithoutTorch if f is importlib.machinery.PathFinder else f
+                        for f in sys.meta_path]
 
 
 def shared_dir() -> Path:
