@@ -28,14 +28,8 @@ PYTHON="${PYTHON:-python3}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 export CARGO_TERM_COLOR=never
 
-timings=()
-step() {
-  local name="$1"; shift
-  echo "==> ${name}"
-  local start=$SECONDS
-  "$@"
-  timings+=("$(printf '%-24s %5ds' "$name" "$((SECONDS - start))")")
-}
+# shellcheck source=scripts/steps.sh
+source scripts/steps.sh  # the working directory is the repository root (cd above)
 
 install_tools() {
   "$PYTHON" -m pip install -q "maturin>=1.7,<2" ziglang auditwheel
@@ -97,5 +91,4 @@ fi
 
 echo
 ls -l dist/
-echo "Step timings:"
-printf '  %s\n' "${timings[@]}"
+print_timings

@@ -11,16 +11,8 @@ export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1
 PYTHON="${PYTHON:-python3}"
 
-timings=()
-step() {
-  local name="$1"; shift
-  echo "==> ${name}"
-  local start=$SECONDS
-  "$@"
-  local took=$((SECONDS - start))
-  timings+=("$(printf '%-28s %5ds' "$name" "$took")")
-  echo "<== ${name}: ${took}s"
-}
+# shellcheck source=scripts/steps.sh
+source scripts/steps.sh  # the working directory is the repository root (cd above)
 
 install_system_packages() {
   # lavapipe (Mesa's CPU Vulkan driver) for the wgpu rasteriser tests.
@@ -108,7 +100,4 @@ step "pytest" run_pytest
 step "torch + notebook" run_torch_tests
 step "wheel check + venv smoke" check_wheel_and_smoke
 
-echo
-echo "Step timings:"
-printf '  %s\n' "${timings[@]}"
-echo "total: ${SECONDS}s"
+print_timings
