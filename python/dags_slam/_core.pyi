@@ -480,11 +480,15 @@ class MpScheduler:
     """Semantic-on-demand scheduler (Always / Fixed-N / On-Demand from ``scheduler.policy``)."""
 
     def __init__(self, config: MpConfig) -> None: ...
-    def decide(self, keyframe: int, u_bar: float | None, r_t: float) -> dict[str, Any]:
-        """Decision dict: keyframe, score, u_bar, r_t, keyframes_since_refresh, segment, reason.
+    def decide(
+        self, keyframe: int, u_bar: float | None, r_t: float, staleness: float | None = None
+    ) -> dict[str, Any]:
+        """Decision dict: keyframe, score, u_bar, r_t, staleness, keyframes_since_refresh,
+        segment, reason.
 
-        ``u_bar`` (or None) and ``r_t`` must lie in [0, 1] and ``keyframe`` >= 0: ValueError
-        naming the argument otherwise, and nothing is recorded.
+        ``u_bar`` (or None), ``r_t`` and ``staleness`` (or None: the last MP update's uncovered
+        in-front share, used when ``scheduler.staleness_trigger`` > 0) must lie in [0, 1] and
+        ``keyframe`` >= 0: ValueError naming the argument otherwise, and nothing is recorded.
         """
     @property
     def calls(self) -> int: ...

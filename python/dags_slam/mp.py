@@ -6,7 +6,8 @@ probability), from the Rust core.
   :func:`config_to_dict` / :func:`config_from_dict`.
 - :class:`MpEngine`: per-Gaussian MP state (``motion_prob``, ``uncertainty``, ``alpha``,
   ``last_observation``, ``dynamic``) and ``update(...)`` once per keyframe on numpy arrays.
-- :class:`MpScheduler`: ``decide(keyframe, u_bar, r_t)`` with a decision log and call count.
+- :class:`MpScheduler`: ``decide(keyframe, u_bar, r_t, staleness=None)`` with a decision log and
+  call count.
 """
 
 from __future__ import annotations

@@ -128,3 +128,20 @@ def test_scheduler_decisions_and_log():
     assert d["segment"] and d["reason"] == "score"
     assert sched.calls == 2
     assert [x["keyframe"] for x in sched.decisions()] == [0, 1, 2]
+
+
+def test_scheduler_staleness_trigger_through_the_binding():
+    # Off by default (the paper's rule); with a trigger, On-Demand segments above it.
+    off = mp.MpScheduler(mp.MpConfig())
+    on = mp.MpScheduler(mp.MpConfig.from_yaml_str("scheduler: {staleness_trigger: 0.01}\n"))
+    for s in (off, on):
+        s.decide(0, None, 0.0)
+    assert off.decide(1, 0.1, 0.1, staleness=0.03)["reason"] == "skip"
+    d = on.decide(1, 0.1, 0.1, staleness=0.03)  # S = 0.1, but 3 % stands outside the masks
+    assert d["segment"] and d["reason"] == "staleness" and d["staleness"] == pytest.approx(0.03)
+    assert on.decide(2, 0.1, 0.1, staleness=0.005)["reason"] == "skip"
+    assert on.decide(3, 0.1, 0.1)["staleness"] is None
+    with pytest.raises(ValueError, match="staleness"):
+        on.decide(4, 0.1, 0.1, staleness=1.5)
+    with pytest.raises(ValueError, match="staleness_trigger"):
+        mp.MpConfig.from_yaml_str("scheduler: {staleness_trigger: 2.0}\n")

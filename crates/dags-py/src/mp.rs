@@ -357,6 +357,7 @@ pub(crate) fn decision_dict<'py>(
     out.set_item("score", d.score)?;
     out.set_item("u_bar", d.u_bar)?;
     out.set_item("r_t", d.r_t)?;
+    out.set_item("staleness", d.staleness)?;
     out.set_item("keyframes_since_refresh", d.keyframes_since_refresh)?;
     out.set_item("segment", d.segment)?;
     let reason = serde_norway::to_string(&d.reason)
@@ -375,21 +376,31 @@ impl PyMpScheduler {
         }
     }
 
-    /// Decision for a keyframe from Ū of the last MP update (None without MP) and R_t.
-    #[pyo3(signature = (keyframe, u_bar, r_t))]
+    /// Decision for a keyframe from Ū of the last MP update (None without MP), R_t and the
+    /// last update's staleness signal (None: not known).
+    #[pyo3(signature = (keyframe, u_bar, r_t, staleness = None))]
     fn decide<'py>(
         &mut self,
         py: Python<'py>,
         keyframe: &Bound<'py, PyAny>,
         u_bar: Option<f64>,
         r_t: f64,
+        staleness: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let keyframe = u32_arg(keyframe, "keyframe", 0)?;
         let u_bar = u_bar.map(|u| unit_interval_arg("u_bar", u)).transpose()?;
         let r_t = unit_interval_arg("r_t", r_t)?;
+        let staleness = staleness
+            .map(|s| unit_interval_arg("staleness", s))
+            .transpose()?;
         let d = self
             .inner
-            .decide(keyframe, u_bar.map(|u| u as f32), r_t as f32)
+            .decide(
+                keyframe,
+                u_bar.map(|u| u as f32),
+                r_t as f32,
+                staleness.map(|s| s as f32),
+            )
             .map_err(to_py)?;
         decision_dict(py, &d)
     }

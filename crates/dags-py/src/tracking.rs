@@ -123,6 +123,7 @@ pub(crate) fn mp_report_dict<'py>(
     m.set_item("recovery_passed", r.recovery_passed)?;
     m.set_item("recovered", r.recovered)?;
     m.set_item("recovery_densified", r.recovery_densified)?;
+    m.set_item("uncovered_in_front", r.uncovered_in_front)?;
     Ok(m)
 }
 

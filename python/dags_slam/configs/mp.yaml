@@ -56,3 +56,5 @@ scheduler:
   fixed_interval: 10         # N of Fixed-N, keyframes (paper Ablation III)
   rho: 0.5                   # alpha' = rho alpha when the prior was not refreshed (SPEC, proposed)
   e_ref_px: 4.0              # R_t = clip(e_bar / e_ref, 0, 1) (SPEC Tracking, proposed)
+  staleness_trigger: 0.0     # On-Demand also segments when the last keyframe's uncovered in-front
+                             # share exceeds this (0 = off, the paper's rule; docs/system.md)

@@ -17,6 +17,15 @@ map:
     # of them: what is seeded in front of the mapped scene starts dynamic (docs/system.md).
     in_front_motion_prob: 0.7
 
+mp:
+  scheduler:
+    # On-Demand also segments when the last keyframe showed more than 1 % of its seeding grid
+    # standing in front of the mapped surface outside every mask in force: a walker that left
+    # the stale masks, which neither U_bar nor R_t registers (docs/system.md). With fresh masks
+    # the share stays at or below 0.4 %; people_photo with YOLOv8n-seg went 1.68 -> 0.57 cm with
+    # 26 instead of 28 calls.
+    staleness_trigger: 0.01
+
 mapping:
   # Real-time budget: 4 iterations a keyframe at half resolution.
   iterations: 4

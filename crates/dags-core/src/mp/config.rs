@@ -181,6 +181,9 @@ pub struct SchedulerConfig {
     pub rho: f32,
     /// e_ref of R_t = clip(ē / e_ref, 0, 1), pixels (tracking computes R_t with it).
     pub e_ref_px: f32,
+    /// On-Demand also segments when the last MP update's uncovered in-front share exceeds this
+    /// (0: off, the paper's rule; [`super::scheduler`]).
+    pub staleness_trigger: f32,
 }
 
 impl Default for AssociationConfig {
@@ -257,6 +260,7 @@ impl Default for SchedulerConfig {
             fixed_interval: 10,
             rho: 0.5,
             e_ref_px: 4.0,
+            staleness_trigger: 0.0,
         }
     }
 }
@@ -424,6 +428,7 @@ impl MpConfig {
         check_range("scheduler.w_u", c.w_u, 0.0, 1.0)?;
         check_range("scheduler.w_r", c.w_r, 0.0, 1.0)?;
         check_range("scheduler.theta", c.theta, 0.0, 1.0)?;
+        check_range("scheduler.staleness_trigger", c.staleness_trigger, 0.0, 1.0)?;
         check_range("scheduler.rho", c.rho, 0.0, 1.0)?;
         check_positive("scheduler.e_ref_px", c.e_ref_px)?;
         if c.n_max == 0 {

@@ -247,7 +247,7 @@ fn simulate_scene(cfg: &MpConfig, seed: u64, poster_detected: bool) -> RunResult
         let r_t = inconsistency_score(err_sum / err_n as f32, cfg.scheduler.e_ref_px);
 
         // Scheduler → simulated segmenter.
-        let decision = scheduler.decide(t, last_u_bar, r_t).unwrap();
+        let decision = scheduler.decide(t, last_u_bar, r_t, None).unwrap();
         if decision.segment {
             prior = Some(segment(&world, &mut rng, poster_detected));
         }

@@ -6,6 +6,11 @@
 //! recent MP update (keyframe t−1) and R_t of the tracker at t. The first keyframe always
 //! segments (there is no prior to reuse). Δt counts keyframes since the last refresh. Without MP
 //! (`u_bar = None`, the paper's "w/o MP" ablation) S = R_t.
+//!
+//! Extension (not in the paper; off unless `staleness_trigger` > 0): On-Demand also segments when
+//! the last MP update saw more than `staleness_trigger` of its keyframe standing in front of the
+//! mapped surface outside every mask in force (`KeyframeReport::uncovered_in_front`): a walker
+//! that left the masks, which neither Ū nor R_t registers (docs/system.md).
 
 use serde::Serialize;
 
@@ -27,6 +32,8 @@ pub enum DecisionReason {
     Score,
     /// On-Demand: Δt ≥ N_max.
     MaxInterval,
+    /// On-Demand: the staleness signal above `staleness_trigger`.
+    Staleness,
     /// Prior reused.
     Skip,
 }
@@ -40,6 +47,8 @@ pub struct Decision {
     pub score: f32,
     pub u_bar: Option<f32>,
     pub r_t: f32,
+    /// The staleness signal of the last MP update (None before it or without MP).
+    pub staleness: Option<f32>,
     /// Keyframes since the last refresh, before this decision.
     pub keyframes_since_refresh: Option<u32>,
     pub segment: bool,
@@ -70,9 +79,16 @@ impl Scheduler {
     }
 
     /// Decides for keyframe `keyframe`; `u_bar` is Ū of the last MP update (None without MP),
-    /// `r_t` the tracker's inconsistency. Both are in [0, 1]; a NaN or out-of-range value is an
-    /// error naming the argument (and nothing is recorded).
-    pub fn decide(&mut self, keyframe: u32, u_bar: Option<f32>, r_t: f32) -> CoreResult<Decision> {
+    /// `r_t` the tracker's inconsistency, `staleness` the last update's uncovered in-front share
+    /// (None: not known). All are in [0, 1]; a NaN or out-of-range value is an error naming the
+    /// argument (and nothing is recorded).
+    pub fn decide(
+        &mut self,
+        keyframe: u32,
+        u_bar: Option<f32>,
+        r_t: f32,
+        staleness: Option<f32>,
+    ) -> CoreResult<Decision> {
         let unit = |what: &str, v: f32| {
             if (0.0..=1.0).contains(&v) {
                 Ok(v)
@@ -85,6 +101,9 @@ impl Scheduler {
         };
         let r_t = unit("r_t", r_t)?;
         let u_bar = u_bar.map(|u| unit("u_bar", u)).transpose()?;
+        let staleness = staleness.map(|s| unit("staleness", s)).transpose()?;
+        let stale = self.cfg.staleness_trigger > 0.0
+            && staleness.is_some_and(|s| s > self.cfg.staleness_trigger);
         let score = match u_bar {
             Some(u) => trigger_score(u, r_t, self.cfg.w_u, self.cfg.w_r),
             None => r_t,
@@ -98,6 +117,7 @@ impl Scheduler {
                 DecisionReason::FixedInterval
             }
             (Some(_), SchedulerPolicy::OnDemand) if score > self.cfg.theta => DecisionReason::Score,
+            (Some(_), SchedulerPolicy::OnDemand) if stale => DecisionReason::Staleness,
             (Some(d), SchedulerPolicy::OnDemand) if d >= self.cfg.n_max => {
                 DecisionReason::MaxInterval
             }
@@ -109,6 +129,7 @@ impl Scheduler {
             score,
             u_bar,
             r_t,
+            staleness,
             keyframes_since_refresh: dt,
             segment,
             reason,
@@ -148,25 +169,25 @@ mod tests {
     fn s_threshold_and_n_max_rule() {
         let mut s = Scheduler::new(cfg(SchedulerPolicy::OnDemand));
         assert_eq!(
-            s.decide(0, None, 0.0).unwrap().reason,
+            s.decide(0, None, 0.0, None).unwrap().reason,
             DecisionReason::Initial
         );
         // S = 0.5·0.2 + 0.5·0.3 = 0.25 ≤ 0.35: skip.
-        let d = s.decide(1, Some(0.2), 0.3).unwrap();
+        let d = s.decide(1, Some(0.2), 0.3, None).unwrap();
         assert!((d.score - 0.25).abs() < 1e-6 && !d.segment);
         // S = 0.5·0.4 + 0.5·0.4 = 0.4 > 0.35: segment.
         assert_eq!(
-            s.decide(2, Some(0.4), 0.4).unwrap().reason,
+            s.decide(2, Some(0.4), 0.4, None).unwrap().reason,
             DecisionReason::Score
         );
         // Then 9 skips (Δt = 1..9) and the 10th keyframe forced by N_max = 10.
         for k in 3..12 {
             assert!(
-                !s.decide(k, Some(0.0), 0.0).unwrap().segment,
+                !s.decide(k, Some(0.0), 0.0, None).unwrap().segment,
                 "keyframe {k}"
             );
         }
-        let d = s.decide(12, Some(0.0), 0.0).unwrap();
+        let d = s.decide(12, Some(0.0), 0.0, None).unwrap();
         assert_eq!(
             (d.reason, d.keyframes_since_refresh),
             (DecisionReason::MaxInterval, Some(10))
@@ -180,8 +201,8 @@ mod tests {
         let mut a = Scheduler::new(cfg(SchedulerPolicy::Always));
         let mut f = Scheduler::new(cfg(SchedulerPolicy::FixedN));
         for k in 0..31 {
-            a.decide(k, Some(1.0), 1.0).unwrap();
-            f.decide(k, Some(1.0), 1.0).unwrap();
+            a.decide(k, Some(1.0), 1.0, None).unwrap();
+            f.decide(k, Some(1.0), 1.0, None).unwrap();
         }
         assert_eq!(a.calls(), 31);
         // Keyframes 0, 10, 20, 30.
@@ -192,8 +213,8 @@ mod tests {
     #[test]
     fn without_mp_the_score_is_r_t() {
         let mut s = Scheduler::new(cfg(SchedulerPolicy::OnDemand));
-        s.decide(0, None, 0.0).unwrap();
-        let d = s.decide(1, None, 0.36).unwrap();
+        s.decide(0, None, 0.0, None).unwrap();
+        let d = s.decide(1, None, 0.36, None).unwrap();
         assert!(d.segment && (d.score - 0.36).abs() < 1e-7);
         for (u_bar, r_t, name) in [
             (Some(f32::NAN), 0.5, "u_bar"),
@@ -203,9 +224,50 @@ mod tests {
             (None, f32::INFINITY, "r_t"),
             (Some(0.5), -1.0, "r_t"),
         ] {
-            let e = s.decide(2, u_bar, r_t).unwrap_err().to_string();
+            let e = s.decide(2, u_bar, r_t, None).unwrap_err().to_string();
             assert!(e.contains(name) && e.contains("[0, 1]"), "{e}");
         }
         assert_eq!(s.decisions().len(), 2, "refused decisions are not recorded");
+    }
+
+    #[test]
+    fn staleness_triggers_on_demand_only_when_switched_on_and_above_its_threshold() {
+        let mut cfg = SchedulerConfig::default();
+        let mut off = Scheduler::new(cfg.clone());
+        cfg.staleness_trigger = 0.05;
+        let mut on = Scheduler::new(cfg.clone());
+        for s in [&mut off, &mut on] {
+            s.decide(0, None, 0.0, None).unwrap();
+        }
+        // Below θ on S; staleness 0.08 > 0.05.
+        assert_eq!(
+            off.decide(1, Some(0.1), 0.1, Some(0.08)).unwrap().reason,
+            DecisionReason::Skip
+        );
+        let d = on.decide(1, Some(0.1), 0.1, Some(0.08)).unwrap();
+        assert_eq!(d.reason, DecisionReason::Staleness);
+        assert!(d.segment && d.staleness == Some(0.08));
+        // At the threshold, or unknown, it does not trigger.
+        assert_eq!(
+            on.decide(2, Some(0.1), 0.1, Some(0.05)).unwrap().reason,
+            DecisionReason::Skip
+        );
+        assert_eq!(
+            on.decide(3, Some(0.1), 0.1, None).unwrap().reason,
+            DecisionReason::Skip
+        );
+        // Other policies ignore it.
+        cfg.policy = SchedulerPolicy::FixedN;
+        let mut fixed = Scheduler::new(cfg);
+        fixed.decide(0, None, 0.0, None).unwrap();
+        assert_eq!(
+            fixed.decide(1, Some(0.1), 0.1, Some(0.9)).unwrap().reason,
+            DecisionReason::Skip
+        );
+        let e = on
+            .decide(4, Some(0.1), 0.1, Some(f32::NAN))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("staleness"), "{e}");
     }
 }

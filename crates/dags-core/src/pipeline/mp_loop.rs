@@ -45,6 +45,10 @@ pub struct KeyframeReport {
     pub recovery_passed: usize,
     pub recovered: usize,
     pub recovery_densified: usize,
+    /// Share of the seeding grid where the sensor sees something in front of the surface the
+    /// map renders and no instance mask in force covers it: something moved into view that the
+    /// prior does not mark (the scheduler's staleness signal, `scheduler.staleness_trigger`).
+    pub uncovered_in_front: f32,
     pub render_ms: f64,
     pub mp_ms: f64,
     pub seed_ms: f64,
@@ -264,7 +268,11 @@ impl MpLoop {
         let grid = FeatureGrid::build(&self.config, w, h, &packet.features, &update.features);
         let semantic = &self.config.semantic;
         let in_front_floor = map.config().seeding.in_front_motion_prob;
+        let uncovered = std::cell::Cell::new(0usize);
         let initial = |uv: [f32; 2], in_front: bool| {
+            if in_front && prior.is_none_or(|p| p.instance_at(uv).is_none()) {
+                uncovered.set(uncovered.get() + 1);
+            }
             grid.associate(uv).observation().unwrap_or_else(|| {
                 let semantic_mp = prior
                     .and_then(|p| p.instance_at(uv).map(|k| p.instances()[k].1.class_id))
@@ -288,6 +296,9 @@ impl MpLoop {
             |uv| self.exclude_instances && prior.is_some_and(|p| p.instance_at(uv).is_some()),
             !self.exclude_instances,
         )?;
+        let stride = map.config().seeding.stride.max(1);
+        let grid_samples = w.div_ceil(stride) * h.div_ceil(stride);
+        let uncovered_in_front = uncovered.get() as f32 / grid_samples.max(1) as f32;
         let gaussians_before = map.gaussians.len();
         let insertion = map.insert_gaussians(seeded, &origin, &[])?;
         let n_seeded = insertion.slots.len();
@@ -392,6 +403,7 @@ impl MpLoop {
             recovery_passed: checks.as_ref().map_or(0, |c| c.passed),
             recovered,
             recovery_densified,
+            uncovered_in_front,
             render_ms,
             mp_ms,
             seed_ms,

@@ -184,14 +184,14 @@ impl System {
         config.validate()?;
         let (tracker, map, mp_loop, mapping, tau, mp_config) = pipeline.into_parts();
         let camera = *tracker.camera();
-        let u_bar = front.u_bar;
+        let signals = front.signals;
         let front = Front::resume(tracker, mp_config, segmenter.is_some(), front);
         let stage = MpStage {
             camera,
             mp_loop,
             carving: mapping.as_ref().map(|m| m.config().clone()),
             tau,
-            u_bar,
+            signals,
         };
         let back = Back { camera, mapping };
         let runner = match config.mode {
@@ -295,7 +295,7 @@ impl Serial {
                 }
             }
         }
-        let tracked = self.front.track(&mut self.map, &frame, self.stage.u_bar);
+        let tracked = self.front.track(&mut self.map, &frame, self.stage.signals);
         let (tracked, work) = match tracked {
             Ok(x) => x,
             Err(error) => {
@@ -334,7 +334,7 @@ impl Serial {
 
     fn finish(mut self) -> Finished {
         let decisions = self.front.decisions().to_vec();
-        let front = self.front.state(self.stage.u_bar);
+        let front = self.front.state(self.stage.signals);
         let events = self.events.drain(..).collect();
         let pipeline = SlamPipeline::from_parts(
             self.front.tracker,

@@ -43,7 +43,16 @@ pub struct FrontState {
     pub scheduler: Option<Scheduler>,
     pub prior: Option<PriorInForce>,
     pub decided: u32,
+    pub signals: MpSignals,
+}
+
+/// What the last MP update tells the scheduler: Ū (None without MP) and the share of the
+/// keyframe that stood in front of the map outside every mask in force (None before the first
+/// update or without MP).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MpSignals {
     pub u_bar: Option<f32>,
+    pub staleness: Option<f32>,
 }
 
 /// Tracking and the scheduler.
@@ -90,13 +99,13 @@ impl Front {
         front
     }
 
-    /// The state [`Self::resume`] continues from; `u_bar` is the MP stage's.
-    pub fn state(&self, u_bar: Option<f32>) -> FrontState {
+    /// The state [`Self::resume`] continues from; `signals` are the MP stage's.
+    pub fn state(&self, signals: MpSignals) -> FrontState {
         FrontState {
             scheduler: self.scheduler.clone(),
             prior: self.prior.as_deref().cloned(),
             decided: self.decided,
-            u_bar,
+            signals,
         }
     }
 
@@ -109,12 +118,12 @@ impl Front {
     }
 
     /// Tracks `frame` on `map` with the prior in force; at a keyframe the scheduler decides
-    /// (`u_bar` of the last MP update, None without MP) and the keyframe's work is returned.
+    /// (on the last MP update's `signals`) and the keyframe's work is returned.
     pub fn track(
         &mut self,
         map: &mut SlamMap,
         frame: &FrameData,
-        u_bar: Option<f32>,
+        signals: MpSignals,
     ) -> CoreResult<(TrackedFrame, Option<KeyframeWork>)> {
         let t = Instant::now();
         let prior = self.prior.clone();
@@ -144,8 +153,9 @@ impl Front {
             if let Some(s) = self.scheduler.as_mut() {
                 let d = s.decide(
                     self.decided,
-                    u_bar,
+                    signals.u_bar,
                     packet.inconsistency.clamp(0.0, 1.0) as f32,
+                    signals.staleness,
                 )?;
                 self.decided += 1;
                 segment = d.segment && !refreshed_here;
@@ -223,8 +233,8 @@ pub(crate) struct MpStage {
     pub carving: Option<MappingConfig>,
     /// τ of the MP engine's last update.
     pub tau: f32,
-    /// Ū of the last update (the scheduler's input).
-    pub u_bar: Option<f32>,
+    /// Ū and staleness of the last update (the scheduler's inputs).
+    pub signals: MpSignals,
 }
 
 impl MpStage {
@@ -270,8 +280,11 @@ impl MpStage {
         let mut changed = map.gaussians.len() != before;
         if let Some(Ok(r)) = &mp {
             self.tau = r.update.tau;
-            self.u_bar = Some(r.update.median_uncertainty);
-            report.u_bar = self.u_bar;
+            self.signals = MpSignals {
+                u_bar: Some(r.update.median_uncertainty),
+                staleness: Some(r.uncovered_in_front),
+            };
+            report.u_bar = self.signals.u_bar;
             changed |= r.seeded > 0;
         }
         report.mp_ms = ms(t);

@@ -348,6 +348,88 @@ impl Segmenter for PersonSegmenter {
     }
 }
 
+/// The moving person's mask as of frame `frozen_at` whatever the frame (a prior gone stale).
+struct FrozenPersonSegmenter {
+    frozen_at: Option<usize>,
+}
+
+impl Segmenter for FrozenPersonSegmenter {
+    fn segment(&mut self, request: &SegmentationRequest<'_>) -> CoreResult<InstancePrior> {
+        let cam = camera();
+        let i = self.frozen_at.unwrap_or(request.frame_index);
+        let r = render(&cam, &small_path(i), Some(&person_actor(i, true)));
+        let ids: Vec<u16> = r.actor_mask.iter().map(|&m| u16::from(m)).collect();
+        let info = InstanceInfo {
+            class_id: 0,
+            confidence: 0.9,
+        };
+        InstancePrior::new(cam.width as usize, cam.height as usize, &ids, &[(1, info)])
+    }
+}
+
+/// Per keyframe, the MP update's uncovered in-front share, for a person walking sideways and
+/// segmented at every keyframe with fresh masks or with the first frame's mask.
+fn uncovered_shares(frozen_at: Option<usize>, frames: usize) -> Vec<f32> {
+    let mut mp = MpConfig::default();
+    mp.scheduler.policy = crate::mp::config::SchedulerPolicy::Always;
+    let mapping = MappingConfig {
+        iterations: 2,
+        ..MappingConfig::default()
+    };
+    let pipeline = SlamPipeline::new(
+        camera(),
+        TrackingConfig::default(),
+        MapConfig::default(),
+        mp,
+        Some(mapping),
+    )
+    .unwrap();
+    let config = SystemConfig {
+        mode: ExecutionMode::Deterministic,
+        ..SystemConfig::default()
+    };
+    let seg = Box::new(FrozenPersonSegmenter { frozen_at });
+    let mut system = System::start(pipeline, Some(seg), config, None).unwrap();
+    let mut events = Vec::new();
+    for i in 0..frames {
+        let r = render(&camera(), &small_path(i), Some(&person_actor(i, true)));
+        system
+            .push(FrameData {
+                index: i,
+                timestamp: i as f64 / 30.0,
+                rgb: r.rgb,
+                depth: r.depth,
+                known_camera_from_world: Some(small_path(i)),
+            })
+            .unwrap();
+        events.extend(system.poll());
+    }
+    events.extend(system.finish().unwrap().events);
+    events
+        .into_iter()
+        .filter_map(|e| match e {
+            SystemEvent::Mapped(m) => m.mp.and_then(|r| r.ok()).map(|r| r.uncovered_in_front),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_walker_outside_the_masks_in_force_shows_as_uncovered_in_front() {
+    let frames = 40;
+    let fresh = uncovered_shares(None, frames);
+    let stale = uncovered_shares(Some(0), frames);
+    eprintln!("uncovered in front, fresh masks: {fresh:.3?}\nfirst frame's mask: {stale:.3?}");
+    assert!(fresh.len() >= 4 && stale.len() >= 4);
+    let after_first = |v: &[f32]| v[1..].iter().copied().fold(0.0f32, f32::max);
+    // With the walker masked, what stands in front of the map is inside the masks.
+    assert!(after_first(&fresh) < 0.01, "fresh masks: {fresh:?}");
+    // As it leaves the first frame's mask it stands in front of the wall, unmarked (later its
+    // own new Gaussians are the surface the map renders there).
+    assert!(after_first(&stale) > 0.02, "stale mask: {stale:?}");
+    assert!(fresh.iter().chain(&stale).all(|s| (0.0..=1.0).contains(s)));
+}
+
 /// Deterministic system, known poses, the person segmented at every keyframe.
 fn run_person(moving: bool, recovery: bool, frames: usize) -> SlamPipeline {
     let map = MapConfig {

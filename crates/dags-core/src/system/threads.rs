@@ -157,7 +157,7 @@ impl TrackingThread {
             }
             let tracked = {
                 let mut map = lock(&self.shared.map);
-                self.front.track(&mut map, &frame, self.stage.u_bar)
+                self.front.track(&mut map, &frame, self.stage.signals)
             };
             let (tracked, work) = match tracked {
                 Ok(x) => x,
@@ -460,7 +460,7 @@ impl Threaded {
             cut_keyframes: shared.cut.load(Ordering::Relaxed),
         };
         let decisions = front.decisions().to_vec();
-        let front_state = front.state(stage.u_bar);
+        let front_state = front.state(stage.signals);
         let pipeline = SlamPipeline::from_parts(
             front.tracker,
             map,
