@@ -322,8 +322,11 @@ fn static_share_in(p: &SlamPipeline, box_: &Actor) -> (f64, usize) {
 }
 
 /// The actor as a person segmented at every frame; `moving`: it slides sideways 2 cm a frame.
+/// The person's mask at the requested frame, or at frame `frozen_at` whatever the frame (a
+/// prior gone stale).
 struct PersonSegmenter {
     moving: bool,
+    frozen_at: Option<usize>,
 }
 
 fn person_actor(i: usize, moving: bool) -> Actor {
@@ -337,7 +340,7 @@ fn person_actor(i: usize, moving: bool) -> Actor {
 impl Segmenter for PersonSegmenter {
     fn segment(&mut self, request: &SegmentationRequest<'_>) -> CoreResult<InstancePrior> {
         let cam = camera();
-        let i = request.frame_index;
+        let i = self.frozen_at.unwrap_or(request.frame_index);
         let r = render(&cam, &small_path(i), Some(&person_actor(i, self.moving)));
         let ids: Vec<u16> = r.actor_mask.iter().map(|&m| u16::from(m)).collect();
         let info = InstanceInfo {
@@ -348,51 +351,26 @@ impl Segmenter for PersonSegmenter {
     }
 }
 
-/// The moving person's mask as of frame `frozen_at` whatever the frame (a prior gone stale).
-struct FrozenPersonSegmenter {
-    frozen_at: Option<usize>,
-}
-
-impl Segmenter for FrozenPersonSegmenter {
-    fn segment(&mut self, request: &SegmentationRequest<'_>) -> CoreResult<InstancePrior> {
-        let cam = camera();
-        let i = self.frozen_at.unwrap_or(request.frame_index);
-        let r = render(&cam, &small_path(i), Some(&person_actor(i, true)));
-        let ids: Vec<u16> = r.actor_mask.iter().map(|&m| u16::from(m)).collect();
-        let info = InstanceInfo {
-            class_id: 0,
-            confidence: 0.9,
-        };
-        InstancePrior::new(cam.width as usize, cam.height as usize, &ids, &[(1, info)])
-    }
-}
-
-/// Per keyframe, the MP update's uncovered in-front share, for a person walking sideways and
-/// segmented at every keyframe with fresh masks or with the first frame's mask.
-fn uncovered_shares(frozen_at: Option<usize>, frames: usize) -> Vec<f32> {
+/// Deterministic system with known poses and the person segmented at every keyframe (Always):
+/// the finished run with every event.
+fn run_person_system(map: MapConfig, segmenter: PersonSegmenter, frames: usize) -> Finished {
+    let moving = segmenter.moving;
     let mut mp = MpConfig::default();
     mp.scheduler.policy = crate::mp::config::SchedulerPolicy::Always;
     let mapping = MappingConfig {
         iterations: 2,
         ..MappingConfig::default()
     };
-    let pipeline = SlamPipeline::new(
-        camera(),
-        TrackingConfig::default(),
-        MapConfig::default(),
-        mp,
-        Some(mapping),
-    )
-    .unwrap();
+    let pipeline =
+        SlamPipeline::new(camera(), TrackingConfig::default(), map, mp, Some(mapping)).unwrap();
     let config = SystemConfig {
         mode: ExecutionMode::Deterministic,
         ..SystemConfig::default()
     };
-    let seg = Box::new(FrozenPersonSegmenter { frozen_at });
-    let mut system = System::start(pipeline, Some(seg), config, None).unwrap();
+    let mut system = System::start(pipeline, Some(Box::new(segmenter)), config, None).unwrap();
     let mut events = Vec::new();
     for i in 0..frames {
-        let r = render(&camera(), &small_path(i), Some(&person_actor(i, true)));
+        let r = render(&camera(), &small_path(i), Some(&person_actor(i, moving)));
         system
             .push(FrameData {
                 index: i,
@@ -404,8 +382,21 @@ fn uncovered_shares(frozen_at: Option<usize>, frames: usize) -> Vec<f32> {
             .unwrap();
         events.extend(system.poll());
     }
-    events.extend(system.finish().unwrap().events);
-    events
+    let mut finished = system.finish().unwrap();
+    events.append(&mut finished.events);
+    finished.events = events;
+    finished
+}
+
+/// Per keyframe, the MP update's uncovered in-front share, for a person walking sideways and
+/// segmented at every keyframe with fresh masks or with the first frame's mask.
+fn uncovered_shares(frozen_at: Option<usize>, frames: usize) -> Vec<f32> {
+    let segmenter = PersonSegmenter {
+        moving: true,
+        frozen_at,
+    };
+    run_person_system(MapConfig::default(), segmenter, frames)
+        .events
         .into_iter()
         .filter_map(|e| match e {
             SystemEvent::Mapped(m) => m.mp.and_then(|r| r.ok()).map(|r| r.uncovered_in_front),
@@ -430,7 +421,6 @@ fn a_walker_outside_the_masks_in_force_shows_as_uncovered_in_front() {
     assert!(fresh.iter().chain(&stale).all(|s| (0.0..=1.0).contains(s)));
 }
 
-/// Deterministic system, known poses, the person segmented at every keyframe.
 fn run_person(moving: bool, recovery: bool, frames: usize) -> SlamPipeline {
     let map = MapConfig {
         recovery: crate::map::RecoveryConfig {
@@ -439,33 +429,11 @@ fn run_person(moving: bool, recovery: bool, frames: usize) -> SlamPipeline {
         },
         ..MapConfig::default()
     };
-    let mut mp = MpConfig::default();
-    mp.scheduler.policy = crate::mp::config::SchedulerPolicy::Always;
-    let mapping = MappingConfig {
-        iterations: 2,
-        ..MappingConfig::default()
+    let segmenter = PersonSegmenter {
+        moving,
+        frozen_at: None,
     };
-    let pipeline =
-        SlamPipeline::new(camera(), TrackingConfig::default(), map, mp, Some(mapping)).unwrap();
-    let config = SystemConfig {
-        mode: ExecutionMode::Deterministic,
-        ..SystemConfig::default()
-    };
-    let seg = Box::new(PersonSegmenter { moving });
-    let mut system = System::start(pipeline, Some(seg), config, None).unwrap();
-    for i in 0..frames {
-        let r = render(&camera(), &small_path(i), Some(&person_actor(i, moving)));
-        system
-            .push(FrameData {
-                index: i,
-                timestamp: i as f64 / 30.0,
-                rgb: r.rgb,
-                depth: r.depth,
-                known_camera_from_world: Some(small_path(i)),
-            })
-            .unwrap();
-    }
-    system.finish().unwrap().pipeline
+    run_person_system(map, segmenter, frames).pipeline
 }
 
 #[test]
