@@ -5,7 +5,6 @@ and it is what examples/build_quickstart.py writes. Needs the torch and notebook
 from __future__ import annotations
 
 import importlib.util
-import os
 import time
 from pathlib import Path
 
@@ -35,9 +34,9 @@ def test_the_notebook_is_the_builders_output():
 def test_quickstart_notebook_runs(tmp_path):
     nb = nbformat.read(NOTEBOOK, as_version=4)
     start = time.perf_counter()
+    # The kernel inherits this process's environment (PYTHONPATH included).
     NotebookClient(nb, timeout=600, kernel_name="python3",
-                   resources={"metadata": {"path": str(tmp_path)}},
-                   env=dict(os.environ)).execute()
+                   resources={"metadata": {"path": str(tmp_path)}}).execute()
     took = time.perf_counter() - start
     text = "\n".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
                      for o in c.outputs if o.output_type == "stream")
