@@ -270,13 +270,14 @@ impl MpLoop {
         let in_front_floor = map.config().seeding.in_front_motion_prob;
         let uncovered = std::cell::Cell::new(0usize);
         let initial = |uv: [f32; 2], in_front: bool| {
-            if in_front && prior.is_none_or(|p| p.instance_at(uv).is_none()) {
+            let covering = prior.and_then(|p| p.instance_at(uv).map(|k| p.instances()[k].1));
+            if in_front && covering.is_none() {
                 uncovered.set(uncovered.get() + 1);
             }
             grid.associate(uv).observation().unwrap_or_else(|| {
-                let semantic_mp = prior
-                    .and_then(|p| p.instance_at(uv).map(|k| p.instances()[k].1.class_id))
-                    .map_or(semantic.background, |class| semantic.class_prior(class));
+                let semantic_mp = covering.map_or(semantic.background, |info| {
+                    semantic.class_prior(info.class_id)
+                });
                 if in_front {
                     semantic_mp.max(in_front_floor)
                 } else {
