@@ -94,6 +94,9 @@ step "rustup components" install_rust_components
 step "cargo fmt --check" cargo fmt --all -- --check
 step "cargo clippy" cargo clippy --workspace --all-targets --release -- -D warnings
 step "cargo test" cargo test --workspace --release
+# dags-slam-edge (crates/dags-cli): tests/edge runs it against `dags-slam run` on generated
+# sequences and against onnxruntime on the shared photos.
+step "edge binary build" cargo build --release -p dags-cli --bin dags-slam-edge
 step "wheel build + pip install" build_and_install_wheel
 step "ruff check" "$PYTHON" -m ruff check python tests benches examples scripts
 step "pytest" run_pytest

@@ -1,0 +1,147 @@
+"""``dags-slam-edge run`` against ``dags-slam run``: the same engine, configs, prior flags and
+outputs. In deterministic mode both give the same trajectory, frames.tsv and map.ply byte for
+byte (the second implementation here is the Python front end: its sequence reader, mask
+readers, corruption with numpy's generator and scipy's distance transform, and its writers)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from dags_slam.cli import main
+from dags_slam.synth import generate
+
+FRAMES = 24
+SIZE = (160, 120)
+#: metrics.json values that depend on timing or the process, not on the computation.
+TIMING_KEYS = {"wall_s", "fps", "latency_ms", "peak_rss_mb"}
+#: Means over keyframes (numpy sums pairwise, the binary in order) and the ATE (numpy's SVD in
+#: the Python alignment, nalgebra's in the binary's): equal to rounding.
+MEAN_KEYS = {"flip_ratio", "mapping_iterations_per_keyframe", "ate_rmse_cm", "ate_mean_cm",
+             "ate_max_cm"}
+
+
+@pytest.fixture(scope="module")
+def walking(tmp_path_factory):
+    return generate("walking_xyz", tmp_path_factory.mktemp("edge") / "seq", frames=FRAMES,
+                    size=SIZE, seed=4)
+
+
+def edge(binary: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(binary), *args], capture_output=True, text=True, timeout=600)
+
+
+def python_run(seq: Path, out: Path, *flags: str) -> None:
+    assert main(["run", str(seq), "--out", str(out), "--deterministic", "--no-eval",
+                 *flags]) == 0
+
+
+def edge_run(binary: Path, seq: Path, out: Path, *flags: str) -> dict:
+    done = edge(binary, "run", str(seq), "--out", str(out), "--deterministic", "--quiet",
+                *flags)
+    assert done.returncode == 0, done.stderr
+    return json.loads((out / "metrics.json").read_text())
+
+
+def frame_rows(path: Path, with_notes: bool) -> list:
+    rows = [line.split("\t") for line in (path / "frames.tsv").read_text().splitlines()]
+    return rows if with_notes else [r[:4] for r in rows]
+
+
+def assert_same_outputs(a: Path, b: Path, notes: bool = True) -> None:
+    """``notes=False``: the note column (error texts, worded by each side) is not compared."""
+    for name in ("trajectory.txt", "map.ply"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    assert frame_rows(a, notes) == frame_rows(b, notes)
+    ma = json.loads((a / "metrics.json").read_text())
+    mb = json.loads((b / "metrics.json").read_text())
+    assert set(ma) == set(mb)
+    for key in set(ma) - TIMING_KEYS - MEAN_KEYS:
+        assert ma[key] == mb[key], key
+    for key in MEAN_KEYS & set(ma):
+        assert mb[key] == pytest.approx(ma[key], rel=1e-9), key
+    assert set(ma["latency_ms"]) == set(mb["latency_ms"])
+
+
+@pytest.mark.parametrize("flags", [
+    ("--gt-masks",),
+    ("--gt-masks", "--prior-corruption", "severe", "--prior-seed", "3"),
+    ("--gt-masks", "--prior-corruption", "mild"),
+    (),
+], ids=["gt-masks", "severe", "mild", "no-prior"])
+def test_deterministic_run_equals_the_python_run(edge_bin, walking, tmp_path, flags):
+    python_run(walking, tmp_path / "py", *flags)
+    metrics = edge_run(edge_bin, walking, tmp_path / "edge", *flags)
+    assert_same_outputs(tmp_path / "py", tmp_path / "edge")
+    assert metrics["frames"] == FRAMES
+    assert metrics["prior"] == ("gt-masks" if flags else "none")
+    if flags:
+        assert metrics["segmentation_calls"] >= 1
+    assert metrics["ate_pairs"] >= 3
+
+
+def test_a_mask_folder_elsewhere_keeps_unclassed_movers(edge_bin, walking, tmp_path):
+    masks = tmp_path / "masks"
+    shutil.copytree(walking / "masks", masks)
+    python_run(walking, tmp_path / "py", "--masks", str(masks))
+    metrics = edge_run(edge_bin, walking, tmp_path / "edge", "--masks", str(masks))
+    assert_same_outputs(tmp_path / "py", tmp_path / "edge")
+    assert metrics["prior"] == "masks"
+
+
+def test_a_bad_frame_stops_or_is_skipped_like_the_python_run(edge_bin, walking, tmp_path):
+    seq = tmp_path / "seq"
+    shutil.copytree(walking, seq)
+    rgb = sorted((seq / "rgb").iterdir())[10]
+    rgb.write_bytes(b"not a png")
+    stopped = edge(edge_bin, "run", str(seq), "--out", str(tmp_path / "stop"), "--gt-masks",
+                   "--deterministic", "--quiet")
+    assert stopped.returncode == 2
+    assert "frame 10" in stopped.stderr and rgb.name in stopped.stderr
+    rows = (tmp_path / "stop" / "frames.tsv").read_text().splitlines()
+    assert len(rows) == FRAMES + 1
+    assert rows[11].split("\t")[3] == "skipped" and "run stopped" in rows[11]
+    assert (tmp_path / "stop" / "trajectory.txt").is_file()
+    python_run(seq, tmp_path / "py", "--gt-masks", "--on-bad-frame", "skip")
+    edge_run(edge_bin, seq, tmp_path / "edge", "--gt-masks", "--on-bad-frame", "skip")
+    assert_same_outputs(tmp_path / "py", tmp_path / "edge", notes=False)
+    row = frame_rows(tmp_path / "edge", True)[11]
+    assert row[3] == "skipped" and rgb.name in row[4]
+
+
+def test_concurrent_run_with_one_and_two_threads(edge_bin, walking, tmp_path):
+    for threads in ("1", "2"):
+        out = tmp_path / threads
+        done = edge(edge_bin, "run", str(walking), "--out", str(out), "--gt-masks",
+                    "--threads", threads, "--backend", "cpu")
+        assert done.returncode == 0, done.stderr
+        assert "frame 24/24" in done.stderr  # the progress line
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["mode"] == "concurrent"
+        assert metrics["frames_tracked"] == FRAMES
+        assert metrics["ate_rmse_cm"] < 5.0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "{missing}", "--out", "{out}"], "not found"),
+    (["run", "{seq}", "--out", "{out}", "--config", "{missing}"], "cannot read the config"),
+    (["run", "{seq}", "--out", "{out}", "--config", "{badcfg}"], "unknown section"),
+    (["run", "{seq}", "--out", "{out}", "--masks", "{missing}"], "mask folder not found"),
+    (["run", "{seq}", "--out", "{out}", "--seg-model", "{missing}"], "model"),
+    (["run", "{seq}", "--out", "{out}", "--seg-conf", "1.5"], "[0, 1]"),
+    (["run", "{seq}", "--out", "{out}", "--gt-masks", "--masks", "{seq}"], "cannot be used"),
+    (["run", "{seq}", "--out", "{out}", "--prior-corruption", "extreme"], "extreme"),
+])
+def test_user_errors_exit_2_naming_the_input(edge_bin, walking, tmp_path, args, message):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("trackin:\n  x: 1\n")
+    fill = {"missing": str(tmp_path / "nothing-here"), "out": str(tmp_path / "out"),
+            "seq": str(walking), "badcfg": str(bad)}
+    done = edge(edge_bin, *[a.format(**fill) for a in args])
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr, done.stderr
+    assert "panicked" not in done.stderr
