@@ -4,10 +4,10 @@
 //! through tract ([`prior`], [`model`]), the run loop ([`run`]) and the outputs of
 //! `dags-slam run` ([`outputs`]).
 pub mod config;
+pub mod dataset;
 pub mod error;
 pub mod instances;
+pub mod model;
 pub mod outputs;
 pub mod prior;
 pub mod run;
-pub mod dataset;
-pub mod model;

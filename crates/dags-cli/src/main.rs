@@ -28,7 +28,11 @@ use dags_cli::run::{run_sequence, OnBadFrame, Progress, RunReport};
 use dags_core::system::{ExecutionMode, Segmenter};
 
 #[derive(Parser)]
-#[command(name = "dags-slam-edge", version, about = "DAGS-SLAM without Python (edge boards)")]
+#[command(
+    name = "dags-slam-edge",
+    version,
+    about = "DAGS-SLAM without Python (edge boards)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -123,7 +127,9 @@ struct RunArgs {
 }
 
 fn confidence(text: &str) -> Result<f64, String> {
-    let v: f64 = text.parse().map_err(|_| format!("{text:?} is not a number"))?;
+    let v: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
     if v.is_finite() && (0.0..=1.0).contains(&v) {
         Ok(v)
     } else {
@@ -136,7 +142,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let (name, result) = match &cli.command {
         Command::Run(args) => ("run", run(args)),
-        Command::Segment(args) => ("segment", segment_cmd::run(args).map(|()| ExitCode::SUCCESS)),
+        Command::Segment(args) => (
+            "segment",
+            segment_cmd::run(args).map(|()| ExitCode::SUCCESS),
+        ),
     };
     match result {
         Ok(code) => code,
@@ -161,7 +170,9 @@ fn prior_source(args: &RunArgs, sequence: &Sequence) -> anyhow::Result<Option<Pr
         return Ok(Some(PriorSource::Masks(MaskFolder::open(dir)?)));
     }
     if args.gt_masks {
-        return Ok(Some(PriorSource::Masks(MaskFolder::ground_truth(&sequence.path)?)));
+        return Ok(Some(PriorSource::Masks(MaskFolder::ground_truth(
+            &sequence.path,
+        )?)));
     }
     Ok(None)
 }
@@ -191,7 +202,11 @@ impl ProgressLine {
             return;
         }
         self.last_print = p.elapsed_s;
-        let fps = if p.elapsed_s > 0.0 { p.done as f64 / p.elapsed_s } else { 0.0 };
+        let fps = if p.elapsed_s > 0.0 {
+            p.done as f64 / p.elapsed_s
+        } else {
+            0.0
+        };
         let line = format!(
             "frame {}/{} {:.1} FPS, keyframes {}, Gaussians {}, seg calls {}, mapping queue {}",
             p.done, p.total, fps, p.keyframes, p.gaussians, p.segmentation_calls, p.mapping_queue
@@ -212,9 +227,11 @@ fn check_out(out: &Path) -> anyhow::Result<()> {
     if out.exists() && !out.is_dir() {
         anyhow::bail!("--out {}: is a file, not a folder", out.display());
     }
-    std::fs::create_dir_all(out).with_context(|| format!("--out {}: cannot create it", out.display()))?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("--out {}: cannot create it", out.display()))?;
     let probe = out.join(".dags-slam-edge-write-test");
-    std::fs::write(&probe, b"").with_context(|| format!("--out {}: cannot write there", out.display()))?;
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("--out {}: cannot write there", out.display()))?;
     let _ = std::fs::remove_file(probe);
     Ok(())
 }
@@ -241,7 +258,8 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     }
     check_out(&args.out)?;
     let sequence = Arc::new(Sequence::open(&args.sequence)?);
-    let corruption = CorruptionConfig::preset(corruption_name(args.prior_corruption), args.prior_seed)?;
+    let corruption =
+        CorruptionConfig::preset(corruption_name(args.prior_corruption), args.prior_seed)?;
     let source = prior_source(args, &sequence)?;
     let prior = PriorDescription {
         kind: source.as_ref().map_or("none", |s| s.describe()).to_string(),
@@ -301,7 +319,7 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     };
     outputs::write_trajectory_and_frames(&args.out, &report)?;
     let written = outputs::write_map(&args.out, &report)?;
-    let downscale = config.mapping.as_ref().map(|m| m.downscale as usize);
+    let downscale = config.mapping.as_ref().map(|m| m.downscale);
     let metrics = outputs::metrics(&sequence, &report, mode, downscale, written, &prior)?;
     outputs::write_json(&args.out.join("metrics.json"), &metrics)?;
     let get = |k: &str| metrics.get(k).and_then(|v| v.as_f64()).unwrap_or(0.0);

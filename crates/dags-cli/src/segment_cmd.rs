@@ -46,7 +46,9 @@ pub struct SegmentArgs {
 }
 
 fn confidence(text: &str) -> Result<f64, String> {
-    let v: f64 = text.parse().map_err(|_| format!("{text:?} is not a number"))?;
+    let v: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
     if v.is_finite() && (0.0..=1.0).contains(&v) {
         Ok(v)
     } else {
@@ -55,7 +57,9 @@ fn confidence(text: &str) -> Result<f64, String> {
 }
 
 fn depth_scale(text: &str) -> Result<f64, String> {
-    let v: f64 = text.parse().map_err(|_| format!("{text:?} is not a number"))?;
+    let v: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {
@@ -64,7 +68,8 @@ fn depth_scale(text: &str) -> Result<f64, String> {
 }
 
 fn read_rgb(path: &Path) -> anyhow::Result<(Vec<u8>, usize, usize)> {
-    let image = image::open(path).with_context(|| format!("{}: cannot read the image", path.display()))?;
+    let image =
+        image::open(path).with_context(|| format!("{}: cannot read the image", path.display()))?;
     let rgb = image.to_rgb8();
     let (w, h) = (rgb.width() as usize, rgb.height() as usize);
     Ok((rgb.into_raw(), w, h))
@@ -72,9 +77,14 @@ fn read_rgb(path: &Path) -> anyhow::Result<(Vec<u8>, usize, usize)> {
 
 /// A uint16 depth PNG in metres (`load_depth`: value / scale, as f32).
 fn read_depth(path: &Path, scale: f64, w: usize, h: usize) -> anyhow::Result<Vec<f32>> {
-    let image = image::open(path).with_context(|| format!("{}: cannot read the depth image", path.display()))?;
+    let image = image::open(path)
+        .with_context(|| format!("{}: cannot read the depth image", path.display()))?;
     let image::DynamicImage::ImageLuma16(depth) = image else {
-        bail!("{}: depth image must be single-channel uint16, got {:?}", path.display(), image.color());
+        bail!(
+            "{}: depth image must be single-channel uint16, got {:?}",
+            path.display(),
+            image.color()
+        );
     };
     if (depth.width() as usize, depth.height() as usize) != (w, h) {
         bail!(
@@ -84,7 +94,11 @@ fn read_depth(path: &Path, scale: f64, w: usize, h: usize) -> anyhow::Result<Vec
             depth.height()
         );
     }
-    Ok(depth.into_raw().into_iter().map(|v| (v as f64 / scale) as f32).collect())
+    Ok(depth
+        .into_raw()
+        .into_iter()
+        .map(|v| (v as f64 / scale) as f32)
+        .collect())
 }
 
 fn stem(path: &Path) -> anyhow::Result<String> {
@@ -94,7 +108,13 @@ fn stem(path: &Path) -> anyhow::Result<String> {
         .with_context(|| format!("{}: no file name to name the outputs after", path.display()))
 }
 
-fn write_outputs(out: &Path, stem: &str, kind: &str, result: &Instances, latency_ms: &[f64]) -> anyhow::Result<()> {
+fn write_outputs(
+    out: &Path,
+    stem: &str,
+    kind: &str,
+    result: &Instances,
+    latency_ms: &[f64],
+) -> anyhow::Result<()> {
     let instances: Vec<_> = result
         .items
         .iter()
@@ -109,11 +129,16 @@ fn write_outputs(out: &Path, stem: &str, kind: &str, result: &Instances, latency
     });
     let json_path = out.join(format!("{stem}.json"));
     let text = serde_json::to_string_pretty(&doc).context("serialising the instances")?;
-    std::fs::write(&json_path, text + "\n").with_context(|| format!("{}: cannot write", json_path.display()))?;
+    std::fs::write(&json_path, text + "\n")
+        .with_context(|| format!("{}: cannot write", json_path.display()))?;
     let ids = result.id_map();
     let png_path = out.join(format!("{stem}.png"));
-    let buffer = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(result.width as u32, result.height as u32, ids)
-        .context("instance map size")?;
+    let buffer = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
+        result.width as u32,
+        result.height as u32,
+        ids,
+    )
+    .context("instance map size")?;
     buffer
         .save_with_format(&png_path, image::ImageFormat::Png)
         .with_context(|| format!("{}: cannot write", png_path.display()))?;
@@ -133,10 +158,14 @@ pub fn run(args: &SegmentArgs) -> anyhow::Result<()> {
     for image in &args.images {
         let s = stem(image)?;
         if !stems.insert(s.clone()) {
-            bail!("{}: two images named {s:?} would write the same {s}.json", image.display());
+            bail!(
+                "{}: two images named {s:?} would write the same {s}.json",
+                image.display()
+            );
         }
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("--out {}: cannot create it", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("--out {}: cannot create it", args.out.display()))?;
     let mut model = ModelSegmenter::open(&args.seg_model, &args.seg_backend, args.seg_conf)?;
     let kind = model.kind().name();
     for (k, image) in args.images.iter().enumerate() {

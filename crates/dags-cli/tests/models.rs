@@ -6,9 +6,12 @@
 //! YOLOv8n-seg (int8) and YOLOX-Nano on the shared photos against
 //! `tests/data/reference_detections.json`, the expectations the Python tests read too:
 //! the reference person boxes (IoU >= 0.8), the other classes each model finds, and the
-//! instances onnxruntime gives (tract: same classes, box IoU >= 0.95 for the float YOLOX-Nano,
-//! >= 0.8 for the int8 YOLOv8n-seg). A missing shared folder fails; a missing model file skips
-//! its test with a message (as tests/semantics/test_real_models.py does).
+//! instances onnxruntime gives (tract: same classes, box IoU at least 0.95 for the float
+//! YOLOX-Nano, 0.8 for the int8 YOLOv8n-seg). A missing shared folder fails; a missing model
+//! file skips its test with a message (as tests/semantics/test_real_models.py does).
+
+// Test helpers unwrap too: a failed unwrap is a failed test (clippy.toml covers #[test] fns).
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 
@@ -27,11 +30,20 @@ use serde_json::Value;
 // ---------------------------------------------------------------- synthetic decoding
 
 fn info(name: &str, shape: &[usize]) -> TensorInfo {
-    TensorInfo { name: name.into(), shape: shape.iter().map(|&d| Dim::Fixed(d)).collect(), dtype: "tensor(float)".into() }
+    TensorInfo {
+        name: name.into(),
+        shape: shape.iter().map(|&d| Dim::Fixed(d)).collect(),
+        dtype: "tensor(float)".into(),
+    }
 }
 
 fn input(w: usize, h: usize) -> ImageInput {
-    ImageInput { name: "images".into(), channels_first: true, height: h, width: w }
+    ImageInput {
+        name: "images".into(),
+        channels_first: true,
+        height: h,
+        width: w,
+    }
 }
 
 /// YOLOX raw head on a 64x64 input (8x8 + 4x4 + 2x2 = 84 anchors, 2 classes given as 80).
@@ -42,16 +54,30 @@ fn yolox_output(rows: &[(usize, [f32; 5], usize, f32)]) -> Output {
         data[anchor * c..anchor * c + 5].copy_from_slice(&xywho);
         data[anchor * c + 5 + class] = score;
     }
-    Output { shape: vec![1, 84, c], data }
+    Output {
+        shape: vec![1, 84, c],
+        data,
+    }
 }
 
 #[test]
 fn yolox_raw_head_is_decoded_on_the_grids_and_suppressed_per_class() {
     let path = Path::new("synthetic.onnx");
-    let sig = IoSignature { inputs: vec![info("images", &[1, 3, 64, 64])], outputs: vec![info("output", &[1, 84, 85])] };
+    let sig = IoSignature {
+        inputs: vec![info("images", &[1, 3, 64, 64])],
+        outputs: vec![info("output", &[1, 84, 85])],
+    };
     let defaults = SemanticsDefaults::builtin().unwrap();
     let probe = yolox_output(&[]);
-    let dec = YoloxDecoder::new(path, &sig, input(64, 64), 0.5, defaults.detector.clone(), &[probe]).unwrap();
+    let dec = YoloxDecoder::new(
+        path,
+        &sig,
+        input(64, 64),
+        0.5,
+        defaults.detector.clone(),
+        &[probe],
+    )
+    .unwrap();
     assert!(dec.raw_head);
     let (ln2, ln4) = (2f32.ln(), 4f32.ln());
     // Anchor 2 * 8 + 3: stride-8 cell (3, 2): centre ((0.5 + 3) * 8, (0.5 + 2) * 8) = (28, 20),
@@ -62,13 +88,14 @@ fn yolox_raw_head_is_decoded_on_the_grids_and_suppressed_per_class() {
         (21, [0.0, 0.5, ln2, ln4, 0.9], 3, 0.6), // other class: kept
         (64, [0.5, 0.5, 0.0, 0.0, 0.5], 1, 0.9), // stride 16, confidence 0.45 <= 0.5: dropped
     ]);
-    // A 128 x 64 frame letterboxes at scale 0.5 to the top-left: boxes double.
+    // A 128 x 64 frame letterboxes at scale 0.5 to the top-left: boxes double (and y2 = 72
+    // clips to the frame).
     let lb = Letterbox::geometry(128, 64, 64, 64, false).unwrap();
     let det = dec.detect(&[out], &lb, 128, 64).unwrap();
     assert_eq!(det.class_ids, vec![0, 3]);
     assert!((det.confidence[0] - 0.72).abs() < 1e-6);
     let b = det.boxes[0];
-    for (got, want) in b.iter().zip([40.0, 8.0, 72.0, 72.0]) {
+    for (got, want) in b.iter().zip([40.0, 8.0, 72.0, 64.0]) {
         assert!((got - want).abs() < 1e-4, "{b:?}");
     }
     assert!((det.boxes[1][0] - (24.0 - 8.0) * 2.0).abs() < 1e-4);
@@ -77,7 +104,10 @@ fn yolox_raw_head_is_decoded_on_the_grids_and_suppressed_per_class() {
 #[test]
 fn yolox_rejects_implausible_probes() {
     let path = Path::new("synthetic.onnx");
-    let sig = IoSignature { inputs: vec![info("images", &[1, 3, 64, 64])], outputs: vec![info("output", &[1, 84, 85])] };
+    let sig = IoSignature {
+        inputs: vec![info("images", &[1, 3, 64, 64])],
+        outputs: vec![info("output", &[1, 84, 85])],
+    };
     let cfg = SemanticsDefaults::builtin().unwrap().detector;
     // Every anchor confident on the grey probe.
     let mut probe = yolox_output(&[]);
@@ -85,22 +115,39 @@ fn yolox_rejects_implausible_probes() {
         probe.data[a * 85 + 4] = 0.9;
         probe.data[a * 85 + 5] = 0.9;
     }
-    let e = YoloxDecoder::new(path, &sig, input(64, 64), 0.5, cfg.clone(), &[probe]).unwrap_err().to_string();
-    assert!(e.contains("synthetic.onnx") && e.contains("plain grey probe"), "{e}");
+    let e = YoloxDecoder::new(path, &sig, input(64, 64), 0.5, cfg.clone(), &[probe])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("synthetic.onnx") && e.contains("plain grey probe"),
+        "{e}"
+    );
     // Scores outside [0, 1].
     let mut probe = yolox_output(&[]);
     probe.data[4] = 3.0;
-    let e = YoloxDecoder::new(path, &sig, input(64, 64), 0.5, cfg.clone(), &[probe]).unwrap_err().to_string();
+    let e = YoloxDecoder::new(path, &sig, input(64, 64), 0.5, cfg.clone(), &[probe])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("in [0, 1]"), "{e}");
     // A raw head whose anchor count does not fit the grids.
-    let probe = Output { shape: vec![1, 80, 85], data: vec![0.0; 80 * 85] };
-    let e = YoloxDecoder::new(path, &sig, input(64, 64), 0.5, cfg, &[probe]).unwrap_err().to_string();
+    let probe = Output {
+        shape: vec![1, 80, 85],
+        data: vec![0.0; 80 * 85],
+    };
+    let e = YoloxDecoder::new(path, &sig, input(64, 64), 0.5, cfg, &[probe])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("80 anchors") && e.contains("84"), "{e}");
 }
 
-/// YOLO-seg on a 32x32 input: 5 anchors, 2 classes, 8x8 prototypes; output0 channels first.
-fn seg_outputs(anchors: &[([f32; 4], [f32; 2], f32)], proto0: impl Fn(usize, usize) -> f32) -> Vec<Output> {
-    let (n, c) = (5, 4 + 2 + 32);
+/// YOLO-seg on a 128x128 input: 5 anchors, 2 classes, 32x32 prototypes (`shape[1] <=
+/// shape[3]` decides channels-first, so the grid must be at least 32 wide, as real exports'
+/// 80x80 are); output0 channels first.
+fn seg_outputs(
+    anchors: &[([f32; 4], [f32; 2], f32)],
+    proto0: impl Fn(usize, usize) -> f32,
+) -> Vec<Output> {
+    let (n, c, m) = (5, 4 + 2 + 32, 32);
     let mut pred = vec![0f32; c * n];
     for (a, (b, scores, coef0)) in anchors.iter().enumerate() {
         let mut row = vec![0f32; c];
@@ -111,46 +158,62 @@ fn seg_outputs(anchors: &[([f32; 4], [f32; 2], f32)], proto0: impl Fn(usize, usi
             pred[ch * n + a] = *v;
         }
     }
-    let mut proto = vec![0f32; 32 * 64];
-    for y in 0..8 {
-        for x in 0..8 {
-            proto[y * 8 + x] = proto0(x, y);
+    let mut proto = vec![0f32; 32 * m * m];
+    for y in 0..m {
+        for x in 0..m {
+            proto[y * m + x] = proto0(x, y);
         }
     }
-    vec![Output { shape: vec![1, c, n], data: pred }, Output { shape: vec![1, 32, 8, 8], data: proto }]
+    vec![
+        Output {
+            shape: vec![1, c, n],
+            data: pred,
+        },
+        Output {
+            shape: vec![1, 32, m, m],
+            data: proto,
+        },
+    ]
 }
 
 fn seg_decoder(probe: &[Output], box_format: &str) -> YoloSegDecoder {
     let path = Path::new("synthetic.onnx");
     let sig = IoSignature {
-        inputs: vec![info("images", &[1, 3, 32, 32])],
-        outputs: vec![info("output0", &[1, 38, 5]), info("output1", &[1, 32, 8, 8])],
+        inputs: vec![info("images", &[1, 3, 128, 128])],
+        outputs: vec![
+            info("output0", &[1, 38, 5]),
+            info("output1", &[1, 32, 32, 32]),
+        ],
     };
     let layout = inspect_seg_layout(&sig, path, &probe[0].shape, &probe[1].shape).unwrap();
     let mut cfg = SemanticsDefaults::builtin().unwrap().yolo_seg;
     cfg.box_format = box_format.into();
-    YoloSegDecoder::new(path, layout, input(32, 32), vec![0, 5], 0.5, cfg, probe).unwrap()
+    YoloSegDecoder::new(path, layout, input(128, 128), vec![0, 5], 0.5, cfg, probe).unwrap()
 }
 
 #[test]
 fn yolo_seg_masks_are_sigmoid_of_prototypes_upsampled_and_cropped() {
-    let probe = seg_outputs(&[([16.0, 16.0, 4.0, 4.0], [0.0, 0.0], 0.0)], |_, _| 0.0);
+    let probe = seg_outputs(&[([64.0, 64.0, 4.0, 4.0], [0.0, 0.0], 0.0)], |_, _| 0.0);
     let dec = seg_decoder(&probe, "auto");
     assert!(!dec.scores_are_logits && !dec.boxes_normalized);
-    // Box (8, 12, 24, 20), class index 1 -> COCO 5 (bus); prototype 0 = +10 on the left four
-    // columns, -10 on the right: the upsampled logit crosses 0 between input columns 15 and 16.
+    // Box (32, 48, 96, 80), class index 1 -> COCO 5 (bus); prototype 0 = +10 on the left 16
+    // columns, -10 on the right: upsampled 4x with half-pixel centres, the logit is +2.5 at
+    // input column 63 and -2.5 at 64.
     let out = seg_outputs(
-        &[([16.0, 16.0, 16.0, 8.0], [0.1, 0.9], 1.0), ([16.0, 16.0, 16.0, 8.0], [0.6, 0.3], 1.0)],
-        |x, _| if x < 4 { 10.0 } else { -10.0 },
+        &[
+            ([64.0, 64.0, 64.0, 32.0], [0.1, 0.9], 1.0),
+            ([64.0, 64.0, 64.0, 32.0], [0.6, 0.3], 1.0),
+        ],
+        |x, _| if x < 16 { 10.0 } else { -10.0 },
     );
-    let lb = Letterbox::geometry(32, 32, 32, 32, true).unwrap();
-    let items = dec.decode(&out, &lb, 32, 32).unwrap();
+    let lb = Letterbox::geometry(128, 128, 128, 128, true).unwrap();
+    let items = dec.decode(&out, &lb, 128, 128).unwrap();
     assert_eq!(items.len(), 2, "different classes are not suppressed");
     let bus = &items[0];
-    assert_eq!((bus.class_id, bus.bbox), (5, [8.0, 12.0, 24.0, 20.0]));
+    assert_eq!((bus.class_id, bus.bbox), (5, [32.0, 48.0, 96.0, 80.0]));
     assert!((bus.confidence - 0.9f32 as f64).abs() < 1e-12);
-    assert_eq!(bus.area(), 8 * 8);
-    assert_eq!(mask_box(&bus.mask, 32, 32), [8.0, 12.0, 16.0, 20.0]);
+    assert_eq!(bus.area(), 32 * 32);
+    assert_eq!(mask_box(&bus.mask, 128, 128), [32.0, 48.0, 64.0, 80.0]);
     assert_eq!(items[1].class_id, 0);
 }
 
@@ -161,14 +224,14 @@ fn yolo_seg_probe_decides_logits_and_normalised_boxes() {
     let dec = seg_decoder(&probe, "auto");
     assert!(dec.scores_are_logits && dec.boxes_normalized);
     let out = seg_outputs(&[([0.5, 0.5, 0.5, 0.25], [3.0, -3.0], 0.0)], |_, _| 10.0);
-    let lb = Letterbox::geometry(64, 64, 32, 32, true).unwrap();
-    let items = dec.decode(&out, &lb, 64, 64).unwrap();
+    let lb = Letterbox::geometry(256, 256, 128, 128, true).unwrap();
+    let items = dec.decode(&out, &lb, 256, 256).unwrap();
     assert_eq!(items.len(), 1);
     let i = &items[0];
     assert!((i.confidence - (1.0 / (1.0 + (-3f32).exp())) as f64).abs() < 1e-6);
-    // (16 ± 8, 16 ± 4) in input pixels, doubled to the 64x64 frame.
-    assert_eq!(i.bbox, [16.0, 24.0, 48.0, 40.0]);
-    assert_eq!(i.area(), 32 * 16);
+    // (64 ± 32, 64 ± 16) in input pixels, doubled to the 256x256 frame; the mask fills it.
+    assert_eq!(i.bbox, [64.0, 96.0, 192.0, 160.0]);
+    assert_eq!(i.area(), 128 * 64);
     // box_format "pixel" overrides the probe.
     assert!(!seg_decoder(&probe, "pixel").boxes_normalized);
 }
@@ -195,7 +258,10 @@ fn pattern(w: usize, h: usize) -> Vec<u8> {
 }
 
 fn hex(s: &str) -> Vec<u8> {
-    (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+        .collect()
 }
 
 /// `cv2.resize(pattern, (dw, dh), interpolation=INTER_LINEAR | INTER_AREA)` with
@@ -216,6 +282,7 @@ const OPENCV_U8: &[(&str, usize, usize, usize, usize, &str)] = &[
 
 #[test]
 fn uint8_resampling_matches_opencv_bit_for_bit() {
+    let mut failures = Vec::new();
     for &(kind, sw, sh, dw, dh, want) in OPENCV_U8 {
         let src = pattern(sw, sh);
         let got = match kind {
@@ -224,26 +291,358 @@ fn uint8_resampling_matches_opencv_bit_for_bit() {
         };
         let want = hex(want);
         let off: Vec<usize> = (0..want.len()).filter(|&i| got[i] != want[i]).collect();
-        assert!(off.is_empty(), "{kind} {sw}x{sh} -> {dw}x{dh}: {} of {} values differ (first at {:?})", off.len(), want.len(), off.first());
+        let shown: Vec<(usize, u8, u8)> = off.iter().take(12).map(|&i| (i, got[i], want[i])).collect();
+        if !off.is_empty() {
+            failures.push(format!(
+                "{kind} {sw}x{sh} -> {dw}x{dh}: {} of {} values differ, (index, got, OpenCV): {shown:?}",
+                off.len(),
+                want.len()
+            ));
+        }
     }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 /// `cv2.resize(3 sin(0.7 x + 1.3 y) as float32, (dw, dh), interpolation=INTER_LINEAR)`.
 const OPENCV_F32: &[(usize, usize, usize, usize, &[f32])] = &[
-    (4, 3, 16, 12, &[0.0, 0.0, 0.24158163, 0.7247449, 1.2079082, 1.6910714, 2.060615, 2.316539, 2.572463, 2.828387, 2.910509, 2.8188286, 2.7271485, 2.635468, 2.589628, 2.589628, 0.0, 0.0, 0.24158163, 0.7247449, 1.2079082, 1.6910714, 2.060615, 2.316539, 2.572463, 2.828387, 2.910509, 2.8188286, 2.7271485, 2.635468, 2.589628, 2.589628, 0.36133432, 0.36133432, 0.57017475, 0.98785573, 1.4055367, 1.8232175, 2.121435, 2.3001885, 2.4789424, 2.657696, 2.674951, 2.5307066, 2.3864627, 2.2422185, 2.1700966, 2.1700966, 1.084003, 1.084003, 1.2273611, 1.5140774, 1.8007934, 2.0875096, 2.2430744, 2.2674875, 2.2919006, 2.316314, 2.2038348, 1.954463, 1.7050914, 1.4557195, 1.3310337, 1.3310337, 1.8066716, 1.8066716, 1.8845474, 2.040299, 2.1960504, 2.3518019, 2.364714, 2.2347867, 2.1048594, 1.9749318, 1.7327186, 1.3782191, 1.0237199, 0.66922045, 0.49197096, 0.49197096, 2.5293403, 2.5293403, 2.5417335, 2.5665207, 2.5913072, 2.616094, 2.4863534, 2.2020857, 1.9178177, 1.6335498, 1.2616024, 0.8019754, 0.34234846, -0.117278576, -0.34709185, -0.34709185, 2.7226534, 2.7226534, 2.6732905, 2.574565, 2.4758394, 2.377114, 2.1415412, 1.7691213, 1.3967013, 1.0242813, 0.6025915, 0.13163206, -0.33932742, -0.8102869, -1.0457666, -1.0457666, 2.3866107, 2.3866107, 2.279218, 2.0644326, 1.849647, 1.6348616, 1.330277, 0.93589354, 0.5415099, 0.14712638, -0.24431396, -0.63281095, -1.0213078, -1.4098047, -1.6040533, -1.6040533, 2.050568, 2.050568, 1.8851453, 1.5543, 1.2234545, 0.89260924, 0.51901287, 0.10266569, -0.31368142, -0.73002857, -1.0912194, -1.3972539, -1.7032882, -2.0093226, -2.16234, -2.16234, 1.7145255, 1.7145255, 1.4910728, 1.0441674, 0.5972621, 0.1503568, -0.2922513, -0.7305621, -1.1688728, -1.6071835, -1.9381249, -2.161697, -2.3852684, -2.6088405, -2.7206264, -2.7206264, 1.5465041, 1.5465041, 1.2940365, 0.7891011, 0.28416583, -0.2207695, -0.69788337, -1.147176, -1.5964686, -2.045761, -2.3615777, -2.5439184, -2.7262588, -2.9085994, -2.9997697, -2.9997697, 1.5465041, 1.5465041, 1.2940365, 0.7891011, 0.28416583, -0.2207695, -0.69788337, -1.147176, -1.5964686, -2.045761, -2.3615777, -2.5439184, -2.7262588, -2.9085994, -2.9997697, -2.9997697]),
-    (11, 7, 5, 3, &[2.2485342, 0.64974344, -2.3431125, -0.81378245, 2.156124, -2.6139631, -1.1699578, 2.6961243, 1.3587105, -2.454298, 2.0030072, 1.2531611, -2.0420616, -1.3961238, 1.8357258]),
-    (5, 4, 7, 13, &[0.0, 1.1043732, 2.2251377, 2.9563491, 2.6944056, 1.9104865, 1.0049645, 0.0, 1.1043732, 2.2251377, 2.9563491, 2.6944056, 1.9104865, 1.0049645, 0.77825856, 1.5602572, 2.249283, 2.5056005, 1.9201872, 0.99493283, 0.0734809, 1.6676968, 2.0812674, 2.2768774, 1.9904591, 1.0353663, -0.051414073, -0.99107164, 2.557135, 2.6022775, 2.304472, 1.4753177, 0.15054542, -1.0977609, -2.0556242, 2.6321802, 2.3351004, 1.6799096, 0.59895754, -0.6832083, -1.7242887, -2.428574, 2.2185893, 1.5950112, 0.66405284, -0.49413383, -1.4863214, -2.0989249, -2.3865623, 1.8049985, 0.854922, -0.35180384, -1.5872252, -2.2894347, -2.473561, -2.3445508, 1.1299884, 0.048507664, -1.2008677, -2.29653, -2.6206965, -2.3904896, -1.9106578, 0.019279893, -0.86844844, -1.7719432, -2.36619, -2.1655393, -1.544572, -0.8236291, -1.0914285, -1.7854044, -2.3430188, -2.43585, -1.7103821, -0.6986544, 0.2633996, -2.0632985, -2.5877411, -2.8427098, -2.4968023, -1.3121196, 0.041523356, 1.2145498, -2.0632985, -2.5877411, -2.8427098, -2.4968023, -1.3121196, 0.041523356, 1.2145498]),
+    (
+        4,
+        3,
+        16,
+        12,
+        &[
+            0.0,
+            0.0,
+            0.24158163,
+            0.7247449,
+            1.2079082,
+            1.6910714,
+            2.060615,
+            2.316539,
+            2.572463,
+            2.828387,
+            2.910509,
+            2.8188286,
+            2.7271485,
+            2.635468,
+            2.589628,
+            2.589628,
+            0.0,
+            0.0,
+            0.24158163,
+            0.7247449,
+            1.2079082,
+            1.6910714,
+            2.060615,
+            2.316539,
+            2.572463,
+            2.828387,
+            2.910509,
+            2.8188286,
+            2.7271485,
+            2.635468,
+            2.589628,
+            2.589628,
+            0.36133432,
+            0.36133432,
+            0.57017475,
+            0.98785573,
+            1.4055367,
+            1.8232175,
+            2.121435,
+            2.3001885,
+            2.4789424,
+            2.657696,
+            2.674951,
+            2.5307066,
+            2.3864627,
+            2.2422185,
+            2.1700966,
+            2.1700966,
+            1.084003,
+            1.084003,
+            1.2273611,
+            1.5140774,
+            1.8007934,
+            2.0875096,
+            2.2430744,
+            2.2674875,
+            2.2919006,
+            2.316314,
+            2.2038348,
+            1.954463,
+            1.7050914,
+            1.4557195,
+            1.3310337,
+            1.3310337,
+            1.8066716,
+            1.8066716,
+            1.8845474,
+            2.040299,
+            2.1960504,
+            2.3518019,
+            2.364714,
+            2.2347867,
+            2.1048594,
+            1.9749318,
+            1.7327186,
+            1.3782191,
+            1.0237199,
+            0.66922045,
+            0.49197096,
+            0.49197096,
+            2.5293403,
+            2.5293403,
+            2.5417335,
+            2.5665207,
+            2.5913072,
+            2.616094,
+            2.4863534,
+            2.2020857,
+            1.9178177,
+            1.6335498,
+            1.2616024,
+            0.8019754,
+            0.34234846,
+            -0.117278576,
+            -0.34709185,
+            -0.34709185,
+            2.7226534,
+            2.7226534,
+            2.6732905,
+            2.574565,
+            2.4758394,
+            2.377114,
+            2.1415412,
+            1.7691213,
+            1.3967013,
+            1.0242813,
+            0.6025915,
+            0.13163206,
+            -0.33932742,
+            -0.8102869,
+            -1.0457666,
+            -1.0457666,
+            2.3866107,
+            2.3866107,
+            2.279218,
+            2.0644326,
+            1.849647,
+            1.6348616,
+            1.330277,
+            0.93589354,
+            0.5415099,
+            0.14712638,
+            -0.24431396,
+            -0.63281095,
+            -1.0213078,
+            -1.4098047,
+            -1.6040533,
+            -1.6040533,
+            2.050568,
+            2.050568,
+            1.8851453,
+            1.5543,
+            1.2234545,
+            0.89260924,
+            0.51901287,
+            0.10266569,
+            -0.31368142,
+            -0.73002857,
+            -1.0912194,
+            -1.3972539,
+            -1.7032882,
+            -2.0093226,
+            -2.16234,
+            -2.16234,
+            1.7145255,
+            1.7145255,
+            1.4910728,
+            1.0441674,
+            0.5972621,
+            0.1503568,
+            -0.2922513,
+            -0.7305621,
+            -1.1688728,
+            -1.6071835,
+            -1.9381249,
+            -2.161697,
+            -2.3852684,
+            -2.6088405,
+            -2.7206264,
+            -2.7206264,
+            1.5465041,
+            1.5465041,
+            1.2940365,
+            0.7891011,
+            0.28416583,
+            -0.2207695,
+            -0.69788337,
+            -1.147176,
+            -1.5964686,
+            -2.045761,
+            -2.3615777,
+            -2.5439184,
+            -2.7262588,
+            -2.9085994,
+            -2.9997697,
+            -2.9997697,
+            1.5465041,
+            1.5465041,
+            1.2940365,
+            0.7891011,
+            0.28416583,
+            -0.2207695,
+            -0.69788337,
+            -1.147176,
+            -1.5964686,
+            -2.045761,
+            -2.3615777,
+            -2.5439184,
+            -2.7262588,
+            -2.9085994,
+            -2.9997697,
+            -2.9997697,
+        ],
+    ),
+    (
+        11,
+        7,
+        5,
+        3,
+        &[
+            2.2485342,
+            0.64974344,
+            -2.3431125,
+            -0.81378245,
+            2.156124,
+            -2.6139631,
+            -1.1699578,
+            2.6961243,
+            1.3587105,
+            -2.454298,
+            2.0030072,
+            1.2531611,
+            -2.0420616,
+            -1.3961238,
+            1.8357258,
+        ],
+    ),
+    (
+        5,
+        4,
+        7,
+        13,
+        &[
+            0.0,
+            1.1043732,
+            2.2251377,
+            2.9563491,
+            2.6944056,
+            1.9104865,
+            1.0049645,
+            0.0,
+            1.1043732,
+            2.2251377,
+            2.9563491,
+            2.6944056,
+            1.9104865,
+            1.0049645,
+            0.77825856,
+            1.5602572,
+            2.249283,
+            2.5056005,
+            1.9201872,
+            0.99493283,
+            0.0734809,
+            1.6676968,
+            2.0812674,
+            2.2768774,
+            1.9904591,
+            1.0353663,
+            -0.051414073,
+            -0.99107164,
+            2.557135,
+            2.6022775,
+            2.304472,
+            1.4753177,
+            0.15054542,
+            -1.0977609,
+            -2.0556242,
+            2.6321802,
+            2.3351004,
+            1.6799096,
+            0.59895754,
+            -0.6832083,
+            -1.7242887,
+            -2.428574,
+            2.2185893,
+            1.5950112,
+            0.66405284,
+            -0.49413383,
+            -1.4863214,
+            -2.0989249,
+            -2.3865623,
+            1.8049985,
+            0.854922,
+            -0.35180384,
+            -1.5872252,
+            -2.2894347,
+            -2.473561,
+            -2.3445508,
+            1.1299884,
+            0.048507664,
+            -1.2008677,
+            -2.29653,
+            -2.6206965,
+            -2.3904896,
+            -1.9106578,
+            0.019279893,
+            -0.86844844,
+            -1.7719432,
+            -2.36619,
+            -2.1655393,
+            -1.544572,
+            -0.8236291,
+            -1.0914285,
+            -1.7854044,
+            -2.3430188,
+            -2.43585,
+            -1.7103821,
+            -0.6986544,
+            0.2633996,
+            -2.0632985,
+            -2.5877411,
+            -2.8427098,
+            -2.4968023,
+            -1.3121196,
+            0.041523356,
+            1.2145498,
+            -2.0632985,
+            -2.5877411,
+            -2.8427098,
+            -2.4968023,
+            -1.3121196,
+            0.041523356,
+            1.2145498,
+        ],
+    ),
 ];
 
 #[test]
 fn float_resampling_matches_opencv() {
     for &(sw, sh, dw, dh, want) in OPENCV_F32 {
         let src: Vec<f32> = (0..sh)
-            .flat_map(|y| (0..sw).map(move |x| ((x as f64 * 0.7 + y as f64 * 1.3).sin() * 3.0) as f32))
+            .flat_map(|y| {
+                (0..sw).map(move |x| ((x as f64 * 0.7 + y as f64 * 1.3).sin() * 3.0) as f32)
+            })
             .collect();
         let got = LinearF32::new(sw, sh, dw, dh).resize(&src);
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
-            assert!((g - w).abs() < 1e-5, "{sw}x{sh} -> {dw}x{dh} at {i}: {g} vs {w}");
+            assert!(
+                (g - w).abs() < 1e-5,
+                "{sw}x{sh} -> {dw}x{dh} at {i}: {g} vs {w}"
+            );
         }
     }
 }
@@ -252,10 +651,16 @@ fn float_resampling_matches_opencv() {
 fn letterbox_of_the_reference_photo_sizes() {
     let img = pattern(810, 1080);
     let (canvas, lb) = letterbox(&img, 810, 1080, 320, 320, true, true).unwrap();
-    assert_eq!((lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y), (240, 320, 40, 0));
+    assert_eq!(
+        (lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y),
+        (240, 320, 40, 0)
+    );
     assert!(canvas[..40 * 3].iter().all(|&v| v == 114));
     let (_, lb) = letterbox(&pattern(1280, 720), 1280, 720, 416, 416, false, false).unwrap();
-    assert_eq!((lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y), (416, 234, 0, 0));
+    assert_eq!(
+        (lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y),
+        (416, 234, 0, 0)
+    );
 }
 
 // ---------------------------------------------------------------- real models
@@ -266,8 +671,14 @@ fn repo_root() -> PathBuf {
 
 /// `$DAGS_SHARED`, else `<repo>/../shared` (tests/conftest.py `shared_dir`); missing: fail.
 fn shared() -> PathBuf {
-    let path = std::env::var_os("DAGS_SHARED").map(PathBuf::from).unwrap_or_else(|| repo_root().join("../shared"));
-    assert!(path.is_dir(), "shared test material not found at {} (set DAGS_SHARED)", path.display());
+    let path = std::env::var_os("DAGS_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("../shared"));
+    assert!(
+        path.is_dir(),
+        "shared test material not found at {} (set DAGS_SHARED)",
+        path.display()
+    );
     path
 }
 
@@ -288,13 +699,20 @@ fn references() -> Value {
 }
 
 fn load_rgb(name: &str) -> (Vec<u8>, usize, usize) {
-    let img = image::open(shared().join("data/images").join(name)).unwrap().to_rgb8();
+    let img = image::open(shared().join("data/images").join(name))
+        .unwrap()
+        .to_rgb8();
     let (w, h) = (img.width() as usize, img.height() as usize);
     (img.into_raw(), w, h)
 }
 
 fn boxed(v: &Value) -> [f64; 4] {
-    let a: Vec<f64> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let a: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
     [a[0], a[1], a[2], a[3]]
 }
 
@@ -305,13 +723,23 @@ fn class_of(name: &str) -> i32 {
 /// Every onnxruntime instance has a tract instance of its class at box IoU >= `min_iou`;
 /// unmatched instances on either side lie within the margin of the threshold. Returns the
 /// smallest matched IoU.
-fn assert_matches_onnxruntime(found: &[(i32, f64, [f64; 4])], expected: &[Value], refs: &Value, min_iou: f64, what: &str) -> f64 {
+fn assert_matches_onnxruntime(
+    found: &[(i32, f64, [f64; 4])],
+    expected: &[Value],
+    refs: &Value,
+    min_iou: f64,
+    what: &str,
+) -> f64 {
     let margin = refs["threshold_margin"].as_f64().unwrap();
     let conf = refs["conf"].as_f64().unwrap();
     let mut unmatched: Vec<&(i32, f64, [f64; 4])> = found.iter().collect();
     let mut worst = 1.0f64;
     for e in expected {
-        let (class, b, c) = (class_of(e["class"].as_str().unwrap()), boxed(&e["box"]), e["confidence"].as_f64().unwrap());
+        let (class, b, c) = (
+            class_of(e["class"].as_str().unwrap()),
+            boxed(&e["box"]),
+            e["confidence"].as_f64().unwrap(),
+        );
         let mut best: Option<(usize, f64)> = None;
         for (k, f) in unmatched.iter().enumerate() {
             let iou = box_iou(f.2, b);
@@ -324,30 +752,46 @@ fn assert_matches_onnxruntime(found: &[(i32, f64, [f64; 4])], expected: &[Value]
                 worst = worst.min(iou);
                 unmatched.remove(k);
             }
-            _ => assert!(c - conf < margin, "{what}: onnxruntime {e} has no tract match (best {best:?}) in {found:?}"),
+            _ => assert!(
+                c - conf < margin,
+                "{what}: onnxruntime {e} has no tract match (best {best:?}) in {found:?}"
+            ),
         }
     }
     for f in unmatched {
-        assert!(f.1 - conf < margin, "{what}: tract instance {f:?} is not in onnxruntime's {expected:?}");
+        assert!(
+            f.1 - conf < margin,
+            "{what}: tract instance {f:?} is not in onnxruntime's {expected:?}"
+        );
     }
     worst
 }
 
 fn photos(refs: &Value) -> Vec<String> {
-    let mut v: Vec<String> = refs["images"].as_object().unwrap().keys().cloned().collect();
+    let mut v: Vec<String> = refs["images"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
     v.sort();
     v
 }
 
 #[test]
 fn yolov8n_seg_int8_through_tract_matches_references_and_onnxruntime() {
-    let Some(path) = model("yolov8n_seg_320.onnx") else { return };
+    let Some(path) = model("yolov8n_seg_320.onnx") else {
+        return;
+    };
     let refs = references();
     let name = "yolov8n_seg_320.onnx";
     let spec = &refs["models"][name];
     let start = std::time::Instant::now();
     let mut seg = ModelSegmenter::open(&path, "auto", 0.5).unwrap();
-    eprintln!("yolov8n-seg: opened in {:.0} ms", start.elapsed().as_secs_f64() * 1e3);
+    eprintln!(
+        "yolov8n-seg: opened in {:.0} ms",
+        start.elapsed().as_secs_f64() * 1e3
+    );
     assert_eq!(seg.kind(), ModelKind::YoloSeg);
     assert_eq!(seg.class_names()[0], "person");
     assert_eq!(seg.model_class_names().len(), 80);
@@ -356,37 +800,71 @@ fn yolov8n_seg_int8_through_tract_matches_references_and_onnxruntime() {
         let (rgb, w, h) = load_rgb(&photo);
         let start = std::time::Instant::now();
         let result = seg.segment(&rgb, None, w, h).unwrap();
-        eprintln!("yolov8n-seg {photo}: {} instances in {:.0} ms", result.items.len(), start.elapsed().as_secs_f64() * 1e3);
+        eprintln!(
+            "yolov8n-seg {photo}: {} instances in {:.0} ms",
+            result.items.len(),
+            start.elapsed().as_secs_f64() * 1e3
+        );
         assert_eq!((result.width, result.height), (w, h));
         for i in &result.items {
             assert_eq!(i.mask.len(), w * h);
             let inside = box_crop_mask(w, h, i.bbox);
-            assert!(i.mask.iter().zip(&inside).all(|(&m, &b)| !m || b), "{photo}: mask leaves its box");
+            assert!(
+                i.mask.iter().zip(&inside).all(|(&m, &b)| !m || b),
+                "{photo}: mask leaves its box"
+            );
         }
         if let Some(persons) = expected.get("persons") {
             for r in persons.as_array().unwrap() {
                 let r = boxed(r);
-                let best = result.items.iter().filter(|i| i.class_id == 0).max_by(|a, b| box_iou(a.bbox, r).partial_cmp(&box_iou(b.bbox, r)).unwrap()).unwrap();
-                assert!(box_iou(best.bbox, r) >= spec["reference_min_iou"].as_f64().unwrap(), "{photo}: {r:?} vs {:?}", best.bbox);
+                let best = result
+                    .items
+                    .iter()
+                    .filter(|i| i.class_id == 0)
+                    .max_by(|a, b| box_iou(a.bbox, r).partial_cmp(&box_iou(b.bbox, r)).unwrap())
+                    .unwrap();
+                assert!(
+                    box_iou(best.bbox, r) >= spec["reference_min_iou"].as_f64().unwrap(),
+                    "{photo}: {r:?} vs {:?}",
+                    best.bbox
+                );
                 assert!(best.confidence > 0.5);
                 let area = (best.bbox[2] - best.bbox[0]) * (best.bbox[3] - best.bbox[1]);
                 let m = best.area() as f64;
-                assert!(0.25 * area < m && m < area, "{photo}: person mask of {m} px in a box of {area}");
+                assert!(
+                    0.25 * area < m && m < area,
+                    "{photo}: person mask of {m} px in a box of {area}"
+                );
             }
             for also in expected["also"].as_array().unwrap() {
                 let c = class_of(also.as_str().unwrap());
-                assert!(result.items.iter().any(|i| i.class_id == c), "{photo}: no {also}");
+                assert!(
+                    result.items.iter().any(|i| i.class_id == c),
+                    "{photo}: no {also}"
+                );
             }
         }
-        let found: Vec<(i32, f64, [f64; 4])> = result.items.iter().map(|i| (i.class_id, i.confidence, i.bbox)).collect();
-        let worst = assert_matches_onnxruntime(&found, expected["onnxruntime"].as_array().unwrap(), &refs, spec["runtime_min_iou"].as_f64().unwrap(), &photo);
+        let found: Vec<(i32, f64, [f64; 4])> = result
+            .items
+            .iter()
+            .map(|i| (i.class_id, i.confidence, i.bbox))
+            .collect();
+        let worst = assert_matches_onnxruntime(
+            &found,
+            expected["onnxruntime"].as_array().unwrap(),
+            &refs,
+            spec["runtime_min_iou"].as_f64().unwrap(),
+            &photo,
+        );
         eprintln!("yolov8n-seg {photo}: min box IoU vs onnxruntime {worst:.4}");
     }
 }
 
 #[test]
 fn yolox_nano_through_tract_matches_references_and_onnxruntime() {
-    let Some(path) = model("yolox_nano.onnx") else { return };
+    let Some(path) = model("yolox_nano.onnx") else {
+        return;
+    };
     let refs = references();
     let name = "yolox_nano.onnx";
     let spec = &refs["models"][name];
@@ -397,38 +875,81 @@ fn yolox_nano_through_tract_matches_references_and_onnxruntime() {
         let (rgb, w, h) = load_rgb(&photo);
         let start = std::time::Instant::now();
         let result = det.segment(&rgb, None, w, h).unwrap();
-        eprintln!("yolox-nano {photo}: {} instances in {:.0} ms", result.items.len(), start.elapsed().as_secs_f64() * 1e3);
+        eprintln!(
+            "yolox-nano {photo}: {} instances in {:.0} ms",
+            result.items.len(),
+            start.elapsed().as_secs_f64() * 1e3
+        );
         for i in &result.items {
-            assert_eq!(i.mask, box_crop_mask(w, h, i.bbox), "{photo}: without depth the mask is the box");
+            assert_eq!(
+                i.mask,
+                box_crop_mask(w, h, i.bbox),
+                "{photo}: without depth the mask is the box"
+            );
         }
         if let Some(persons) = expected.get("persons") {
-            let people: Vec<_> = result.items.iter().filter(|i| i.class_id == 0 && i.confidence > 0.5).collect();
+            let people: Vec<_> = result
+                .items
+                .iter()
+                .filter(|i| i.class_id == 0 && i.confidence > 0.5)
+                .collect();
             assert!(people.len() >= persons.as_array().unwrap().len());
             for r in persons.as_array().unwrap() {
                 let r = boxed(r);
-                let best = people.iter().map(|i| box_iou(i.bbox, r)).fold(0.0, f64::max);
-                assert!(best >= spec["reference_min_iou"].as_f64().unwrap(), "{photo}: {r:?} best IoU {best}");
+                let best = people
+                    .iter()
+                    .map(|i| box_iou(i.bbox, r))
+                    .fold(0.0, f64::max);
+                assert!(
+                    best >= spec["reference_min_iou"].as_f64().unwrap(),
+                    "{photo}: {r:?} best IoU {best}"
+                );
             }
             for also in expected["also"].as_array().unwrap() {
                 let c = class_of(also.as_str().unwrap());
-                assert!(result.items.iter().any(|i| i.class_id == c), "{photo}: no {also}");
+                assert!(
+                    result.items.iter().any(|i| i.class_id == c),
+                    "{photo}: no {also}"
+                );
             }
         }
-        let found: Vec<(i32, f64, [f64; 4])> = result.items.iter().map(|i| (i.class_id, i.confidence, i.bbox)).collect();
-        let worst = assert_matches_onnxruntime(&found, expected["onnxruntime"].as_array().unwrap(), &refs, spec["runtime_min_iou"].as_f64().unwrap(), &photo);
+        let found: Vec<(i32, f64, [f64; 4])> = result
+            .items
+            .iter()
+            .map(|i| (i.class_id, i.confidence, i.bbox))
+            .collect();
+        let worst = assert_matches_onnxruntime(
+            &found,
+            expected["onnxruntime"].as_array().unwrap(),
+            &refs,
+            spec["runtime_min_iou"].as_f64().unwrap(),
+            &photo,
+        );
         eprintln!("yolox-nano {photo}: min box IoU vs onnxruntime {worst:.4}");
     }
 }
 
 #[test]
 fn model_kind_is_read_from_the_layout_and_backends_reject_each_others_models() {
-    let (Some(seg), Some(det)) = (model("yolov8n_seg_320.onnx"), model("yolox_nano.onnx")) else { return };
+    let (Some(seg), Some(det)) = (model("yolov8n_seg_320.onnx"), model("yolox_nano.onnx")) else {
+        return;
+    };
     assert_eq!(inspect_model_kind(&seg).unwrap(), ModelKind::YoloSeg);
     assert_eq!(inspect_model_kind(&det).unwrap(), ModelKind::Detector);
-    let e = ModelSegmenter::open(&det, "yolo-seg", 0.5).unwrap_err().to_string();
-    assert!(e.contains("yolox_nano.onnx") && e.contains("not a YOLO-seg export"), "{e}");
-    let e = ModelSegmenter::open(&seg, "detector", 0.5).unwrap_err().to_string();
-    assert!(e.contains("yolov8n_seg_320.onnx") && e.contains("use the yolo-seg backend"), "{e}");
+    let e = ModelSegmenter::open(&det, "yolo-seg", 0.5)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("yolox_nano.onnx") && e.contains("not a YOLO-seg export"),
+        "{e}"
+    );
+    let e = ModelSegmenter::open(&seg, "detector", 0.5)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("yolov8n_seg_320.onnx") && e.contains("use the yolo-seg backend"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -436,15 +957,24 @@ fn bad_model_files_are_named_in_the_error() {
     let dir = std::env::temp_dir().join(format!("dags-cli-models-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let missing = dir.join("missing.onnx");
-    let e = ModelSegmenter::open(&missing, "auto", 0.5).unwrap_err().to_string();
+    let e = ModelSegmenter::open(&missing, "auto", 0.5)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("missing.onnx") && e.contains("not found"), "{e}");
     let empty = dir.join("empty.onnx");
     std::fs::write(&empty, b"").unwrap();
-    let e = ModelSegmenter::open(&empty, "auto", 0.5).unwrap_err().to_string();
+    let e = ModelSegmenter::open(&empty, "auto", 0.5)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("empty.onnx") && e.contains("empty"), "{e}");
     let text = dir.join("text.onnx");
     std::fs::write(&text, b"this is not a protobuf model at all \xff\xff\xff").unwrap();
-    let e = ModelSegmenter::open(&text, "auto", 0.5).unwrap_err().to_string();
-    assert!(e.contains("text.onnx") && e.contains("not a loadable ONNX model"), "{e}");
+    let e = ModelSegmenter::open(&text, "auto", 0.5)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("text.onnx") && e.contains("not a loadable ONNX model"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

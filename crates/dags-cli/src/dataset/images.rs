@@ -11,9 +11,10 @@
 //! Decoding gives what OpenCV's `cv2.imread(path, IMREAD_UNCHANGED)` gives Python, channel for
 //! channel (see [`load_image`]): PNG pixels are identical (lossless; palette, 1/2/4-bit grey and
 //! tRNS expanded the way libpng does for OpenCV). JPEG is decoded by the `image` crate
-//! (zune-jpeg), not libjpeg-turbo, so JPEG colour may differ by a few levels per pixel. The
-//! format is told from the content; only PNG and JPEG are read (OpenCV also reads BMP, TIFF,
-//! WebP, ...).
+//! (zune-jpeg), not libjpeg-turbo: equal on the baseline colour (4:2:0) and grey JPEGs tried,
+//! but not guaranteed for every file (other chroma subsampling, progressive or damaged files
+//! may differ by a few levels). The format is told from the content; only PNG and JPEG are read
+//! (OpenCV also reads BMP, TIFF, WebP, ...).
 
 use std::io::Cursor;
 use std::path::Path;
@@ -236,24 +237,27 @@ mod tests {
             .unwrap();
         assert_eq!(read_rgb(&rgba, None).unwrap(), vec![10, 20, 30, 11, 20, 30]);
         let grey = dir.path().join("grey.png");
-        ImageBuffer::from_fn(2, 1, |u, _| Luma([7 + u as u8])).save(&grey).unwrap();
+        ImageBuffer::from_fn(2, 1, |u, _| Luma([7 + u as u8]))
+            .save(&grey)
+            .unwrap();
         assert_eq!(read_rgb(&grey, None).unwrap(), vec![7, 7, 7, 8, 8, 8]);
         let la = dir.path().join("la.png");
-        ImageBuffer::from_fn(2, 1, |u, _| LumaA([7 + u as u8, 9])).save(&la).unwrap();
+        ImageBuffer::from_fn(2, 1, |u, _| LumaA([7 + u as u8, 9]))
+            .save(&la)
+            .unwrap();
         assert_eq!(read_rgb(&la, None).unwrap(), vec![7, 7, 7, 8, 8, 8]);
         assert_eq!(load_image(&la).unwrap().channels, 4);
         let wide = dir.path().join("wide.png");
-        ImageBuffer::from_fn(2, 1, |_, _| Rgb([1u16, 2, 3])).save(&wide).unwrap();
+        ImageBuffer::from_fn(2, 1, |_, _| Rgb([1u16, 2, 3]))
+            .save(&wide)
+            .unwrap();
         assert_eq!(
             read_rgb(&wide, None).unwrap_err().to_string(),
             format!("{}: colour image must be 8-bit, got uint16", wide.display())
         );
         assert_eq!(
             read_rgb(&rgb, Some((4, 2))).unwrap_err().to_string(),
-            format!(
-                "{}: image is 3x2 but the intrinsics say 4x2",
-                rgb.display()
-            )
+            format!("{}: image is 3x2 but the intrinsics say 4x2", rgb.display())
         );
     }
 
@@ -267,21 +271,32 @@ mod tests {
             .unwrap();
         let k = Intrinsics::new(100.0, 100.0, 1.5, 1.0, 3, 2, 5000.0, None).unwrap();
         let depth = read_depth(&path, &k).unwrap();
-        let expected: Vec<f32> = values.iter().map(|&v| (f64::from(v) / 5000.0) as f32).collect();
+        let expected: Vec<f32> = values
+            .iter()
+            .map(|&v| (f64::from(v) / 5000.0) as f32)
+            .collect();
         assert_eq!(depth, expected);
         assert_eq!(depth[2], 1.0);
         assert_eq!(depth[1].to_bits(), 0x3951b717); // float32(1 / 5000), as numpy rounds it
-        // Dividing in f32 would round 12345 / 5000 differently from numpy's float64 division.
+                                                    // Dividing in f32 would round 12345 / 5000 differently from numpy's float64 division.
         assert_eq!(depth[3], 2.469f32);
-        let k1000 = Intrinsics { depth_scale: 1000.0, ..k };
+        let k1000 = Intrinsics {
+            depth_scale: 1000.0,
+            ..k
+        };
         assert_eq!(read_depth(&path, &k1000).unwrap()[3], 12.345f32);
         let small = Intrinsics { width: 4, ..k };
         assert_eq!(
             read_depth(&path, &small).unwrap_err().to_string(),
-            format!("{}: image is 3x2 but the intrinsics say 4x2", path.display())
+            format!(
+                "{}: image is 3x2 but the intrinsics say 4x2",
+                path.display()
+            )
         );
         let grey8 = dir.path().join("g8.png");
-        ImageBuffer::from_fn(3, 2, |_, _| Luma([1u8])).save(&grey8).unwrap();
+        ImageBuffer::from_fn(3, 2, |_, _| Luma([1u8]))
+            .save(&grey8)
+            .unwrap();
         assert_eq!(
             read_depth(&grey8, &k).unwrap_err().to_string(),
             format!(
@@ -290,7 +305,9 @@ mod tests {
             )
         );
         let rgb16 = dir.path().join("rgb16.png");
-        ImageBuffer::from_fn(3, 2, |_, _| Rgb([1u16, 2, 3])).save(&rgb16).unwrap();
+        ImageBuffer::from_fn(3, 2, |_, _| Rgb([1u16, 2, 3]))
+            .save(&rgb16)
+            .unwrap();
         assert_eq!(
             read_depth(&rgb16, &k).unwrap_err().to_string(),
             format!(
@@ -304,10 +321,14 @@ mod tests {
     fn masks_and_unreadable_files() {
         let dir = TestDir::new("img_masks");
         let ids8 = dir.path().join("ids8.png");
-        ImageBuffer::from_fn(2, 1, |u, _| Luma([u as u8 * 3])).save(&ids8).unwrap();
+        ImageBuffer::from_fn(2, 1, |u, _| Luma([u as u8 * 3]))
+            .save(&ids8)
+            .unwrap();
         assert_eq!(read_instance_mask(&ids8, Some((2, 1))).unwrap(), vec![0, 3]);
         let ids16 = dir.path().join("ids16.png");
-        ImageBuffer::from_fn(2, 1, |u, _| Luma([u as u16 * 700])).save(&ids16).unwrap();
+        ImageBuffer::from_fn(2, 1, |u, _| Luma([u as u16 * 700]))
+            .save(&ids16)
+            .unwrap();
         assert_eq!(read_instance_mask(&ids16, None).unwrap(), vec![0, 700]);
         let dynamic = dir.path().join("dyn.png");
         ImageBuffer::from_fn(4, 1, |u, _| Luma([[0u8, 127, 128, 255][u as usize]]))
@@ -319,18 +340,29 @@ mod tests {
         );
         assert_eq!(
             read_dynamic_mask(&ids16, None).unwrap_err().to_string(),
-            format!("{}: dynamic mask must be a single-channel uint8 PNG", ids16.display())
+            format!(
+                "{}: dynamic mask must be a single-channel uint8 PNG",
+                ids16.display()
+            )
         );
         let rgb = dir.path().join("rgb.png");
-        ImageBuffer::from_fn(2, 1, |_, _| Rgb([1u8, 2, 3])).save(&rgb).unwrap();
+        ImageBuffer::from_fn(2, 1, |_, _| Rgb([1u8, 2, 3]))
+            .save(&rgb)
+            .unwrap();
         assert_eq!(
             read_instance_mask(&rgb, None).unwrap_err().to_string(),
-            format!("{}: instance mask must be a single-channel uint16 PNG", rgb.display())
+            format!(
+                "{}: instance mask must be a single-channel uint16 PNG",
+                rgb.display()
+            )
         );
         let junk = dir.write("junk.png", "not an image");
         assert_eq!(
             read_rgb(&junk, None).unwrap_err().to_string(),
-            format!("{}: unreadable image (not a valid PNG/JPEG file)", junk.display())
+            format!(
+                "{}: unreadable image (not a valid PNG/JPEG file)",
+                junk.display()
+            )
         );
         let missing = dir.path().join("none.png");
         assert_eq!(
@@ -366,11 +398,15 @@ mod tests {
         // Palette and RGB with tRNS: four channels.
         let d = read("p3trns.png", P3TRNS_PNG);
         assert_eq!(d.channels, 4);
-        let Samples::U8(s) = d.samples else { panic!("8-bit") };
+        let Samples::U8(s) = d.samples else {
+            panic!("8-bit")
+        };
         assert_eq!(&s[..12], &[0, 0, 0, 0, 10, 20, 30, 255, 200, 100, 50, 255]);
         let d = read("rgbtrns.png", RGBTRNS_PNG);
         assert_eq!(d.channels, 4);
-        let Samples::U8(s) = d.samples else { panic!("8-bit") };
+        let Samples::U8(s) = d.samples else {
+            panic!("8-bit")
+        };
         assert_eq!(&s[..8], &[0, 0, 255, 0, 20, 10, 235, 255]);
         let k = Intrinsics::new(10.0, 10.0, 2.0, 1.5, 4, 3, 5000.0, None).unwrap();
         let depth = read_depth(&dir.path().join("l16trns.png"), &k).unwrap();

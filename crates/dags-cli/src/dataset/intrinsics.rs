@@ -103,10 +103,7 @@ fn validate(
             } else {
                 "a positive finite number"
             };
-            return Err(format!(
-                "{name} must be {kind}, got {}",
-                float_repr(value)
-            ));
+            return Err(format!("{name} must be {kind}, got {}", float_repr(value)));
         }
     }
     for (name, value) in [("width", width), ("height", height)] {
@@ -191,8 +188,7 @@ impl Intrinsics {
 
     /// True when `distortion` has a non-zero coefficient (the images need undistorting).
     pub fn is_distorted(&self) -> bool {
-        self.distortion
-            .is_some_and(|d| d.iter().any(|&v| v != 0.0))
+        self.distortion.is_some_and(|d| d.iter().any(|&v| v != 0.0))
     }
 
     /// The camera of the undistorted images: the same K, size and depth scale, no distortion.
@@ -246,9 +242,7 @@ impl Intrinsics {
             let mut chars = rest.chars();
             if let Some(digit @ '1'..='3') = chars.next() {
                 if ends(chars.as_str()) {
-                    return Some(Self::from_calibration(
-                        TUM[(digit as u8 - b'1') as usize],
-                    ));
+                    return Some(Self::from_calibration(TUM[(digit as u8 - b'1') as usize]));
                 }
             }
         }
@@ -502,9 +496,18 @@ mod tests {
             err,
             "intrinsics: cx must lie inside the image, in [0, width = 640], got -1.0"
         );
-        let err = Intrinsics::new(525.0, 525.0, 320.0, 240.0, 640, 480, 5000.0, Some([0.0, f64::NAN, 0.0, 0.0, 1e-5]))
-            .unwrap_err()
-            .to_string();
+        let err = Intrinsics::new(
+            525.0,
+            525.0,
+            320.0,
+            240.0,
+            640,
+            480,
+            5000.0,
+            Some([0.0, f64::NAN, 0.0, 0.0, 1e-5]),
+        )
+        .unwrap_err()
+        .to_string();
         assert_eq!(
             err,
             "intrinsics: distortion must be 5 finite numbers [k1, k2, p1, p2, k3], got \
@@ -515,13 +518,25 @@ mod tests {
     #[test]
     fn folder_names() {
         let fr1 = Intrinsics::from_folder_name("rgbd_dataset_freiburg1_xyz").unwrap();
-        assert_eq!((fr1.fx, fr1.fy, fr1.cx, fr1.cy), (517.3, 516.5, 318.6, 255.3));
-        assert_eq!(fr1.distortion, Some([0.2624, -0.9531, -0.0054, 0.0026, 1.1633]));
+        assert_eq!(
+            (fr1.fx, fr1.fy, fr1.cx, fr1.cy),
+            (517.3, 516.5, 318.6, 255.3)
+        );
+        assert_eq!(
+            fr1.distortion,
+            Some([0.2624, -0.9531, -0.0054, 0.0026, 1.1633])
+        );
         assert_eq!((fr1.width, fr1.height, fr1.depth_scale), (640, 480, 5000.0));
         let fr2 = Intrinsics::from_folder_name("rgbd_dataset_freiburg2").unwrap();
-        assert_eq!(fr2.distortion, Some([0.2312, -0.7849, -0.0033, -0.0001, 0.9172]));
+        assert_eq!(
+            fr2.distortion,
+            Some([0.2312, -0.7849, -0.0033, -0.0001, 0.9172])
+        );
         let fr3 = Intrinsics::from_folder_name("rgbd_dataset_freiburg3_walking_xyz").unwrap();
-        assert_eq!((fr3.fx, fr3.fy, fr3.cx, fr3.cy), (535.4, 539.2, 320.1, 247.6));
+        assert_eq!(
+            (fr3.fx, fr3.fy, fr3.cx, fr3.cy),
+            (535.4, 539.2, 320.1, 247.6)
+        );
         assert!(!fr3.is_distorted());
         let bonn = Intrinsics::from_folder_name("rgbd_bonn_balloon").unwrap();
         assert_eq!(bonn.fx, 542.822841);

@@ -13,10 +13,8 @@ pub struct TestDir {
 impl TestDir {
     pub fn new(name: &str) -> Self {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let root = std::env::temp_dir().join(format!(
-            "dags_edge_{name}_{}_{n}",
-            std::process::id()
-        ));
+        let root =
+            std::env::temp_dir().join(format!("dags_edge_{name}_{}_{n}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         std::fs::create_dir_all(&root).unwrap();
         Self { root }

@@ -14,10 +14,7 @@ use crate::error::{EdgeError, EdgeResult};
 /// The error of line `line` of `path`, displayed `<path>:<line>: <reason>` (the `path` of the
 /// [`EdgeError::File`] is `<path>:<line>`).
 pub fn line_error(path: &Path, line: usize, reason: impl ToString) -> EdgeError {
-    EdgeError::file(
-        PathBuf::from(format!("{}:{line}", path.display())),
-        reason,
-    )
+    EdgeError::file(PathBuf::from(format!("{}:{line}", path.display())), reason)
 }
 
 /// `(line_number, fields)` of each data line of a TUM text file (1-based line numbers).
@@ -31,10 +28,7 @@ pub fn read_lines(path: &Path) -> EdgeResult<Vec<(usize, Vec<String>)>> {
         return Err(EdgeError::file(path, what));
     }
     let data = std::fs::read(path).map_err(|err| {
-        EdgeError::file(
-            path,
-            format!("cannot read text file ({})", strerror(&err)),
-        )
+        EdgeError::file(path, format!("cannot read text file ({})", strerror(&err)))
     })?;
     let text = std::str::from_utf8(&data).map_err(|err| {
         let start = err.valid_up_to();
@@ -142,7 +136,10 @@ mod tests {
         );
         let path = dir.write_bytes("latin.txt", b"1.0 a.png\n2.0 \xe9.png\n");
         let err = read_lines(&path).unwrap_err().to_string();
-        assert_eq!(err, format!("{}:2: not UTF-8 text (byte 14)", path.display()));
+        assert_eq!(
+            err,
+            format!("{}:2: not UTF-8 text (byte 14)", path.display())
+        );
         let missing = dir.path().join("none.txt");
         let err = read_lines(&missing).unwrap_err().to_string();
         assert_eq!(err, format!("{}: file not found", missing.display()));

@@ -167,7 +167,11 @@ fn hypot4(q: &[f64]) -> f64 {
     if scale == 0.0 || !scale.is_finite() {
         return scale;
     }
-    q.iter().map(|v| (v / scale) * (v / scale)).sum::<f64>().sqrt() * scale
+    q.iter()
+        .map(|v| (v / scale) * (v / scale))
+        .sum::<f64>()
+        .sqrt()
+        * scale
 }
 
 /// Reads a TUM trajectory file: poses sorted by stamp, a repeated stamp's later line winning.
@@ -247,9 +251,8 @@ pub fn format_trajectory(
     }
     let mut text = String::from("# timestamp tx ty tz qx qy qz qw\n");
     for (index, (stamp, pose)) in timestamps.iter().zip(world_from_camera).enumerate() {
-        let row = tum_from_pose(pose).map_err(|err| {
-            EdgeError::invalid("trajectory", format!("pose {index}: {err}"))
-        })?;
+        let row = tum_from_pose(pose)
+            .map_err(|err| EdgeError::invalid("trajectory", format!("pose {index}: {err}")))?;
         text.push_str(&format!("{stamp:.6}"));
         for v in row {
             text.push_str(&format!(" {v:.9}"));
@@ -291,12 +294,22 @@ mod tests {
         let h = std::f64::consts::FRAC_1_SQRT_2;
         // 90° about z: x → y.
         let r = rotation_from_quaternion([0.0, 0.0, h, h]);
-        approx::assert_abs_diff_eq!(r, axis_angle([0.0, 0.0, 1.0], 0.5 * std::f64::consts::PI), epsilon = 1e-15);
-        assert_eq!(r * Vector3::x(), Vector3::new(r[(0, 0)], r[(1, 0)], r[(2, 0)]));
+        approx::assert_abs_diff_eq!(
+            r,
+            axis_angle([0.0, 0.0, 1.0], 0.5 * std::f64::consts::PI),
+            epsilon = 1e-15
+        );
+        assert_eq!(
+            r * Vector3::x(),
+            Vector3::new(r[(0, 0)], r[(1, 0)], r[(2, 0)])
+        );
         approx::assert_abs_diff_eq!(r * Vector3::x(), Vector3::y(), epsilon = 1e-15);
         // 180° about x, given unnormalised: only the direction matters.
         let r = rotation_from_quaternion([2.0, 0.0, 0.0, 0.0]);
-        assert_eq!(r, Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0));
+        assert_eq!(
+            r,
+            Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0)
+        );
         // An arbitrary axis and angle: q = (sin(θ/2) n, cos(θ/2)).
         let n = Vector3::new(1.0, -2.0, 0.5).normalize();
         let theta: f64 = 1.234;

@@ -119,7 +119,10 @@ fn resolve_plain(v: &str) -> PyValue {
         None => {}
     }
     if is_core_float(v) {
-        let lower = v.to_lowercase().replace(".inf", "inf").replace(".nan", "nan");
+        let lower = v
+            .to_lowercase()
+            .replace(".inf", "inf")
+            .replace(".nan", "nan");
         if let Ok(value) = lower.parse::<f64>() {
             return PyValue::Float(value);
         }
@@ -300,10 +303,7 @@ mod tests {
     #[test]
     fn repr_like_python() {
         let v = map("x: [1, 2.5, 'a', null, true, {k: v}]\n");
-        assert_eq!(
-            v.repr(),
-            "{'x': [1, 2.5, 'a', None, True, {'k': 'v'}]}"
-        );
+        assert_eq!(v.repr(), "{'x': [1, 2.5, 'a', None, True, {'k': 'v'}]}");
         assert_eq!(map("").repr(), "None");
         assert_eq!(map("a: 1\na: 2\nb: 3\n").repr(), "{'a': 2, 'b': 3}");
     }

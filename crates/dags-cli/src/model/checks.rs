@@ -37,7 +37,13 @@ pub fn g6(v: f64) -> String {
 }
 
 /// ModelError when `values` hold NaN or inf.
-pub fn check_finite(path: &Path, family: &str, name: &str, values: &[f32], when: &str) -> EdgeResult<()> {
+pub fn check_finite(
+    path: &Path,
+    family: &str,
+    name: &str,
+    values: &[f32],
+    when: &str,
+) -> EdgeResult<()> {
     let bad = values.iter().filter(|v| !v.is_finite()).count();
     if bad > 0 {
         return Err(EdgeError::model(
@@ -65,7 +71,11 @@ pub fn check_unit_scores(
     if any && (lo < -SCORE_TOLERANCE || hi > 1.0 + SCORE_TOLERANCE) {
         return Err(EdgeError::model(
             path,
-            format!("{family} model expects {what} in [0, 1], got values in [{}, {}] {when}", g6(lo), g6(hi)),
+            format!(
+                "{family} model expects {what} in [0, 1], got values in [{}, {}] {when}",
+                g6(lo),
+                g6(hi)
+            ),
         ));
     }
     Ok(())
@@ -89,7 +99,13 @@ pub fn check_probe_detections(path: &Path, family: &str, confidence: &[f64]) -> 
 
 /// Probe boxes (input pixels, `x1 y1 x2 y2`) must be ordered and lie within one input size of
 /// the `width` × `height` input.
-pub fn check_probe_boxes(path: &Path, family: &str, xyxy: &[[f64; 4]], width: usize, height: usize) -> EdgeResult<()> {
+pub fn check_probe_boxes(
+    path: &Path,
+    family: &str,
+    xyxy: &[[f64; 4]],
+    width: usize,
+    height: usize,
+) -> EdgeResult<()> {
     let (w, h) = (width as f64, height as f64);
     let (low_x, high_x, low_y, high_y) = (-w, 2.0 * w, -h, 2.0 * h);
     let outside = |b: &[f64; 4]| {
@@ -140,7 +156,9 @@ mod tests {
         assert!(check_finite(p, "F", "out", &[1.0, f32::NAN], "on a frame").is_err());
         assert!(check_finite(p, "F", "out", &[1.0, 2.0], "on a frame").is_ok());
         assert!(check_unit_scores(p, "F", "s", [0.0, 1.000001].into_iter(), "w").is_ok());
-        let e = check_unit_scores(p, "F", "s", [-3.0, 0.5].into_iter(), "w").unwrap_err().to_string();
+        let e = check_unit_scores(p, "F", "s", [-3.0, 0.5].into_iter(), "w")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("[-3, 0.5]"), "{e}");
         assert!(check_probe_detections(p, "F", &[0.9; 2]).is_err());
         assert!(check_probe_detections(p, "F", &[0.1; 200]).is_ok());

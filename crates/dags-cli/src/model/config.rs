@@ -8,7 +8,8 @@ use serde::Deserialize;
 use crate::error::{EdgeError, EdgeResult};
 
 /// The YAML text the defaults come from (the Python package's file, byte for byte).
-pub const SEMANTICS_YAML: &str = include_str!("../../../../python/dags_slam/configs/semantics.yaml");
+pub const SEMANTICS_YAML: &str =
+    include_str!("../../../../python/dags_slam/configs/semantics.yaml");
 
 /// `yolo_seg:` of semantics.yaml (`YoloSegSegmenter`'s keyword defaults).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -84,7 +85,10 @@ impl SemanticsDefaults {
             } else {
                 Err(EdgeError::invalid(
                     format!("semantics.yaml {what}"),
-                    format!("must be a finite number in {}0, 1], got {v}", if open_low { "(" } else { "[" }),
+                    format!(
+                        "must be a finite number in {}0, 1], got {v}",
+                        if open_low { "(" } else { "[" }
+                    ),
                 ))
             }
         };
@@ -100,18 +104,27 @@ impl SemanticsDefaults {
             ));
         }
         if self.yolo_seg.max_det < 1 || self.detector.max_det < 1 {
-            return Err(EdgeError::invalid("semantics.yaml max_det", "must be an integer >= 1"));
+            return Err(EdgeError::invalid(
+                "semantics.yaml max_det",
+                "must be an integer >= 1",
+            ));
         }
         if !["auto", "pixel", "normalized"].contains(&self.yolo_seg.box_format.as_str()) {
             return Err(EdgeError::invalid(
                 "semantics.yaml yolo_seg.box_format",
-                format!("must be auto, pixel or normalized, got {:?}", self.yolo_seg.box_format),
+                format!(
+                    "must be auto, pixel or normalized, got {:?}",
+                    self.yolo_seg.box_format
+                ),
             ));
         }
         if !["fit", "centre"].contains(&self.depth_refine.method.as_str()) {
             return Err(EdgeError::invalid(
                 "semantics.yaml depth_refine.method",
-                format!("must be 'fit' or 'centre', got {:?}", self.depth_refine.method),
+                format!(
+                    "must be 'fit' or 'centre', got {:?}",
+                    self.depth_refine.method
+                ),
             ));
         }
         Ok(())

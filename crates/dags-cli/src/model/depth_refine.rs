@@ -47,7 +47,10 @@ pub fn refine_box_mask(
         ));
     }
     if depth.len() != w * h {
-        return Err(EdgeError::invalid("depth", format!("{} values for a {w}x{h} frame", depth.len())));
+        return Err(EdgeError::invalid(
+            "depth",
+            format!("{} values for a {w}x{h} frame", depth.len()),
+        ));
     }
     let mut mask = vec![false; w * h];
     let u0 = (bbox[0].ceil().max(0.0) as usize).min(w);
@@ -83,9 +86,19 @@ pub fn refine_box_mask(
         let (x, y) = (i % bw, i / bw);
         x >= cu && x < cu + cw && y >= cv && y < cv + ch
     };
-    let values: Vec<f32> = (0..bw * bh).filter(|&i| valid[i]).map(|i| crop[i]).collect();
-    let centre_depths: Vec<f32> = (0..bw * bh).filter(|&i| valid[i] && in_centre(i)).map(|i| crop[i]).collect();
-    let centre_ref = median_f32(if centre_depths.is_empty() { &values } else { &centre_depths }) as f64;
+    let values: Vec<f32> = (0..bw * bh)
+        .filter(|&i| valid[i])
+        .map(|i| crop[i])
+        .collect();
+    let centre_depths: Vec<f32> = (0..bw * bh)
+        .filter(|&i| valid[i] && in_centre(i))
+        .map(|i| crop[i])
+        .collect();
+    let centre_ref = median_f32(if centre_depths.is_empty() {
+        &values
+    } else {
+        &centre_depths
+    }) as f64;
     let paste = |mask: &mut Vec<bool>, inside: &[bool]| {
         for y in 0..bh {
             for x in 0..bw {
@@ -94,7 +107,9 @@ pub fn refine_box_mask(
         }
     };
     let in_range = |low: f32, high: f32| -> Vec<bool> {
-        (0..bw * bh).map(|i| valid[i] && crop[i] >= low && crop[i] <= high).collect()
+        (0..bw * bh)
+            .map(|i| valid[i] && crop[i] >= low && crop[i] <= high)
+            .collect()
     };
     if config.method == "centre" {
         let (low, high) = grow_range(&values, centre_ref, config);
@@ -202,12 +217,22 @@ pub fn median_f32(a: &[f32]) -> f32 {
 /// `np.histogram(values, bins, range=(first, last))` of float32 values with Python-float
 /// range: counts and the float32 edges.
 pub fn histogram_f32(values: &[f32], bins: usize, first: f64, last: f64) -> (Vec<usize>, Vec<f32>) {
-    let (first, last) = if first == last { (first - 0.5, last + 0.5) } else { (first, last) };
+    let (first, last) = if first == last {
+        (first - 0.5, last + 0.5)
+    } else {
+        (first, last)
+    };
     // linspace in f64, cast to f32
     let delta = last - first;
     let step = delta / bins as f64;
     let mut edges: Vec<f32> = (0..=bins)
-        .map(|i| if i == bins { last as f32 } else { (i as f64 * step + first) as f32 })
+        .map(|i| {
+            if i == bins {
+                last as f32
+            } else {
+                (i as f64 * step + first) as f32
+            }
+        })
         .collect();
     if bins == 0 {
         edges.truncate(1);
@@ -243,14 +268,26 @@ fn candidate_depths(values: &[f32], centre_ref: f64, config: &DepthRefineConfig)
     let hi = values.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
     let bins = (((hi - lo) / config.peak_bin_m).ceil() as usize + 1).max(1);
     let (counts, edges) = histogram_f32(values, bins, lo, lo + bins as f64 * config.peak_bin_m);
-    let padded = |k: usize| if k == 0 || k > counts.len() { 0 } else { counts[k - 1] };
+    let padded = |k: usize| {
+        if k == 0 || k > counts.len() {
+            0
+        } else {
+            counts[k - 1]
+        }
+    };
     let need = config.min_peak_fraction * values.len() as f64;
     let peaks: Vec<usize> = (0..counts.len())
-        .filter(|&k| padded(k + 1) >= padded(k) && padded(k + 1) > padded(k + 2) && counts[k] as f64 >= need)
+        .filter(|&k| {
+            padded(k + 1) >= padded(k) && padded(k + 1) > padded(k + 2) && counts[k] as f64 >= need
+        })
         .collect();
     let mut out = vec![centre_ref];
     for &k in peaks.iter().take(config.max_candidates) {
-        let in_bin: Vec<f32> = values.iter().copied().filter(|&v| v >= edges[k] && v < edges[k + 1]).collect();
+        let in_bin: Vec<f32> = values
+            .iter()
+            .copied()
+            .filter(|&v| v >= edges[k] && v < edges[k + 1])
+            .collect();
         out.push(if in_bin.is_empty() {
             (edges[k] + edges[k + 1]) as f64 / 2.0
         } else {
@@ -264,7 +301,8 @@ fn candidate_depths(values: &[f32], centre_ref: f64, config: &DepthRefineConfig)
 fn grow_range(values: &[f32], d_ref: f64, config: &DepthRefineConfig) -> (f32, f32) {
     let bins = ((2.0 * config.max_extent_m / config.bin_m).ceil() as usize).max(1);
     let lo_edge = d_ref - bins as f64 * config.bin_m / 2.0;
-    let (counts, edges) = histogram_f32(values, bins, lo_edge, lo_edge + bins as f64 * config.bin_m);
+    let (counts, edges) =
+        histogram_f32(values, bins, lo_edge, lo_edge + bins as f64 * config.bin_m);
     let need = (config.min_bin_fraction * values.len() as f64).max(1.0);
     let populated: Vec<bool> = counts.iter().map(|&c| c as f64 >= need).collect();
     // searchsorted(edges, d_ref, side="right") - 1, in f64
@@ -291,7 +329,13 @@ fn grow_range(values: &[f32], d_ref: f64, config: &DepthRefineConfig) -> (f32, f
 }
 
 /// Valid depths in a band just outside the box (`_ring`).
-fn ring_values(depth: &[f32], w: usize, h: usize, (u0, v0, u1, v1): (usize, usize, usize, usize), fraction: f64) -> Vec<f32> {
+fn ring_values(
+    depth: &[f32],
+    w: usize,
+    h: usize,
+    (u0, v0, u1, v1): (usize, usize, usize, usize),
+    fraction: f64,
+) -> Vec<f32> {
     let mu = (((u1 - u0) as f64 * fraction).round_ties_even() as usize).max(2);
     let mv = (((v1 - v0) as f64 * fraction).round_ties_even() as usize).max(2);
     let (uu0, vv0) = (u0.saturating_sub(mu), v0.saturating_sub(mv));
@@ -320,7 +364,8 @@ pub fn ellipse_offsets(k: usize) -> Vec<(i64, i64)> {
         let (j1, j2) = if k == 1 {
             (0, 1)
         } else if dy.abs() <= r {
-            let dx = (c as f64 * (((r * r - dy * dy) as f64) * inv_r2).sqrt()).round_ties_even() as i64;
+            let dx =
+                (c as f64 * (((r * r - dy * dy) as f64) * inv_r2).sqrt()).round_ties_even() as i64;
             ((c - dx).max(0), (c + dx + 1).min(k as i64))
         } else {
             (0, 0)
@@ -367,7 +412,9 @@ fn close(inside: &[bool], valid: &[bool], w: usize, h: usize, close_px: i32) -> 
     }
     let k = ellipse_offsets(close_px as usize);
     let closed = morph(&morph(inside, w, h, &k, true), w, h, &k, false);
-    (0..w * h).map(|i| inside[i] || (closed[i] && !valid[i])).collect()
+    (0..w * h)
+        .map(|i| inside[i] || (closed[i] && !valid[i]))
+        .collect()
 }
 
 /// 8-connected component labels (1.., raster order of first pixel; 0 = background) and the
@@ -409,7 +456,10 @@ pub fn components(inside: &[bool], w: usize, h: usize) -> (Vec<u32>, Vec<usize>)
 fn drop_specks(inside: &[bool], w: usize, h: usize, min_size: f64) -> Vec<bool> {
     let (labels, areas) = components(inside, w, h);
     let need = min_size.max(1.0);
-    labels.iter().map(|&l| l > 0 && areas[l as usize] as f64 >= need).collect()
+    labels
+        .iter()
+        .map(|&l| l > 0 && areas[l as usize] as f64 >= need)
+        .collect()
 }
 
 /// `_components_touching`: the components meeting the centre window, else the largest.
@@ -459,7 +509,9 @@ mod tests {
         assert_eq!(median_f32(&[3.0, 1.0, 2.0]), 2.0);
         assert_eq!(median_f32(&[4.0, 1.0, 2.0, 3.0]), 2.5);
         // Pairwise f32 sum (numpy.add.reduce) of 300 values differs from a running sum.
-        let v: Vec<f32> = (0..300).map(|i| ((i * 7919 % 19000 + 1000) as f32) / 5000.0).collect();
+        let v: Vec<f32> = (0..300)
+            .map(|i| ((i * 7919 % 19000 + 1000) as f32) / 5000.0)
+            .collect();
         let running = v.iter().fold(0f32, |a, &b| a + b);
         let pw = pairwise_sum_f32(&v);
         assert!((pw - running).abs() < 1e-2);
@@ -512,11 +564,13 @@ mod tests {
         // Without depth the box is the mask, minus claimed pixels.
         let mut claimed = vec![false; w * h];
         claimed[20 * w + 15] = true;
-        let (mask, used) = refine_box_mask(&vec![0.0; w * h], w, h, bbox, &config(), Some(&claimed)).unwrap();
+        let (mask, used) =
+            refine_box_mask(&vec![0.0; w * h], w, h, bbox, &config(), Some(&claimed)).unwrap();
         assert!(!used);
         assert_eq!(mask.iter().filter(|&&m| m).count(), 20 * 44 - 1);
         // An empty box gives an empty mask.
-        let (mask, used) = refine_box_mask(&depth, w, h, [5.0, 5.0, 5.0, 9.0], &config(), None).unwrap();
+        let (mask, used) =
+            refine_box_mask(&depth, w, h, [5.0, 5.0, 5.0, 9.0], &config(), None).unwrap();
         assert!(!used && !mask.iter().any(|&m| m));
     }
 
@@ -531,7 +585,8 @@ mod tests {
         }
         let mut cfg = config();
         cfg.method = "centre".into();
-        let (mask, used) = refine_box_mask(&depth, w, h, [4.0, 4.0, 16.0, 16.0], &cfg, None).unwrap();
+        let (mask, used) =
+            refine_box_mask(&depth, w, h, [4.0, 4.0, 16.0, 16.0], &cfg, None).unwrap();
         assert!(used);
         assert_eq!(mask.iter().filter(|&&m| m).count(), 100);
         cfg.method = "nope".into();

@@ -27,7 +27,13 @@ pub struct Letterbox {
 
 impl Letterbox {
     /// The transform of a `w` × `h` frame into a `width` × `height` input.
-    pub fn geometry(w: usize, h: usize, width: usize, height: usize, centred: bool) -> EdgeResult<Self> {
+    pub fn geometry(
+        w: usize,
+        h: usize,
+        width: usize,
+        height: usize,
+        centred: bool,
+    ) -> EdgeResult<Self> {
         if w < 1 || h < 1 || width < 1 || height < 1 {
             return Err(EdgeError::invalid(
                 "letterbox",
@@ -36,7 +42,10 @@ impl Letterbox {
         }
         let scale = (height as f64 / h as f64).min(width as f64 / w as f64);
         let (new_w, new_h) = if centred {
-            ((w as f64 * scale).round_ties_even(), (h as f64 * scale).round_ties_even())
+            (
+                (w as f64 * scale).round_ties_even(),
+                (h as f64 * scale).round_ties_even(),
+            )
         } else {
             ((w as f64 * scale).trunc(), (h as f64 * scale).trunc())
         };
@@ -45,11 +54,20 @@ impl Letterbox {
         let (pad_x, pad_y) = if centred {
             let dw = (width - new_w) as f64 / 2.0;
             let dh = (height - new_h) as f64 / 2.0;
-            ((dw - 0.1).round_ties_even().max(0.0) as usize, (dh - 0.1).round_ties_even().max(0.0) as usize)
+            (
+                (dw - 0.1).round_ties_even().max(0.0) as usize,
+                (dh - 0.1).round_ties_even().max(0.0) as usize,
+            )
         } else {
             (0, 0)
         };
-        Ok(Self { scale, pad_x, pad_y, resized_w: new_w, resized_h: new_h })
+        Ok(Self {
+            scale,
+            pad_x,
+            pad_y,
+            resized_w: new_w,
+            resized_h: new_h,
+        })
     }
 
     /// Box `x1 y1 x2 y2` in input pixels → original pixels, clipped to `0..=w` × `0..=h`.
@@ -113,7 +131,13 @@ pub struct TensorLayout {
 /// `(H, W, 3)` uint8 → float32 batch of one in the model's layout (`to_tensor`).
 pub fn to_tensor(image: &[u8], width: usize, height: usize, layout: TensorLayout) -> Vec<f32> {
     let n = width * height;
-    let value = |v: u8| if layout.scale01 { v as f32 / 255.0 } else { v as f32 };
+    let value = |v: u8| {
+        if layout.scale01 {
+            v as f32 / 255.0
+        } else {
+            v as f32
+        }
+    };
     let src_channel = |c: usize| if layout.swap_rb { 2 - c } else { c };
     let mut out = vec![0f32; n * 3];
     if layout.channels_first {
@@ -141,10 +165,16 @@ mod tests {
     fn centred_geometry_of_the_bus_photo() {
         // 810x1080 into 320: scale 0.2963, 240x320, 40 px each side.
         let lb = Letterbox::geometry(810, 1080, 320, 320, true).unwrap();
-        assert_eq!((lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y), (240, 320, 40, 0));
+        assert_eq!(
+            (lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y),
+            (240, 320, 40, 0)
+        );
         // 1280x720 into 320: 320x180, dh = 70 -> round(69.9) = 70.
         let lb = Letterbox::geometry(1280, 720, 320, 320, true).unwrap();
-        assert_eq!((lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y), (320, 180, 0, 70));
+        assert_eq!(
+            (lb.resized_w, lb.resized_h, lb.pad_x, lb.pad_y),
+            (320, 180, 0, 70)
+        );
         // Odd spare: 5 px -> dw = 2.5 -> round(2.4) = 2 on the left.
         let lb = Letterbox::geometry(15, 20, 20, 20, true).unwrap();
         assert_eq!((lb.resized_w, lb.pad_x), (15, 2));
@@ -171,7 +201,13 @@ mod tests {
 
     #[test]
     fn boxes_map_back_and_clip() {
-        let lb = Letterbox { scale: 0.5, pad_x: 10, pad_y: 0, resized_w: 50, resized_h: 100 };
+        let lb = Letterbox {
+            scale: 0.5,
+            pad_x: 10,
+            pad_y: 0,
+            resized_w: 50,
+            resized_h: 100,
+        };
         let b = lb.to_original([5.0, 10.0, 40.0, 250.0], 100, 200);
         assert_eq!(b, [0.0, 20.0, 60.0, 200.0]);
     }
@@ -180,7 +216,10 @@ mod tests {
     fn canvas_is_padded_with_grey_and_holds_the_image() {
         let img = vec![7u8; 4 * 2 * 3];
         let (canvas, lb) = letterbox(&img, 4, 2, 4, 4, true, true).unwrap();
-        assert_eq!((lb.pad_x, lb.pad_y, lb.resized_w, lb.resized_h), (0, 1, 4, 2));
+        assert_eq!(
+            (lb.pad_x, lb.pad_y, lb.resized_w, lb.resized_h),
+            (0, 1, 4, 2)
+        );
         assert!(canvas[..4 * 3].iter().all(|&v| v == PAD_VALUE));
         assert!(canvas[4 * 3..3 * 4 * 3].iter().all(|&v| v == 7));
         assert!(canvas[3 * 4 * 3..].iter().all(|&v| v == PAD_VALUE));
@@ -191,9 +230,27 @@ mod tests {
     #[test]
     fn tensor_layouts() {
         let img = [10u8, 20, 30, 40, 50, 60]; // 2x1 RGB
-        let nchw = to_tensor(&img, 2, 1, TensorLayout { channels_first: true, scale01: false, swap_rb: true });
+        let nchw = to_tensor(
+            &img,
+            2,
+            1,
+            TensorLayout {
+                channels_first: true,
+                scale01: false,
+                swap_rb: true,
+            },
+        );
         assert_eq!(nchw, vec![30.0, 60.0, 20.0, 50.0, 10.0, 40.0]);
-        let nhwc = to_tensor(&img, 2, 1, TensorLayout { channels_first: false, scale01: true, swap_rb: false });
+        let nhwc = to_tensor(
+            &img,
+            2,
+            1,
+            TensorLayout {
+                channels_first: false,
+                scale01: true,
+                swap_rb: false,
+            },
+        );
         assert_eq!(nhwc[0], 10.0 / 255.0);
         assert_eq!(nhwc[5], 60.0 / 255.0);
     }

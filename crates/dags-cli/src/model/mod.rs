@@ -29,7 +29,7 @@ use crate::error::{EdgeError, EdgeResult};
 use crate::instances::{Instance, Instances};
 use config::{DepthRefineConfig, SemanticsDefaults};
 use letterbox::{letterbox, to_tensor, TensorLayout, PAD_VALUE};
-use signature::{image_input, IoSignature, ImageInput};
+use signature::{image_input, ImageInput, IoSignature};
 use yolo_seg::YoloSegDecoder;
 use yolox::YoloxDecoder;
 
@@ -90,15 +90,23 @@ pub fn read_model_proto(path: &Path) -> EdgeResult<tract_onnx::pb::ModelProto> {
     if !path.is_file() {
         return Err(EdgeError::model(path, "model file not found"));
     }
-    let size = std::fs::metadata(path).map(|m| m.len()).map_err(|e| EdgeError::model(path, e))?;
+    let size = std::fs::metadata(path)
+        .map(|m| m.len())
+        .map_err(|e| EdgeError::model(path, e))?;
     if size == 0 {
-        return Err(EdgeError::model(path, "is not a loadable ONNX model: the file is empty"));
+        return Err(EdgeError::model(
+            path,
+            "is not a loadable ONNX model: the file is empty",
+        ));
     }
     let proto = tract_onnx::onnx()
         .proto_model_for_path(path)
         .map_err(|e| EdgeError::model(path, format!("is not a loadable ONNX model: {e:#}")))?;
     if proto.graph.is_none() {
-        return Err(EdgeError::model(path, "is not a loadable ONNX model: it holds no graph"));
+        return Err(EdgeError::model(
+            path,
+            "is not a loadable ONNX model: it holds no graph",
+        ));
     }
     Ok(proto)
 }
@@ -116,7 +124,9 @@ pub fn box_crop_mask(w: usize, h: usize, bbox: [f64; 4]) -> Vec<bool> {
     let (v0, v1) = yolo_seg::box_span(bbox[1], bbox[3], h);
     let mut mask = vec![false; w * h];
     for v in v0..v1 {
-        mask[v * w + u0..v * w + u1].iter_mut().for_each(|m| *m = true);
+        mask[v * w + u0..v * w + u1]
+            .iter_mut()
+            .for_each(|m| *m = true);
     }
     mask
 }
@@ -152,7 +162,10 @@ pub fn check_conf(conf: f64) -> EdgeResult<f64> {
     if conf.is_finite() && (0.0..=1.0).contains(&conf) {
         Ok(conf)
     } else {
-        Err(EdgeError::invalid("conf", format!("must be a finite number in [0, 1], got {conf}")))
+        Err(EdgeError::invalid(
+            "conf",
+            format!("must be a finite number in [0, 1], got {conf}"),
+        ))
     }
 }
 
@@ -164,16 +177,25 @@ impl ModelSegmenter {
     }
 
     /// [`ModelSegmenter::open`] with explicit defaults (IoU, max detections, depth refinement).
-    pub fn open_with(path: &Path, backend: &str, conf: f64, defaults: &SemanticsDefaults) -> EdgeResult<Self> {
+    pub fn open_with(
+        path: &Path,
+        backend: &str,
+        conf: f64,
+        defaults: &SemanticsDefaults,
+    ) -> EdgeResult<Self> {
         if !BACKENDS.contains(&backend) {
             return Err(EdgeError::invalid(
                 "seg backend",
-                format!("unknown segmentation backend {backend:?} (known: {})", BACKENDS.join(", ")),
+                format!(
+                    "unknown segmentation backend {backend:?} (known: {})",
+                    BACKENDS.join(", ")
+                ),
             ));
         }
         let conf = check_conf(conf)?;
         let proto = read_model_proto(path)?;
-        let sig = IoSignature::of(&proto).ok_or_else(|| EdgeError::model(path, "holds no graph"))?;
+        let sig =
+            IoSignature::of(&proto).ok_or_else(|| EdgeError::model(path, "holds no graph"))?;
         let kind = match backend {
             "yolo-seg" => ModelKind::YoloSeg,
             "detector" => ModelKind::Detector,
@@ -194,14 +216,24 @@ impl ModelSegmenter {
         let mut state = build_plan(&proto, path, &input)?;
         let probe_image = vec![PAD_VALUE; input.width * input.height * 3];
         let layout = tensor_layout(kind, &input);
-        let probe = run(&mut state, path, &input, to_tensor(&probe_image, input.width, input.height, layout))?;
+        let probe = run(
+            &mut state,
+            path,
+            &input,
+            to_tensor(&probe_image, input.width, input.height, layout),
+        )?;
         let (decoder, model_class_names) = match kind {
             ModelKind::YoloSeg => {
                 let (pi, qi) = yolo_seg::outputs_by_rank(&sig, path)?;
-                let layout = yolo_seg::inspect_seg_layout(&sig, path, &probe[pi].shape, &probe[qi].shape)?;
+                let layout =
+                    yolo_seg::inspect_seg_layout(&sig, path, &probe[pi].shape, &probe[qi].shape)?;
                 let names = signature::metadata_class_names(signature::metadata(&proto, "names"));
-                let coco_ids =
-                    signature::coco_ids_for_classes(path, yolo_seg::FAMILY, layout.num_classes, names.as_deref())?;
+                let coco_ids = signature::coco_ids_for_classes(
+                    path,
+                    yolo_seg::FAMILY,
+                    layout.num_classes,
+                    names.as_deref(),
+                )?;
                 let decoder = YoloSegDecoder::new(
                     path,
                     layout,
@@ -211,11 +243,19 @@ impl ModelSegmenter {
                     defaults.yolo_seg.clone(),
                     &probe,
                 )?;
-                let names = names.unwrap_or_else(|| COCO_CLASS_NAMES.iter().map(|s| s.to_string()).collect());
+                let names = names
+                    .unwrap_or_else(|| COCO_CLASS_NAMES.iter().map(|s| s.to_string()).collect());
                 (Decoder::YoloSeg(Box::new(decoder)), names)
             }
             ModelKind::Detector => {
-                let decoder = YoloxDecoder::new(path, &sig, input.clone(), conf, defaults.detector.clone(), &probe)?;
+                let decoder = YoloxDecoder::new(
+                    path,
+                    &sig,
+                    input.clone(),
+                    conf,
+                    defaults.detector.clone(),
+                    &probe,
+                )?;
                 let names = COCO_CLASS_NAMES.iter().map(|s| s.to_string()).collect();
                 (Decoder::Detector(Box::new(decoder)), names)
             }
@@ -262,7 +302,13 @@ impl ModelSegmenter {
     /// Instances of one frame: `rgb` row-major `height × width × 3` RGB, `depth` in metres
     /// (0 = missing; NaN, inf and negatives count as missing), used only by the detector's
     /// depth refinement. Most confident first.
-    pub fn segment(&mut self, rgb: &[u8], depth: Option<&[f32]>, width: usize, height: usize) -> EdgeResult<Instances> {
+    pub fn segment(
+        &mut self,
+        rgb: &[u8],
+        depth: Option<&[f32]>,
+        width: usize,
+        height: usize,
+    ) -> EdgeResult<Instances> {
         let (w, h) = (width, height);
         if w == 0 || h == 0 || rgb.len() != w * h * 3 {
             return Err(EdgeError::invalid(
@@ -280,7 +326,9 @@ impl ModelSegmenter {
             }
             Some(d) if d.iter().all(|v| v.is_finite() && *v >= 0.0) => Some(Cow::Borrowed(d)),
             Some(d) => Some(Cow::Owned(
-                d.iter().map(|&v| if v.is_finite() && v >= 0.0 { v } else { 0.0 }).collect(),
+                d.iter()
+                    .map(|&v| if v.is_finite() && v >= 0.0 { v } else { 0.0 })
+                    .collect(),
             )),
         };
         let layout = tensor_layout(self.kind, &self.input);
@@ -288,19 +336,32 @@ impl ModelSegmenter {
         let items = match &self.decoder {
             Decoder::YoloSeg(dec) => {
                 let (image, lb) = letterbox(rgb, w, h, iw, ih, true, true)?;
-                let outputs = run(&mut self.state, &self.path, &self.input, to_tensor(&image, iw, ih, layout))?;
+                let outputs = run(
+                    &mut self.state,
+                    &self.path,
+                    &self.input,
+                    to_tensor(&image, iw, ih, layout),
+                )?;
                 dec.decode(&outputs, &lb, w, h)?
             }
             Decoder::Detector(dec) => {
                 let (image, lb) = letterbox(rgb, w, h, iw, ih, false, false)?;
-                let outputs = run(&mut self.state, &self.path, &self.input, to_tensor(&image, iw, ih, layout))?;
+                let outputs = run(
+                    &mut self.state,
+                    &self.path,
+                    &self.input,
+                    to_tensor(&image, iw, ih, layout),
+                )?;
                 let det = dec.detect(&outputs, &lb, w, h)?;
                 let mut claimed = vec![false; w * h];
                 let mut items = Vec::with_capacity(det.boxes.len());
-                for ((&bbox, &class_id), &confidence) in det.boxes.iter().zip(&det.class_ids).zip(&det.confidence) {
+                for ((&bbox, &class_id), &confidence) in
+                    det.boxes.iter().zip(&det.class_ids).zip(&det.confidence)
+                {
                     let mask = match (&depth, &self.refine) {
                         (Some(d), Some(cfg)) => {
-                            let (mask, _) = depth_refine::refine_box_mask(d, w, h, bbox, cfg, Some(&claimed))?;
+                            let (mask, _) =
+                                depth_refine::refine_box_mask(d, w, h, bbox, cfg, Some(&claimed))?;
                             for (c, &m) in claimed.iter_mut().zip(&mask) {
                                 *c |= m;
                             }
@@ -308,21 +369,39 @@ impl ModelSegmenter {
                         }
                         _ => box_crop_mask(w, h, bbox),
                     };
-                    items.push(Instance { mask, class_id, confidence, bbox, instance_id: -1 });
+                    items.push(Instance {
+                        mask,
+                        class_id,
+                        confidence,
+                        bbox,
+                        instance_id: -1,
+                    });
                 }
                 items
             }
         };
-        Ok(Instances { width: w, height: h, items })
+        Ok(Instances {
+            width: w,
+            height: h,
+            items,
+        })
     }
 }
 
 fn tensor_layout(kind: ModelKind, input: &ImageInput) -> TensorLayout {
     match kind {
         // RGB 0-1
-        ModelKind::YoloSeg => TensorLayout { channels_first: input.channels_first, scale01: true, swap_rb: false },
+        ModelKind::YoloSeg => TensorLayout {
+            channels_first: input.channels_first,
+            scale01: true,
+            swap_rb: false,
+        },
         // BGR 0-255
-        ModelKind::Detector => TensorLayout { channels_first: input.channels_first, scale01: false, swap_rb: true },
+        ModelKind::Detector => TensorLayout {
+            channels_first: input.channels_first,
+            scale01: false,
+            swap_rb: true,
+        },
     }
 }
 
@@ -335,14 +414,21 @@ fn input_shape(input: &ImageInput) -> [usize; 4] {
 }
 
 /// tract plan for the model with its input fixed to `input`, optimised, ready to run.
-fn build_plan(proto: &tract_onnx::pb::ModelProto, path: &Path, input: &ImageInput) -> EdgeResult<TypedSimpleState> {
+fn build_plan(
+    proto: &tract_onnx::pb::ModelProto,
+    path: &Path,
+    input: &ImageInput,
+) -> EdgeResult<TypedSimpleState> {
     let fail = |e: TractError| EdgeError::model(path, format!("tract cannot load it: {e:#}"));
     let dir = path.parent().and_then(|p| p.to_str());
     let parsed = tract_onnx::onnx().parse(proto, dir).map_err(fail)?;
     if !parsed.unresolved_inputs.is_empty() {
         return Err(EdgeError::model(
             path,
-            format!("tract cannot load it: unresolved inputs {:?}", parsed.unresolved_inputs),
+            format!(
+                "tract cannot load it: unresolved inputs {:?}",
+                parsed.unresolved_inputs
+            ),
         ));
     }
     let plan = parsed
@@ -355,7 +441,12 @@ fn build_plan(proto: &tract_onnx::pb::ModelProto, path: &Path, input: &ImageInpu
 }
 
 /// Run the plan on one image tensor; ModelError naming the file when tract fails.
-fn run(state: &mut TypedSimpleState, path: &Path, input: &ImageInput, tensor: Vec<f32>) -> EdgeResult<Vec<Output>> {
+fn run(
+    state: &mut TypedSimpleState,
+    path: &Path,
+    input: &ImageInput,
+    tensor: Vec<f32>,
+) -> EdgeResult<Vec<Output>> {
     let fail = |e: TractError| EdgeError::model(path, format!("inference failed: {e:#}"));
     let tensor = Tensor::from_shape(&input_shape(input), &tensor).map_err(fail)?;
     let outputs = state.run(tvec!(tensor.into_tvalue())).map_err(fail)?;
@@ -369,7 +460,10 @@ fn run(state: &mut TypedSimpleState, path: &Path, input: &ImageInput, tensor: Ve
                 ));
             }
             let view = o.to_plain_array_view::<f32>().map_err(fail)?;
-            Ok(Output { shape: o.shape().to_vec(), data: view.iter().copied().collect() })
+            Ok(Output {
+                shape: o.shape().to_vec(),
+                data: view.iter().copied().collect(),
+            })
         })
         .collect()
 }
@@ -392,12 +486,21 @@ mod tests {
     #[test]
     fn arguments_and_files_are_checked() {
         let p = Path::new("/nonexistent/model.onnx");
-        let e = ModelSegmenter::open(p, "magic", 0.5).unwrap_err().to_string();
+        let e = ModelSegmenter::open(p, "magic", 0.5)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("unknown segmentation backend"), "{e}");
-        let e = ModelSegmenter::open(p, "auto", 1.5).unwrap_err().to_string();
+        let e = ModelSegmenter::open(p, "auto", 1.5)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("[0, 1]"), "{e}");
-        let e = ModelSegmenter::open(p, "auto", 0.5).unwrap_err().to_string();
-        assert!(e.contains("/nonexistent/model.onnx") && e.contains("not found"), "{e}");
+        let e = ModelSegmenter::open(p, "auto", 0.5)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("/nonexistent/model.onnx") && e.contains("not found"),
+            "{e}"
+        );
     }
 
     #[test]

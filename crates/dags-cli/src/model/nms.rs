@@ -11,7 +11,12 @@
 
 /// `(N, 4)` centre-size boxes → corners (`cxcywh_to_xyxy`).
 pub fn cxcywh_to_xyxy(b: [f64; 4]) -> [f64; 4] {
-    [b[0] - b[2] / 2.0, b[1] - b[3] / 2.0, b[0] + b[2] / 2.0, b[1] + b[3] / 2.0]
+    [
+        b[0] - b[2] / 2.0,
+        b[1] - b[3] / 2.0,
+        b[0] + b[2] / 2.0,
+        b[1] + b[3] / 2.0,
+    ]
 }
 
 /// Intersection over union of two `x1 y1 x2 y2` boxes (`base.box_iou`; 0 for an empty union).
@@ -83,7 +88,12 @@ pub fn nms(
     }
     let rects: Vec<Rect2d> = boxes_xyxy
         .iter()
-        .map(|b| Rect2d { x: b[0], y: b[1], w: b[2] - b[0], h: b[3] - b[1] })
+        .map(|b| Rect2d {
+            x: b[0],
+            y: b[1],
+            w: b[2] - b[0],
+            h: b[3] - b[1],
+        })
         .collect();
     let mut max_coord = 0f64;
     for r in &rects {
@@ -94,20 +104,36 @@ pub fn nms(
         .zip(class_ids)
         .map(|(r, &c)| {
             let offset = (c as i32) as f64 * (max_coord + 1.0);
-            Rect2d { x: r.x + offset, y: r.y + offset, w: r.w, h: r.h }
+            Rect2d {
+                x: r.x + offset,
+                y: r.y + offset,
+                w: r.w,
+                h: r.h,
+            }
         })
         .collect();
     let scores32: Vec<f32> = scores.iter().map(|&s| s as f32).collect();
     let mut order: Vec<usize> = (0..n).filter(|&i| scores32[i] > 0.0).collect();
-    order.sort_by(|&a, &b| scores32[b].partial_cmp(&scores32[a]).unwrap_or(std::cmp::Ordering::Equal));
+    order.sort_by(|&a, &b| {
+        scores32[b]
+            .partial_cmp(&scores32[a])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
     let threshold = iou_threshold as f32;
     let mut keep: Vec<usize> = Vec::new();
     for &i in &order {
-        if keep.iter().all(|&k| shifted[i].overlap(&shifted[k]) <= threshold) {
+        if keep
+            .iter()
+            .all(|&k| shifted[i].overlap(&shifted[k]) <= threshold)
+        {
             keep.push(i);
         }
     }
-    keep.sort_by(|&a, &b| scores[b].partial_cmp(&scores[a]).unwrap_or(std::cmp::Ordering::Equal));
+    keep.sort_by(|&a, &b| {
+        scores[b]
+            .partial_cmp(&scores[a])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
     keep.truncate(max_det);
     keep
 }
@@ -142,9 +168,19 @@ mod tests {
 
     #[test]
     fn ties_keep_index_order_and_max_det_cuts_after_nms() {
-        let boxes = [[0.0, 0.0, 1.0, 1.0], [5.0, 5.0, 6.0, 6.0], [9.0, 9.0, 10.0, 10.0]];
-        assert_eq!(nms(&boxes, &[0.5, 0.7, 0.7], &[0, 0, 0], 0.5, 100), vec![1, 2, 0]);
-        assert_eq!(nms(&boxes, &[0.5, 0.7, 0.7], &[0, 0, 0], 0.5, 2), vec![1, 2]);
+        let boxes = [
+            [0.0, 0.0, 1.0, 1.0],
+            [5.0, 5.0, 6.0, 6.0],
+            [9.0, 9.0, 10.0, 10.0],
+        ];
+        assert_eq!(
+            nms(&boxes, &[0.5, 0.7, 0.7], &[0, 0, 0], 0.5, 100),
+            vec![1, 2, 0]
+        );
+        assert_eq!(
+            nms(&boxes, &[0.5, 0.7, 0.7], &[0, 0, 0], 0.5, 2),
+            vec![1, 2]
+        );
         assert!(nms(&[], &[], &[], 0.5, 10).is_empty());
     }
 

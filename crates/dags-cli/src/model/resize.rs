@@ -5,11 +5,11 @@
 //! (mask probabilities). Pixel centres are half-pixel aligned
 //! (`src = (dst + 0.5) · src_len / dst_len − 0.5`), borders replicate.
 //!
-//! How close: the uint8 paths follow OpenCV's arithmetic operation by operation (including the
-//! 8-lane / 16-lane split between its vectorised and scalar rounding of the vertical pass,
-//! assuming the 128-bit SIMD build of the PyPI wheels), so they are expected to be bit-exact;
-//! the f32 path can differ from OpenCV's in the last float bit where OpenCV hands the image to
-//! IPP or fuses multiply-adds.
+//! How close: the uint8 paths follow OpenCV's arithmetic operation by operation (the linear
+//! vertical pass with the truncating rounding of its vectorised kernel, which the PyPI wheels
+//! apply to whole rows) and are bit-exact against opencv-python-headless 5.1 on the test
+//! images of `tests/models.rs`; the f32 path can differ from OpenCV's in the last float bit
+//! where OpenCV hands the image to IPP or fuses multiply-adds.
 
 /// One output index of a bilinear axis: the source index (clamped) and its two weights.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,7 +52,12 @@ fn column_taps(src_len: usize, dst_len: usize) -> Vec<Tap> {
                 f = 0.0;
             }
             let s = s as usize;
-            Tap { src: s, next: (s + 1).min(src_len - 1), w0: 1.0 - f, w1: f }
+            Tap {
+                src: s,
+                next: (s + 1).min(src_len - 1),
+                w0: 1.0 - f,
+                w1: f,
+            }
         })
         .collect()
 }
@@ -65,7 +70,12 @@ fn row_taps(src_len: usize, dst_len: usize) -> Vec<Tap> {
     (0..dst_len)
         .map(|d| {
             let (s, f) = raw_tap(d, scale);
-            Tap { src: clip(s), next: clip(s + 1), w0: 1.0 - f, w1: f }
+            Tap {
+                src: clip(s),
+                next: clip(s + 1),
+                w0: 1.0 - f,
+                w1: f,
+            }
         })
         .collect()
 }
@@ -119,12 +129,6 @@ pub fn resize_linear_u8(
         }
         out
     };
-    // OpenCV's vertical pass: 16-lane and 8-lane SIMD blocks with their truncating
-    // arithmetic, then the exact fixed-point rounding for the last few elements.
-    let mut simd_end = width / 16 * 16;
-    while (simd_end as isize) < width as isize - 8 {
-        simd_end += 8;
-    }
     let mut out = vec![0u8; width * dh];
     let mut rows_h: Vec<Option<Vec<i32>>> = vec![None; sh];
     for (dy, t) in rows.iter().enumerate() {
@@ -138,16 +142,14 @@ pub fn resize_linear_u8(
             continue;
         };
         let dst = &mut out[dy * width..(dy + 1) * width];
-        for x in 0..width {
-            dst[x] = if x < simd_end {
-                let p0 = ((s0[x] >> 4).clamp(i16::MIN as i32, i16::MAX as i32) * b0) >> 16;
-                let p1 = ((s1[x] >> 4).clamp(i16::MIN as i32, i16::MAX as i32) * b1) >> 16;
-                let sum = (p0 + p1).clamp(i16::MIN as i32, i16::MAX as i32);
-                saturate_u8(((sum + 2) >> 2) as i64)
-            } else {
-                let v = s0[x] as i64 * b0 as i64 + s1[x] as i64 * b1 as i64;
-                saturate_u8((v + (1 << 21)) >> 22)
-            };
+        // OpenCV's vectorised vertical pass (the PyPI wheel uses it for the whole row,
+        // tails included): ((S0 >> 4) · b0 >> 16) + ((S1 >> 4) · b1 >> 16), then (v + 2) >> 2,
+        // in saturating 16-bit lanes.
+        for (x, d) in dst.iter_mut().enumerate() {
+            let p0 = ((s0[x] >> 4).clamp(i16::MIN as i32, i16::MAX as i32) * b0) >> 16;
+            let p1 = ((s1[x] >> 4).clamp(i16::MIN as i32, i16::MAX as i32) * b1) >> 16;
+            let sum = (p0 + p1).clamp(i16::MIN as i32, i16::MAX as i32);
+            *d = saturate_u8(((sum + 2) >> 2) as i64);
         }
     }
     out
@@ -218,7 +220,15 @@ pub fn resize_area_u8(
 
 /// Block means for integer factors `kx`, `ky` (OpenCV's `resizeAreaFast_`): `(Σ + 2) >> 2` for
 /// 2×2 blocks of 1, 3 or 4 channels, `round(Σ · (1/area))` otherwise.
-fn area_fast_u8(src: &[u8], sw: usize, cn: usize, dw: usize, dh: usize, kx: usize, ky: usize) -> Vec<u8> {
+fn area_fast_u8(
+    src: &[u8],
+    sw: usize,
+    cn: usize,
+    dw: usize,
+    dh: usize,
+    kx: usize,
+    ky: usize,
+) -> Vec<u8> {
     let area = kx * ky;
     let scale = 1.0f32 / area as f32;
     let two_by_two = kx == 2 && ky == 2 && matches!(cn, 1 | 3 | 4);
@@ -270,7 +280,11 @@ fn area_table(src_len: usize, dst_len: usize, scale: f64) -> Vec<AreaEntry> {
             });
         }
         for sx in sx1..sx2 {
-            tab.push(AreaEntry { dst: dx, src: sx.max(0) as usize, alpha: (1.0 / cell) as f32 });
+            tab.push(AreaEntry {
+                dst: dx,
+                src: sx.max(0) as usize,
+                alpha: (1.0 / cell) as f32,
+            });
         }
         if fsx2 - sx2 as f64 > 1e-3 {
             tab.push(AreaEntry {
@@ -295,7 +309,12 @@ pub struct LinearF32 {
 
 impl LinearF32 {
     pub fn new(sw: usize, sh: usize, dw: usize, dh: usize) -> Self {
-        Self { sw, sh, cols: column_taps(sw, dw), rows: row_taps(sh, dh) }
+        Self {
+            sw,
+            sh,
+            cols: column_taps(sw, dw),
+            rows: row_taps(sh, dh),
+        }
     }
 
     pub fn dst_width(&self) -> usize {
@@ -333,24 +352,20 @@ impl LinearF32 {
                 }
             }));
         };
-        let (mut h0, mut h1) = (Vec::new(), Vec::new());
-        let mut have: (Option<usize>, Option<usize>) = (None, None);
+        let mut rows_h: Vec<Option<Vec<f32>>> = vec![None; self.sh];
         for y in y0..y1 {
             let t = self.rows[y];
-            if have.0 != Some(t.src) {
-                if have.1 == Some(t.src) {
-                    std::mem::swap(&mut h0, &mut h1);
-                    have.0 = have.1;
-                } else {
-                    horizontal(t.src, &mut h0);
-                    have.0 = Some(t.src);
+            for r in [t.src, t.next] {
+                if rows_h[r].is_none() {
+                    let mut v = Vec::with_capacity(cols.len());
+                    horizontal(r, &mut v);
+                    rows_h[r] = Some(v);
                 }
             }
-            if have.1 != Some(t.next) {
-                horizontal(t.next, &mut h1);
-                have.1 = Some(t.next);
-            }
-            for (i, (a, b)) in h0.iter().zip(&h1).enumerate() {
+            let (Some(h0), Some(h1)) = (&rows_h[t.src], &rows_h[t.next]) else {
+                continue;
+            };
+            for (i, (a, b)) in h0.iter().zip(h1).enumerate() {
                 f(x0 + i, y, a * t.w0 + b * t.w1);
             }
         }
@@ -392,7 +407,7 @@ mod tests {
         // 4x1 -> 1x1: mean of 10, 20, 30, 41 = 25.25 -> 25; a 2x2 block uses (sum + 2) >> 2.
         assert_eq!(resize_area_u8(&[10, 20, 30, 41], 4, 1, 1, 1, 1), vec![25]);
         assert_eq!(resize_area_u8(&[1, 2, 3, 4], 2, 2, 1, 1, 1), vec![3]); // (10 + 2) >> 2
-        // An exact 2x linear shrink is OpenCV's area shrink.
+                                                                           // An exact 2x linear shrink is OpenCV's area shrink.
         assert_eq!(resize_linear_u8(&[1, 2, 3, 4], 2, 2, 1, 1, 1), vec![3]);
     }
 

@@ -81,7 +81,9 @@ fn elem_type_name(t: i32) -> String {
 fn tensor_info(v: &pb::ValueInfoProto) -> TensorInfo {
     let mut shape = Vec::new();
     let mut dtype = "tensor(undefined)".to_string();
-    if let Some(pb::type_proto::Value::TensorType(t)) = v.r#type.as_ref().and_then(|t| t.value.as_ref()) {
+    if let Some(pb::type_proto::Value::TensorType(t)) =
+        v.r#type.as_ref().and_then(|t| t.value.as_ref())
+    {
         dtype = elem_type_name(t.elem_type);
         if let Some(s) = &t.shape {
             use pb::tensor_shape_proto::dimension::Value as D;
@@ -97,7 +99,11 @@ fn tensor_info(v: &pb::ValueInfoProto) -> TensorInfo {
                 .collect();
         }
     }
-    TensorInfo { name: v.name.clone(), shape, dtype }
+    TensorInfo {
+        name: v.name.clone(),
+        shape,
+        dtype,
+    }
 }
 
 impl IoSignature {
@@ -118,8 +124,17 @@ impl IoSignature {
 
     /// `describe_signature`: `inputs [images [1, 3, 320, 320]], outputs [...]`.
     pub fn describe(&self) -> String {
-        let join = |v: &[TensorInfo]| v.iter().map(|t| t.describe()).collect::<Vec<_>>().join(", ");
-        format!("inputs [{}], outputs [{}]", join(&self.inputs), join(&self.outputs))
+        let join = |v: &[TensorInfo]| {
+            v.iter()
+                .map(|t| t.describe())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        format!(
+            "inputs [{}], outputs [{}]",
+            join(&self.inputs),
+            join(&self.outputs)
+        )
     }
 
     /// Output ranks, sorted (what `inspect_model_kind` looks at).
@@ -141,18 +156,34 @@ pub struct ImageInput {
 
 /// Check the model takes one float32 `(1, 3, H, W)` or `(1, H, W, 3)` image (batch 1 or
 /// dynamic; a dynamic spatial size takes `default_size`), as `image_input`.
-pub fn image_input(sig: &IoSignature, path: &Path, default_size: usize, family: &str) -> EdgeResult<ImageInput> {
+pub fn image_input(
+    sig: &IoSignature,
+    path: &Path,
+    default_size: usize,
+    family: &str,
+) -> EdgeResult<ImageInput> {
     let err = |reason: String| EdgeError::model(path, reason);
     if sig.inputs.len() != 1 {
         let names: Vec<&str> = sig.inputs.iter().map(|t| t.name.as_str()).collect();
-        let names = if names.is_empty() { "none".to_string() } else { names.join(", ") };
+        let names = if names.is_empty() {
+            "none".to_string()
+        } else {
+            names.join(", ")
+        };
         return Err(err(format!(
             "{family} model expects one image input, got {} ({names})",
             sig.inputs.len()
         )));
     }
     let info = &sig.inputs[0];
-    let shape_str = format!("[{}]", info.shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", "));
+    let shape_str = format!(
+        "[{}]",
+        info.shape
+            .iter()
+            .map(|d| d.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     if info.dtype != "tensor(float)" {
         return Err(err(format!(
             "{family} model expects a float32 image input, got {} of type {}",
@@ -188,12 +219,21 @@ pub fn image_input(sig: &IoSignature, path: &Path, default_size: usize, family: 
         Dim::Fixed(v) => *v,
         Dim::Dynamic(_) => default_size,
     };
-    Ok(ImageInput { name: info.name.clone(), channels_first, height: size(&hw[0]), width: size(&hw[1]) })
+    Ok(ImageInput {
+        name: info.name.clone(),
+        channels_first,
+        height: size(&hw[0]),
+        width: size(&hw[1]),
+    })
 }
 
 /// The model's metadata entry `key`, if present.
 pub fn metadata<'a>(proto: &'a pb::ModelProto, key: &str) -> Option<&'a str> {
-    proto.metadata_props.iter().find(|e| e.key == key).map(|e| e.value.as_str())
+    proto
+        .metadata_props
+        .iter()
+        .find(|e| e.key == key)
+        .map(|e| e.value.as_str())
 }
 
 /// Class names from an ultralytics `names` metadata entry (a Python dict or list literal),
@@ -203,7 +243,10 @@ pub fn metadata_class_names(raw: Option<&str>) -> Option<Vec<String>> {
     if raw.is_empty() {
         return None;
     }
-    let mut p = Literal { s: raw.as_bytes(), i: 0 };
+    let mut p = Literal {
+        s: raw.as_bytes(),
+        i: 0,
+    };
     let value = p.value()?;
     p.skip_ws();
     if p.i != p.s.len() {
@@ -216,11 +259,16 @@ pub fn metadata_class_names(raw: Option<&str>) -> Option<Vec<String>> {
             if entries.iter().all(|(k, _)| matches!(k, Lit::Int(_))) {
                 entries.sort_by_key(|(k, _)| if let Lit::Int(v) = k { *v } else { 0 });
             } else if entries.iter().all(|(k, _)| matches!(k, Lit::Str(_))) {
-                entries.sort_by(|(a, _), (b, _)| a.as_str().cmp(&b.as_str()));
+                entries.sort_by(|(a, _), (b, _)| a.as_str().cmp(b.as_str()));
             } else {
                 return None;
             }
-            Some(entries.into_iter().map(|(_, v)| v.to_python_str()).collect())
+            Some(
+                entries
+                    .into_iter()
+                    .map(|(_, v)| v.to_python_str())
+                    .collect(),
+            )
         }
         Lit::List(items) => Some(items.into_iter().map(|v| v.to_python_str()).collect()),
         _ => None,
@@ -258,7 +306,10 @@ pub fn coco_ids_for_classes(
             ),
         ));
     }
-    let unknown: Vec<&String> = names.iter().filter(|n| !COCO_CLASS_NAMES.contains(&n.as_str())).collect();
+    let unknown: Vec<&String> = names
+        .iter()
+        .filter(|n| !COCO_CLASS_NAMES.contains(&n.as_str()))
+        .collect();
     if !unknown.is_empty() {
         let shown: Vec<String> = unknown.iter().take(5).map(|n| format!("'{n}'")).collect();
         return Err(EdgeError::model(
@@ -273,7 +324,12 @@ pub fn coco_ids_for_classes(
     }
     Ok(names
         .iter()
-        .filter_map(|n| COCO_CLASS_NAMES.iter().position(|c| c == n).map(|k| k as i32))
+        .filter_map(|n| {
+            COCO_CLASS_NAMES
+                .iter()
+                .position(|c| c == n)
+                .map(|k| k as i32)
+        })
         .collect())
 }
 
@@ -344,7 +400,11 @@ impl Literal<'_> {
                     let v = self.value()?;
                     entries.push((k, v));
                     if !self.eat(b',') {
-                        return if self.eat(b'}') { Some(Lit::Dict(entries)) } else { None };
+                        return if self.eat(b'}') {
+                            Some(Lit::Dict(entries))
+                        } else {
+                            None
+                        };
                     }
                 }
             }
@@ -358,7 +418,11 @@ impl Literal<'_> {
                     }
                     items.push(self.value()?);
                     if !self.eat(b',') {
-                        return if self.eat(close) { Some(Lit::List(items)) } else { None };
+                        return if self.eat(close) {
+                            Some(Lit::List(items))
+                        } else {
+                            None
+                        };
                     }
                 }
             }
@@ -391,7 +455,11 @@ impl Literal<'_> {
                 while self.s.get(self.i).is_some_and(|c| c.is_ascii_digit()) {
                     self.i += 1;
                 }
-                std::str::from_utf8(&self.s[start..self.i]).ok()?.parse().ok().map(Lit::Int)
+                std::str::from_utf8(&self.s[start..self.i])
+                    .ok()?
+                    .parse()
+                    .ok()
+                    .map(Lit::Int)
             }
             _ => None,
         }
@@ -406,8 +474,14 @@ mod tests {
     fn ultralytics_names_dict_is_read_in_key_order() {
         let names = metadata_class_names(Some("{1: 'bicycle', 0: 'person', 2: \"car\"}")).unwrap();
         assert_eq!(names, vec!["person", "bicycle", "car"]);
-        assert_eq!(metadata_class_names(Some("['a', 'b',]")).unwrap(), vec!["a", "b"]);
-        assert_eq!(metadata_class_names(Some("('a', 3)")).unwrap(), vec!["a", "3"]);
+        assert_eq!(
+            metadata_class_names(Some("['a', 'b',]")).unwrap(),
+            vec!["a", "b"]
+        );
+        assert_eq!(
+            metadata_class_names(Some("('a', 3)")).unwrap(),
+            vec!["a", "3"]
+        );
         assert_eq!(metadata_class_names(Some("{0: 'a', 'x': 'b'}")), None);
         assert_eq!(metadata_class_names(Some("not a literal")), None);
         assert_eq!(metadata_class_names(Some("")), None);
@@ -417,36 +491,82 @@ mod tests {
     #[test]
     fn class_ids_map_by_name_or_need_the_coco_table() {
         let p = Path::new("m.onnx");
-        assert_eq!(coco_ids_for_classes(p, "YOLOX", 80, None).unwrap().len(), 80);
+        assert_eq!(
+            coco_ids_for_classes(p, "YOLOX", 80, None).unwrap().len(),
+            80
+        );
         assert!(coco_ids_for_classes(p, "YOLOX", 3, None).is_err());
         let names: Vec<String> = ["bus", "person"].iter().map(|s| s.to_string()).collect();
-        assert_eq!(coco_ids_for_classes(p, "YOLO-seg", 2, Some(&names)).unwrap(), vec![5, 0]);
+        assert_eq!(
+            coco_ids_for_classes(p, "YOLO-seg", 2, Some(&names)).unwrap(),
+            vec![5, 0]
+        );
         assert!(coco_ids_for_classes(p, "YOLO-seg", 3, Some(&names)).is_err());
         let bad: Vec<String> = vec!["person".into(), "unicorn".into()];
-        let e = coco_ids_for_classes(p, "YOLO-seg", 2, Some(&bad)).unwrap_err().to_string();
+        let e = coco_ids_for_classes(p, "YOLO-seg", 2, Some(&bad))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("'unicorn'"), "{e}");
     }
 
     fn info(name: &str, shape: &[Dim]) -> TensorInfo {
-        TensorInfo { name: name.into(), shape: shape.to_vec(), dtype: "tensor(float)".into() }
+        TensorInfo {
+            name: name.into(),
+            shape: shape.to_vec(),
+            dtype: "tensor(float)".into(),
+        }
     }
 
     #[test]
     fn image_input_layouts_and_errors() {
         let p = Path::new("m.onnx");
         let f = Dim::Fixed;
-        let sig = |shape: &[Dim]| IoSignature { inputs: vec![info("images", shape)], outputs: vec![] };
+        let sig = |shape: &[Dim]| IoSignature {
+            inputs: vec![info("images", shape)],
+            outputs: vec![],
+        };
         let nchw = image_input(&sig(&[f(1), f(3), f(320), f(256)]), p, 640, "YOLO-seg").unwrap();
-        assert_eq!((nchw.channels_first, nchw.height, nchw.width), (true, 320, 256));
-        let nhwc = image_input(&sig(&[Dim::Dynamic("b".into()), f(416), f(416), f(3)]), p, 640, "YOLOX").unwrap();
+        assert_eq!(
+            (nchw.channels_first, nchw.height, nchw.width),
+            (true, 320, 256)
+        );
+        let nhwc = image_input(
+            &sig(&[Dim::Dynamic("b".into()), f(416), f(416), f(3)]),
+            p,
+            640,
+            "YOLOX",
+        )
+        .unwrap();
         assert!(!nhwc.channels_first);
-        let dynamic = image_input(&sig(&[f(1), f(3), Dim::Dynamic("h".into()), Dim::Dynamic("w".into())]), p, 416, "YOLOX").unwrap();
+        let dynamic = image_input(
+            &sig(&[
+                f(1),
+                f(3),
+                Dim::Dynamic("h".into()),
+                Dim::Dynamic("w".into()),
+            ]),
+            p,
+            416,
+            "YOLOX",
+        )
+        .unwrap();
         assert_eq!((dynamic.height, dynamic.width), (416, 416));
-        let e = image_input(&sig(&[f(1), f(4), f(32), f(32)]), p, 640, "YOLOX").unwrap_err().to_string();
-        assert!(e.contains("m.onnx") && e.contains("3 colour channels"), "{e}");
+        let e = image_input(&sig(&[f(1), f(4), f(32), f(32)]), p, 640, "YOLOX")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("m.onnx") && e.contains("3 colour channels"),
+            "{e}"
+        );
         assert!(image_input(&sig(&[f(2), f(3), f(32), f(32)]), p, 640, "YOLOX").is_err());
         assert!(image_input(&sig(&[f(3), f(32), f(32)]), p, 640, "YOLOX").is_err());
-        let none = IoSignature { inputs: vec![], outputs: vec![] };
-        assert!(image_input(&none, p, 640, "YOLOX").unwrap_err().to_string().contains("(none)"));
+        let none = IoSignature {
+            inputs: vec![],
+            outputs: vec![],
+        };
+        assert!(image_input(&none, p, 640, "YOLOX")
+            .unwrap_err()
+            .to_string()
+            .contains("(none)"));
     }
 }

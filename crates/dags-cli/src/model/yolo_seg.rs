@@ -13,12 +13,14 @@
 
 use std::path::Path;
 
-use super::checks::{check_finite, check_probe_boxes, check_probe_detections, check_unit_scores, SCORE_TOLERANCE};
+use super::checks::{
+    check_finite, check_probe_boxes, check_probe_detections, check_unit_scores, SCORE_TOLERANCE,
+};
 use super::config::YoloSegConfig;
 use super::letterbox::Letterbox;
 use super::nms::{cxcywh_to_xyxy, nms};
 use super::resize::LinearF32;
-use super::signature::{IoSignature, ImageInput};
+use super::signature::{ImageInput, IoSignature};
 use super::Output;
 use crate::error::{EdgeError, EdgeResult};
 use crate::instances::Instance;
@@ -42,8 +44,12 @@ pub struct SegLayout {
 
 /// The declared prediction (3-D) and prototype (4-D) outputs (`_outputs_by_rank`).
 pub fn outputs_by_rank(sig: &IoSignature, path: &Path) -> EdgeResult<(usize, usize)> {
-    let rank3: Vec<usize> = (0..sig.outputs.len()).filter(|&i| sig.outputs[i].rank() == 3).collect();
-    let rank4: Vec<usize> = (0..sig.outputs.len()).filter(|&i| sig.outputs[i].rank() == 4).collect();
+    let rank3: Vec<usize> = (0..sig.outputs.len())
+        .filter(|&i| sig.outputs[i].rank() == 3)
+        .collect();
+    let rank4: Vec<usize> = (0..sig.outputs.len())
+        .filter(|&i| sig.outputs[i].rank() == 4)
+        .collect();
     if sig.outputs.len() != 2 || rank3.len() != 1 || rank4.len() != 1 {
         return Err(EdgeError::model(
             path,
@@ -59,7 +65,10 @@ pub fn outputs_by_rank(sig: &IoSignature, path: &Path) -> EdgeResult<(usize, usi
         if o.dtype != "tensor(float)" {
             return Err(EdgeError::model(
                 path,
-                format!("{FAMILY} model expects float32 outputs, got {} of type {}", o.name, o.dtype),
+                format!(
+                    "{FAMILY} model expects float32 outputs, got {} of type {}",
+                    o.name, o.dtype
+                ),
             ));
         }
     }
@@ -90,23 +99,41 @@ pub fn inspect_seg_layout(
 ) -> EdgeResult<SegLayout> {
     let (pi, qi) = outputs_by_rank(sig, path)?;
     let (pred, proto) = (&sig.outputs[pi], &sig.outputs[qi]);
-    let fmt = |s: &[usize]| format!("[{}]", s.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", "));
+    let fmt = |s: &[usize]| {
+        format!(
+            "[{}]",
+            s.iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
     for (name, shape, rank) in [(&pred.name, pred_shape, 3), (&proto.name, proto_shape, 4)] {
         if shape.len() != rank || shape.contains(&0) {
             return Err(EdgeError::model(
                 path,
-                format!("YOLO-seg outputs need fixed sizes, found {}", sig.describe()),
+                format!(
+                    "YOLO-seg outputs need fixed sizes, found {}",
+                    sig.describe()
+                ),
             ));
         }
         if shape[0] != 1 {
             return Err(EdgeError::model(
                 path,
-                format!("{FAMILY} model expects a batch axis of 1 on {name}, got {}", fmt(shape)),
+                format!(
+                    "{FAMILY} model expects a batch axis of 1 on {name}, got {}",
+                    fmt(shape)
+                ),
             ));
         }
     }
     let proto_first = proto_shape[1] <= proto_shape[3];
-    let num_coeffs = if proto_first { proto_shape[1] } else { proto_shape[3] };
+    let num_coeffs = if proto_first {
+        proto_shape[1]
+    } else {
+        proto_shape[3]
+    };
     if num_coeffs != NUM_COEFFS {
         return Err(EdgeError::model(
             path,
@@ -206,7 +233,9 @@ impl YoloSegDecoder {
                 lo = lo.min(s);
                 hi = hi.max(s);
             }
-            centre_max = centre_max.max((row[0] as f64).abs()).max((row[1] as f64).abs());
+            centre_max = centre_max
+                .max((row[0] as f64).abs())
+                .max((row[1] as f64).abs());
         }
         let any_scores = a.n > 0 && nc > 0;
         d.scores_are_logits =
@@ -232,11 +261,23 @@ impl YoloSegDecoder {
 
     /// Checked `(N, C)` predictions and `(nm, mh, mw)` prototypes of one run (`_arrange`).
     pub fn arrange(&self, outputs: &[Output], when: &str) -> EdgeResult<Arranged> {
-        let (pred, proto) = (&outputs[self.layout.pred_index], &outputs[self.layout.proto_index]);
+        let (pred, proto) = (
+            &outputs[self.layout.pred_index],
+            &outputs[self.layout.proto_index],
+        );
         check_finite(&self.path, FAMILY, &self.layout.pred_name, &pred.data, when)?;
-        check_finite(&self.path, FAMILY, &self.layout.proto_name, &proto.data, when)?;
+        check_finite(
+            &self.path,
+            FAMILY,
+            &self.layout.proto_name,
+            &proto.data,
+            when,
+        )?;
         if pred.shape.len() != 3 || proto.shape.len() != 4 {
-            return Err(EdgeError::model(&self.path, format!("{FAMILY} outputs changed rank {when}")));
+            return Err(EdgeError::model(
+                &self.path,
+                format!("{FAMILY} outputs changed rank {when}"),
+            ));
         }
         let (n, channels, pred_rows) = if self.layout.pred_channels_first {
             let (c, n) = (pred.shape[1], pred.shape[2]);
@@ -253,11 +294,19 @@ impl YoloSegDecoder {
         if channels != 4 + self.layout.num_classes + self.layout.num_coeffs {
             return Err(EdgeError::model(
                 &self.path,
-                format!("{FAMILY} prediction output changed shape {when}: {:?}", pred.shape),
+                format!(
+                    "{FAMILY} prediction output changed shape {when}: {:?}",
+                    pred.shape
+                ),
             ));
         }
         let (nm, mh, mw, planes) = if self.layout.proto_channels_first {
-            (proto.shape[1], proto.shape[2], proto.shape[3], proto.data.clone())
+            (
+                proto.shape[1],
+                proto.shape[2],
+                proto.shape[3],
+                proto.data.clone(),
+            )
         } else {
             let (mh, mw, nm) = (proto.shape[1], proto.shape[2], proto.shape[3]);
             let mut t = vec![0f32; nm * mh * mw];
@@ -271,10 +320,20 @@ impl YoloSegDecoder {
         if nm != self.layout.num_coeffs {
             return Err(EdgeError::model(
                 &self.path,
-                format!("{FAMILY} prototype output changed shape {when}: {:?}", proto.shape),
+                format!(
+                    "{FAMILY} prototype output changed shape {when}: {:?}",
+                    proto.shape
+                ),
             ));
         }
-        Ok(Arranged { n, channels, pred: pred_rows, proto: planes, mh, mw })
+        Ok(Arranged {
+            n,
+            channels,
+            pred: pred_rows,
+            proto: planes,
+            mh,
+            mw,
+        })
     }
 
     fn to_input_pixels(&self, row: &[f32]) -> [f64; 4] {
@@ -290,7 +349,13 @@ impl YoloSegDecoder {
 
     /// Instances of a `w` × `h` frame from one run's outputs (`_segment`), most confident
     /// first.
-    pub fn decode(&self, outputs: &[Output], lb: &Letterbox, w: usize, h: usize) -> EdgeResult<Vec<Instance>> {
+    pub fn decode(
+        &self,
+        outputs: &[Output],
+        lb: &Letterbox,
+        w: usize,
+        h: usize,
+    ) -> EdgeResult<Vec<Instance>> {
         let a = self.arrange(outputs, "on an input frame")?;
         let nc = self.layout.num_classes;
         let row = |r: usize| &a.pred[r * a.channels..(r + 1) * a.channels];
@@ -313,7 +378,11 @@ impl YoloSegDecoder {
             // argmax (first maximum) and max with initial 0, on the clipped / sigmoid scores
             let (mut best, mut arg) = (f32::NEG_INFINITY, 0usize);
             for (k, &s) in p[4..4 + nc].iter().enumerate() {
-                let s = if self.scores_are_logits { sigmoid(s) } else { s.clamp(0.0, 1.0) };
+                let s = if self.scores_are_logits {
+                    sigmoid(s)
+                } else {
+                    s.clamp(0.0, 1.0)
+                };
                 if s > best {
                     best = s;
                     arg = k;
@@ -327,7 +396,13 @@ impl YoloSegDecoder {
                 classes.push(self.coco_ids[arg] as i64);
             }
         }
-        let kept = nms(&xyxy, &scores, &classes, self.config.iou, self.config.max_det);
+        let kept = nms(
+            &xyxy,
+            &scores,
+            &classes,
+            self.config.iou,
+            self.config.max_det,
+        );
         let plane = a.mh * a.mw;
         let up = LinearF32::new(a.mw, a.mh, self.input.width, self.input.height);
         let (rw, rh) = (lb.resized_w, lb.resized_h);
@@ -350,9 +425,14 @@ impl YoloSegDecoder {
             }
             // upsample to the input, cut the letterbox padding off
             let mut crop = vec![0f32; rw * rh];
-            up.for_each(&probs, (lb.pad_x, lb.pad_x + rw), (lb.pad_y, lb.pad_y + rh), |x, y, v| {
-                crop[(y - lb.pad_y) * rw + (x - lb.pad_x)] = v;
-            });
+            up.for_each(
+                &probs,
+                (lb.pad_x, lb.pad_x + rw),
+                (lb.pad_y, lb.pad_y + rh),
+                |x, y, v| {
+                    crop[(y - lb.pad_y) * rw + (x - lb.pad_x)] = v;
+                },
+            );
             let (u0, u1) = box_span(bbox[0], bbox[2], w);
             let (v0, v1) = box_span(bbox[1], bbox[3], h);
             let mut mask = vec![false; w * h];
@@ -363,7 +443,9 @@ impl YoloSegDecoder {
                     }
                 }
             } else {
-                frame.for_each(&crop, (u0, u1), (v0, v1), |x, y, val| mask[y * w + x] = val > thr);
+                frame.for_each(&crop, (u0, u1), (v0, v1), |x, y, val| {
+                    mask[y * w + x] = val > thr
+                });
             }
             out.push(Instance {
                 mask,
@@ -397,7 +479,10 @@ mod tests {
         };
         IoSignature {
             inputs: vec![t("images", &[1, 3, 32, 32])],
-            outputs: vec![t("output0", &[1, 4 + 2 + 32, 5]), t("output1", &[1, 32, 8, 8])],
+            outputs: vec![
+                t("output0", &[1, 4 + 2 + 32, 5]),
+                t("output1", &[1, 32, 8, 8]),
+            ],
         }
     }
 
@@ -405,12 +490,22 @@ mod tests {
     fn layout_is_read_from_the_shapes() {
         let p = Path::new("m.onnx");
         let l = inspect_seg_layout(&sig(), p, &[1, 38, 5], &[1, 32, 8, 8]).unwrap();
-        assert_eq!((l.num_classes, l.pred_channels_first, l.proto_channels_first), (2, true, true));
-        let l = inspect_seg_layout(&sig(), p, &[1, 500, 38], &[1, 8, 8, 32]).unwrap();
-        assert_eq!((l.num_classes, l.pred_channels_first, l.proto_channels_first), (2, false, false));
-        let e = inspect_seg_layout(&sig(), p, &[1, 38, 5], &[1, 16, 8, 8]).unwrap_err().to_string();
+        assert_eq!(
+            (l.num_classes, l.pred_channels_first, l.proto_channels_first),
+            (2, true, true)
+        );
+        let l = inspect_seg_layout(&sig(), p, &[1, 500, 38], &[1, 80, 80, 32]).unwrap();
+        assert_eq!(
+            (l.num_classes, l.pred_channels_first, l.proto_channels_first),
+            (2, false, false)
+        );
+        let e = inspect_seg_layout(&sig(), p, &[1, 38, 5], &[1, 16, 8, 8])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("32 mask prototypes"), "{e}");
-        let e = inspect_seg_layout(&sig(), p, &[1, 30, 20], &[1, 32, 8, 8]).unwrap_err().to_string();
+        let e = inspect_seg_layout(&sig(), p, &[1, 30, 20], &[1, 32, 8, 8])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not a YOLO-seg export"), "{e}");
         let mut one = sig();
         one.outputs.truncate(1);

@@ -12,7 +12,7 @@ use super::checks::{check_finite, check_probe_boxes, check_probe_detections, che
 use super::config::DetectorConfig;
 use super::letterbox::Letterbox;
 use super::nms::{cxcywh_to_xyxy, nms};
-use super::signature::{IoSignature, ImageInput};
+use super::signature::{ImageInput, IoSignature};
 use super::Output;
 use crate::error::{EdgeError, EdgeResult};
 
@@ -54,14 +54,21 @@ pub fn single_output(sig: &IoSignature, path: &Path) -> EdgeResult<()> {
     if out.dtype != "tensor(float)" {
         return Err(EdgeError::model(
             path,
-            format!("{FAMILY} model expects a float32 output, got {} of type {}", out.name, out.dtype),
+            format!(
+                "{FAMILY} model expects a float32 output, got {} of type {}",
+                out.name, out.dtype
+            ),
         ));
     }
     Ok(())
 }
 
 /// Check the probe's concrete output shape; the number of classes (`inspect_detector_layout`).
-pub fn inspect_detector_layout(sig: &IoSignature, path: &Path, shape: &[usize]) -> EdgeResult<usize> {
+pub fn inspect_detector_layout(
+    sig: &IoSignature,
+    path: &Path,
+    shape: &[usize],
+) -> EdgeResult<usize> {
     single_output(sig, path)?;
     let name = &sig.outputs[0].name;
     if shape.len() != 3 || shape[2] < 6 {
@@ -200,7 +207,10 @@ impl YoloxDecoder {
         if self.raw_head && n != self.grid.len() {
             return Err(EdgeError::model(
                 &self.path,
-                format!("raw YOLOX head gave {n} anchors, expected {}", self.grid.len()),
+                format!(
+                    "raw YOLOX head gave {n} anchors, expected {}",
+                    self.grid.len()
+                ),
             ));
         }
         Ok((0..n)
@@ -208,7 +218,12 @@ impl YoloxDecoder {
                 let p = &pred[r * c..r * c + 4];
                 if self.raw_head {
                     let (g, s) = (self.grid[r], self.strides[r]);
-                    [(p[0] + g[0]) * s, (p[1] + g[1]) * s, p[2].min(20.0).exp() * s, p[3].min(20.0).exp() * s]
+                    [
+                        (p[0] + g[0]) * s,
+                        (p[1] + g[1]) * s,
+                        p[2].min(20.0).exp() * s,
+                        p[3].min(20.0).exp() * s,
+                    ]
                 } else {
                     [p[0], p[1], p[2], p[3]]
                 }
@@ -217,7 +232,13 @@ impl YoloxDecoder {
     }
 
     /// Boxes (original pixels), COCO ids and confidences of a `w` × `h` frame (`detect`).
-    pub fn detect(&self, outputs: &[Output], lb: &Letterbox, w: usize, h: usize) -> EdgeResult<Detections> {
+    pub fn detect(
+        &self,
+        outputs: &[Output],
+        lb: &Letterbox,
+        w: usize,
+        h: usize,
+    ) -> EdgeResult<Detections> {
         let (n, pred) = self.checked(&outputs[0], "on an input frame")?;
         let boxes = self.boxes(n, &pred)?;
         let c = 5 + self.num_classes;
@@ -241,9 +262,18 @@ impl YoloxDecoder {
                 classes.push(self.coco_ids[arg] as i64);
             }
         }
-        let kept = nms(&xyxy, &scores, &classes, self.config.iou, self.config.max_det);
+        let kept = nms(
+            &xyxy,
+            &scores,
+            &classes,
+            self.config.iou,
+            self.config.max_det,
+        );
         Ok(Detections {
-            boxes: kept.iter().map(|&k| lb.to_original(xyxy[k], w, h)).collect(),
+            boxes: kept
+                .iter()
+                .map(|&k| lb.to_original(xyxy[k], w, h))
+                .collect(),
             class_ids: kept.iter().map(|&k| classes[k] as i32).collect(),
             confidence: kept.iter().map(|&k| scores[k]).collect(),
         })

@@ -222,3 +222,70 @@ impl MaskFolder {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn folder(name: &str, classes: &str, scores: Option<&str>) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("dags-edge-masks-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("classes.json"), classes).unwrap();
+        if let Some(s) = scores {
+            std::fs::write(dir.join("scores.json"), s).unwrap();
+        }
+        // 4x3 ids: 1 in the left column, 7 in the bottom-right pixel.
+        let ids: [u16; 12] = [1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 7];
+        let img =
+            image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(4, 3, ids.to_vec()).unwrap();
+        img.save(dir.join("f0.png")).unwrap();
+        dir
+    }
+
+    #[test]
+    fn instances_come_in_id_order_with_scores_and_boxes() {
+        let dir = folder("ok", r#"{"1": 0, "7": -1}"#, Some(r#"{"7": 0.25}"#));
+        let m = MaskFolder::open(&dir).unwrap();
+        let got = m.instances("f0", 4, 3, Ok).unwrap();
+        assert_eq!(got.items.len(), 2);
+        assert_eq!((got.items[0].instance_id, got.items[0].class_id), (1, 0));
+        assert_eq!(got.items[0].confidence, 1.0);
+        assert_eq!(got.items[0].bbox, [0.0, 0.0, 1.0, 3.0]);
+        assert_eq!((got.items[1].class_id, got.items[1].confidence), (-1, 0.25));
+        assert_eq!(got.items[1].bbox, [3.0, 2.0, 4.0, 3.0]);
+        // The ground-truth rule drops the unclassed mover.
+        let gt = MaskFolder::with_min_class(&dir, Some(0)).unwrap();
+        assert_eq!(gt.instances("f0", 4, 3, Ok).unwrap().items.len(), 1);
+    }
+
+    #[test]
+    fn malformed_tables_and_missing_entries_name_the_file() {
+        let cases = [
+            (r#"{"1": 0, "1": 2}"#, "given twice"),
+            (r#"{"x": 0}"#, "not an integer"),
+            (r#"{"0": 0}"#, "outside 1..65535"),
+            (r#"{"1": 80}"#, "COCO class id"),
+            (r#"{"1": true}"#, "not a number"),
+            ("[1, 2]", "not valid JSON"),
+        ];
+        for (k, (classes, message)) in cases.iter().enumerate() {
+            let dir = folder(&format!("bad{k}"), classes, None);
+            let e = MaskFolder::open(&dir).unwrap_err().to_string();
+            assert!(e.contains("classes.json") && e.contains(message), "{e}");
+        }
+        let dir = folder("missing", r#"{"1": 0}"#, Some(r#"{"1": 1.5}"#));
+        let e = MaskFolder::open(&dir).unwrap_err().to_string();
+        assert!(e.contains("scores.json") && e.contains("[0, 1]"), "{e}");
+        let dir = folder("noentry", r#"{"1": 0}"#, None);
+        let m = MaskFolder::open(&dir).unwrap();
+        let e = m.instances("f0", 4, 3, Ok).unwrap_err().to_string();
+        assert!(
+            e.contains("instance id 7") && e.contains("classes.json"),
+            "{e}"
+        );
+        let e = m.instances("nope", 4, 3, Ok).unwrap_err().to_string();
+        assert!(e.contains("nope.png") && e.contains("not found"), "{e}");
+    }
+}

@@ -125,8 +125,8 @@ mod tests {
                 let (x, y) = ((i % w) as i64, (i / w) as i64);
                 let want = r < 0; // erosion looks for background, dilation for mask
                 let mut best = i64::MAX;
-                for j in 0..w * h {
-                    if mask[j] != want {
+                for (j, &m) in mask.iter().enumerate() {
+                    if m != want {
                         let (a, b) = ((j % w) as i64, (j / w) as i64);
                         best = best.min((a - x).pow(2) + (b - y).pow(2));
                     }
