@@ -2,14 +2,15 @@
 onnxruntime: the shared YOLOv8n-seg (int8 weights) and YOLOX-Nano (float) on the shared photos.
 
 Both sides get the same pixels: each photo is decoded once by OpenCV and handed to the binary
-as a PNG (OpenCV's and the image crate's JPEG decoders differ by a grey level here and there).
+as a PNG (two JPEG decoders may differ by a grey level here and there).
 For every onnxruntime instance the binary must give one of the same class with box IoU >= 0.95
-(YOLOX-Nano) or >= 0.8 (int8 YOLOv8n-seg: a box edge may move by a quantisation step), and
-the same instances but for ones within ``threshold_margin`` of the threshold
-(``tests/data/reference_detections.json``, which also holds the reference person boxes both
-implementations must find). Masks are compared on the instance maps (the more confident
-instance on top, as ``SegmentationResult.id_map``): YOLO-seg masks and depth-refined detector
-masks at IoU >= 0.8; without depth a detector mask is exactly its box rule.
+(YOLOX-Nano) or >= 0.8 (int8 YOLOv8n-seg, whose box edges may also move by one quantisation
+step of its output, which costs a small box more IoU), and the same instances but for ones
+within ``threshold_margin`` of the threshold (``tests/data/reference_detections.json``, which
+also holds the reference person boxes both implementations must find). Masks are compared on
+the instance maps (the more confident instance on top, as ``SegmentationResult.id_map``):
+YOLO-seg masks and depth-refined detector masks at IoU >= 0.8; without depth a detector mask is
+exactly its box rule.
 """
 
 from __future__ import annotations
@@ -32,7 +33,10 @@ YOLOV8 = "yolov8n_seg_320.onnx"
 YOLOX = "yolox_nano.onnx"
 MODELS = (YOLOV8, YOLOX)
 PHOTOS = sorted(REFERENCES["images"])
+REFERENCE_PHOTOS = [(m, p) for m in MODELS for p in PHOTOS
+                    if "persons" in REFERENCES["images"][p][m]]
 MASK_MIN_IOU = 0.8
+INPUT_SIZE = {YOLOV8: 320, YOLOX: 416}
 DEPTH_SCALE = 5000.0
 
 
@@ -111,24 +115,34 @@ def runs(request, edge_bin, shared, photos, tmp_path_factory) -> tuple[str, dict
     return name, result
 
 
-def match(tract: list[dict], expected: list[dict], min_iou: float) -> list[tuple[int, int, float]]:
-    """Pairs (expected index, tract index, box IoU) of the same class at IoU >= min_iou, best
-    first; instances left unmatched on either side must lie within the threshold margin."""
-    margin, conf = REFERENCES["threshold_margin"], REFERENCES["conf"]
+def letterbox_scale(run: Run, model: str) -> float:
+    size = INPUT_SIZE[model]
+    return min(size / run.doc["height"], size / run.doc["width"])
+
+
+def match(run: Run, model: str) -> list[tuple[int, int, float]]:
+    """Pairs (onnxruntime index, tract index, box IoU) of the same class at box IoU >= the
+    model's ``runtime_min_iou`` or with every edge within its ``box_step_px``, best IoU first;
+    instances left unmatched on either side must lie within its ``threshold_margin`` of the
+    threshold."""
+    spec, conf = REFERENCES["models"][model], REFERENCES["conf"]
+    step = spec["box_step_px"] / letterbox_scale(run, model) * (1 + 1e-6)
+    tract, expected = run.tract, run.onnxruntime
     free = set(range(len(tract)))
     pairs = []
     for k, exp in enumerate(expected):
         scored = [(box_iou(tract[j]["box"], exp["box"]), j) for j in free
                   if tract[j]["class"] == exp["class"]]
         iou, j = max(scored, default=(0.0, -1))
-        if iou >= min_iou:
+        near = j >= 0 and max(abs(a - b) for a, b in zip(tract[j]["box"], exp["box"])) <= step
+        if iou >= spec["runtime_min_iou"] or near:
             free.discard(j)
             pairs.append((k, j, iou))
         else:
-            assert exp["confidence"] - conf < margin, (
+            assert exp["confidence"] - conf < spec["threshold_margin"], (
                 f"onnxruntime {exp} has no tract instance (best IoU {iou:.3f}) in {tract}")
     for j in free:
-        assert tract[j]["confidence"] - conf < margin, (
+        assert tract[j]["confidence"] - conf < spec["threshold_margin"], (
             f"tract {tract[j]} is not among onnxruntime's {expected}")
     return pairs
 
@@ -142,19 +156,18 @@ def test_tract_boxes_match_onnxruntime(runs, photo):
     assert (run.doc["height"], run.doc["width"]) == run.ids.shape == (run.python.height,
                                                                        run.python.width)
     assert len(run.doc["latency_ms"]) == 1
-    pairs = match(run.tract, run.onnxruntime, spec["runtime_min_iou"])
+    pairs = match(run, name)
     confidences = [i["confidence"] for i in run.tract]
     assert confidences == sorted(confidences, reverse=True)
     print(f"{name} {photo}: {len(pairs)} matched, min box IoU "
           f"{min((p[2] for p in pairs), default=1.0):.4f}")
 
 
-@pytest.mark.parametrize("photo", PHOTOS)
+@pytest.mark.parametrize("photo", sorted({p for _, p in REFERENCE_PHOTOS}))
 def test_tract_finds_the_reference_persons(runs, photo):
     name, result = runs
     expected = REFERENCES["images"][photo][name]
-    if "persons" not in expected:
-        pytest.skip(f"{photo} has no reference boxes (onnxruntime comparison only)")
+    assert (name, photo) in REFERENCE_PHOTOS
     tract = result[photo].tract
     for ref in expected["persons"]:
         best = max(box_iou(i["box"], ref) for i in tract if i["class"] == "person")
@@ -167,7 +180,7 @@ def test_tract_masks_match_onnxruntime(runs, photo):
     name, result = runs
     run = result[photo]
     py_ids = run.python.id_map()
-    pairs = match(run.tract, run.onnxruntime, REFERENCES["models"][name]["runtime_min_iou"])
+    pairs = match(run, name)
     if name == YOLOX:
         # No depth: each mask is its box rule, painted by confidence like the id map.
         h, w = run.ids.shape
@@ -199,7 +212,7 @@ def test_depth_refined_detector_masks_match_onnxruntime(edge_bin, shared, tmp_pa
     assert done.returncode == 0, done.stderr
     doc, ids = read_outputs(tmp_path, "TUM_color")
     run = Run(doc, ids, python)
-    pairs = match(run.tract, run.onnxruntime, REFERENCES["models"][YOLOX]["runtime_min_iou"])
+    pairs = match(run, YOLOX)
     assert pairs
     py_ids = python.id_map()
     worst = 1.0

@@ -93,7 +93,7 @@ struct RunArgs {
     /// Run this ONNX model (YOLO-seg export, or YOLOX-layout detector) through tract.
     #[arg(long, value_name = "PATH", group = "prior")]
     seg_model: Option<PathBuf>,
-    /// Instance masks in SPEC's format: DIR/<rgb stem>.png + classes.json [+ scores.json].
+    /// Instance masks in SPEC's format: `DIR/<rgb stem>.png` + classes.json [+ scores.json].
     #[arg(long, value_name = "DIR", group = "prior")]
     masks: Option<PathBuf>,
     /// The sequence's own masks/ (synthetic sequences), COCO-classed instances only.

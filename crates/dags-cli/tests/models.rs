@@ -98,7 +98,8 @@ fn yolox_raw_head_is_decoded_on_the_grids_and_suppressed_per_class() {
     for (got, want) in b.iter().zip([40.0, 8.0, 72.0, 64.0]) {
         assert!((got - want).abs() < 1e-4, "{b:?}");
     }
-    assert!((det.boxes[1][0] - (24.0 - 8.0) * 2.0).abs() < 1e-4);
+    // Anchor 21 is cell (5, 2): x1 = (5 * 8 - 8) * 2.
+    assert!((det.boxes[1][0] - 64.0).abs() < 1e-4);
 }
 
 #[test]
@@ -223,7 +224,7 @@ fn yolo_seg_probe_decides_logits_and_normalised_boxes() {
     let probe = seg_outputs(&[([0.5, 0.5, 0.1, 0.1], [-5.0, -6.0], 0.0)], |_, _| 0.0);
     let dec = seg_decoder(&probe, "auto");
     assert!(dec.scores_are_logits && dec.boxes_normalized);
-    let out = seg_outputs(&[([0.5, 0.5, 0.5, 0.25], [3.0, -3.0], 0.0)], |_, _| 10.0);
+    let out = seg_outputs(&[([0.5, 0.5, 0.5, 0.25], [3.0, -3.0], 1.0)], |_, _| 10.0);
     let lb = Letterbox::geometry(256, 256, 128, 128, true).unwrap();
     let items = dec.decode(&out, &lb, 256, 256).unwrap();
     assert_eq!(items.len(), 1);
@@ -291,7 +292,8 @@ fn uint8_resampling_matches_opencv_bit_for_bit() {
         };
         let want = hex(want);
         let off: Vec<usize> = (0..want.len()).filter(|&i| got[i] != want[i]).collect();
-        let shown: Vec<(usize, u8, u8)> = off.iter().take(12).map(|&i| (i, got[i], want[i])).collect();
+        let shown: Vec<(usize, u8, u8)> =
+            off.iter().take(12).map(|&i| (i, got[i], want[i])).collect();
         if !off.is_empty() {
             failures.push(format!(
                 "{kind} {sw}x{sh} -> {dw}x{dh}: {} of {} values differ, (index, got, OpenCV): {shown:?}",
@@ -720,17 +722,21 @@ fn class_of(name: &str) -> i32 {
     COCO_CLASS_NAMES.iter().position(|c| *c == name).unwrap() as i32
 }
 
-/// Every onnxruntime instance has a tract instance of its class at box IoU >= `min_iou`;
-/// unmatched instances on either side lie within the margin of the threshold. Returns the
-/// smallest matched IoU.
+/// Every onnxruntime instance has a tract instance of its class at box IoU >= the model's
+/// `runtime_min_iou`, or with every edge within its `box_step_px` (input pixels, `scale` the
+/// letterbox scale); unmatched instances on either side lie within its `threshold_margin` of
+/// the threshold. Returns the smallest matched IoU.
 fn assert_matches_onnxruntime(
     found: &[(i32, f64, [f64; 4])],
     expected: &[Value],
     refs: &Value,
-    min_iou: f64,
+    spec: &Value,
+    scale: f64,
     what: &str,
 ) -> f64 {
-    let margin = refs["threshold_margin"].as_f64().unwrap();
+    let margin = spec["threshold_margin"].as_f64().unwrap();
+    let min_iou = spec["runtime_min_iou"].as_f64().unwrap();
+    let step = spec["box_step_px"].as_f64().unwrap() / scale * (1.0 + 1e-6);
     let conf = refs["conf"].as_f64().unwrap();
     let mut unmatched: Vec<&(i32, f64, [f64; 4])> = found.iter().collect();
     let mut worst = 1.0f64;
@@ -740,15 +746,16 @@ fn assert_matches_onnxruntime(
             boxed(&e["box"]),
             e["confidence"].as_f64().unwrap(),
         );
-        let mut best: Option<(usize, f64)> = None;
+        let mut best: Option<(usize, f64, bool)> = None;
         for (k, f) in unmatched.iter().enumerate() {
             let iou = box_iou(f.2, b);
-            if f.0 == class && best.is_none_or(|(_, a)| iou > a) {
-                best = Some((k, iou));
+            let within_step = f.2.iter().zip(&b).all(|(x, y)| (x - y).abs() <= step);
+            if f.0 == class && best.is_none_or(|(_, a, _)| iou > a) {
+                best = Some((k, iou, within_step));
             }
         }
         match best {
-            Some((k, iou)) if iou >= min_iou => {
+            Some((k, iou, within_step)) if iou >= min_iou || within_step => {
                 worst = worst.min(iou);
                 unmatched.remove(k);
             }
@@ -765,6 +772,12 @@ fn assert_matches_onnxruntime(
         );
     }
     worst
+}
+
+/// The letterbox scale of a `w` x `h` photo into the model's input.
+fn letterbox_scale(model: &ModelSegmenter, w: usize, h: usize) -> f64 {
+    let (iw, ih) = model.input_size();
+    (ih as f64 / h as f64).min(iw as f64 / w as f64)
 }
 
 fn photos(refs: &Value) -> Vec<String> {
@@ -853,7 +866,8 @@ fn yolov8n_seg_int8_through_tract_matches_references_and_onnxruntime() {
             &found,
             expected["onnxruntime"].as_array().unwrap(),
             &refs,
-            spec["runtime_min_iou"].as_f64().unwrap(),
+            spec,
+            letterbox_scale(&seg, w, h),
             &photo,
         );
         eprintln!("yolov8n-seg {photo}: min box IoU vs onnxruntime {worst:.4}");
@@ -922,7 +936,8 @@ fn yolox_nano_through_tract_matches_references_and_onnxruntime() {
             &found,
             expected["onnxruntime"].as_array().unwrap(),
             &refs,
-            spec["runtime_min_iou"].as_f64().unwrap(),
+            spec,
+            letterbox_scale(&det, w, h),
             &photo,
         );
         eprintln!("yolox-nano {photo}: min box IoU vs onnxruntime {worst:.4}");

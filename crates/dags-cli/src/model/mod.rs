@@ -3,11 +3,19 @@
 //!
 //! The rules are the Python backends' (`dags_slam.semantics.yolo_seg`, `.detector`,
 //! `.depth_refine`, `.onnx_runtime`, `.factory`), module by module: [`signature`] reads the
-//! declared inputs/outputs and class table, [`letterbox`] and [`resize`] prepare the image as
+//! declared inputs/outputs and class table, [`letterbox`](mod@letterbox) and [`resize`] prepare the image as
 //! OpenCV does, [`yolo_seg`] and [`yolox`] decode, [`nms`] suppresses, [`depth_refine`] turns a
 //! box and depth into a mask, [`checks`] rejects implausible outputs, [`config`] holds the
 //! defaults (read from the Python package's `semantics.yaml`). Every model problem is an
 //! [`EdgeError::Model`] naming the file.
+//!
+//! tract runs the model with its input fixed to the declared size, optimised; one rewrite
+//! keeps tract from fusing `DequantizeLinear → Softmax → QuantizeLinear` into its quantized
+//! softmax, which ignores the output zero point (`keep_float_softmax`). Against onnxruntime:
+//! YOLOX-Nano (float) boxes agree at IoU ≥ 0.9999 on the shared photos; the int8 YOLOv8n-seg
+//! agrees to within one quantisation step of its box output (tract's and onnxruntime's float
+//! convolutions sum in different orders, so a few int8 activations round the other way and the
+//! differences accumulate through the 900-node QDQ graph).
 
 pub mod checks;
 pub mod config;
@@ -88,7 +96,7 @@ pub struct Output {
 /// Read and decode an ONNX file; ModelError for a missing, empty or undecodable file.
 pub fn read_model_proto(path: &Path) -> EdgeResult<tract_onnx::pb::ModelProto> {
     if !path.is_file() {
-        return Err(EdgeError::model(path, "model file not found"));
+        return Err(EdgeError::model(path, "file not found"));
     }
     let size = std::fs::metadata(path)
         .map(|m| m.len())
@@ -144,6 +152,8 @@ pub struct ModelSegmenter {
     decoder: Decoder,
     refine: Option<DepthRefineConfig>,
     model_class_names: Vec<String>,
+    /// Outputs the file declares (the plan may carry extra ones, see [`keep_float_softmax`]).
+    outputs_declared: usize,
     state: TypedSimpleState,
 }
 
@@ -220,6 +230,7 @@ impl ModelSegmenter {
             &mut state,
             path,
             &input,
+            sig.outputs.len(),
             to_tensor(&probe_image, input.width, input.height, layout),
         )?;
         let (decoder, model_class_names) = match kind {
@@ -267,6 +278,7 @@ impl ModelSegmenter {
             decoder,
             refine: Some(defaults.depth_refine.clone()),
             model_class_names,
+            outputs_declared: sig.outputs.len(),
             state,
         })
     }
@@ -340,6 +352,7 @@ impl ModelSegmenter {
                     &mut self.state,
                     &self.path,
                     &self.input,
+                    self.outputs_declared,
                     to_tensor(&image, iw, ih, layout),
                 )?;
                 dec.decode(&outputs, &lb, w, h)?
@@ -350,6 +363,7 @@ impl ModelSegmenter {
                     &mut self.state,
                     &self.path,
                     &self.input,
+                    self.outputs_declared,
                     to_tensor(&image, iw, ih, layout),
                 )?;
                 let det = dec.detect(&outputs, &lb, w, h)?;
@@ -413,6 +427,55 @@ fn input_shape(input: &ImageInput) -> [usize; 4] {
     }
 }
 
+/// A copy of the model in which every `DequantizeLinear → Softmax` keeps its float softmax.
+///
+/// tract 0.23.10's declutter rewrites a `DequantizeLinear → Softmax → QuantizeLinear` chain
+/// into a quantized softmax whose kernel ignores the output zero point
+/// (`tract-core/src/ops/nn/softmax`, `softmax_quant_inner`), which saturates the int8 DFL
+/// softmax of the YOLOv8n-seg export (zero point −128) and wrecks every box. The rewrite only
+/// fires when the `DequantizeLinear` has a single consumer, so each such one gets a second,
+/// cheap consumer (`Neg`, exposed as an extra graph output that [`run`] drops). The float
+/// softmax computes what onnxruntime computes (dequantize, softmax, quantize).
+fn keep_float_softmax(proto: &tract_onnx::pb::ModelProto) -> tract_onnx::pb::ModelProto {
+    use tract_onnx::pb::{NodeProto, ValueInfoProto};
+    let mut proto = proto.clone();
+    let Some(graph) = proto.graph.as_mut() else {
+        return proto;
+    };
+    let dequantized: std::collections::HashSet<String> = graph
+        .node
+        .iter()
+        .filter(|n| n.op_type == "DequantizeLinear")
+        .flat_map(|n| n.output.iter().cloned())
+        .collect();
+    let mut guarded = std::collections::HashSet::new();
+    let mut extra = Vec::new();
+    for node in &graph.node {
+        let Some(input) = node.input.first() else {
+            continue;
+        };
+        if node.op_type == "Softmax" && dequantized.contains(input) && guarded.insert(input.clone())
+        {
+            let name = format!("{input}__dags_keep_float_softmax");
+            extra.push(NodeProto {
+                op_type: "Neg".into(),
+                name: name.clone(),
+                input: vec![input.clone()],
+                output: vec![name],
+                ..Default::default()
+            });
+        }
+    }
+    for node in extra {
+        graph.output.push(ValueInfoProto {
+            name: node.output[0].clone(),
+            ..Default::default()
+        });
+        graph.node.push(node);
+    }
+    proto
+}
+
 /// tract plan for the model with its input fixed to `input`, optimised, ready to run.
 fn build_plan(
     proto: &tract_onnx::pb::ModelProto,
@@ -421,7 +484,9 @@ fn build_plan(
 ) -> EdgeResult<TypedSimpleState> {
     let fail = |e: TractError| EdgeError::model(path, format!("tract cannot load it: {e:#}"));
     let dir = path.parent().and_then(|p| p.to_str());
-    let parsed = tract_onnx::onnx().parse(proto, dir).map_err(fail)?;
+    let parsed = tract_onnx::onnx()
+        .parse(&keep_float_softmax(proto), dir)
+        .map_err(fail)?;
     if !parsed.unresolved_inputs.is_empty() {
         return Err(EdgeError::model(
             path,
@@ -440,18 +505,30 @@ fn build_plan(
     plan.spawn().map_err(fail)
 }
 
-/// Run the plan on one image tensor; ModelError naming the file when tract fails.
+/// Run the plan on one image tensor (the first `outputs_declared` outputs); ModelError naming
+/// the file when tract fails.
 fn run(
     state: &mut TypedSimpleState,
     path: &Path,
     input: &ImageInput,
+    outputs_declared: usize,
     tensor: Vec<f32>,
 ) -> EdgeResult<Vec<Output>> {
     let fail = |e: TractError| EdgeError::model(path, format!("inference failed: {e:#}"));
     let tensor = Tensor::from_shape(&input_shape(input), &tensor).map_err(fail)?;
     let outputs = state.run(tvec!(tensor.into_tvalue())).map_err(fail)?;
+    if outputs.len() < outputs_declared {
+        return Err(EdgeError::model(
+            path,
+            format!(
+                "declares {outputs_declared} outputs, tract's plan gave {}",
+                outputs.len()
+            ),
+        ));
+    }
     outputs
         .iter()
+        .take(outputs_declared)
         .map(|o| {
             if o.datum_type() != f32::datum_type() {
                 return Err(EdgeError::model(

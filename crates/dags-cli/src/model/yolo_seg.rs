@@ -489,7 +489,8 @@ mod tests {
     #[test]
     fn layout_is_read_from_the_shapes() {
         let p = Path::new("m.onnx");
-        let l = inspect_seg_layout(&sig(), p, &[1, 38, 5], &[1, 32, 8, 8]).unwrap();
+        // Channels-first prototypes when shape[1] <= shape[3] (as Python decides).
+        let l = inspect_seg_layout(&sig(), p, &[1, 38, 5], &[1, 32, 40, 40]).unwrap();
         assert_eq!(
             (l.num_classes, l.pred_channels_first, l.proto_channels_first),
             (2, true, true)
@@ -499,11 +500,11 @@ mod tests {
             (l.num_classes, l.pred_channels_first, l.proto_channels_first),
             (2, false, false)
         );
-        let e = inspect_seg_layout(&sig(), p, &[1, 38, 5], &[1, 16, 8, 8])
+        let e = inspect_seg_layout(&sig(), p, &[1, 38, 5], &[1, 16, 40, 40])
             .unwrap_err()
             .to_string();
         assert!(e.contains("32 mask prototypes"), "{e}");
-        let e = inspect_seg_layout(&sig(), p, &[1, 30, 20], &[1, 32, 8, 8])
+        let e = inspect_seg_layout(&sig(), p, &[1, 30, 20], &[1, 32, 40, 40])
             .unwrap_err()
             .to_string();
         assert!(e.contains("not a YOLO-seg export"), "{e}");
