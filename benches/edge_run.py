@@ -55,7 +55,8 @@ def main() -> int:
         target = out / "python"
         subprocess.run([sys.executable, "-m", "dags_slam", "run", str(args.sequence), "--out",
                         str(target), "--no-eval", *mode, *prior], check=True)
-        rows.append(row("dags-slam run (Python)", json.loads((target / "metrics.json").read_text())))
+        metrics = json.loads((target / "metrics.json").read_text())
+        rows.append(row("dags-slam run (Python)", metrics))
     size_mb = args.bin.stat().st_size / 2**20
     print(f"binary {args.bin}: {size_mb:.1f} MiB; sequence {args.sequence}; prior flags "
           f"{' '.join(prior) or '(none)'}; {'deterministic' if mode else 'concurrent'}\n")

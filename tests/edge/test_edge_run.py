@@ -145,3 +145,16 @@ def test_user_errors_exit_2_naming_the_input(edge_bin, walking, tmp_path, args, 
     assert done.returncode == 2, done.stderr
     assert message in done.stderr, done.stderr
     assert "panicked" not in done.stderr
+
+
+def test_the_wgpu_backend_runs_on_the_vulkan_adapter(edge_bin, walking, tmp_path):
+    """lavapipe in CI: the rasteriser of mapping and the MP loop on wgpu."""
+    cpu = edge_run(edge_bin, walking, tmp_path / "cpu", "--gt-masks", "--frames", "12",
+                   "--backend", "cpu")
+    gpu = edge_run(edge_bin, walking, tmp_path / "wgpu", "--gt-masks", "--frames", "12",
+                   "--backend", "wgpu")
+    assert gpu["frames_tracked"] == cpu["frames_tracked"] == 12
+    assert gpu["errors"] == []
+    # Same tracking, a map built by another rasteriser: the trajectories agree to the
+    # millimetre, not to the bit.
+    assert abs(gpu["ate_rmse_cm"] - cpu["ate_rmse_cm"]) < 0.1
