@@ -103,7 +103,7 @@ struct RunArgs {
     #[arg(long, value_enum, default_value = "auto")]
     seg_backend: SegBackend,
     /// Confidence threshold for --seg-model.
-    #[arg(long, value_name = "C", default_value_t = 0.5, value_parser = confidence)]
+    #[arg(long, value_name = "C", default_value_t = 0.5, value_parser = segment_cmd::confidence)]
     seg_conf: f64,
     /// Corrupt the prior (the paper's robustness protocol).
     #[arg(long, value_enum, default_value = "none")]
@@ -126,18 +126,8 @@ struct RunArgs {
     quiet: bool,
 }
 
-fn confidence(text: &str) -> Result<f64, String> {
-    let v: f64 = text
-        .parse()
-        .map_err(|_| format!("{text:?} is not a number"))?;
-    if v.is_finite() && (0.0..=1.0).contains(&v) {
-        Ok(v)
-    } else {
-        Err(format!("must be a finite number in [0, 1], got {text}"))
-    }
-}
-
-/// User errors (exit 2) are the library's errors; anything else is too, printed as one line.
+/// Every error ends the command with one line naming the input on stderr and exit 2 (clap's
+/// usage errors exit 2 too).
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let (name, result) = match &cli.command {

@@ -45,7 +45,8 @@ pub struct SegmentArgs {
     pub repeat: u64,
 }
 
-fn confidence(text: &str) -> Result<f64, String> {
+/// `--seg-conf`: a finite number in [0, 1] (both subcommands).
+pub fn confidence(text: &str) -> Result<f64, String> {
     let v: f64 = text
         .parse()
         .map_err(|_| format!("{text:?} is not a number"))?;
