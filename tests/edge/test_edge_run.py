@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -158,3 +160,44 @@ def test_the_wgpu_backend_runs_on_the_vulkan_adapter(edge_bin, walking, tmp_path
     # Same tracking, a map built by another rasteriser: the trajectories agree to the
     # millimetre, not to the bit.
     assert abs(gpu["ate_rmse_cm"] - cpu["ate_rmse_cm"]) < 0.1
+
+
+def test_metrics_keys_come_in_the_python_order(edge_bin, walking, tmp_path):
+    python_run(walking, tmp_path / "py", "--gt-masks")
+    edge_run(edge_bin, walking, tmp_path / "edge", "--gt-masks")
+    py = list(json.loads((tmp_path / "py" / "metrics.json").read_text()))
+    rs = list(json.loads((tmp_path / "edge" / "metrics.json").read_text()))
+    assert rs == py
+
+
+def test_a_still_camera_gets_its_ate_like_the_python_run(edge_bin, walking, tmp_path):
+    """Every frame the same image: the estimated positions coincide, which the engine's
+    Umeyama refuses; the ATE alignment must not (the Python one does not)."""
+    seq = tmp_path / "still"
+    shutil.copytree(walking, seq)
+    rgbs = sorted((seq / "rgb").iterdir())
+    depths = sorted((seq / "depth").iterdir())
+    for path in rgbs[1:]:
+        shutil.copyfile(rgbs[0], path)
+    for path in depths[1:]:
+        shutil.copyfile(depths[0], path)
+    python_run(seq, tmp_path / "py")
+    metrics = edge_run(edge_bin, seq, tmp_path / "edge")
+    assert_same_outputs(tmp_path / "py", tmp_path / "edge")
+    assert metrics["ate_pairs"] == FRAMES
+
+
+def test_ctrl_c_ends_the_run_with_its_outputs(edge_bin, tmp_path):
+    seq = generate("walking_xyz", tmp_path / "seq", frames=60, size=(320, 240), seed=1)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([str(edge_bin), "run", str(seq), "--out", str(out), "--gt-masks",
+                             "--threads", "1"], stderr=subprocess.PIPE, text=True)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stderr
+    rows = (out / "frames.tsv").read_text().splitlines()
+    assert len(rows) == 61
+    assert any("not processed: run interrupted" in r for r in rows), rows[-1]
+    assert (out / "trajectory.txt").is_file()

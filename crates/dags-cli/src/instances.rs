@@ -51,8 +51,7 @@ impl Instances {
         order.sort_by(|&a, &b| {
             self.items[a]
                 .confidence
-                .partial_cmp(&self.items[b].confidence)
-                .unwrap_or(std::cmp::Ordering::Equal)
+                .total_cmp(&self.items[b].confidence)
         });
         for k in order {
             let label = (k + 1).min(u16::MAX as usize) as u16;

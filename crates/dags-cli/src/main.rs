@@ -12,6 +12,32 @@
 
 mod segment_cmd;
 
+/// Ctrl-C: the first one asks the run to end cleanly (outputs written, exit 130).
+mod interrupt {
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    static FLAG: AtomicBool = AtomicBool::new(false);
+
+    extern "C" fn on_sigint(_: libc::c_int) {
+        FLAG.store(true, Ordering::SeqCst);
+    }
+
+    /// The flag, with the handler installed (once).
+    pub fn flag() -> &'static AtomicBool {
+        static INSTALL: std::sync::Once = std::sync::Once::new();
+        INSTALL.call_once(|| {
+            // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+            unsafe {
+                libc::signal(
+                    libc::SIGINT,
+                    on_sigint as extern "C" fn(libc::c_int) as libc::sighandler_t,
+                );
+            }
+        });
+        &FLAG
+    }
+}
+
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -24,7 +50,7 @@ use dags_cli::dataset::Sequence;
 use dags_cli::model::ModelSegmenter;
 use dags_cli::outputs::{self, PriorDescription};
 use dags_cli::prior::{Corruption, CorruptionConfig, MaskFolder, PriorSource, SequenceSegmenter};
-use dags_cli::run::{run_sequence, OnBadFrame, Progress, RunReport};
+use dags_cli::run::{run_sequence, OnBadFrame, Progress, RunControl, RunReport};
 use dags_core::system::{ExecutionMode, Segmenter};
 
 #[derive(Parser)]
@@ -227,6 +253,7 @@ fn check_out(out: &Path) -> anyhow::Result<()> {
 }
 
 fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
+    let interrupted = interrupt::flag();
     if let Some(n) = args.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(n as usize)
@@ -237,6 +264,12 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let mut config = SlamConfig::from_file(args.config.as_deref())?;
     if args.deterministic {
         config.system.mode = ExecutionMode::Deterministic;
+    }
+    if args.backend.is_some() && config.mapping.is_none() {
+        eprintln!(
+            "dags-slam-edge run: warning: --backend has no effect: the config switches mapping \
+             off (mapping: null)"
+        );
     }
     if let (Some(backend), Some(mapping)) = (args.backend, config.mapping.as_mut()) {
         mapping.backend = match backend {
@@ -278,23 +311,47 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         quiet: args.quiet,
         last_print: 0.0,
     };
-    let mut warn = |m: &str| eprintln!("dags-slam-edge run: warning: {m}");
+    let tty = line.tty && !args.quiet;
+    let mut warn = |m: &str| {
+        if tty {
+            // Off the progress line first.
+            eprint!("\r\x1b[2K");
+        }
+        eprintln!("dags-slam-edge run: warning: {m}");
+    };
     let on_bad_frame = match args.on_bad_frame {
         BadFrame::Stop => OnBadFrame::Stop,
         BadFrame::Skip => OnBadFrame::Skip,
     };
+    let mut progress = |p: &Progress| line.show(p);
     let result = run_sequence(
         sequence.clone(),
         &config,
         segmenter,
-        args.frames.map(|n| n as usize),
-        on_bad_frame,
-        &mut |p| line.show(p),
-        &mut warn,
+        RunControl {
+            limit: args.frames.map(|n| n as usize),
+            on_bad_frame,
+            progress: &mut progress,
+            warn: &mut warn,
+            interrupted,
+        },
     );
     let report: RunReport = match result {
         Ok(r) => r,
         Err(stopped) => {
+            for w in &stopped.warnings {
+                warn(w);
+            }
+            if stopped.interrupted {
+                if !stopped.report.frames.is_empty() {
+                    outputs::write_trajectory_and_frames(&args.out, &stopped.report)?;
+                }
+                eprintln!(
+                    "dags-slam-edge run: interrupted; the frames tracked so far are in {}",
+                    args.out.join("trajectory.txt").display()
+                );
+                return Ok(ExitCode::from(130));
+            }
             if !stopped.report.frames.is_empty() {
                 outputs::write_trajectory_and_frames(&args.out, &stopped.report)?;
                 anyhow::bail!(

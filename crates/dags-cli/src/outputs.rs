@@ -11,7 +11,7 @@
 
 use std::path::Path;
 
-use nalgebra::{Matrix4, Vector3};
+use nalgebra::{Matrix3, Matrix4, Vector3};
 use serde_json::{json, Map, Value};
 
 use crate::dataset::{associate, write_trajectory, Sequence};
@@ -45,7 +45,7 @@ pub fn write_trajectory_and_frames(dir: &Path, report: &RunReport) -> EdgeResult
 /// Whitespace runs collapsed to one space; quoted as Python's csv module quotes (a field
 /// holding a quote is wrapped in quotes, its quotes doubled).
 fn tsv_field(text: &str) -> String {
-    let clean = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let clean = crate::dataset::py_split(text).join(" ");
     if clean.contains('"') {
         format!("\"{}\"", clean.replace('"', "\"\""))
     } else {
@@ -107,11 +107,11 @@ pub fn ate(sequence: &Sequence, report: &RunReport) -> EdgeResult<Option<Ate>> {
             )
         })
         .collect();
-    let fit = dags_core::geometry::umeyama(&est_xyz, &gt_xyz, false)?;
+    let (rotation, translation) = rigid_alignment(&est_xyz, &gt_xyz)?;
     let errors: Vec<f64> = est_xyz
         .iter()
         .zip(&gt_xyz)
-        .map(|(e, g)| (fit.transform(e) - g).norm())
+        .map(|(e, g)| (rotation * e + translation - g).norm())
         .collect();
     let n = errors.len() as f64;
     Ok(Some(Ate {
@@ -120,6 +120,39 @@ pub fn ate(sequence: &Sequence, report: &RunReport) -> EdgeResult<Option<Ate>> {
         max: errors.iter().copied().fold(0.0, f64::max),
         pairs: errors.len(),
     }))
+}
+
+/// The rigid (SE(3)) Umeyama fit `target ≈ R source + t`, as `dags_slam.eval.alignment` computes
+/// it: SVD of the covariance, the reflection fix on the smallest singular value. Degenerate
+/// sets (a still camera: every position the same, or on a line) get a valid rotation and the
+/// ATE of it, not an error; the engine's `geometry::umeyama` refuses them.
+fn rigid_alignment(
+    source: &[Vector3<f64>],
+    target: &[Vector3<f64>],
+) -> EdgeResult<(Matrix3<f64>, Vector3<f64>)> {
+    let n = source.len() as f64;
+    let mean = |set: &[Vector3<f64>]| set.iter().fold(Vector3::zeros(), |a, p| a + p) / n;
+    let (mean_src, mean_dst) = (mean(source), mean(target));
+    let mut covariance = Matrix3::zeros();
+    for (s, t) in source.iter().zip(target) {
+        covariance += (t - mean_dst) * (s - mean_src).transpose();
+    }
+    covariance /= n;
+    let svd = covariance
+        .try_svd(true, true, f64::EPSILON, 10_000)
+        .ok_or_else(|| EdgeError::invalid("ATE", "the alignment's SVD did not converge"))?;
+    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
+        return Err(EdgeError::invalid(
+            "ATE",
+            "the alignment's SVD gave no vectors",
+        ));
+    };
+    let mut sign = Matrix3::identity();
+    if u.determinant() * v_t.determinant() < 0.0 {
+        sign[(2, 2)] = -1.0;
+    }
+    let rotation = u * sign * v_t;
+    Ok((rotation, mean_dst - rotation * mean_src))
 }
 
 /// Peak resident memory of this process (MiB).

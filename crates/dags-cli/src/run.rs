@@ -10,8 +10,12 @@
 //! `skip` records the frame as skipped (or keeps the prior in force) and goes on.
 
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
+
+/// The note of frames never reached after an interrupt.
+const INTERRUPTED: &str = "run interrupted";
 
 use dags_core::geometry::PinholeCamera;
 use dags_core::pipeline::{MappingReport, SlamPipeline};
@@ -121,10 +125,15 @@ impl RunReport {
     }
 }
 
-/// A run that stopped: the error and what was computed up to it.
+/// A run that stopped: the error and what was computed up to it (`report.frames` is empty
+/// when the system could not start).
 pub struct RunStopped {
     pub error: EdgeError,
     pub report: Box<RunReport>,
+    /// Stopped by the caller's interrupt flag (Ctrl-C), not by an error.
+    pub interrupted: bool,
+    /// Warnings raised before the stop and not yet given to `warn`.
+    pub warnings: Vec<String>,
 }
 
 struct Driver {
@@ -137,7 +146,9 @@ struct Driver {
 }
 
 impl Driver {
+    /// Records every event of the batch, then reports the first that stops the run.
     fn absorb(&mut self, events: Vec<SystemEvent>) -> EdgeResult<()> {
+        let mut stop: Option<EdgeError> = None;
         for event in events {
             match event {
                 SystemEvent::Tracked(t) => {
@@ -168,12 +179,15 @@ impl Driver {
                     }
                     match self.on_bad_frame {
                         OnBadFrame::Stop => {
-                            return Err(EdgeError::invalid(
-                                format!("frame {index}"),
-                                format!(
-                                    "{message} (run stopped; --on-bad-frame skip would skip it)"
-                                ),
-                            ))
+                            stop.get_or_insert_with(|| {
+                                EdgeError::invalid(
+                                    format!("frame {index}"),
+                                    format!(
+                                        "{message} (run stopped; --on-bad-frame skip would skip \
+                                         it)"
+                                    ),
+                                )
+                            });
                         }
                         OnBadFrame::Skip => self
                             .warnings
@@ -202,7 +216,10 @@ impl Driver {
                 }
             }
         }
-        self.check_errors()
+        match stop {
+            Some(e) => Err(e),
+            None => self.check_errors(),
+        }
     }
 
     fn check_errors(&mut self) -> EdgeResult<()> {
@@ -228,17 +245,33 @@ impl Driver {
     }
 }
 
-/// Runs `sequence` (up to `limit` frames). `progress` is called after each frame;
-/// `warn` receives warnings as they arise.
+/// How a run is driven besides its inputs.
+pub struct RunControl<'a> {
+    pub limit: Option<usize>,
+    pub on_bad_frame: OnBadFrame,
+    /// Called after each input frame.
+    pub progress: &'a mut dyn FnMut(&Progress),
+    /// Receives warnings as they arise.
+    pub warn: &'a mut dyn FnMut(&str),
+    /// Checked before each frame: when set, the run ends as interrupted (frames not reached
+    /// are recorded as skipped, "not processed: run interrupted").
+    pub interrupted: &'a AtomicBool,
+}
+
+/// Runs `sequence` as `control` says.
 pub fn run_sequence(
     sequence: Arc<Sequence>,
     config: &SlamConfig,
     segmenter: Option<Box<dyn Segmenter>>,
-    limit: Option<usize>,
-    on_bad_frame: OnBadFrame,
-    progress: &mut dyn FnMut(&Progress),
-    warn: &mut dyn FnMut(&str),
+    control: RunControl<'_>,
 ) -> Result<RunReport, RunStopped> {
+    let RunControl {
+        limit,
+        on_bad_frame,
+        progress,
+        warn,
+        interrupted,
+    } = control;
     let count = limit.map_or(sequence.len(), |l| l.min(sequence.len()));
     let start = Instant::now();
     let mut driver = Driver {
@@ -261,15 +294,26 @@ pub fn run_sequence(
             ..Progress::default()
         },
     };
-    let stopped =
-        |driver: Driver, error: EdgeError, system: Option<System>, note: &str| RunStopped {
+    let stopped = |mut driver: Driver, error: EdgeError, system: Option<System>, note: &str| {
+        let warnings = std::mem::take(&mut driver.warnings);
+        RunStopped {
             error,
             report: Box::new(driver.abort(&sequence, count, system, note, start)),
-        };
+            interrupted: note == INTERRUPTED,
+            warnings,
+        }
+    };
+    // The system did not start: nothing was computed, no frame record is written.
+    let not_started = |driver: Driver, error: EdgeError| RunStopped {
+        error,
+        report: Box::new(driver.report),
+        interrupted: false,
+        warnings: Vec::new(),
+    };
     let k = &sequence.intrinsics;
     let camera = match PinholeCamera::new(k.fx, k.fy, k.cx, k.cy, k.width, k.height) {
         Ok(c) => c,
-        Err(e) => return Err(stopped(driver, e.into(), None, "run stopped")),
+        Err(e) => return Err(not_started(driver, e.into())),
     };
     let pipeline = SlamPipeline::new(
         camera,
@@ -281,9 +325,13 @@ pub fn run_sequence(
     let system = pipeline.and_then(|p| System::start(p, segmenter, config.system.clone(), None));
     let mut system = match system {
         Ok(s) => s,
-        Err(e) => return Err(stopped(driver, e.into(), None, "run stopped")),
+        Err(e) => return Err(not_started(driver, e.into())),
     };
     for index in 0..count {
+        if interrupted.load(Ordering::SeqCst) {
+            let error = EdgeError::invalid("run", "interrupted");
+            return Err(stopped(driver, error, Some(system), INTERRUPTED));
+        }
         let entry = &sequence.frames[index];
         driver.records.insert(
             index,
@@ -325,6 +373,9 @@ pub fn run_sequence(
                             r.note = e.to_string();
                         }
                         warn(&format!("frame {index} skipped: {e}"));
+                        driver.progress.done = index + 1;
+                        driver.progress.elapsed_s = start.elapsed().as_secs_f64();
+                        progress(&driver.progress);
                         continue;
                     }
                 }
@@ -381,6 +432,8 @@ pub fn run_sequence(
         return Err(RunStopped {
             error,
             report: Box::new(driver.report),
+            interrupted: false,
+            warnings: Vec::new(),
         });
     }
     Ok(driver.report)

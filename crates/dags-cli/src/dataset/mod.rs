@@ -12,6 +12,7 @@ pub mod association;
 pub mod images;
 pub mod intrinsics;
 mod pyfmt;
+pub use pyfmt::py_split;
 pub mod sequence;
 #[cfg(test)]
 mod testdir;
