@@ -37,7 +37,8 @@ build_and_install_wheel() {
   local wheel
   wheel=$(ls target/wheels-test/dags_slam-*.whl)
   "$PYTHON" -m pip install -q --force-reinstall --no-deps "$wheel"
-  "$PYTHON" -m pip install -q "${wheel}[test]"
+  # sweep: Ray for tests/sweep (its cluster tests need it; they fail rather than skip without).
+  "$PYTHON" -m pip install -q "${wheel}[test,sweep]"
 }
 
 run_torch_tests() {

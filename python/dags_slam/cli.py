@@ -21,7 +21,7 @@ from typing import Optional, Sequence
 import dags_slam
 from dags_slam.errors import DagsError
 
-COMMANDS = ("demo", "synth", "eval", "track", "map", "segment", "run")
+COMMANDS = ("demo", "synth", "eval", "track", "map", "segment", "run", "sweep")
 
 
 class _VersionAction(argparse.Action):

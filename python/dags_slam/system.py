@@ -105,13 +105,23 @@ class SlamConfig:
             raise DagsError(f"config {path}: {exc.strerror or exc}") from exc
         except yaml.YAMLError as exc:
             raise DagsError(f"config {path}: not valid YAML: {exc}") from exc
+        return config.apply_mapping(data, f"config {path}", str(path))
+
+    def apply_mapping(self, data: Any, source: str, origin: Optional[str] = None) -> SlamConfig:
+        """Applies ``data``, a mapping of sections as a config file holds it (``None``: no
+        change), to this config (in place; returns it). ``source`` starts every error message
+        (``"config FILE"``, ``"sweep FILE: variants.NAME"``); the engine's field errors name
+        ``origin`` (default ``source``) and the section."""
+        import yaml
+
+        config = self
         if data is None:
             return config
         if not isinstance(data, dict):
-            raise DagsError(f"config {path}: expected a mapping of sections {SECTIONS}")
+            raise DagsError(f"{source}: expected a mapping of sections {SECTIONS}")
         unknown = sorted(set(map(str, data)) - set(SECTIONS))
         if unknown:
-            raise DagsError(f"config {path}: unknown section(s) {unknown}; sections are "
+            raise DagsError(f"{source}: unknown section(s) {unknown}; sections are "
                             f"{list(SECTIONS)}")
         for section, values in data.items():
             if section == "mapping" and values is None:
@@ -120,7 +130,7 @@ class SlamConfig:
             if values is None:
                 continue
             if not isinstance(values, dict):
-                raise DagsError(f"config {path}: section `{section}` must be a mapping")
+                raise DagsError(f"{source}: section `{section}` must be a mapping")
             current = getattr(config, section)
             if current is None:
                 from dags_slam import _core
@@ -129,7 +139,7 @@ class SlamConfig:
             merged = _merge(yaml.safe_load(current.to_yaml()), values)
             try:
                 setattr(config, section, type(current).from_yaml_str(
-                    yaml.safe_dump(merged), f"{path} (section `{section}`)"))
+                    yaml.safe_dump(merged), f"{origin or source} (section `{section}`)"))
             except ValueError as exc:
                 raise DagsError(str(exc)) from exc
         return config
