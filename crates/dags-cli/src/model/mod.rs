@@ -345,27 +345,19 @@ impl ModelSegmenter {
         };
         let layout = tensor_layout(self.kind, &self.input);
         let (iw, ih) = (self.input.width, self.input.height);
+        // YOLO-seg letterboxes centred with area resizing; YOLOX top-left, bilinear.
+        let yolo = matches!(self.decoder, Decoder::YoloSeg(_));
+        let (image, lb) = letterbox(rgb, w, h, iw, ih, yolo, yolo)?;
+        let outputs = run(
+            &mut self.state,
+            &self.path,
+            &self.input,
+            self.outputs_declared,
+            to_tensor(&image, iw, ih, layout),
+        )?;
         let items = match &self.decoder {
-            Decoder::YoloSeg(dec) => {
-                let (image, lb) = letterbox(rgb, w, h, iw, ih, true, true)?;
-                let outputs = run(
-                    &mut self.state,
-                    &self.path,
-                    &self.input,
-                    self.outputs_declared,
-                    to_tensor(&image, iw, ih, layout),
-                )?;
-                dec.decode(&outputs, &lb, w, h)?
-            }
+            Decoder::YoloSeg(dec) => dec.decode(&outputs, &lb, w, h)?,
             Decoder::Detector(dec) => {
-                let (image, lb) = letterbox(rgb, w, h, iw, ih, false, false)?;
-                let outputs = run(
-                    &mut self.state,
-                    &self.path,
-                    &self.input,
-                    self.outputs_declared,
-                    to_tensor(&image, iw, ih, layout),
-                )?;
                 let det = dec.detect(&outputs, &lb, w, h)?;
                 let mut claimed = vec![false; w * h];
                 let mut items = Vec::with_capacity(det.boxes.len());
