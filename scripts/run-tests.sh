@@ -94,10 +94,13 @@ step "apt: lavapipe" install_system_packages
 step "rustup components" install_rust_components
 step "cargo fmt --check" cargo fmt --all -- --check
 step "cargo clippy" cargo clippy --workspace --all-targets --release -- -D warnings
+# Also builds dags-slam-edge (crates/dags-cli; cargo builds a package's binaries for its
+# integration tests) into target/release: tests/edge runs that binary against `dags-slam run`
+# on generated sequences and against onnxruntime on the shared photos. A separate
+# `cargo build -p dags-cli` would resolve features for that package alone and rebuild the
+# engine and tract (~8 min here) for the same code.
 step "cargo test" cargo test --workspace --release
-# dags-slam-edge (crates/dags-cli): tests/edge runs it against `dags-slam run` on generated
-# sequences and against onnxruntime on the shared photos.
-step "edge binary build" cargo build --release -p dags-cli --bin dags-slam-edge
+step "edge binary (built by cargo test)" test -x "$CARGO_TARGET_DIR/release/dags-slam-edge"
 step "wheel build + pip install" build_and_install_wheel
 step "ruff check" "$PYTHON" -m ruff check python tests benches examples scripts
 step "pytest" run_pytest

@@ -1,7 +1,7 @@
 """Real models on real photos: the shared YOLOv8n-seg and YOLOX-Nano against reference boxes.
 
 The expectations live in ``tests/data/reference_detections.json``, shared with the Rust tests of
-``dags-slam-edge`` (``crates/dags-cli/tests/models.rs``): the reference person boxes of
+``dags-slam-edge`` (``crates/dags-cli/tests/integration/models.rs``): the reference person boxes of
 ``shared/data/images/README.md`` (each model against its own boxes; the int8 model moves a box
 edge by about one quantisation step, hence IoU >= 0.8, not equality), the other classes each
 model must find, and the instances these decoders give with onnxruntime (which another runtime

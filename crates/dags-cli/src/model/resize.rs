@@ -8,7 +8,7 @@
 //! How close: the uint8 paths follow OpenCV's arithmetic operation by operation (the linear
 //! vertical pass with the truncating rounding of its vectorised kernel, which the PyPI wheels
 //! apply to whole rows) and are bit-exact against opencv-python-headless 5.1: on the synthetic
-//! cases of `tests/models.rs` and on both letterboxes (320 area, 416 bilinear) of the shared
+//! cases of `tests/integration/models.rs` and on both letterboxes (320 area, 416 bilinear) of the shared
 //! bus.jpg and zidane.jpg. The f32 path can differ from OpenCV's in the last float bit where
 //! OpenCV hands the image to IPP or fuses multiply-adds (1e-5 on the test planes).
 
