@@ -15,12 +15,15 @@ PYTHON="${PYTHON:-python3}"
 source scripts/steps.sh  # the working directory is the repository root (cd above)
 
 install_system_packages() {
-  # lavapipe (Mesa's CPU Vulkan driver) for the wgpu rasteriser tests.
+  # lavapipe (Mesa's CPU Vulkan driver) for the wgpu rasteriser tests; libusb-1.0-0 for the
+  # open3d-cpu wheel (the baselines extra, tests/baselines).
   if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers libvulkan1 >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers libvulkan1 \
+      libusb-1.0-0 >/dev/null
   else
-    echo "not root or no apt-get: assuming mesa-vulkan-drivers and libvulkan1 are installed"
+    echo "not root or no apt-get: assuming mesa-vulkan-drivers, libvulkan1 and libusb-1.0-0" \
+      "are installed"
   fi
 }
 
@@ -38,7 +41,8 @@ build_and_install_wheel() {
   wheel=$(ls target/wheels-test/dags_slam-*.whl)
   "$PYTHON" -m pip install -q --force-reinstall --no-deps "$wheel"
   # sweep: Ray for tests/sweep (its cluster tests need it; they fail rather than skip without).
-  "$PYTHON" -m pip install -q "${wheel}[test,sweep]"
+  # baselines: open3d-cpu for tests/baselines (they fail without it too).
+  "$PYTHON" -m pip install -q "${wheel}[test,sweep,baselines]"
 }
 
 run_torch_tests() {
@@ -90,7 +94,7 @@ run_pytest() {
   return "$rc"
 }
 
-step "apt: lavapipe" install_system_packages
+step "apt: lavapipe, libusb" install_system_packages
 step "rustup components" install_rust_components
 step "cargo fmt --check" cargo fmt --all -- --check
 step "cargo clippy" cargo clippy --workspace --all-targets --release -- -D warnings

@@ -21,7 +21,7 @@ from typing import Optional, Sequence
 import dags_slam
 from dags_slam.errors import DagsError
 
-COMMANDS = ("demo", "synth", "eval", "track", "map", "segment", "run", "sweep")
+COMMANDS = ("demo", "synth", "eval", "track", "map", "segment", "run", "odometry", "sweep")
 
 
 class _VersionAction(argparse.Action):

@@ -70,8 +70,9 @@ def add_run_arguments(parser: argparse.ArgumentParser, out_default: str = "dags-
     add_prior_arguments(parser)
 
 
-def resolve_sequence(args: argparse.Namespace, out: Path):
-    """The opened sequence (generating a synth preset first when asked)."""
+def resolve_sequence(args: argparse.Namespace, out: Path, command: str = "run"):
+    """The opened sequence (generating a synth preset first when asked; ``command`` names the
+    subcommand in the message)."""
     from dags_slam.datasets import open_sequence
 
     kind = args.dataset
@@ -84,7 +85,7 @@ def resolve_sequence(args: argparse.Namespace, out: Path):
         from dags_slam.synth import generate
 
         frames = args.frames or 300
-        print(f"dags-slam run: generating preset {args.sequence} ({frames} frames, "
+        print(f"dags-slam {command}: generating preset {args.sequence} ({frames} frames, "
               f"{args.size[0]}x{args.size[1]}, seed {args.seed}) into {out / 'sequence'}",
               file=sys.stderr)
         path = generate(args.sequence, out / "sequence", frames=frames, size=args.size,
