@@ -13,7 +13,11 @@ A cell's hash is the SHA-256 (first 16 hex digits) of a canonical JSON document 
   and of every file in ``masks/``, plus each file's modification time for a folder named by
   ``path`` (a generated sequence is written once by the sweep, its times say nothing);
 * the frame limit and frame-skip factor, the prior (source, corruption, seed, and the content
-  of its masks folder or model file) and whether the cell evaluates the map.
+  of its masks folder or model file) and whether the cell evaluates the map;
+* the variant's method (``dags-slam`` or ``open3d``). An ``open3d`` cell runs no dags-slam
+  configuration and evaluates no map: its document has ``config`` and ``eval`` null (so the
+  run profile, ``base_config`` and ``eval`` do not move it) and the installed Open3D version
+  instead (:func:`method_document`).
 
 The sequence's name, the variant's name and the prior's name are labels, not inputs: renaming
 one keeps its finished cells.
@@ -30,7 +34,7 @@ from typing import Any, Dict, Iterable, Optional, Tuple
 
 from dags_slam.errors import DagsError
 
-HASH_FORMAT = 1
+HASH_FORMAT = 2  #: 2: the method (dags-slam / open3d) is part of the document
 TEXT_FILES = ("rgb.txt", "depth.txt", "groundtruth.txt", "intrinsics.yaml")
 
 
@@ -135,13 +139,27 @@ def canonical_hash(document: Dict[str, Any], digits: int = 16) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:digits]
 
 
-def cell_document(*, version: str, commit: str, config: Dict[str, Optional[str]],
+def method_document(method: str) -> Dict[str, Any]:
+    """What of a cell's method its hash covers: the name, and for ``open3d`` the installed
+    Open3D version (read from the package metadata, without importing it; None when absent:
+    the cell then fails, and hashes anew once Open3D is installed)."""
+    if method == "dags-slam":
+        return {"name": method}
+    from dags_slam.baselines.open3d_odometry import open3d_version
+
+    return {"name": method, "open3d": open3d_version()}
+
+
+def cell_document(*, version: str, commit: str, config: Optional[Dict[str, Optional[str]]],
                   sequence: str, frames: Optional[int], frame_skip: int,
-                  prior: Dict[str, Any], evaluate: bool) -> Dict[str, Any]:
-    """The inputs of one cell that its hash covers (module docstring)."""
+                  prior: Dict[str, Any], evaluate: Optional[bool],
+                  method: Optional[Dict[str, Any]] = None) -> Dict[str, Any]:
+    """The inputs of one cell that its hash covers (module docstring); ``method`` is
+    :func:`method_document`'s (default: ``dags-slam``)."""
     return {"format": HASH_FORMAT, "version": version, "commit": commit, "config": config,
             "sequence": sequence, "frames": frames, "frame_skip": frame_skip,
-            "prior": prior, "eval": evaluate}
+            "prior": prior, "eval": evaluate,
+            "method": method if method is not None else method_document("dags-slam")}
 
 
 def synth_key(preset: str, frames: int, size: Tuple[int, int], seed: int,

@@ -11,6 +11,10 @@ exit status, the command's output), ``run/`` (the ``dags-slam run`` outputs of t
 that finished) and, written last by an atomic rename, ``done.json``: the cell's labels, hash,
 attempts, wall time and its run's ``metrics.json``. A cell with a readable ``done.json`` of its
 own hash is finished; nothing else is.
+
+A cell of an ``open3d`` variant runs ``dags-slam odometry SEQ --out D --method open3d`` with the
+cell's frame limit and prior flags instead of ``run`` (its config.yaml says it has no
+configuration); attempts, retries, ``run/`` and ``done.json`` are the same.
 """
 
 from __future__ import annotations
@@ -77,18 +81,31 @@ class GenerateJob:
 
 @dataclass(frozen=True)
 class CellJob:
-    """One ``dags-slam run`` of a sweep cell (module docstring)."""
+    """One ``dags-slam run`` (or, for an ``open3d`` variant, ``dags-slam odometry``) of a sweep
+    cell (module docstring)."""
 
     key: str  #: the cell's hash
     cell_dir: str
     sequence_dir: str
-    run_flags: Tuple[str, ...]  #: flags after ``run SEQ --out D --deterministic --config C``
+    #: flags after ``run SEQ --out D --deterministic --config C`` (``odometry SEQ --out D
+    #: --method open3d`` for an open3d cell)
+    run_flags: Tuple[str, ...]
     config_yaml: str  #: the resolved configuration, written to config.yaml
     labels: Dict[str, Any] = field(compare=False, hash=False)
     identity: Tuple[str, str] = ("", "")
     cpus: int = 1
     timeout_s: Optional[float] = None
     attempt: int = 1
+    method: str = "dags-slam"  #: the variant's method (dags_slam.sweep.spec.METHODS)
+
+    def argv(self, out: str, config: str) -> List[str]:
+        """The ``dags-slam`` command of an attempt writing into ``out`` (``config``: the
+        cell's config.yaml, which an open3d cell does not read)."""
+        if self.method == "open3d":
+            return ["odometry", self.sequence_dir, "--out", out, "--method", "open3d",
+                    *self.run_flags]
+        return ["run", self.sequence_dir, "--out", out, "--deterministic", "--config", config,
+                *self.run_flags]
 
     @property
     def label(self) -> str:
@@ -266,14 +283,14 @@ def _run_cell(job: CellJob) -> Outcome:
         info["cell_pid"] = pid
         write_json_atomic(info_path, info)
 
-    argv = ["run", job.sequence_dir, "--out", str(run_dir), "--deterministic", "--config",
-            str(config), *job.run_flags]
+    argv = job.argv(str(run_dir), str(config))
     log = cell / f"attempt-{job.attempt}.log"
     code, timed_out = _run_child(argv, log, job.cpus, job.timeout_s, on_start=started)
     wall = time.perf_counter() - start
     info.update(returncode=code, wall_s=wall)
     metrics_path = run_dir / "metrics.json"
-    # `run` exits 1 when keyframes reported errors but the run finished and wrote its outputs.
+    # `run` exits 1 when keyframes reported errors but the run finished and wrote its outputs
+    # (`odometry` exits 0 or 2).
     if code in (0, 1) and metrics_path.is_file():
         try:
             metrics = json.loads(metrics_path.read_text())

@@ -3,7 +3,8 @@ outputs (docs/sweep.md).
 
 1. Every variant's configuration is resolved (the run profile, ``base_config``, the variant's
    overrides, deterministic mode): a bad override stops the sweep before anything runs, the
-   error naming ``variants.NAME``.
+   error naming ``variants.NAME``. An ``open3d`` variant (``method: open3d``) has none: its
+   cells run ``dags-slam odometry --method open3d`` (:mod:`dags_slam.sweep.jobs`).
 2. Each synth sequence is generated once into ``DIR/sequences/<recipe>-<tag>/`` (a job on the
    executor; kept for later runs), each frame-skip factor k > 1 gets a view
    ``DIR/sequences/views/...`` that lists every k-th frame and links the rest.
@@ -31,6 +32,7 @@ from dags_slam.sweep.hashing import (
     config_sections,
     file_digest,
     folder_digest,
+    method_document,
     package_identity,
     sequence_digest,
     synth_key,
@@ -85,9 +87,16 @@ def resolve_variant(spec: SweepSpec, variant: VariantSpec):
 
 
 def resolve_configs(spec: SweepSpec) -> Dict[str, Dict[str, Optional[str]]]:
-    """Every variant's resolved sections (:func:`resolve_variant`, then
-    :func:`~dags_slam.sweep.hashing.config_sections`), by variant name."""
-    return {v.name: config_sections(resolve_variant(spec, v)) for v in spec.variants}
+    """Every ``dags-slam`` variant's resolved sections (:func:`resolve_variant`, then
+    :func:`~dags_slam.sweep.hashing.config_sections`), by variant name (baseline variants,
+    which run no configuration, have none)."""
+    return {v.name: config_sections(resolve_variant(spec, v)) for v in spec.variants
+            if not v.is_baseline}
+
+
+#: config.yaml of an open3d cell (it runs no dags-slam configuration).
+BASELINE_CONFIG_YAML = ("# this sweep cell runs a baseline (`dags-slam odometry --method {method}`"
+                        "), not dags-slam: it has no configuration\n")
 
 
 def _config_yaml(sections: Dict[str, Optional[str]]) -> str:
@@ -250,6 +259,7 @@ def plan(spec: SweepSpec, out: Path, folders: Optional[Dict[str, Path]] = None,
         configs = resolve_configs(spec)
     identity = identity or package_identity()
     priors = {p.name: _prior_document(p) for p in spec.priors}
+    methods = {m: method_document(m) for m in {v.method for v in spec.variants}}
     cells: List[PlannedCell] = []
     for seq in spec.sequences:
         source = folders[seq.name]
@@ -270,10 +280,15 @@ def plan(spec: SweepSpec, out: Path, folders: Optional[Dict[str, Path]] = None,
                         cell.error = errors[seq.name]
                         continue
                     limit = seq.frames if seq.kind == "path" else None
+                    baseline = variant.is_baseline
+                    # A baseline cell runs no dags-slam configuration and evaluates no map.
                     cell.hash = canonical_hash(cell_document(
-                        version=identity[0], commit=identity[1], config=configs[variant.name],
+                        version=identity[0], commit=identity[1],
+                        config=None if baseline else configs[variant.name],
                         sequence=digest, frames=limit, frame_skip=skip,
-                        prior=priors[prior.name], evaluate=spec.evaluate))
+                        prior=priors[prior.name],
+                        evaluate=None if baseline else spec.evaluate,
+                        method=methods[variant.method]))
                     flags: List[str] = []
                     seq_dir = source
                     if skip > 1:
@@ -282,14 +297,15 @@ def plan(spec: SweepSpec, out: Path, folders: Optional[Dict[str, Path]] = None,
                     elif limit is not None:
                         flags += ["--frames", str(limit)]
                     flags += prior.run_flags()
-                    if not spec.evaluate:
+                    if not spec.evaluate and not baseline:
                         flags.append("--no-eval")
                     cell.job = CellJob(
                         key=cell.hash, cell_dir=str(out / "cells" / cell.hash),
                         sequence_dir=str(seq_dir), run_flags=tuple(flags),
-                        config_yaml=_config_yaml(configs[variant.name]),
+                        config_yaml=(BASELINE_CONFIG_YAML.format(method=variant.method)
+                                     if baseline else _config_yaml(configs[variant.name])),
                         labels=_labels(cell), identity=identity, cpus=cpus,
-                        timeout_s=timeout_s)
+                        timeout_s=timeout_s, method=variant.method)
     return cells
 
 

@@ -16,11 +16,16 @@ A sweep file is a YAML mapping (read by :mod:`dags_slam.yamlio`, YAML 1.2) with 
     variants:                 # required: name -> config overrides (sections of a --config)
       full: {}
       no_backend: {mapping: null}
+      open3d: {method: open3d}  # the reserved key `method`: dags-slam (default) | open3d
     priors:                   # optional (default: one prior `none`)
       - source: gt-masks      # none | gt-masks | masks | seg-model
         corruption: mild      # none | mild | severe (default none)
         seed: 0               # --prior-seed (default 0)
     frame_skip: [1, 2]        # optional (default [1]): keep every k-th frame
+
+A variant's reserved key ``method`` picks what a cell runs: ``dags-slam`` (the default, a
+``dags-slam run``) or ``open3d`` (``dags-slam odometry --method open3d``, Open3D's RGB-D
+odometry with the cell's prior masking depth; docs/baselines.md), which takes no other key.
 
 The cells are sequences x variants x priors x frame skips, in that nesting order.
 Every error is a :class:`SweepSpecError` (a :class:`~dags_slam.errors.DagsError`, exit 2)
@@ -42,6 +47,9 @@ TOP_KEYS = ("name", "base_config", "eval", "sequences", "variants", "priors", "f
 SEQUENCE_KEYS = ("name", "synth", "path", "frames", "size", "seed", "seeds")
 PRIOR_KEYS = ("name", "source", "path", "corruption", "seed")
 PRIOR_SOURCES = ("none", "gt-masks", "masks", "seg-model")
+#: A variant's ``method``: ``dags-slam run`` cells, or the Open3D odometry baseline.
+METHODS = ("dags-slam", "open3d")
+METHOD_KEY = "method"
 CORRUPTIONS = ("none", "mild", "severe")
 MAX_SEED = 2**63 - 1
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+=-]*$")
@@ -66,10 +74,17 @@ class SequenceSpec:
 
 @dataclass(frozen=True)
 class VariantSpec:
-    """A configuration variant: overrides (sections of a ``--config`` file) on the base."""
+    """A configuration variant: overrides (sections of a ``--config`` file) on the base, or,
+    with ``method == "open3d"``, the Open3D odometry baseline (no configuration)."""
 
     name: str
     overrides: Dict[str, Any] = field(default_factory=dict, hash=False)
+    method: str = "dags-slam"  #: one of METHODS
+
+    @property
+    def is_baseline(self) -> bool:
+        """Whether the cells run a baseline (``dags-slam odometry``) instead of the system."""
+        return self.method != "dags-slam"
 
 
 @dataclass(frozen=True)
@@ -260,11 +275,19 @@ def _variants(where: _Where, value: Any) -> List[VariantSpec]:
         if not isinstance(overrides, dict):
             raise where.error(key, "must be a mapping of config sections "
                               f"{list(SECTIONS)} (or {{}} for the base config)")
+        overrides = dict(overrides)
+        method = overrides.pop(METHOD_KEY, "dags-slam")
+        if method not in METHODS:
+            raise where.error(f"{key}.{METHOD_KEY}", f"must be one of {list(METHODS)}, got "
+                              f"{method!r}")
+        if method != "dags-slam" and overrides:
+            raise where.error(key, f"method {method} takes no other key (it runs no dags-slam "
+                              f"configuration), got {sorted(str(k) for k in overrides)}")
         unknown = sorted(str(k) for k in overrides if k not in SECTIONS)
         if unknown:
             raise where.error(key, f"unknown section(s) {unknown}; sections are "
-                              f"{list(SECTIONS)}")
-        out.append(VariantSpec(name=name, overrides=dict(overrides)))
+                              f"{list(SECTIONS)} (and the reserved key `{METHOD_KEY}`)")
+        out.append(VariantSpec(name=name, overrides=overrides, method=method))
     return out
 
 
