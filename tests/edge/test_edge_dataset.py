@@ -1,7 +1,8 @@
 """The Python half of the edge binary's sequence-reader parity check.
 
-``crates/dags-cli/tests/integration/dataset_parity.rs`` builds the same hand-made TUM folders and asserts the
-same values against the Rust reader (``dags_cli::dataset``); the expectations below are what
+``crates/dags-cli/tests/integration/dataset_parity.rs`` builds the same hand-made TUM folders
+and asserts the same values against the Rust reader (``dags_cli::dataset``); the expectations
+below are what
 ``dags_slam.datasets`` gives, so both suites share them: association with tied differences,
 ground truth nearest-within with a tie and a repeated stamp, line numbers, pose bits, pixel
 checksums of the undistorted images, the trajectory writer's bytes and the error messages.
