@@ -46,19 +46,111 @@ METRIC_KEYS: Dict[str, str] = {
     "ate_rmse_cm": "ATE RMSE against groundtruth.txt (SE(3) alignment, TUM protocol)",
     "ate_mean_cm": "mean ATE",
     "ate_max_cm": "max ATE",
+    "ate_std_cm": "standard deviation of the per-pose translational error (the paper's Std.)",
     "ate_pairs": "poses associated with ground truth",
+    "ate_error": "why the ATE keys are absent although ground truth exists (e.g. fewer than "
+                 "3 tracked poses near it)",
     "psnr": "PSNR of the static map rendered at held-out frames against the input",
     "ssim": "SSIM of the same",
     "static_psnr": "PSNR against the actor-free static/ frames (generated sequences)",
     "static_ssim": "SSIM against the actor-free frames",
     "depth_l1_cm": "depth L1 against the noise-free depth (generated sequences)",
     "sensor_depth_l1_cm": "depth L1 against the sensor depth",
+    "parameters": "learnable parameters at the end: every Gaussian's mean, log-scale, "
+                  "rotation, opacity and SH coefficients, plus 6 per keyframe pose (the "
+                  "paper's #param.; the detector excluded)",
+    "label_accuracy": "Gaussians on the visible surface of each keyframe, when it was mapped, "
+                      "whose label (M > tau) equals the ground-truth moving state of their "
+                      "pixel (dynamic/), pooled over keyframes (generated sequences)",
+    "label_balanced_accuracy": "mean of label_dynamic_recall and label_static_recall",
+    "label_dynamic_recall": "of those on moving pixels, the share labelled dynamic",
+    "label_static_recall": "of those on static pixels, the share labelled static",
+    "label_keyframes": "keyframes scored for the label metrics",
     "errors": "keyframes whose segmentation, MP update or mapping failed (frame, message)",
 }
 
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def learnable_parameters(gaussian_map, keyframes: int) -> int:
+    """The ``parameters`` metric (:data:`METRIC_KEYS`)."""
+    if not len(gaussian_map):
+        return 6 * keyframes
+    per_gaussian = sum(int(np.prod(np.asarray(a).shape[1:], dtype=np.int64)) if np.ndim(a) > 1
+                       else 1 for a in (gaussian_map.means, gaussian_map.log_scales,
+                                        gaussian_map.quats, gaussian_map.opacity_logits,
+                                        gaussian_map.sh))
+    return int(per_gaussian * len(gaussian_map) + 6 * keyframes)
+
+
+class KeyframeLabelScorer:
+    """A ``System.run`` progress callback (wrapping another) that scores the Gaussian labels
+    at every mapped keyframe against the sequence's ``dynamic/`` mask and ``depth_clean/``
+    (:func:`dags_slam.eval.keyframe_label_counts`), with the frame's tracked pose and the tau
+    of that keyframe's MP update. Inactive (``active`` False) when the sequence has no moving
+    masks or noise-free depth. Its own time is ``seconds`` (a copy of the map, two image reads
+    and a projection per keyframe; inside the run's wall time)."""
+
+    def __init__(self, system, sequence, inner=None) -> None:
+        from dags_slam.eval.labels import LabelCounts
+
+        self.system = system
+        self.sequence = sequence
+        self.inner = inner
+        self.counts = LabelCounts()
+        self.seconds = 0.0
+        self._poses: Dict[int, np.ndarray] = {}
+        first = sequence[0] if len(sequence) else None
+        self.active = (first is not None and first.dynamic_mask is not None
+                       and first.depth_clean is not None)
+
+    def __call__(self, index: int, events) -> None:
+        if self.inner is not None:
+            self.inner(index, events)
+        if not self.active:
+            return
+        import time
+
+        from dags_slam.eval.labels import keyframe_label_counts
+
+        start = time.perf_counter()
+        for e in events:
+            if e["event"] == "tracked" and e.get("camera_from_world") is not None:
+                self._poses[int(e["index"])] = np.asarray(e["camera_from_world"], np.float64)
+            elif e["event"] == "mapped" and isinstance(e.get("mp"), dict):
+                frame_index = int(e["index"])
+                pose = self._poses.get(frame_index)
+                frame = self.sequence[frame_index] if pose is not None else None
+                moving = None if frame is None else frame.dynamic_mask
+                depth = None if frame is None else frame.depth_clean
+                if moving is None or depth is None:
+                    continue
+                gm = self.system.gaussian_map()
+                k = self.sequence.intrinsics
+                self.counts.add(keyframe_label_counts(
+                    gm.means, gm.motion_prob, float(e["mp"]["tau"]), pose, k.fx, k.fy,
+                    k.cx, k.cy, moving, depth))
+        # A keyframe's mapped event trails its tracked event by the mapping lag (a few
+        # keyframes); older poses are dropped so a long run does not grow.
+        if len(self._poses) > 512:
+            for key in sorted(self._poses)[:-256]:
+                del self._poses[key]
+        self.seconds += time.perf_counter() - start
+
+    def metrics(self) -> Dict[str, Any]:
+        """The ``label_*`` metrics (empty when nothing was scored)."""
+        c = self.counts
+        if not self.active or c.dynamic_total + c.static_total == 0:
+            return {}
+        out: Dict[str, Any] = {"label_accuracy": c.accuracy,
+                               "label_balanced_accuracy": c.balanced_accuracy,
+                               "label_dynamic_recall": c.dynamic_recall,
+                               "label_static_recall": c.static_recall,
+                               "label_keyframes": c.keyframes}
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                for k, v in out.items()}
 
 
 def run_metrics(run, sequence, mode: str, mapping_downscale: Optional[int]) -> Dict[str, Any]:
@@ -82,6 +174,7 @@ def run_metrics(run, sequence, mode: str, mapping_downscale: Optional[int]) -> D
         "cut_keyframes": int(run.stats.get("cut_keyframes", 0)),
         "mapping_iterations_per_keyframe": run.mapping_iterations(),
         "gaussians": len(gm),
+        "parameters": learnable_parameters(gm, len(run.keyframes)),
         "static_gaussians": static,
         "tau": float(run.tracker.tau),
         "peak_rss_mb": peak_rss_mb(),
@@ -93,11 +186,18 @@ def run_metrics(run, sequence, mode: str, mapping_downscale: Optional[int]) -> D
         m["flip_ratio"] = float(np.mean(flips))
     gt = sequence.groundtruth
     if gt is not None and run.tracked_frames:
+        from dags_slam.errors import DatasetError
         from dags_slam.eval import ate
 
-        result = ate(gt[0], gt[1], run.timestamps, run.world_from_camera)
+        try:
+            result = ate(gt[0], gt[1], run.timestamps, run.world_from_camera)
+        except DatasetError as exc:
+            # Too few tracked frames near ground truth: the run's outputs still stand.
+            m["ate_error"] = str(exc)
+            return m
         m.update(ate_rmse_cm=100 * result.rmse, ate_mean_cm=100 * result.mean,
-                 ate_max_cm=100 * result.max, ate_pairs=result.pairs)
+                 ate_max_cm=100 * result.max, ate_std_cm=100 * result.std,
+                 ate_pairs=result.pairs)
         m["_ate_result"] = result
     return m
 

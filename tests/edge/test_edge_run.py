@@ -24,7 +24,7 @@ TIMING_KEYS = {"wall_s", "fps", "latency_ms", "peak_rss_mb"}
 #: Means over keyframes (numpy sums pairwise, the binary in order) and the ATE (numpy's SVD in
 #: the Python alignment, nalgebra's in the binary's): equal to rounding.
 MEAN_KEYS = {"flip_ratio", "mapping_iterations_per_keyframe", "ate_rmse_cm", "ate_mean_cm",
-             "ate_max_cm"}
+             "ate_max_cm", "ate_std_cm"}
 
 
 @pytest.fixture(scope="module")
@@ -185,6 +185,28 @@ def test_a_still_camera_gets_its_ate_like_the_python_run(edge_bin, walking, tmp_
     metrics = edge_run(edge_bin, seq, tmp_path / "edge")
     assert_same_outputs(tmp_path / "py", tmp_path / "edge")
     assert metrics["ate_pairs"] == FRAMES
+
+
+def test_too_little_ground_truth_is_no_ate_and_no_failure(edge_bin, walking, tmp_path):
+    """Ground truth 1 s away from every frame: no pair within 0.02 s. Both runs finish with
+    their outputs, metrics.json says why the ATE is absent, and the two agree."""
+    seq = tmp_path / "far_gt"
+    shutil.copytree(walking, seq)
+    lines = (seq / "groundtruth.txt").read_text().splitlines()
+    shifted = [ln if ln.startswith("#") else " ".join([f"{float(ln.split()[0]) + 1000.0:.6f}",
+                                                        *ln.split()[1:]])
+               for ln in lines]
+    (seq / "groundtruth.txt").write_text("\n".join(shifted) + "\n")
+    python_run(seq, tmp_path / "py", "--gt-masks")
+    done = edge(edge_bin, "run", str(seq), "--out", str(tmp_path / "edge"), "--deterministic",
+                "--quiet", "--gt-masks")
+    assert done.returncode == 0, done.stderr
+    assert "no ATE" in done.stderr
+    py = json.loads((tmp_path / "py" / "metrics.json").read_text())
+    rs = json.loads((tmp_path / "edge" / "metrics.json").read_text())
+    assert "ate_rmse_cm" not in py and "found 0" in py["ate_error"]
+    assert list(rs) == list(py) and rs["ate_error"] == py["ate_error"]
+    assert_same_outputs(tmp_path / "py", tmp_path / "edge")
 
 
 def test_ctrl_c_ends_the_run_with_its_outputs(edge_bin, tmp_path):

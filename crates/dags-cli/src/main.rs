@@ -368,6 +368,9 @@ fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let written = outputs::write_map(&args.out, &report)?;
     let downscale = config.mapping.as_ref().map(|m| m.downscale);
     let metrics = outputs::metrics(&sequence, &report, mode, downscale, written, &prior)?;
+    if let Some(why) = metrics.get("ate_error").and_then(|v| v.as_str()) {
+        eprintln!("dags-slam-edge run: warning: no ATE: {why}");
+    }
     outputs::write_json(&args.out.join("metrics.json"), &metrics)?;
     let get = |k: &str| metrics.get(k).and_then(|v| v.as_f64()).unwrap_or(0.0);
     let mut summary = format!(

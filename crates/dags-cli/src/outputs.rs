@@ -70,27 +70,36 @@ pub struct Ate {
     pub rmse: f64,
     pub mean: f64,
     pub max: f64,
+    /// Population standard deviation of the per-pose error (numpy's `np.std`).
+    pub std: f64,
     pub pairs: usize,
 }
 
-pub fn ate(sequence: &Sequence, report: &RunReport) -> EdgeResult<Option<Ate>> {
+/// Why an ATE was not computed although ground truth exists (the `ate_error` key).
+pub enum AteOutcome {
+    NoGroundTruth,
+    Measured(Ate),
+    TooFewPairs(String),
+}
+
+/// The ATE as `dags_slam.run_outputs.run_metrics` computes it. Fewer than 3 tracked poses
+/// near ground truth is an outcome (the run's outputs stand, the message goes to `ate_error`),
+/// not an error.
+pub fn ate(sequence: &Sequence, report: &RunReport) -> EdgeResult<AteOutcome> {
     let Some(gt) = &sequence.groundtruth else {
-        return Ok(None);
+        return Ok(AteOutcome::NoGroundTruth);
     };
     let tracked: Vec<_> = report.tracked_frames().collect();
     if tracked.is_empty() {
-        return Ok(None);
+        return Ok(AteOutcome::NoGroundTruth);
     }
     let stamps: Vec<f64> = tracked.iter().map(|f| f.timestamp).collect();
     let (gi, ei) = associate(&gt.timestamps, &stamps, 0.02);
     if gi.len() < 3 {
-        return Err(EdgeError::invalid(
-            "ATE",
-            format!(
-                "needs at least 3 estimated poses within 0.02 s of a ground-truth pose, found {}",
-                gi.len()
-            ),
-        ));
+        return Ok(AteOutcome::TooFewPairs(format!(
+            "ATE needs at least 3 estimated poses within 0.02 s of a ground-truth pose, found {}",
+            gi.len()
+        )));
     }
     let position = |m: &Matrix4<f64>| Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]);
     let gt_xyz: Vec<Vector3<f64>> = gi
@@ -114,10 +123,12 @@ pub fn ate(sequence: &Sequence, report: &RunReport) -> EdgeResult<Option<Ate>> {
         .map(|(e, g)| (rotation * e + translation - g).norm())
         .collect();
     let n = errors.len() as f64;
-    Ok(Some(Ate {
+    let mean = errors.iter().sum::<f64>() / n;
+    Ok(AteOutcome::Measured(Ate {
         rmse: (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
-        mean: errors.iter().sum::<f64>() / n,
+        mean,
         max: errors.iter().copied().fold(0.0, f64::max),
+        std: (errors.iter().map(|e| (e - mean) * (e - mean)).sum::<f64>() / n).sqrt(),
         pairs: errors.len(),
     }))
 }
@@ -220,10 +231,13 @@ pub fn metrics(
             _ => None,
         })
         .collect();
-    let (gaussians, tau) = report
-        .pipeline
-        .as_ref()
-        .map_or((0, 0.0), |p| (p.map().gaussians.len(), f64::from(p.tau())));
+    let (gaussians, sh_coeffs, tau) = report.pipeline.as_ref().map_or((0, 0, 0.0), |p| {
+        let map = &p.map().gaussians;
+        (map.len(), map.sh_coeffs(), f64::from(p.tau()))
+    });
+    // As `dags_slam.run_outputs.learnable_parameters`: mean 3, log-scale 3, rotation 4,
+    // opacity 1, SH 3 per coefficient; 6 per keyframe pose.
+    let parameters = gaussians * (11 + 3 * sh_coeffs) + 6 * keyframes.len();
     let mut m = Map::new();
     m.insert(
         "sequence".into(),
@@ -265,6 +279,7 @@ pub fn metrics(
         json!(mean(iterations.into_iter())),
     );
     m.insert("gaussians".into(), json!(gaussians));
+    m.insert("parameters".into(), json!(parameters));
     m.insert("static_gaussians".into(), json!(static_gaussians));
     m.insert("tau".into(), json!(tau));
     m.insert("peak_rss_mb".into(), json!(peak_rss_mb()));
@@ -278,11 +293,18 @@ pub fn metrics(
     if !flips.is_empty() {
         m.insert("flip_ratio".into(), json!(mean(flips.into_iter())));
     }
-    if let Some(a) = ate(sequence, report)? {
-        m.insert("ate_rmse_cm".into(), json!(100.0 * a.rmse));
-        m.insert("ate_mean_cm".into(), json!(100.0 * a.mean));
-        m.insert("ate_max_cm".into(), json!(100.0 * a.max));
-        m.insert("ate_pairs".into(), json!(a.pairs));
+    match ate(sequence, report)? {
+        AteOutcome::Measured(a) => {
+            m.insert("ate_rmse_cm".into(), json!(100.0 * a.rmse));
+            m.insert("ate_mean_cm".into(), json!(100.0 * a.mean));
+            m.insert("ate_max_cm".into(), json!(100.0 * a.max));
+            m.insert("ate_std_cm".into(), json!(100.0 * a.std));
+            m.insert("ate_pairs".into(), json!(a.pairs));
+        }
+        AteOutcome::TooFewPairs(why) => {
+            m.insert("ate_error".into(), json!(why));
+        }
+        AteOutcome::NoGroundTruth => {}
     }
     m.insert("prior".into(), json!(prior.kind));
     m.insert("prior_corruption".into(), json!(prior.corruption));

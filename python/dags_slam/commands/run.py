@@ -126,7 +126,12 @@ class Progress:
 def execute(args: argparse.Namespace, command: str) -> dict:
     """Runs the system as ``args`` say and writes every output; returns metrics.json's dict."""
     from dags_slam.eval.report import write_json
-    from dags_slam.run_outputs import map_metrics, run_metrics, write_report
+    from dags_slam.run_outputs import (
+        KeyframeLabelScorer,
+        map_metrics,
+        run_metrics,
+        write_report,
+    )
     from dags_slam.semantics.factory import segmenter_from_args
     from dags_slam.system import SlamConfig, System
 
@@ -155,9 +160,10 @@ def execute(args: argparse.Namespace, command: str) -> dict:
         system = System(config, segmenter=segmenter)
     count = len(seq) if args.frames is None else min(args.frames, len(seq))
     progress = Progress(count)
+    scorer = (KeyframeLabelScorer(system, seq, progress) if not args.no_eval else None)
     try:
         run_ = system.run(seq, limit=args.frames, on_bad_frame=args.on_bad_frame,
-                          progress=progress, warn=warn)
+                          progress=progress if scorer is None else scorer, warn=warn)
     except (DagsError, KeyboardInterrupt) as exc:
         progress.close()
         partial = system.last_run
@@ -176,10 +182,14 @@ def execute(args: argparse.Namespace, command: str) -> dict:
     mode = str(config.system.get("mode"))
     downscale = int(config.mapping.get("downscale")) if config.mapping is not None else None
     metrics = run_metrics(run_, seq, mode, downscale)
+    if "ate_error" in metrics:
+        warn(f"no ATE: {metrics['ate_error']}")
     metrics["static_gaussians"] = written
     metrics["prior"] = ("seg-model" if args.seg_model else "masks" if args.masks else
                         "gt-masks" if args.gt_masks else "none")
     metrics["prior_corruption"] = args.prior_corruption
+    if scorer is not None:
+        metrics.update(scorer.metrics())
     if not args.no_eval and run_.keyframes and len(run_.tracker.gaussian_map()):
         start = time.perf_counter()
         try:

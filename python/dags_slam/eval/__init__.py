@@ -5,7 +5,7 @@
   masked to the static region;
 * geometry: :func:`reconstruction_metrics` (accuracy / completeness / completion ratio) and
   :func:`fuse_depth_maps`;
-* MP labels: :func:`flip_ratio`;
+* MP labels: :func:`flip_ratio`, :func:`keyframe_label_counts` (accuracy against moving pixels);
 * output: tables, JSON and PNG plots in :mod:`dags_slam.eval.report`.
 
 Pure numpy/scipy: nothing here imports the compiled core.
@@ -20,7 +20,12 @@ from dags_slam.eval.image_metrics import (
     ssim,
     ssim_map,
 )
-from dags_slam.eval.labels import flip_ratio, mean_flip_ratio
+from dags_slam.eval.labels import (
+    LabelCounts,
+    flip_ratio,
+    keyframe_label_counts,
+    mean_flip_ratio,
+)
 from dags_slam.eval.reconstruction import (
     backproject,
     fuse_depth_maps,
@@ -39,6 +44,7 @@ from dags_slam.eval.trajectory_metrics import (
 
 __all__ = [
     "AteResult",
+    "LabelCounts",
     "RpeResult",
     "associate_trajectories",
     "ate",
@@ -48,6 +54,7 @@ __all__ = [
     "error_statistics",
     "flip_ratio",
     "fuse_depth_maps",
+    "keyframe_label_counts",
     "lpips_availability",
     "lpips_distance",
     "mean_flip_ratio",

@@ -18,9 +18,12 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 #: metrics.json keys copied into rows under the same name.
 METRIC_FIELDS = ("frames", "frames_tracked", "tracked_share", "keyframes", "segmentation_calls",
-                 "gaussians", "static_gaussians", "ate_rmse_cm", "ate_mean_cm", "ate_max_cm",
-                 "ate_pairs", "flip_ratio", "mapping_iterations_per_keyframe", "psnr", "ssim",
-                 "static_psnr", "static_ssim", "depth_l1_cm", "fps", "peak_rss_mb")
+                 "gaussians", "static_gaussians", "parameters", "ate_rmse_cm", "ate_mean_cm",
+                 "ate_max_cm", "ate_std_cm", "ate_pairs", "flip_ratio", "label_accuracy",
+                 "label_balanced_accuracy", "mapping_iterations_per_keyframe", "psnr", "ssim",
+                 "static_psnr", "static_ssim", "depth_l1_cm", "reconstruction_accuracy_cm",
+                 "reconstruction_completeness_cm", "reconstruction_completion_ratio", "fps",
+                 "peak_rss_mb")
 #: metrics.json ``latency_ms`` keys, copied as ``<key>`` columns.
 LATENCY_FIELDS = ("tracking_ms", "segmentation_ms", "mp_ms", "mapping_ms",
                   "keyframe_latency_ms")
@@ -52,17 +55,24 @@ class CellRow:
     segmentation_calls: Optional[int] = None
     gaussians: Optional[int] = None
     static_gaussians: Optional[int] = None
+    parameters: Optional[int] = None
     ate_rmse_cm: Optional[float] = None
     ate_mean_cm: Optional[float] = None
     ate_max_cm: Optional[float] = None
+    ate_std_cm: Optional[float] = None
     ate_pairs: Optional[int] = None
     flip_ratio: Optional[float] = None
+    label_accuracy: Optional[float] = None
+    label_balanced_accuracy: Optional[float] = None
     mapping_iterations_per_keyframe: Optional[float] = None
     psnr: Optional[float] = None
     ssim: Optional[float] = None
     static_psnr: Optional[float] = None
     static_ssim: Optional[float] = None
     depth_l1_cm: Optional[float] = None
+    reconstruction_accuracy_cm: Optional[float] = None
+    reconstruction_completeness_cm: Optional[float] = None
+    reconstruction_completion_ratio: Optional[float] = None
     keyframe_errors: Optional[int] = None
     fps: Optional[float] = None
     run_wall_s: Optional[float] = None  #: the run's wall time (metrics.json wall_s)

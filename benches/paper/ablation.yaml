@@ -1,0 +1,21 @@
+# The paper's "Tracking ablation on TUM and BONN" (ATE / Std.) and "Mapping-quality ablation on
+# BONN" (PSNR / SSIM): w/o MP, w/o epi-verify, w/o backend and the full system (docs/system.md,
+# "The paper's ablations as config"), on a TUM-like and a BONN-like subset.
+name: ablation
+sequences:
+  - {synth: walking_xyz, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
+  - {synth: walking_halfsphere, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
+  - {synth: crowd, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
+  - {synth: person_tracking, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
+  - {synth: moving_box, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
+variants:
+  wo_mp:
+    tracking: {pose: {use_motion_prob: false}}
+    mapping: {loss: {weighting: none}}
+  wo_epi_verify:
+    map: {recovery: {enabled: false}}
+  wo_backend:
+    mapping: null
+  ours: {}
+priors:
+  - {source: gt-masks, name: gt}
