@@ -3,7 +3,7 @@
 
     python benches/paper_tables.py --out DIR [--tables ate,ablation,...]
         [--frames N] [--size WxH] [--seeds 0,1,2] [--seg-model M.onnx]
-        [--ray auto | --ray ADDRESS | --workers N] [--layout-only]
+        [--ray auto | --ray ADDRESS | --workers N] [--layout-only | --count]
 
 Each sweep file is read, its sequences resized when ``--frames`` / ``--size`` / ``--seeds`` are
 given (the files hold the full protocol: 300 frames, 640x480, seeds 0-4), and written as
@@ -11,7 +11,10 @@ given (the files hold the full protocol: 300 frames, 640x480, seeds 0-4), and wr
 executor for all tables. The tables share ``DIR/cells`` and ``DIR/sequences`` (symbolic links
 from each table's folder): a cell is named by the hash of its inputs, so the full system on
 walking_xyz runs once for every table that has it. Writes ``DIR/paper_tables.md`` and
-``DIR/timing.json`` (wall time per table, cells run and skipped, the executor).
+``DIR/timing.json`` (per invocation: wall time per table, cells run and skipped, the
+executor).
+``--count`` runs nothing: it prints each table's cells and the distinct cells of them all (what
+a run costs: the extrapolation in docs/evaluation.md).
 """
 
 from __future__ import annotations
@@ -63,6 +66,30 @@ def resized(document: dict, source: Path, args) -> dict:
     return doc
 
 
+def distinct_cells(specs: dict) -> dict:
+    """Cells per table and distinct cells over all tables (a cell's identity as the sweep's
+    hash sees it, less the sequence content: the generator recipe stands for it)."""
+    from dags_slam.sweep.runner import _prior_document
+
+    seen_heavy, seen_baseline, per_table = set(), set(), {}
+    for table, (spec, configs) in specs.items():
+        per_table[table] = spec.cell_count
+        for seq in spec.sequences:
+            recipe = (seq.kind, seq.preset, str(seq.path), seq.frames, seq.size, seq.seed)
+            for variant in spec.variants:
+                for prior in spec.priors:
+                    for skip in spec.frame_skips:
+                        prior_key = json.dumps(_prior_document(prior), sort_keys=True,
+                                               default=str)
+                        if variant.is_baseline:
+                            seen_baseline.add((recipe, variant.method, prior_key, skip))
+                        else:
+                            config = json.dumps(configs[variant.name], sort_keys=True)
+                            seen_heavy.add((recipe, config, prior_key, skip, spec.evaluate))
+    return {"per_table": per_table, "distinct_slam": len(seen_heavy),
+            "distinct_baseline": len(seen_baseline)}
+
+
 def link(shared: Path, link_path: Path) -> None:
     shared.mkdir(parents=True, exist_ok=True)
     if link_path.is_symlink() or not link_path.exists():
@@ -90,6 +117,8 @@ def main() -> int:
     parser.add_argument("--cpus-per-cell", type=int, default=1)
     parser.add_argument("--layout-only", action="store_true",
                         help="lay out what DIR holds, run nothing")
+    parser.add_argument("--count", action="store_true",
+                        help="print the cells of each table and the distinct cells; run nothing")
     args = parser.parse_args()
     args.seeds = None if args.seeds is None else [int(s) for s in args.seeds.split(",")]
     tables = [t.strip() for t in args.tables.split(",") if t.strip()]
@@ -107,6 +136,17 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     folders = {t: out / t for t in tables}
     timing = {"tables": {}, "executor": None}
+    if args.count:
+        specs = {}
+        for table in tables:
+            source = PAPER / f"{table}.yaml"
+            path = out / f".count-{table}.yaml"
+            path.write_text(json.dumps(resized(yamlio.load_file(source), source, args)))
+            spec = load_spec(path)
+            specs[table] = (spec, resolve_configs(spec))
+            path.unlink()
+        print(json.dumps(distinct_cells(specs), indent=2))
+        return 0
     if not args.layout_only:
         specs = {}
         for table in tables:
@@ -144,7 +184,13 @@ def main() -> int:
             executor.close(cancel=False)
         timing["wall_s"] = time.perf_counter() - start_all
         timing["cpus"] = os.cpu_count()
-        (out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
+        # One record per invocation: a later run of some tables (a changed variant reruns
+        # only its cells) does not erase how long the earlier ones took.
+        log = out / "timing.json"
+        previous = json.loads(log.read_text()) if log.is_file() else {}
+        runs = previous.get("runs", [previous] if "tables" in previous else [])
+        runs.append(timing)
+        log.write_text(json.dumps({"runs": runs}, indent=2) + "\n")
     else:
         failed = 0
     md = out / "paper_tables.md"

@@ -1,6 +1,8 @@
 # The paper's "Tracking ablation on TUM and BONN" (ATE / Std.) and "Mapping-quality ablation on
 # BONN" (PSNR / SSIM): w/o MP, w/o epi-verify, w/o backend and the full system (docs/system.md,
-# "The paper's ablations as config"), on a TUM-like and a BONN-like subset.
+# "The paper's ablations as config"), on a TUM-like and a BONN-like subset. w/o backend is
+# `mapping: null` (no mapping at all), harsher than SPEC's (mapping without the MP update and
+# without L_MP / L_edge), for which no switch exists yet.
 name: ablation
 sequences:
   - {synth: walking_xyz, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
@@ -9,8 +11,10 @@ sequences:
   - {synth: person_tracking, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
   - {synth: moving_box, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
 variants:
+  # SPEC's w/o MP: no MP weighting in mapping, and tracking drops the features inside the
+  # instance masks (the raw prior's per-pixel MP, not the MP engine's: map.feature_mp prior).
   wo_mp:
-    tracking: {pose: {use_motion_prob: false}}
+    map: {feature_mp: prior}
     mapping: {loss: {weighting: none}}
   wo_epi_verify:
     map: {recovery: {enabled: false}}

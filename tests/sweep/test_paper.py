@@ -118,4 +118,4 @@ def test_paper_sweeps_name_what_the_layout_reads():
     assert {"wo_mp", "wo_epi_verify", "wo_backend", "ours"} <= names["ablation"]
     assert {"instant", "fixed", "adaptive", "ins_only", "geo_only", "fusion"} <= names["mp"]
     assert {"always", "fixed_10", "on_demand"} <= names["scheduler"]
-    assert {"ours", "hard_mask", "wo_mp"} <= names["robustness"]
+    assert {"ours", "hard_mask"} <= names["robustness"]

@@ -364,6 +364,29 @@ def _reconstruction_table(res: Results) -> List[str]:
     return _table(["sequence", "Acc. (cm)", "Comp. (cm)", "Comp. ratio (%, < 5 cm)"], rows)
 
 
+def _mp_tables(res: Results) -> List[str]:
+    return (_mp_table(res, ("instant", "fixed", "adaptive"), PAPER_TEMPORAL)
+            + ["## Ablation II: MP fusion", ""]
+            + _mp_table(res, ("ins_only", "geo_only", "fusion"), PAPER_FUSION))
+
+
+#: (sweep, heading, what it ran, table builder), in the paper's order after the ATE tables.
+_SECTIONS: Tuple[Tuple[str, str, str, Callable[[Results], List[str]]], ...] = (
+    ("ablation", "Tracking and mapping ablations", "Ground-truth instance masks as the prior.",
+     _ablation_tables),
+    ("mp", "Ablation I: temporal MP",
+     "BONN-like subset; label accuracy = balanced accuracy of the visible Gaussians' labels "
+     "against `dynamic/` at each keyframe.", _mp_tables),
+    ("scheduler", "Ablation III: semantic scheduling",
+     "YOLOv8n-seg (int8, 320) on `people_photo`; FPS of deterministic (serialised) runs, one "
+     "CPU each.", _scheduler_tables),
+    ("robustness", "Robustness to corrupted priors",
+     "SPEC's Mild / Severe corruption of the ground-truth masks.", _robustness_table),
+    ("motion", "Fast motion (frame skipping) and occlusion",
+     "`person_tracking` is the occlusion-heavy preset.", _motion_table),
+)
+
+
 def layout(folders: Dict[str, Path], title: str = "The paper's tables") -> str:
     """The markdown document for the sweeps in ``folders`` (name -> sweep output folder; the
     names of ``benches/paper/*.yaml``: ate, open3d, ablation, mp, scheduler, robustness,
@@ -388,40 +411,16 @@ def layout(folders: Dict[str, Path], title: str = "The paper's tables") -> str:
         lines += _section("Reconstruction (paper: Table BONN geometry)", ate,
                           "The static map's rendered depth fused against `static_cloud.ply`.")
         lines += _reconstruction_table(ate)
-    res = results.get("ablation")
-    if res is not None and res.rows:
-        lines += _section("Tracking and mapping ablations", res,
-                          "Ground-truth instance masks as the prior.")
-        lines += _ablation_tables(res)
-    res = results.get("mp")
-    if res is not None and res.rows:
-        lines += _section("Ablation I: temporal MP", res,
-                          "BONN-like subset; label accuracy = balanced accuracy of the "
-                          "visible Gaussians' labels against `dynamic/` at each keyframe.")
-        lines += _mp_table(res, ("instant", "fixed", "adaptive"), PAPER_TEMPORAL)
-        lines += ["## Ablation II: MP fusion", ""]
-        lines += _mp_table(res, ("ins_only", "geo_only", "fusion"), PAPER_FUSION)
-    res = results.get("scheduler")
-    if res is not None and res.rows:
-        lines += _section("Ablation III: semantic scheduling", res,
-                          "YOLOv8n-seg (int8, 320) on `people_photo`; FPS of deterministic "
-                          "(serialised) runs, one CPU each.")
-        lines += _scheduler_tables(res)
-    present = {k: v for k, v in results.items() if v.rows}
-    if present:
-        lines += ["## Efficiency", "",
-                  "Per sweep and variant, means over its cells (deterministic runs, one CPU "
-                  "per cell). #param.: Gaussians' means, scales, rotations, opacities and SH "
-                  "plus 6 per keyframe pose.", ""]
-        lines += _efficiency_table(present)
-    res = results.get("robustness")
-    if res is not None and res.rows:
-        lines += _section("Robustness to corrupted priors", res,
-                          "SPEC's Mild / Severe corruption of the ground-truth masks.")
-        lines += _robustness_table(res)
-    res = results.get("motion")
-    if res is not None and res.rows:
-        lines += _section("Fast motion (frame skipping) and occlusion", res,
-                          "`person_tracking` is the occlusion-heavy preset.")
-        lines += _motion_table(res)
+    for name, title, what, body in _SECTIONS:
+        res = results.get(name)
+        if res is not None and res.rows:
+            lines += _section(title, res, what) + body(res)
+        if name == "scheduler":  # the efficiency table follows the latency breakdown
+            present = {k: v for k, v in results.items() if v.rows}
+            if present:
+                lines += ["## Efficiency", "",
+                          "Per sweep and variant, means over its cells (deterministic runs, "
+                          "one CPU per cell). #param.: Gaussians' means, scales, rotations, "
+                          "opacities and SH plus 6 per keyframe pose.", ""]
+                lines += _efficiency_table(present)
     return "\n".join(lines)
