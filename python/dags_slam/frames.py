@@ -50,6 +50,31 @@ class FrameRecord:
         return self.status in TRACKED_STATUSES
 
 
+class TrackedFrames:
+    """The tracked frames of a run that keeps one :class:`FrameRecord` per input frame in
+    ``frames``, and their poses: what ``trajectory.txt`` holds (a lost frame's pose is a guess
+    and never reported). Mixed into the run types of ``dags-slam track`` and ``odometry``."""
+
+    frames: List[FrameRecord]
+
+    @property
+    def tracked(self) -> List[FrameRecord]:
+        return [f for f in self.frames if f.tracked]
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        """(N,) colour stamps of the tracked frames."""
+        return np.array([f.timestamp for f in self.tracked], dtype=np.float64)
+
+    @property
+    def world_from_camera(self) -> np.ndarray:
+        """(N, 4, 4) poses of the tracked frames (world = first camera)."""
+        tracked = self.tracked
+        if not tracked:
+            return np.zeros((0, 4, 4))
+        return np.stack([f.world_from_camera for f in tracked])
+
+
 def frames_path(trajectory: PathLike) -> Path:
     """``frames.tsv`` beside the trajectory: ``DIR/frames.tsv`` for ``DIR/trajectory.txt``,
     ``DIR/<stem>.frames.tsv`` for any other name (two runs in one folder never share one)."""

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Callable, Dict, Iterable, List, Optional, Tupl
 import numpy as np
 
 from dags_slam.errors import DagsError
-from dags_slam.frames import FrameRecord, status_counts, write_run
+from dags_slam.frames import FrameRecord, TrackedFrames, status_counts, write_run
 
 if TYPE_CHECKING:
     from dags_slam._core import MapConfig, MappingConfig, MpConfig, TrackingConfig
@@ -178,7 +178,7 @@ class NoFrameTrackedError(DagsError):
 
 
 @dataclass
-class TrackingRun:
+class TrackingRun(TrackedFrames):
     """Output of :func:`track_sequence`, filled in frame by frame.
 
     ``frames`` has one :class:`dags_slam.frames.FrameRecord` per input frame (status tracked /
@@ -193,23 +193,6 @@ class TrackingRun:
     stats: List[dict] = field(default_factory=list)
     wall_s: float = 0.0
     tracker: object = None
-
-    @property
-    def tracked(self) -> List[FrameRecord]:
-        return [f for f in self.frames if f.tracked]
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        """(N,) colour stamps of the tracked frames."""
-        return np.array([f.timestamp for f in self.tracked], dtype=np.float64)
-
-    @property
-    def world_from_camera(self) -> np.ndarray:
-        """(N, 4, 4) poses of the tracked frames (world = first camera)."""
-        tracked = self.tracked
-        if not tracked:
-            return np.zeros((0, 4, 4))
-        return np.stack([f.world_from_camera for f in tracked])
 
     @property
     def states(self) -> List[str]:

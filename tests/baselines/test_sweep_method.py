@@ -47,6 +47,7 @@ def test_open3d_variant_runs_in_the_pool_beside_a_system_variant(tmp_path, sweep
         assert float(row["ate_rmse_cm"]) > 0 and int(row["ate_pairs"]) == 12
         assert int(row["frames"]) == 12
     o3d, nomap = rows["o3d"], rows["nomap"]
+    assert (o3d["method"], nomap["method"]) == ("open3d", "dags-slam")
     cell = out / "cells" / o3d["hash"]
     record = records[o3d["hash"]]
     assert record["command"].startswith("dags-slam odometry ")

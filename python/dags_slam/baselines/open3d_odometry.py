@@ -42,7 +42,7 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from dags_slam.errors import DagsError
-from dags_slam.frames import FrameRecord, status_counts
+from dags_slam.frames import FrameRecord, TrackedFrames, status_counts
 
 #: metrics.json ``method`` of this baseline.
 METHOD = "open3d-odometry"
@@ -101,7 +101,7 @@ class OdometryStep:
 
 
 @dataclass
-class OdometryResult:
+class OdometryResult(TrackedFrames):
     """A run of the Open3D odometry over a sequence (module docstring).
 
     ``frames`` has one :class:`~dags_slam.frames.FrameRecord` per input frame (poses on the
@@ -118,22 +118,6 @@ class OdometryResult:
     segmentation_calls: int = 0
     segmentation_ms: List[float] = field(default_factory=list, repr=False)
     masked_share: List[float] = field(default_factory=list, repr=False)  #: per frame read
-
-    @property
-    def tracked(self) -> List[FrameRecord]:
-        return [f for f in self.frames if f.tracked]
-
-    @property
-    def timestamps(self) -> np.ndarray:
-        """(N,) colour stamps of the tracked frames."""
-        return np.array([f.timestamp for f in self.tracked], dtype=np.float64)
-
-    @property
-    def world_from_camera(self) -> np.ndarray:
-        """(N, 4, 4) poses of the tracked frames (world = first camera)."""
-        tracked = self.tracked
-        return np.stack([f.world_from_camera for f in tracked]) if tracked else np.zeros(
-            (0, 4, 4))
 
     @property
     def failures(self) -> int:

@@ -40,6 +40,7 @@ class CellRow:
     sequence_frames: Optional[int]  #: frames asked for (synth: generated; folder: first N)
     frame_skip: int
     variant: str
+    method: str  #: what the cell ran: ``dags-slam`` or a baseline (``open3d``)
     prior: str
     prior_source: str
     corruption: str

@@ -314,7 +314,8 @@ def _labels(cell: PlannedCell) -> Dict[str, object]:
     return {"cell": cell.name, "sequence": seq.name,
             "source": seq.preset if seq.kind == "synth" else str(seq.path),
             "seed": seq.seed, "sequence_frames": seq.frames, "frame_skip": cell.frame_skip,
-            "variant": cell.variant.name, "prior": cell.prior.name,
+            "variant": cell.variant.name, "method": cell.variant.method,
+            "prior": cell.prior.name,
             "prior_source": cell.prior.source, "corruption": cell.prior.corruption,
             "prior_seed": cell.prior.seed}
 
