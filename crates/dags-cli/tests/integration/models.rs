@@ -15,7 +15,7 @@
 
 use std::path::{Path, PathBuf};
 
-use dags_cli::instances::mask_box;
+use dags_cli::instances::{mask_box, Instances};
 use dags_cli::model::config::SemanticsDefaults;
 use dags_cli::model::letterbox::{letterbox, Letterbox};
 use dags_cli::model::nms::box_iou;
@@ -849,22 +849,11 @@ fn yolov8n_seg_int8_through_tract_matches_references_and_onnxruntime() {
                     "{photo}: person mask of {m} px in a box of {area}"
                 );
             }
-            for also in expected["also"].as_array().unwrap() {
-                let c = class_of(also.as_str().unwrap());
-                assert!(
-                    result.items.iter().any(|i| i.class_id == c),
-                    "{photo}: no {also}"
-                );
-            }
+            assert_also_found(&result, expected, &photo);
         }
-        let found: Vec<(i32, f64, [f64; 4])> = result
-            .items
-            .iter()
-            .map(|i| (i.class_id, i.confidence, i.bbox))
-            .collect();
-        let worst = assert_matches_onnxruntime(
-            &found,
-            expected["onnxruntime"].as_array().unwrap(),
+        let worst = assert_result_matches_onnxruntime(
+            &result,
+            expected,
             &refs,
             spec,
             letterbox_scale(&seg, w, h),
@@ -872,6 +861,41 @@ fn yolov8n_seg_int8_through_tract_matches_references_and_onnxruntime() {
         );
         eprintln!("yolov8n-seg {photo}: min box IoU vs onnxruntime {worst:.4}");
     }
+}
+
+/// Every class the references list under `also` for this photo is among the instances.
+fn assert_also_found(result: &Instances, expected: &Value, photo: &str) {
+    for also in expected["also"].as_array().unwrap() {
+        let c = class_of(also.as_str().unwrap());
+        assert!(
+            result.items.iter().any(|i| i.class_id == c),
+            "{photo}: no {also}"
+        );
+    }
+}
+
+/// [`assert_matches_onnxruntime`] on a segmenter's output; returns the worst box IoU.
+fn assert_result_matches_onnxruntime(
+    result: &Instances,
+    expected: &Value,
+    refs: &Value,
+    spec: &Value,
+    scale: f64,
+    photo: &str,
+) -> f64 {
+    let found: Vec<(i32, f64, [f64; 4])> = result
+        .items
+        .iter()
+        .map(|i| (i.class_id, i.confidence, i.bbox))
+        .collect();
+    assert_matches_onnxruntime(
+        &found,
+        expected["onnxruntime"].as_array().unwrap(),
+        refs,
+        spec,
+        scale,
+        photo,
+    )
 }
 
 #[test]
@@ -919,22 +943,11 @@ fn yolox_nano_through_tract_matches_references_and_onnxruntime() {
                     "{photo}: {r:?} best IoU {best}"
                 );
             }
-            for also in expected["also"].as_array().unwrap() {
-                let c = class_of(also.as_str().unwrap());
-                assert!(
-                    result.items.iter().any(|i| i.class_id == c),
-                    "{photo}: no {also}"
-                );
-            }
+            assert_also_found(&result, expected, &photo);
         }
-        let found: Vec<(i32, f64, [f64; 4])> = result
-            .items
-            .iter()
-            .map(|i| (i.class_id, i.confidence, i.bbox))
-            .collect();
-        let worst = assert_matches_onnxruntime(
-            &found,
-            expected["onnxruntime"].as_array().unwrap(),
+        let worst = assert_result_matches_onnxruntime(
+            &result,
+            expected,
             &refs,
             spec,
             letterbox_scale(&det, w, h),
