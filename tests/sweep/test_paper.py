@@ -5,10 +5,12 @@ the layout looks for are there)."""
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
 
+from dags_slam import yamlio
 from dags_slam.sweep import COLUMNS, load_spec
 from dags_slam.sweep.paper import BONN_SUBSET, Results, layout
 from dags_slam.sweep.runner import resolve_configs
@@ -104,16 +106,29 @@ def test_ablation_and_scheduler_latency_amortised(tmp_path):
     assert cells(latency)[4] == "2.5"
 
 
+def load_paper_spec(path: Path, shared: Path, tmp_path: Path):
+    """A paper sweep file with its model path pointed at the shared folder (the files name it
+    relative to a checkout beside ``shared/``, which a CI clone elsewhere is not)."""
+    doc = yamlio.load_file(path)
+    for prior in doc.get("priors", []):
+        if prior.get("source") == "seg-model":
+            prior["path"] = str(shared / "models" / Path(prior["path"]).name)
+    copy = tmp_path / path.name
+    copy.write_text(json.dumps(doc))
+    return load_spec(copy)
+
+
 @pytest.mark.parametrize("path", sorted(PAPER.glob("*.yaml")), ids=lambda p: p.stem)
-def test_paper_sweep_files_parse_and_resolve(path):
-    spec = load_spec(path)
+def test_paper_sweep_files_parse_and_resolve(path, shared, tmp_path):
+    spec = load_paper_spec(path, shared, tmp_path)
     resolve_configs(spec)  # every override is a real config field
     assert spec.name == path.stem
     assert spec.cell_count > 0
 
 
-def test_paper_sweeps_name_what_the_layout_reads():
-    names = {p.stem: {v.name for v in load_spec(p).variants} for p in PAPER.glob("*.yaml")}
+def test_paper_sweeps_name_what_the_layout_reads(shared, tmp_path):
+    names = {p.stem: {v.name for v in load_paper_spec(p, shared, tmp_path).variants}
+             for p in PAPER.glob("*.yaml")}
     assert {"ours", "open3d_masked"} <= names["ate"]
     assert {"wo_mp", "wo_epi_verify", "wo_backend", "ours"} <= names["ablation"]
     assert {"instant", "fixed", "adaptive", "ins_only", "geo_only", "fusion"} <= names["mp"]
