@@ -1,8 +1,8 @@
 # The paper's "Tracking ablation on TUM and BONN" (ATE / Std.) and "Mapping-quality ablation on
 # BONN" (PSNR / SSIM): w/o MP, w/o epi-verify, w/o backend and the full system (docs/system.md,
 # "The paper's ablations as config"), on a TUM-like and a BONN-like subset. w/o backend is
-# `mapping: null` (no mapping at all), harsher than SPEC's (mapping without the MP update and
-# without L_MP / L_edge), for which no switch exists yet.
+# SPEC's: mapping as usual, but no association-based MP update (Gaussians keep the M seeded
+# from the prior), no L_MP / L_edge, and tracking on the raw prior.
 name: ablation
 sequences:
   - {synth: walking_xyz, frames: 300, size: 640x480, seeds: [0, 1, 2, 3, 4]}
@@ -19,7 +19,8 @@ variants:
   wo_epi_verify:
     map: {recovery: {enabled: false}}
   wo_backend:
-    mapping: null
+    map: {feature_mp: prior, mp_update: false}
+    mapping: {loss: {mp: 0.0, edge: 0.0}}
   ours: {}
 priors:
   - {source: gt-masks, name: gt}

@@ -163,7 +163,7 @@ def test_config_sections_and_their_errors(tmp_path):
     with pytest.raises(DagsError, match=r"cfg\.yaml.*section `mp`.*polcy"):
         SlamConfig.from_yaml(_config(tmp_path, "mp: {scheduler: {polcy: always}}\n"))
     # The run profile sits under the user's file.
-    assert str(cfg.map.get("feature_mp")) == "map"
+    assert str(cfg.map.get("feature_mp")) == "map_and_prior"
     assert SlamConfig.from_yaml(_config(tmp_path, "mapping: null\n")).mapping is None
     with pytest.raises(DagsError, match=r"cfg\.yaml.*unknown section.*mappnig"):
         SlamConfig.from_yaml(_config(tmp_path, "mappnig: {iterations: 3}\n"))

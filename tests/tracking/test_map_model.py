@@ -38,6 +38,12 @@ def test_map_config_yaml_and_errors(tmp_path):
     assert load_config().map == _core.MapConfig()
     cfg = _core.MapConfig.from_yaml_str("feature_mp: map\nimages: {window: 4}\n")
     assert cfg.get("feature_mp") == "map" and cfg.get("images.window") == 4
+    cfg = _core.MapConfig.from_yaml_str("feature_mp: map_and_prior\nmp_update: false\n"
+                                        "recovery: {same_surface_m: 0.0}\n")
+    assert cfg.get("feature_mp") == "map_and_prior" and cfg.get("mp_update") is False
+    assert cfg.get("recovery.same_surface_m") == 0.0
+    with pytest.raises(ValueError, match="same_surface_m"):
+        _core.MapConfig.from_yaml_str("recovery: {same_surface_m: -0.1}\n")
     with pytest.raises(ValueError, match="seeding.stride"):
         _core.MapConfig.from_yaml_str("seeding: {stride: 0}\n", "bad.yaml")
     with pytest.raises(ValueError, match="nope"):

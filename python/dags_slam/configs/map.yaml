@@ -47,11 +47,19 @@ max_gaussians: 200000
 # in the image before the map holds them. 0 = off (render-based visibility alone).
 occlusion_margin_m: 0.1
 
+# The MP loop's association-based update of M at each keyframe (paper §A), static recovery
+# included. false: SPEC's "w/o backend" (with feature_mp: prior and mapping.loss mp: 0,
+# edge: 0): Gaussians keep the M they were seeded with, from the instance prior alone.
+mp_update: true
+
 # Epipolar verification and static recovery (paper §C; docs/map.md, "Static recovery"):
 # dynamic Gaussians inside the keyframe's instance masks (dilated by boundary_px) whose nearby
 # features' depth-transfer error e(p) has a median below threshold_px on `keyframes`
 # consecutive keyframes take geometry-only observations (rate alpha) until a check fails, and
 # the uncovered mask pixels near passing features are densified every densify_stride px.
+# A feature counts for a Gaussian only when its sensor depth is within same_surface_m of the
+# Gaussian's depth (its own surface: wall features around a person's silhouette do not vouch
+# for the person; 0 = every feature within radius_px).
 # enabled: false is the paper's "w/o epi-verify" ablation.
 recovery:
   enabled: true
@@ -64,3 +72,4 @@ recovery:
   densify_stride: 4
   instance_pass_ratio: 0.9
   instance_min_checks: 10
+  same_surface_m: 0.1

@@ -4,9 +4,12 @@
 # applied on top of this one. Numbers behind each choice: docs/system.md.
 
 map:
-  # M flows back to tracking through the Gaussians' feature links (SPEC, data flow), not only
-  # from the last segmentation.
-  feature_mp: map
+  # M flows back to tracking through the Gaussians' feature links (SPEC, data flow), and the
+  # frame's prior still holds where the map has not caught up: a correspondence takes the
+  # larger of the two. Against `map` alone (300 frames 640x480, --gt-masks, concurrent):
+  # walking_xyz s1 Severe 4.05 -> 1.06 cm, walking_halfsphere Severe 3.91 -> 0.91 cm,
+  # person_tracking Severe 8.08 -> 2.75 cm (docs/system.md).
+  feature_mp: map_and_prior
   seeding:
     # One Gaussian per 8x8 pixels where the map does not explain the keyframe (2 in the
     # offline profile): mapping's cost per iteration grows with the Gaussian count, and

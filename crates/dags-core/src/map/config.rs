@@ -21,6 +21,10 @@ pub enum FeatureMpSource {
     /// The tracker before the map model: the per-pixel prior image (map point's prior at its
     /// latest verified keyframe, max the frame's prior at the keypoint). Byte-identical to it.
     Prior,
+    /// The larger of the two: the map's M through the links (as `map`) and the frame's prior
+    /// at the keypoint (as `prior`). The map carries M where the masks are stale, late or
+    /// missing; the prior covers a mover before the map has linked anything to it.
+    MapAndPrior,
 }
 
 /// Which keyframes keep rgb, grey and depth images.
@@ -111,6 +115,11 @@ pub struct MapConfig {
     pub occlusion_margin_m: f64,
     /// Epipolar verification and static recovery in the MP loop ([`super::recovery`]).
     pub recovery: super::recovery::RecoveryConfig,
+    /// The MP loop's association-based update of M at each keyframe (paper §A) and with it
+    /// the static recovery. `false` is SPEC's "w/o backend": Gaussians keep the M they were
+    /// seeded with, from the instance prior alone (MP_ins of the covering instance, else μ(bg),
+    /// the free-space floor still applying), and τ stays 0.5.
+    pub mp_update: bool,
 }
 
 impl Default for MapConfig {
@@ -123,6 +132,7 @@ impl Default for MapConfig {
             max_gaussians: 200_000,
             occlusion_margin_m: 0.1,
             recovery: super::recovery::RecoveryConfig::default(),
+            mp_update: true,
         }
     }
 }

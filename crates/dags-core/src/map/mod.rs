@@ -147,8 +147,14 @@ impl SlamMap {
         match self.config.feature_mp {
             // A point not linked yet (its keyframe's MP update has not run: the threaded
             // system's tracking is ahead of it) keeps the prior it was created with.
-            FeatureMpSource::Map if point.gaussian_links.is_empty() => point.motion_prob,
-            FeatureMpSource::Map => point.linked_motion_prob(self.gaussians.motion_prob()),
+            FeatureMpSource::Map | FeatureMpSource::MapAndPrior
+                if point.gaussian_links.is_empty() =>
+            {
+                point.motion_prob
+            }
+            FeatureMpSource::Map | FeatureMpSource::MapAndPrior => {
+                point.linked_motion_prob(self.gaussians.motion_prob())
+            }
             FeatureMpSource::Prior => point.motion_prob,
         }
     }

@@ -9,7 +9,10 @@
 //!    instance mask of the keyframe, dilated by `boundary_px` (so the band a loose mask spills
 //!    onto background is included);
 //! 2. each candidate's check is the median e(p) of the keyframe's features within
-//!    `radius_px` of its projection, each divided by 1.2^level of its keypoint: e(p) is the
+//!    `radius_px` of its projection and, with `same_surface_m` > 0, whose sensor depth lies
+//!    within that of the Gaussian's depth in the keyframe (the features on its own surface: a
+//!    person's Gaussian is not judged by the wall features around its silhouette), each
+//!    divided by 1.2^level of its keypoint: e(p) is the
 //!    packet's depth-transfer error of the feature
 //!    against the co-visible keyframe t* (the feature's t* observation back-projected with its
 //!    depth, moved by the relative pose, projected: [`crate::map::packet`]); static when below
@@ -62,6 +65,10 @@ pub struct RecoveryConfig {
     /// `instance_min_checks` of them), failed below half of it.
     pub instance_pass_ratio: f32,
     pub instance_min_checks: usize,
+    /// A feature is one of a Gaussian's matches only when its sensor depth is within this of
+    /// the Gaussian's depth in the keyframe (m); features without depth then never are.
+    /// 0 = off (every feature within `radius_px`).
+    pub same_surface_m: f32,
 }
 
 impl Default for RecoveryConfig {
@@ -77,6 +84,7 @@ impl Default for RecoveryConfig {
             densify_stride: 4,
             instance_pass_ratio: 0.9,
             instance_min_checks: 10,
+            same_surface_m: 0.1,
         }
     }
 }
@@ -105,6 +113,15 @@ impl RecoveryConfig {
             return Err(bad(
                 "alpha",
                 format!("must be in (0, 1], got {}", self.alpha),
+            ));
+        }
+        if !(self.same_surface_m.is_finite() && self.same_surface_m >= 0.0) {
+            return Err(bad(
+                "same_surface_m",
+                format!(
+                    "must be non-negative and finite, got {}",
+                    self.same_surface_m
+                ),
             ));
         }
         if self.keyframes == 0 {
@@ -248,22 +265,46 @@ pub struct RecoveryChecks {
     pub passing_features: Vec<bool>,
 }
 
+/// The Gaussians as the keyframe sees them: projection, visibility and depth (camera z, m).
+#[derive(Debug, Clone, Copy)]
+pub struct CandidateViews<'a> {
+    pub uv: &'a [[f32; 2]],
+    pub visible: &'a [bool],
+    pub depth: &'a [f32],
+}
+
+/// The keyframe's features with their sensor depth (m), in the same order.
+#[derive(Debug, Clone, Copy)]
+pub struct CheckFeatures<'a> {
+    pub observations: &'a [FeatureObservation],
+    pub depth: &'a [Option<f32>],
+}
+
 /// Steps 1–3: checks every candidate and updates `streaks` in place.
-#[allow(clippy::too_many_arguments)]
 pub fn check_candidates(
     config: &RecoveryConfig,
     motion_prob: &[f32],
     tau: f32,
-    uv: &[[f32; 2]],
-    visible: &[bool],
-    features: &[FeatureObservation],
+    views: CandidateViews<'_>,
+    features: CheckFeatures<'_>,
     prior: &InstancePrior,
     streaks: &mut [u8],
 ) -> CoreResult<RecoveryChecks> {
     let n = motion_prob.len();
+    let CandidateViews { uv, visible, depth } = views;
+    let feature_depth = features.depth;
+    let features = features.observations;
+    if feature_depth.len() != features.len() {
+        return Err(CoreError::Shape {
+            what: "recovery feature depth".into(),
+            expected: features.len().to_string(),
+            got: feature_depth.len().to_string(),
+        });
+    }
     for (what, len) in [
         ("uv", uv.len()),
         ("visible", visible.len()),
+        ("depth", depth.len()),
         ("streaks", streaks.len()),
     ] {
         if len != n {
@@ -308,7 +349,14 @@ pub fn check_candidates(
         let instance = prior.instance_at(p);
         errors.clear();
         near.clear();
+        let same_surface = |k: usize| {
+            config.same_surface_m <= 0.0
+                || feature_depth[k].is_some_and(|z| (z - depth[i]).abs() <= config.same_surface_m)
+        };
         for k in buckets.near(features, p, config.radius_px) {
+            if !same_surface(k) {
+                continue;
+            }
             if let Some(e) = features[k].reprojection_error.filter(|e| e.is_finite()) {
                 // In level-0 pixels of the feature's pyramid level: a keypoint of level l is
                 // located to 1.2^l px.
@@ -461,6 +509,36 @@ mod tests {
         }
     }
 
+    /// Checks with every Gaussian and every feature at 1 m (one surface).
+    fn check(
+        cfg: &RecoveryConfig,
+        m: &[f32],
+        uv: &[[f32; 2]],
+        visible: &[bool],
+        feats: &[FeatureObservation],
+        p: &InstancePrior,
+        streaks: &mut [u8],
+    ) -> CoreResult<RecoveryChecks> {
+        let depth = vec![1.0; uv.len()];
+        let feature_depth = vec![Some(1.0); feats.len()];
+        check_candidates(
+            cfg,
+            m,
+            0.5,
+            CandidateViews {
+                uv,
+                visible,
+                depth: &depth,
+            },
+            CheckFeatures {
+                observations: feats,
+                depth: &feature_depth,
+            },
+            p,
+            streaks,
+        )
+    }
+
     #[test]
     fn dilation_widens_the_mask_by_the_radius() {
         let p = prior(20, 3, 8, 10);
@@ -489,14 +567,12 @@ mod tests {
             feature(29.0, 9.0, Some(4.0)),
         ];
         let mut streaks = [0u8; 4];
-        let first =
-            check_candidates(&cfg, &m, 0.5, &uv, &visible, &feats, &p, &mut streaks).unwrap();
+        let first = check(&cfg, &m, &uv, &visible, &feats, &p, &mut streaks).unwrap();
         assert_eq!(streaks, [1, 0, 0, 0]);
         assert_eq!(first.recovered, [false; 4]);
         assert_eq!((first.checked, first.passed, first.failed), (2, 1, 1));
         assert_eq!(first.passing_features, [true, true, false, false, false]);
-        let second =
-            check_candidates(&cfg, &m, 0.5, &uv, &visible, &feats, &p, &mut streaks).unwrap();
+        let second = check(&cfg, &m, &uv, &visible, &feats, &p, &mut streaks).unwrap();
         assert_eq!(streaks, [2, 0, 0, 0]);
         assert_eq!(second.recovered, [true, false, false, false]);
         // A failed check ends the recovery.
@@ -504,18 +580,92 @@ mod tests {
             feature(14.0, 9.0, Some(3.0)),
             feature(16.0, 11.0, Some(2.5)),
         ];
-        let third =
-            check_candidates(&cfg, &m, 0.5, &uv, &visible, &moved, &p, &mut streaks).unwrap();
+        let third = check(&cfg, &m, &uv, &visible, &moved, &p, &mut streaks).unwrap();
         assert_eq!(streaks[0], 0);
         assert!(!third.recovered[0]);
         // Too few features: no check, the streak stays.
         let mut s = [1u8, 0, 0, 0];
         let lone = vec![feature(14.0, 9.0, Some(0.1))];
-        let r = check_candidates(&cfg, &m, 0.5, &uv, &visible, &lone, &p, &mut s).unwrap();
+        let r = check(&cfg, &m, &uv, &visible, &lone, &p, &mut s).unwrap();
         assert_eq!((r.checked, s[0]), (0, 1));
-        assert!(
-            check_candidates(&cfg, &m[..3], 0.5, &uv, &visible, &feats, &p, &mut streaks).is_err()
-        );
+        assert!(check(&cfg, &m[..3], &uv, &visible, &feats, &p, &mut streaks).is_err());
+    }
+
+    #[test]
+    fn only_features_on_the_gaussians_own_surface_judge_it() {
+        // A person's Gaussian at 1.2 m inside its mask; around it, wall features at 3 m that
+        // transfer well (static) and features on the person at 1.25 m that do not.
+        let p = prior(40, 20, 10, 30);
+        let m = [0.9f32];
+        let uv = [[20.0f32, 10.0]];
+        let feats = vec![
+            feature(18.0, 9.0, Some(0.2)),
+            feature(22.0, 11.0, Some(0.3)),
+            feature(20.0, 13.0, Some(0.4)),
+            feature(19.0, 10.0, Some(5.0)),
+            feature(21.0, 9.0, Some(7.0)),
+        ];
+        let feature_depth = [Some(3.0), Some(3.0), Some(3.0), Some(1.25), Some(1.25)];
+        let run = |same_surface_m: f32| {
+            let cfg = RecoveryConfig {
+                same_surface_m,
+                keyframes: 1,
+                ..RecoveryConfig::default()
+            };
+            let mut streaks = [0u8];
+            let checks = check_candidates(
+                &cfg,
+                &m,
+                0.5,
+                CandidateViews {
+                    uv: &uv,
+                    visible: &[true],
+                    depth: &[1.2],
+                },
+                CheckFeatures {
+                    observations: &feats,
+                    depth: &feature_depth,
+                },
+                &p,
+                &mut streaks,
+            )
+            .unwrap();
+            (checks.passed, checks.failed, checks.recovered[0])
+        };
+        // Gate on: the two person features (median 6 px) fail it.
+        assert_eq!(run(0.1), (0, 1, false));
+        // Gate off: the median of all five (0.4 px) passes and recovers the person.
+        assert_eq!(run(0.0), (1, 0, true));
+        // A Gaussian with unknown depth has no same-surface features: no check.
+        let cfg = RecoveryConfig::default();
+        let mut streaks = [0u8];
+        let c = check_candidates(
+            &cfg,
+            &m,
+            0.5,
+            CandidateViews {
+                uv: &uv,
+                visible: &[true],
+                depth: &[f32::NAN],
+            },
+            CheckFeatures {
+                observations: &feats,
+                depth: &feature_depth,
+            },
+            &p,
+            &mut streaks,
+        )
+        .unwrap();
+        assert_eq!(c.checked, 0);
+        let bad = RecoveryConfig {
+            same_surface_m: -1.0,
+            ..RecoveryConfig::default()
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("same_surface_m"));
     }
 
     #[test]

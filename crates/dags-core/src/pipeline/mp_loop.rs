@@ -8,10 +8,10 @@
 //! 4. insertion: Gaussians seeded from the keyframe's depth where the map does not explain it,
 //!    within the map's Gaussian budget (relocating the least-contributing ones past it), initial M = the keyframe's observation at the pixel: the
 //!    association-weighted M_p of the features within r_s, else MP_ins of the covering
-//!    instance, else μ(bg) (the engine's own observation rule); without a feature nearby,
-//!    where the sensor sees something in front of a surface the map renders (a free-space
-//!    violation), at least `map.seeding.in_front_motion_prob` (a feature's fused M carries
-//!    its geometric evidence and is kept);
+//!    instance, else μ(bg) (the engine's own observation rule); where the sensor sees
+//!    something in front of a surface the map renders (a free-space violation), at least
+//!    `map.seeding.in_front_motion_prob`, features nearby or not (a walker entering the view
+//!    unmasked has features whose fused M is low: no mask, no match in t* yet);
 //! 5. each map point seen by the keyframe is linked to its Gaussians (association weights, or
 //!    the blend weights at the keypoint: [`crate::map::views::feature_links`]); tracking reads
 //!    its MP live from M through those links until the point's next keyframe.
@@ -74,6 +74,22 @@ pub struct MpLoopState {
     config: MpConfig,
     exclude_instances: bool,
     tau: f32,
+}
+
+/// The report of a keyframe whose MP update is off (`map.mp_update: false`): nothing observed,
+/// Ū = 0, τ as it was.
+fn unobserved(motion_prob: &[f32], visible: &[bool], tau: f32) -> UpdateReport {
+    let seen = || motion_prob.iter().zip(visible).filter(|(_, &v)| v);
+    UpdateReport {
+        keyframe: 0,
+        tau,
+        median_uncertainty: 0.0,
+        visible: seen().count(),
+        observed: 0,
+        visible_dynamic: seen().filter(|(&m, _)| m > tau).count(),
+        flip_ratio: None,
+        features: Vec::new(),
+    }
 }
 
 fn ms(t: Instant) -> f64 {
@@ -202,15 +218,32 @@ impl MpLoop {
         // Static recovery, steps 1–3: recovered Gaussians take no fused observation.
         let recovery = map.config().recovery.clone();
         let checks = match prior {
-            Some(p) if recovery.enabled => {
+            Some(p) if recovery.enabled && map.config().mp_update => {
                 let motion = map.gaussians.motion_prob().to_vec();
+                let depth: Vec<f32> = map
+                    .gaussians
+                    .params()
+                    .means
+                    .iter()
+                    .map(|m| {
+                        let x = nalgebra::Point3::new(m[0] as f64, m[1] as f64, m[2] as f64);
+                        (pose * x).z as f32
+                    })
+                    .collect();
+                let feature_depth: Vec<Option<f32>> = kf.features.iter().map(|f| f.depth).collect();
                 let c = recovery::check_candidates(
                     &recovery,
                     &motion,
                     self.tau,
-                    &views.uv,
-                    &views.visible,
-                    &packet.features,
+                    recovery::CandidateViews {
+                        uv: &views.uv,
+                        visible: &views.visible,
+                        depth: &depth,
+                    },
+                    recovery::CheckFeatures {
+                        observations: &packet.features,
+                        depth: &feature_depth,
+                    },
                     p,
                     &mut map.gaussians.densify_stats_mut().recovered_views,
                 )?;
@@ -232,12 +265,16 @@ impl MpLoop {
                 visible: &views.visible,
             },
         };
-        let update = mp::update_with_workspace(
-            &self.config,
-            map.gaussians.mp_mut(),
-            &input,
-            &mut self.workspace,
-        )?;
+        let update = if map.config().mp_update {
+            mp::update_with_workspace(
+                &self.config,
+                map.gaussians.mp_mut(),
+                &input,
+                &mut self.workspace,
+            )?
+        } else {
+            unobserved(map.gaussians.motion_prob(), &views.visible, self.tau)
+        };
         self.tau = update.tau;
         // Step 4: their geometry-only observation.
         let recovered = match (checks.as_ref(), prior) {
@@ -274,16 +311,16 @@ impl MpLoop {
             if in_front && covering.is_none() {
                 uncovered.set(uncovered.get() + 1);
             }
-            grid.associate(uv).observation().unwrap_or_else(|| {
-                let semantic_mp = covering.map_or(semantic.background, |info| {
+            let observed = grid.associate(uv).observation().unwrap_or_else(|| {
+                covering.map_or(semantic.background, |info| {
                     semantic.class_prior(info.class_id)
-                });
-                if in_front {
-                    semantic_mp.max(in_front_floor)
-                } else {
-                    semantic_mp
-                }
-            })
+                })
+            });
+            if in_front {
+                observed.max(in_front_floor)
+            } else {
+                observed
+            }
         };
         let (seeded, origin) = seed_from_depth(
             &map.config().seeding,

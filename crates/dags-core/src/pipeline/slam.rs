@@ -70,7 +70,7 @@ impl SlamPipeline {
         let mapping = mapping.map(MappingLoop::new).transpose()?;
         mp.validate()?;
         let mp_config = mp.clone();
-        let mp_loop = if map.config().feature_mp == FeatureMpSource::Map || mapping.is_some() {
+        let mp_loop = if map.config().feature_mp != FeatureMpSource::Prior || mapping.is_some() {
             let mut l = MpLoop::new(mp, Box::new(CpuRasterizer::new()))?;
             l.set_exclude_instances(
                 mapping

@@ -421,6 +421,85 @@ fn a_walker_outside_the_masks_in_force_shows_as_uncovered_in_front() {
     assert!(fresh.iter().chain(&stale).all(|s| (0.0..=1.0).contains(s)));
 }
 
+/// The free-space rule (`map.seeding.in_front_motion_prob`): a walker that has left the masks
+/// in force (the first frame's) stands in front of the mapped wall; what is seeded on it starts
+/// at the floor even where features near it carry a low fused observation, so at the end its
+/// Gaussians are dynamic. Without the rule they take the unmasked observation and stay static.
+#[test]
+fn what_is_seeded_in_front_of_the_map_outside_the_masks_starts_dynamic() {
+    let frames = 30;
+    let last = person_actor(frames - 1, true);
+    let first = person_actor(0, true);
+    // The walker's last position, clear of the first frame's mask.
+    let clear = Actor {
+        min: Vector3::new(first.max.x + 0.05, last.min.y, last.min.z),
+        max: last.max,
+    };
+    let share = |floor: f32| {
+        let mut map = MapConfig::default();
+        map.seeding.in_front_motion_prob = floor;
+        let segmenter = PersonSegmenter {
+            moving: true,
+            frozen_at: Some(0),
+        };
+        static_share_in(&run_person_system(map, segmenter, frames).pipeline, &clear)
+    };
+    let (with, n_with) = share(0.7);
+    let (without, n_without) = share(0.0);
+    eprintln!("walker outside the stale mask: static share {with:.3} ({n_with}) with the rule, {without:.3} ({n_without}) without");
+    assert!(n_with > 20 && n_without > 20, "{n_with} / {n_without}");
+    assert!(with <= 0.2, "with the rule: {with}");
+    assert!(without >= 0.5, "without the rule: {without}");
+}
+
+/// `map.mp_update: false` (SPEC's w/o backend): no association-based update, so every
+/// Gaussian keeps the M it was seeded with from the prior alone, μ(person) inside the masks
+/// and μ(bg) outside; with the update on, M takes the fused values in between.
+#[test]
+fn without_the_mp_update_gaussians_keep_the_prior_they_were_seeded_with() {
+    let semantic = MpConfig::default().semantic;
+    let (person, background) = (semantic.class_prior(0), semantic.background);
+    let run = |mp_update: bool| {
+        let map = MapConfig {
+            mp_update,
+            ..MapConfig::default()
+        };
+        let segmenter = PersonSegmenter {
+            moving: true,
+            frozen_at: None,
+        };
+        run_person_system(map, segmenter, 16).pipeline
+    };
+    let off = run(false);
+    let m = off.map().gaussians.motion_prob();
+    assert!(m.len() > 100, "{} Gaussians", m.len());
+    assert!(
+        m.iter().all(|&v| v == person || v == background),
+        "an M other than the two priors without the update"
+    );
+    let on_person = m.iter().filter(|&&v| v == person).count();
+    assert!(on_person > 20, "{on_person} Gaussians seeded on the person");
+    assert!(off
+        .map()
+        .gaussians
+        .densify_stats()
+        .recovered_views
+        .iter()
+        .all(|&s| s == 0));
+    let on = run(true);
+    let fused = on
+        .map()
+        .gaussians
+        .motion_prob()
+        .iter()
+        .filter(|&&v| v != person && v != background)
+        .count();
+    assert!(
+        fused > 20,
+        "{fused} Gaussians with a fused M with the update on"
+    );
+}
+
 fn run_person(moving: bool, recovery: bool, frames: usize) -> SlamPipeline {
     let map = MapConfig {
         recovery: crate::map::RecoveryConfig {

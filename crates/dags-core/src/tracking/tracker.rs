@@ -20,7 +20,9 @@
 //!   the links set at the point's latest keyframe by the MP loop), read live from M;
 //! - `prior`: the per-pixel prior image: the point's MP starts from the prior of the keyframe
 //!   that created it, takes the prior at each later verified keyframe observation, and the
-//!   correspondence takes the larger of it and the current frame's prior at the keypoint.
+//!   correspondence takes the larger of it and the current frame's prior at the keypoint;
+//! - `map_and_prior`: the larger of the `map` value and the current frame's prior at the
+//!   keypoint.
 
 use std::collections::{HashMap, HashSet};
 use std::time::Instant;
@@ -700,7 +702,7 @@ impl Tracker {
         let kp = features.keypoints[fi];
         let point_mp = map.point_motion_prob(point);
         let motion_prob = match map.config().feature_mp {
-            FeatureMpSource::Prior => {
+            FeatureMpSource::Prior | FeatureMpSource::MapAndPrior => {
                 point_mp.max(self.prior_at(frame.motion_prior, kp, features.octaves[fi]))
             }
             FeatureMpSource::Map => point_mp,
@@ -1786,6 +1788,85 @@ mod tests {
             seen > 10,
             "{seen} correspondences with MP > 0.3 after the update"
         );
+    }
+
+    /// `map_and_prior`: a correspondence takes the larger of its point's linked M (as `map`)
+    /// and the frame's prior at the keypoint (as `prior`); `map` ignores the frame's prior.
+    #[test]
+    fn map_and_prior_takes_the_larger_of_linked_m_and_the_frames_prior() {
+        use crate::mp::MpConfig;
+        use crate::pipeline::MpLoop;
+        use crate::raster::CpuRasterizer;
+
+        let cam = camera();
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let r = render(&cam, &path(0), None);
+        // The frame's prior: 0.8 on the left half, 0 on the right.
+        let prior: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < w / 2 { 0.8 } else { 0.0 })
+            .collect();
+        let mut frame = input_of(&r);
+        frame.motion_prior = Some(&prior);
+        for (source, expect_prior) in [
+            (FeatureMpSource::MapAndPrior, true),
+            (FeatureMpSource::Map, false),
+        ] {
+            let mut tracker = Tracker::new(cam, small_config()).unwrap();
+            let mut map = SlamMap::new(crate::map::MapConfig {
+                feature_mp: source,
+                ..crate::map::MapConfig::default()
+            })
+            .unwrap();
+            let mut mp_loop =
+                MpLoop::new(MpConfig::default(), Box::new(CpuRasterizer::new())).unwrap();
+            let res = tracker.track(&mut map, &input(&r, None, 0.0)).unwrap();
+            mp_loop
+                .on_keyframe(&mut map, tracker.camera(), &res.keyframe.unwrap())
+                .unwrap();
+            // M = 0.6 on every other Gaussian.
+            for (i, m) in map.gaussians.mp_mut().motion_prob.iter_mut().enumerate() {
+                *m = if i % 2 == 0 { 0.6 } else { 0.0 };
+            }
+            let m = map.gaussians.motion_prob().to_vec();
+            let (mut left, mut right) = (0, 0);
+            for point in map
+                .keyframes
+                .points()
+                .filter(|p| !p.gaussian_links.is_empty())
+            {
+                let (num, den) = point.gaussian_links.iter().fold((0.0, 0.0), |(n, d), l| {
+                    let wt = f64::from(l.weight);
+                    (n + wt * f64::from(m[l.gaussian as usize]), d + wt)
+                });
+                let linked = num / den;
+                for (kp, frame_prior) in [([10.0f32, 10.0f32], 0.8), ([(w - 10) as f32, 10.0], 0.0)]
+                {
+                    let features = Features {
+                        keypoints: vec![kp],
+                        angles: vec![0.0],
+                        octaves: vec![0],
+                        descriptors: vec![point.descriptor],
+                    };
+                    let corr = tracker.correspondence(&map, point, &features, 0, &frame);
+                    let expected = if expect_prior {
+                        linked.max(f64::from(frame_prior as f32))
+                    } else {
+                        linked
+                    };
+                    assert!(
+                        (corr.motion_prob - expected).abs() < 1e-6,
+                        "{source:?}: {} vs {expected}",
+                        corr.motion_prob
+                    );
+                    if frame_prior > 0.0 {
+                        left += 1;
+                    } else {
+                        right += usize::from(linked > 0.0);
+                    }
+                }
+            }
+            assert!(left > 10 && right > 10, "{left} / {right}");
+        }
     }
 
     fn input_of(r: &crate::tracking::test_scene::Rendered) -> FrameInput<'_> {
