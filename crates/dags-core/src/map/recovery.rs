@@ -606,21 +606,21 @@ mod tests {
             feature(21.0, 9.0, Some(7.0)),
         ];
         let feature_depth = [Some(3.0), Some(3.0), Some(3.0), Some(1.25), Some(1.25)];
-        let run = |same_surface_m: f32| {
+        let run = |same_surface_m: f32, gaussian_depth: f32| {
             let cfg = RecoveryConfig {
                 same_surface_m,
                 keyframes: 1,
                 ..RecoveryConfig::default()
             };
             let mut streaks = [0u8];
-            let checks = check_candidates(
+            check_candidates(
                 &cfg,
                 &m,
                 0.5,
                 CandidateViews {
                     uv: &uv,
                     visible: &[true],
-                    depth: &[1.2],
+                    depth: &[gaussian_depth],
                 },
                 CheckFeatures {
                     observations: &feats,
@@ -629,34 +629,15 @@ mod tests {
                 &p,
                 &mut streaks,
             )
-            .unwrap();
-            (checks.passed, checks.failed, checks.recovered[0])
+            .unwrap()
         };
+        let verdict = |c: RecoveryChecks| (c.passed, c.failed, c.recovered[0]);
         // Gate on: the two person features (median 6 px) fail it.
-        assert_eq!(run(0.1), (0, 1, false));
+        assert_eq!(verdict(run(0.1, 1.2)), (0, 1, false));
         // Gate off: the median of all five (0.4 px) passes and recovers the person.
-        assert_eq!(run(0.0), (1, 0, true));
+        assert_eq!(verdict(run(0.0, 1.2)), (1, 0, true));
         // A Gaussian with unknown depth has no same-surface features: no check.
-        let cfg = RecoveryConfig::default();
-        let mut streaks = [0u8];
-        let c = check_candidates(
-            &cfg,
-            &m,
-            0.5,
-            CandidateViews {
-                uv: &uv,
-                visible: &[true],
-                depth: &[f32::NAN],
-            },
-            CheckFeatures {
-                observations: &feats,
-                depth: &feature_depth,
-            },
-            &p,
-            &mut streaks,
-        )
-        .unwrap();
-        assert_eq!(c.checked, 0);
+        assert_eq!(run(0.1, f32::NAN).checked, 0);
         let bad = RecoveryConfig {
             same_surface_m: -1.0,
             ..RecoveryConfig::default()
