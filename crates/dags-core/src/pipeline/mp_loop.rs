@@ -4,7 +4,9 @@
 //!    the blending contributors recorded at the keyframe's keypoints;
 //! 2. projected means and SPEC's visibility (summed blending weight > 0.5);
 //! 3. the MP engine's update from the tracker's [`KeyframePacket`] as it is, with the instance
-//!    prior stored in the keyframe ([`mp::update_with_workspace`]);
+//!    prior stored in the keyframe ([`mp::update_with_workspace`]), after the static
+//!    recovery's checks ([`recovery`]); `map.mp_update: false` (SPEC's w/o backend) skips
+//!    both, so the Gaussians keep the M they were seeded with;
 //! 4. insertion: Gaussians seeded from the keyframe's depth where the map does not explain it,
 //!    within the map's Gaussian budget (relocating the least-contributing ones past it), initial M = the keyframe's observation at the pixel: the
 //!    association-weighted M_p of the features within r_s, else MP_ins of the covering
