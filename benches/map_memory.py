@@ -48,7 +48,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sequence", type=Path)
     parser.add_argument("--frames", type=int, default=1000)
-    parser.add_argument("--feature-mp", default="prior", choices=["prior", "map"])
+    parser.add_argument("--feature-mp", default="prior", choices=["prior", "map", "map_and_prior"])
     args = parser.parse_args()
     settings = load_config()
     settings.map.set("feature_mp", args.feature_mp)

@@ -103,9 +103,11 @@ class TrackingConfig:
     def __eq__(self, other: object) -> bool: ...
 
 class MapConfig:
-    """Map-model configuration (``configs/map.yaml``): ``feature_mp`` ('map' | 'prior'),
-    ``covisible_min_baseline_m`` (t* for e(p)), ``images`` (window, sampled_older, seed: which
-    keyframes keep their images) and ``seeding`` (Gaussians from keyframe depth)."""
+    """Map-model configuration (``configs/map.yaml``): ``feature_mp`` ('map' | 'prior' |
+    'map_and_prior'), ``covisible_min_baseline_m`` (t* for e(p)), ``images`` (window,
+    sampled_older, seed: which keyframes keep their images), ``seeding`` (Gaussians from
+    keyframe depth), ``recovery`` (epipolar static recovery) and ``mp_update`` (false: SPEC's
+    w/o backend)."""
 
     def __init__(self) -> None: ...
     @staticmethod
@@ -247,7 +249,7 @@ class Tracker:
     is the first camera. ``config`` is a :class:`TrackingConfig` (None = the defaults).
 
     The tracker works on a map model (keyframe store, sparse points, Gaussian map). Under
-    ``map_config.feature_mp == 'map'`` every keyframe runs the MP loop: render,
+    ``map_config.feature_mp`` 'map' or 'map_and_prior' every keyframe runs the MP loop: render,
     MP update from the keyframe packet with ``mp_config``, Gaussians seeded from depth, feature
     links; correspondences then take their MP from M. ``'prior'`` (the default) keeps the
     prior-only tracker.

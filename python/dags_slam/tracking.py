@@ -7,7 +7,8 @@
 * :func:`motion_prior_image` turns instances (mask + COCO class) into the per-pixel MP prior
   the tracker uses until the MP engine supplies per-point MP (SPEC, Motion probability: μ per
   class group, background and class −1 at 0.05);
-* under ``map.feature_mp: map`` (``configs/map.yaml``) every keyframe also runs the MP loop
+* under ``map.feature_mp: map`` or ``map_and_prior`` (``configs/map.yaml``) every keyframe
+  also runs the MP loop
   (the MP engine driven by the tracker's keyframe packets, Gaussians seeded from keyframe depth,
   feature MP read back from M); ``prior`` keeps the tracker's prior-only behaviour;
 * :func:`track_sequence` runs :class:`dags_slam._core.Tracker` over an opened sequence into a

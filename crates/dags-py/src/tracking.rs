@@ -213,7 +213,8 @@ impl PyTrackingConfig {
 
 /// Frame-to-map RGB-D tracker (ORB, guided matching, MP-weighted LM pose, keyframes,
 /// relocalisation) with a `TrackingConfig` (the defaults when None), over the map model
-/// (keyframe store, sparse points, Gaussian map). Under `map_config.feature_mp = "map"` every
+/// (keyframe store, sparse points, Gaussian map). Under `map_config.feature_mp` "map" or
+/// "map_and_prior" every
 /// keyframe also runs the MP loop (render → MP update from the keyframe packet → Gaussians
 /// seeded from depth → feature links) with `mp_config`. Given a `mapping_config`, every
 /// keyframe also runs the MP loop and then the mapping back-end (L_G iterations, pose

@@ -3,9 +3,11 @@
 # Where tracking takes a correspondence's MP from:
 #   map   - SPEC's Feature-MP rule: association-weighted M of the Gaussians linked to the map
 #           point (1 - w(u) at the keypoint where none is associated), refreshed per keyframe;
-#   prior - the per-pixel prior only (the tracker before the map model, byte-identical).
+#   prior - the per-pixel prior only (the tracker before the map model, byte-identical);
+#   map_and_prior - the larger of the two at each correspondence (the run profile,
+#           configs/slam.yaml; docs/system.md).
 # `prior` is the default while the loop, without a mapping back-end, tracks worse (README,
-# benches/mp_loop.py); `map` runs the loop.
+# benches/mp_loop.py); `map` and `map_and_prior` run the loop.
 feature_mp: prior
 
 # t* for e(p) (SPEC, Motion probability): the keyframe sharing most matches among those at

@@ -118,7 +118,8 @@ pub struct MapConfig {
     /// The MP loop's association-based update of M at each keyframe (paper §A) and with it
     /// the static recovery. `false` is SPEC's "w/o backend": Gaussians keep the M they were
     /// seeded with, from the instance prior alone (MP_ins of the covering instance, else μ(bg),
-    /// the free-space floor still applying), and τ stays 0.5.
+    /// the free-space floor still applying), labelled by M > τ with τ left where it was (0.5
+    /// for a new loop); the scheduler gets no Ū.
     pub mp_update: bool,
 }
 

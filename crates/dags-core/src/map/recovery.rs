@@ -10,8 +10,9 @@
 //!    onto background is included);
 //! 2. each candidate's check is the median e(p) of the keyframe's features within
 //!    `radius_px` of its projection and, with `same_surface_m` > 0, whose sensor depth lies
-//!    within that of the Gaussian's depth in the keyframe (the features on its own surface: a
-//!    person's Gaussian is not judged by the wall features around its silhouette), each
+//!    within `same_surface_m` of the Gaussian's camera-z depth in the keyframe (the features
+//!    on its own surface: a person's Gaussian is not judged by the wall features around its
+//!    silhouette), each
 //!    divided by 1.2^level of its keypoint: e(p) is the
 //!    packet's depth-transfer error of the feature
 //!    against the co-visible keyframe t* (the feature's t* observation back-projected with its
@@ -20,7 +21,8 @@
 //!    point-to-epipolar-line distance of [`crate::tracking::epipolar`] (2D instead of 1D) and
 //!    holds at every baseline where depth exists;
 //! 3. a passed check extends the Gaussian's streak (`DensifyStats::recovered_views`), a
-//!    failed one resets it; no feature nearby leaves it;
+//!    failed one resets it; a candidate without `min_features` features (on its surface) takes
+//!    its instance's verdict when the instance has enough checks, else keeps its streak;
 //! 4. a Gaussian whose streak reached `keyframes` is *recovered*: it takes no fused
 //!    observation from the engine at this keyframe but a geometry-only one (K = 1): M ← M +
 //!    α (M̂_geo − M), M̂_geo the median MP_geo of the features near it — until a check fails;

@@ -28,7 +28,7 @@ use crate::map::views::{depth_agreement, feature_links, project_views, DepthAgre
 use crate::map::{KeyframePacket, SlamMap};
 use crate::mapping::densify::densify_recovered_region;
 use crate::mp::association::FeatureGrid;
-use crate::mp::{self, GaussianViews, KeyframeInput, MpConfig, MpWorkspace, UpdateReport};
+use crate::mp::{self, GaussianViews, KeyframeInput, MpConfig, MpState, MpWorkspace, UpdateReport};
 use crate::raster::{PixelContributors, Rasterizer, RenderCamera, RenderOptions};
 
 /// What one keyframe's loop step did.
@@ -79,11 +79,16 @@ pub struct MpLoopState {
 }
 
 /// The report of a keyframe whose MP update is off (`map.mp_update: false`): nothing observed,
-/// Ū = 0, τ as it was.
-fn unobserved(motion_prob: &[f32], visible: &[bool], tau: f32) -> UpdateReport {
+/// τ as it was, every Gaussian labelled by M > τ (the seeded ones included). Ū is reported as
+/// 0; the system hands the scheduler no Ū for such a keyframe.
+fn unobserved(state: &mut MpState, visible: &[bool], tau: f32, keyframe: u32) -> UpdateReport {
+    for (d, &m) in state.dynamic.iter_mut().zip(&state.motion_prob) {
+        *d = m > tau;
+    }
+    let motion_prob = &state.motion_prob;
     let seen = || motion_prob.iter().zip(visible).filter(|(_, &v)| v);
     UpdateReport {
-        keyframe: 0,
+        keyframe,
         tau,
         median_uncertainty: 0.0,
         visible: seen().count(),
@@ -232,7 +237,14 @@ impl MpLoop {
                         (pose * x).z as f32
                     })
                     .collect();
-                let feature_depth: Vec<Option<f32>> = kf.features.iter().map(|f| f.depth).collect();
+                // The store keeps the keyframe's features in the packet's order; a keyframe
+                // that left the relocalisation set has dropped them (no depth: no checks).
+                let feature_depth: Vec<Option<f32>> = if kf.features.len() == packet.features.len()
+                {
+                    kf.features.iter().map(|f| f.depth).collect()
+                } else {
+                    vec![None; packet.features.len()]
+                };
                 let c = recovery::check_candidates(
                     &recovery,
                     &motion,
@@ -275,7 +287,12 @@ impl MpLoop {
                 &mut self.workspace,
             )?
         } else {
-            unobserved(map.gaussians.motion_prob(), &views.visible, self.tau)
+            unobserved(
+                map.gaussians.mp_mut(),
+                &views.visible,
+                self.tau,
+                packet.keyframe as u32,
+            )
         };
         self.tau = update.tau;
         // Step 4: their geometry-only observation.
@@ -341,6 +358,14 @@ impl MpLoop {
         let uncovered_in_front = uncovered.get() as f32 / grid_samples.max(1) as f32;
         let gaussians_before = map.gaussians.len();
         let insertion = map.insert_gaussians(seeded, &origin, &[])?;
+        if !map.config().mp_update {
+            // No later update labels them: label the new Gaussians by their seeded M now.
+            let state = map.gaussians.mp_mut();
+            for &slot in &insertion.slots {
+                let i = slot as usize;
+                state.dynamic[i] = state.motion_prob[i] > self.tau;
+            }
+        }
         let n_seeded = insertion.slots.len();
         views.uv.resize(map.gaussians.len(), [f32::NAN; 2]);
         views.visible.resize(map.gaussians.len(), false);

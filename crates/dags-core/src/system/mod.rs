@@ -7,7 +7,8 @@
 //! R_t of this keyframe) → when it segments, the keyframe's own prior (its MP update waits for
 //! it; later frames track with it once it has arrived) → free-space carving, the MP update and
 //! insertion, mapping ([`crate::pipeline`]). M reaches tracking through the shared map (feature
-//! links, `map.feature_mp: map`), refined keyframe poses through the keyframe store.
+//! links, `map.feature_mp: map_and_prior` in the run profile), refined keyframe poses through
+//! the keyframe store.
 //!
 //! Concurrent mode: the tracking thread locks the map per frame, the mapping thread per MP
 //! update and per optimisation iteration, so tracking interleaves with mapping. At most

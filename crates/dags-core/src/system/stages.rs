@@ -280,8 +280,13 @@ impl MpStage {
         let mut changed = map.gaussians.len() != before;
         if let Some(Ok(r)) = &mp {
             self.tau = r.update.tau;
+            // Without the MP update (SPEC's w/o backend) there is no Ū: the scheduler runs
+            // on R_t (and the staleness share), as it does without an MP stage.
             self.signals = MpSignals {
-                u_bar: Some(r.update.median_uncertainty),
+                u_bar: map
+                    .config()
+                    .mp_update
+                    .then_some(r.update.median_uncertainty),
                 staleness: Some(r.uncovered_in_front),
             };
             report.u_bar = self.signals.u_bar;

@@ -479,6 +479,10 @@ fn without_the_mp_update_gaussians_keep_the_prior_they_were_seeded_with() {
     );
     let on_person = m.iter().filter(|&&v| v == person).count();
     assert!(on_person > 20, "{on_person} Gaussians seeded on the person");
+    // Labels follow M > τ (τ = 0.5 without an update), the seeded ones included.
+    let labels = off.map().gaussians.mp().dynamic.clone();
+    assert!(labels.iter().zip(m).all(|(&d, &v)| d == (v > 0.5)));
+    assert_eq!(labels.iter().filter(|&&d| d).count(), on_person);
     assert!(off
         .map()
         .gaussians
