@@ -25,6 +25,8 @@ use super::points::GaussianLink;
 pub struct ProjectedViews {
     pub uv: Vec<[f32; 2]>,
     pub visible: Vec<bool>,
+    /// Camera-frame z of each mean (m), behind the camera included.
+    pub depth: Vec<f32>,
 }
 
 /// Visibility threshold on a Gaussian's summed blending weight (SPEC, Conventions).
@@ -46,6 +48,7 @@ pub fn project_views(
     let mut out = ProjectedViews {
         uv: Vec::with_capacity(means.len()),
         visible: Vec::with_capacity(means.len()),
+        depth: Vec::with_capacity(means.len()),
     };
     for (i, m) in means.iter().enumerate() {
         let p = nalgebra::Vector3::new(f64::from(m[0]), f64::from(m[1]), f64::from(m[2]));
@@ -67,6 +70,7 @@ pub fn project_views(
             [-1.0, -1.0]
         });
         out.visible.push(inside && weighted);
+        out.depth.push(pc.z as f32);
     }
     out
 }
@@ -274,6 +278,7 @@ mod tests {
         let views = ProjectedViews {
             uv: vec![[10.0, 10.0], [12.0, 10.0], [40.0, 30.0], [10.5, 10.0]],
             visible: vec![true, true, true, false],
+            depth: vec![1.0; 4],
         };
         let contributors = vec![
             PixelContributors {

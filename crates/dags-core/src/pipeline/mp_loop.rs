@@ -227,16 +227,6 @@ impl MpLoop {
         let checks = match prior {
             Some(p) if recovery.enabled && map.config().mp_update => {
                 let motion = map.gaussians.motion_prob().to_vec();
-                let depth: Vec<f32> = map
-                    .gaussians
-                    .params()
-                    .means
-                    .iter()
-                    .map(|m| {
-                        let x = nalgebra::Point3::new(m[0] as f64, m[1] as f64, m[2] as f64);
-                        (pose * x).z as f32
-                    })
-                    .collect();
                 // The store keeps the keyframe's features in the packet's order; a keyframe
                 // that left the relocalisation set has dropped them (no depth: no checks).
                 let feature_depth: Vec<Option<f32>> = if kf.features.len() == packet.features.len()
@@ -252,7 +242,7 @@ impl MpLoop {
                     recovery::CandidateViews {
                         uv: &views.uv,
                         visible: &views.visible,
-                        depth: &depth,
+                        depth: &views.depth,
                     },
                     recovery::CheckFeatures {
                         observations: &packet.features,
@@ -369,6 +359,7 @@ impl MpLoop {
         let n_seeded = insertion.slots.len();
         views.uv.resize(map.gaussians.len(), [f32::NAN; 2]);
         views.visible.resize(map.gaussians.len(), false);
+        views.depth.resize(map.gaussians.len(), f32::NAN);
         for &slot in &insertion.slots {
             let o = map.gaussians.origin()[slot as usize];
             views.uv[slot as usize] = [o.pixel[0] as f32, o.pixel[1] as f32];
