@@ -35,6 +35,8 @@ METRIC_KEYS: Dict[str, str] = {
     "segmentation_calls": "segmenter calls (the scheduler's refreshes plus the first)",
     "max_mapping_queue": "most keyframes waiting for mapping at once",
     "cut_keyframes": "keyframes whose iterations the back-log rule cut",
+    "rerendered_iterations": "mapping iterations rendered again because the tracking thread "
+                             "changed the Gaussian set under them (concurrent mode)",
     "mapping_iterations_per_keyframe": "mean optimisation iterations per mapped keyframe",
     "mapping_downscale": "mapping resolution = image / this",
     "gaussians": "Gaussians in the map at the end",
@@ -172,6 +174,7 @@ def run_metrics(run, sequence, mode: str, mapping_downscale: Optional[int]) -> D
         "segmentation_calls": int(run.stats.get("segmentation_calls", 0)),
         "max_mapping_queue": int(run.stats.get("max_mapping_queue", 0)),
         "cut_keyframes": int(run.stats.get("cut_keyframes", 0)),
+        "rerendered_iterations": int(run.stats.get("rerendered_iterations", 0)),
         "mapping_iterations_per_keyframe": run.mapping_iterations(),
         "gaussians": len(gm),
         "parameters": learnable_parameters(gm, len(run.keyframes)),

@@ -275,6 +275,10 @@ pub fn metrics(
     );
     m.insert("cut_keyframes".into(), json!(report.stats.cut_keyframes));
     m.insert(
+        "rerendered_iterations".into(),
+        json!(report.stats.rerendered_iterations),
+    );
+    m.insert(
         "mapping_iterations_per_keyframe".into(),
         json!(mean(iterations.into_iter())),
     );

@@ -360,6 +360,7 @@ impl PySystem {
         stats.set_item("segmentation_ms", s.segmentation_ms)?;
         stats.set_item("max_mapping_queue", s.max_mapping_queue)?;
         stats.set_item("cut_keyframes", s.cut_keyframes)?;
+        stats.set_item("rerendered_iterations", s.rerendered_iterations)?;
         let decisions = PyList::empty(py);
         for d in &finished.decisions {
             decisions.append(decision_dict(py, d)?)?;

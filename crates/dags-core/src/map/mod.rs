@@ -72,6 +72,31 @@ pub struct SlamMap {
     config: MapConfig,
     pub keyframes: KeyframeStore,
     pub gaussians: GaussianMap,
+    /// The row remaps of the last Gaussian-set changes, for an index holder outside the map
+    /// (the threaded system's mapping thread renders a copy; [`Self::rows_since`]).
+    #[serde(skip)]
+    row_log: RowLog,
+}
+
+/// The last [`ROW_LOG_LEN`] row remaps (old index → new index, None: gone) with the
+/// generation each one produced.
+#[derive(Debug, Clone, Default)]
+struct RowLog {
+    generation: u64,
+    remaps: std::collections::VecDeque<(u64, Vec<Option<u32>>)>,
+}
+
+/// Remaps kept: a holder more changes behind than this gets None and starts over.
+const ROW_LOG_LEN: usize = 8;
+
+impl RowLog {
+    fn push(&mut self, remap: Vec<Option<u32>>) {
+        self.generation += 1;
+        if self.remaps.len() == ROW_LOG_LEN {
+            self.remaps.pop_front();
+        }
+        self.remaps.push_back((self.generation, remap));
+    }
 }
 
 impl SlamMap {
@@ -82,7 +107,36 @@ impl SlamMap {
             keyframes: KeyframeStore::new(config.images.clone()),
             gaussians: GaussianMap::new(0)?,
             config,
+            row_log: RowLog::default(),
         })
+    }
+
+    /// Counts the changes of the Gaussian rows that moved or dropped a row (retain, reorder,
+    /// relocation at the budget); appending rows is not one.
+    pub fn row_generation(&self) -> u64 {
+        self.row_log.generation
+    }
+
+    /// Where the `rows` Gaussians of generation `since` ([`Self::row_generation`]) are now:
+    /// old index → current index, None for a Gaussian that went or whose slot now holds
+    /// another. Rows appended since are simply beyond the mapped ones. None when the log no
+    /// longer reaches back to `since`.
+    pub fn rows_since(&self, since: u64, rows: usize) -> Option<Vec<Option<u32>>> {
+        let log = &self.row_log;
+        let mut map: Vec<Option<u32>> = (0..rows as u32).map(Some).collect();
+        if since == log.generation {
+            return Some(map);
+        }
+        let first = log.remaps.front().map(|(g, _)| *g)?;
+        if since + 1 < first || since > log.generation {
+            return None;
+        }
+        for (_, remap) in log.remaps.iter().filter(|(g, _)| *g > since) {
+            for m in map.iter_mut() {
+                *m = m.and_then(|i| remap.get(i as usize).copied().flatten());
+            }
+        }
+        Some(map)
     }
 
     pub fn config(&self) -> &MapConfig {
@@ -93,7 +147,9 @@ impl SlamMap {
     /// the permutation for holders outside the map (e.g. Python views taken before).
     pub fn reorder_gaussians(&mut self) -> CoreResult<Permutation> {
         let perm = self.gaussians.reorder()?;
-        self.keyframes.remap_gaussians(&perm.as_remap());
+        let remap = perm.as_remap();
+        self.keyframes.remap_gaussians(&remap);
+        self.row_log.push(remap);
         Ok(perm)
     }
 
@@ -101,6 +157,7 @@ impl SlamMap {
     pub fn retain_gaussians(&mut self, keep: &[bool]) -> CoreResult<Vec<Option<u32>>> {
         let remap = self.gaussians.retain(keep)?;
         self.keyframes.remap_gaussians(&remap);
+        self.row_log.push(remap.clone());
         Ok(remap)
     }
 
@@ -122,6 +179,7 @@ impl SlamMap {
                 remap[r as usize] = None;
             }
             self.keyframes.remap_gaussians(&remap);
+            self.row_log.push(remap);
         }
         Ok(insertion)
     }
@@ -193,5 +251,84 @@ mod tests {
             weight: 1.0,
         });
         assert_eq!(map.point_motion_prob(&point), 0.0);
+    }
+
+    /// `n` Gaussians whose x coordinate is their id.
+    fn tagged(n: usize, first: usize) -> (crate::raster::Gaussians, Vec<GaussianOrigin>) {
+        let mut g = crate::raster::Gaussians::default();
+        for i in first..first + n {
+            g.means
+                .push([i as f32, (i * 7 % 5) as f32, 2.0 + (i * 3 % 4) as f32]);
+            g.log_scales.push([-3.0; 3]);
+            g.quats.push([1.0, 0.0, 0.0, 0.0]);
+            g.opacity_logits.push(0.0);
+            g.sh.push([0.0; 3]);
+            g.motion_prob.push(0.1);
+        }
+        let origin = vec![
+            GaussianOrigin {
+                keyframe: 0,
+                pixel: [0, 0],
+            };
+            n
+        ];
+        (g, origin)
+    }
+
+    fn ids(map: &SlamMap) -> Vec<usize> {
+        map.gaussians
+            .params()
+            .means
+            .iter()
+            .map(|m| m[0] as usize)
+            .collect()
+    }
+
+    #[test]
+    fn rows_since_follows_retain_append_reorder_and_relocation() {
+        let mut map = SlamMap::new(MapConfig {
+            max_gaussians: 12,
+            ..MapConfig::default()
+        })
+        .unwrap();
+        let (g, o) = tagged(10, 0);
+        map.gaussians.extend(g, &o).unwrap();
+        let (g0, n0) = (map.row_generation(), map.gaussians.len());
+        let keep: Vec<bool> = (0..10).map(|i| i % 4 != 2).collect();
+        map.retain_gaussians(&keep).unwrap();
+        let (g, o) = tagged(3, 100);
+        map.gaussians.extend(g, &o).unwrap();
+        map.reorder_gaussians().unwrap();
+        // Past the budget of 12: new ones take the slots of old ones.
+        let (g, o) = tagged(4, 200);
+        let protected = vec![false; map.gaussians.len()];
+        map.insert_gaussians(g, &o, &protected).unwrap();
+        assert_eq!(map.gaussians.len(), 12);
+        let now = ids(&map);
+        let rows = map.rows_since(g0, n0).unwrap();
+        for (old, r) in rows.iter().enumerate() {
+            match r {
+                Some(j) => assert_eq!(now[*j as usize], old, "Gaussian {old} followed"),
+                None => assert!(!now.contains(&old), "Gaussian {old} is gone"),
+            }
+        }
+        assert!(
+            rows.iter().filter(|r| r.is_none()).count() >= 4,
+            "two dropped, two relocated: {rows:?}"
+        );
+        // Nothing since now; a mark older than the log is refused.
+        let g1 = map.row_generation();
+        let same: Vec<Option<u32>> = (0..12).map(Some).collect();
+        assert_eq!(map.rows_since(g1, 12), Some(same));
+        for _ in 0..ROW_LOG_LEN {
+            map.reorder_gaussians().unwrap();
+        }
+        assert!(
+            map.rows_since(g1, 12).is_some(),
+            "the log holds the last changes"
+        );
+        map.reorder_gaussians().unwrap();
+        assert_eq!(map.rows_since(g1, 12), None);
+        assert!(map.rows_since(g1 + 1, 12).is_some());
     }
 }

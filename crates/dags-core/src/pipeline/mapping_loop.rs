@@ -55,8 +55,8 @@ use crate::mapping::losses::{
 use crate::mapping::MappingConfig;
 use crate::mp::InstancePrior;
 use crate::raster::{
-    create_rasterizer, BackendChoice, Gaussians, OutputGrads, Rasterizer, RenderCamera,
-    RenderOptions, LOG_SCALE_MAX,
+    create_rasterizer, BackendChoice, Gaussians, OutputGrads, ParamGrads, Rasterizer, RenderCamera,
+    RenderOptions, RenderOutput, LOG_SCALE_MAX,
 };
 
 /// A keyframe's optimisation targets at mapping resolution.
@@ -610,8 +610,31 @@ impl MappingLoop {
     /// once its iterations are done. The map's Gaussians must be the ones `job` began with
     /// (only mapping and the MP loop change them).
     pub fn iterate(&mut self, map: &mut SlamMap, job: &mut KeyframeJob) -> CoreResult<bool> {
-        if job.done >= job.iterations {
+        let Some(plan) = self.plan_iteration(map, job)? else {
             return Ok(false);
+        };
+        let t = Instant::now();
+        let camera = job.mapping_camera;
+        let terms = self.step(
+            map,
+            &camera,
+            plan.view,
+            &mut job.poses,
+            &job.previous_means,
+            job.lambda_mp,
+            job.scene_scale,
+            plan.fixed,
+        )?;
+        job.sum.add(&terms);
+        job.done += 1;
+        job.iter_ms += t.elapsed().as_secs_f64() * 1e3;
+        Ok(job.done < job.iterations)
+    }
+
+    /// The view and pose of `job`'s next iteration, None once its iterations are done.
+    fn plan_iteration(&self, map: &SlamMap, job: &KeyframeJob) -> CoreResult<Option<Plan>> {
+        if job.done >= job.iterations {
+            return Ok(None);
         }
         if job.previous_means.len() != map.gaussians.len() {
             return Err(CoreError::InvalidParameter {
@@ -619,7 +642,6 @@ impl MappingLoop {
                 reason: "the Gaussians changed between iterations".into(),
             });
         }
-        let t = Instant::now();
         let it = job.done;
         // Every other iteration on the new keyframe (its Gaussians are untrained), the rest
         // cycling through the window.
@@ -629,21 +651,111 @@ impl MappingLoop {
         } else {
             window[1 + (it / 2) % (window.len() - 1)]
         };
+        Ok(Some(Plan {
+            view,
+            fixed: job.first_keyframe == Some(view),
+        }))
+    }
+
+    /// The first half of [`Self::iterate`] for a runner that renders without holding the map:
+    /// a copy of what `job`'s next iteration renders (the Gaussians with their M, the view's
+    /// working pose and its neighbour's), None once the iterations are done. Render it with
+    /// [`Self::render_iteration`] and hand the result to [`Self::apply_iteration`] while the
+    /// Gaussian set is still the copied one.
+    pub fn snapshot_iteration(
+        &self,
+        map: &SlamMap,
+        job: &KeyframeJob,
+    ) -> CoreResult<Option<IterationInput>> {
+        let Some(plan) = self.plan_iteration(map, job)? else {
+            return Ok(None);
+        };
+        let start = Instant::now();
+        let mut gaussians = map.gaussians.params().clone();
+        gaussians.motion_prob = map.gaussians.motion_prob().to_vec();
+        let pose = job.poses[&plan.view];
+        let neighbour = self
+            .neighbour(plan.view)
+            .and_then(|id| neighbour_pose(&job.poses, map, id).map(|p| (id, p)));
+        Ok(Some(IterationInput {
+            plan,
+            gaussians,
+            pose,
+            neighbour,
+            start,
+            generation: map.row_generation(),
+        }))
+    }
+
+    /// The render, losses and backward pass of a snapshot (no map needed).
+    pub fn render_iteration(
+        &mut self,
+        input: IterationInput,
+        job: &KeyframeJob,
+    ) -> CoreResult<IterationGradients> {
         let camera = job.mapping_camera;
-        let terms = self.step(
+        let gradients = self.gradients(
+            &input.gaussians,
+            &camera,
+            input.plan.view,
+            &input.pose,
+            input.neighbour,
+        )?;
+        Ok(IterationGradients {
+            plan: input.plan,
+            pose: input.pose,
+            gradients,
+            start: input.start,
+            gaussians: input.gaussians.len(),
+            generation: input.generation,
+        })
+    }
+
+    /// The last half of [`Self::iterate`]: L_MP, the densification statistics and the Adam
+    /// steps of a rendered snapshot, on the map's current parameters. When the Gaussian set
+    /// changed since the snapshot, its gradients follow the rows to where they are now
+    /// ([`SlamMap::rows_since`]; rows added since get none, and the job takes the current
+    /// means as its L_MP reference). Returns whether iterations remain, or None (nothing done)
+    /// when the map no longer knows where the snapshot's rows went.
+    pub fn apply_iteration(
+        &mut self,
+        map: &mut SlamMap,
+        job: &mut KeyframeJob,
+        mut rendered: IterationGradients,
+    ) -> CoreResult<Option<bool>> {
+        let n = map.gaussians.len();
+        if rendered.generation != map.row_generation() || rendered.gaussians != n {
+            let Some(rows) = map.rows_since(rendered.generation, rendered.gaussians) else {
+                return Ok(None);
+            };
+            rendered
+                .gradients
+                .remap_rows(&rows, n, map.gaussians.sh_coeffs());
+            job.rebase(map);
+        }
+        if job.previous_means.len() != n {
+            return Err(CoreError::InvalidParameter {
+                what: format!("mapping keyframe {}", job.keyframe),
+                reason: "the Gaussians changed between iterations".into(),
+            });
+        }
+        let camera = job.mapping_camera;
+        let terms = self.apply(
             map,
             &camera,
-            view,
+            rendered.plan.view,
+            &rendered.pose,
+            rendered.gradients,
             &mut job.poses,
             &job.previous_means,
             job.lambda_mp,
             job.scene_scale,
-            job.first_keyframe == Some(view),
+            rendered.plan.fixed,
         )?;
         job.sum.add(&terms);
         job.done += 1;
-        job.iter_ms += t.elapsed().as_secs_f64() * 1e3;
-        Ok(job.done < job.iterations)
+        job.iter_ms += rendered.start.elapsed().as_secs_f64() * 1e3;
+        Ok(Some(job.done < job.iterations))
     }
 
     /// Steps 4–5 (module header) after `job`'s iterations (those done so far: a job may stop
@@ -805,6 +917,16 @@ impl MappingLoop {
         })
     }
 
+    /// The adjacent keyframe in time with targets (L_edge's frame i).
+    fn neighbour(&self, view: usize) -> Option<usize> {
+        self.targets
+            .keys()
+            .copied()
+            .filter(|&id| id < view)
+            .max()
+            .or_else(|| self.targets.keys().copied().filter(|&id| id > view).min())
+    }
+
     /// One optimisation step on `view` (module header, step 3).
     #[allow(clippy::too_many_arguments)]
     fn step(
@@ -819,7 +941,37 @@ impl MappingLoop {
         fixed: bool,
     ) -> CoreResult<LossTerms> {
         let pose = poses[&view];
-        let render_camera = RenderCamera::new(*camera, pose);
+        let neighbour = self
+            .neighbour(view)
+            .and_then(|id| neighbour_pose(poses, map, id).map(|p| (id, p)));
+        let gradients = map
+            .gaussians
+            .with_render_view(|g| self.gradients(g, camera, view, &pose, neighbour))?;
+        self.apply(
+            map,
+            camera,
+            view,
+            &pose,
+            gradients,
+            poses,
+            previous_means,
+            lambda_mp,
+            scene_scale,
+            fixed,
+        )
+    }
+
+    /// Render → L_pho + L_depth (+ L_edge against `neighbour`, the adjacent keyframe and its
+    /// working pose) → backward, on `gaussians` (M in their `motion_prob`) seen from `pose`.
+    fn gradients(
+        &mut self,
+        gaussians: &Gaussians,
+        camera: &PinholeCamera,
+        view: usize,
+        pose: &Pose,
+        neighbour: Option<(usize, Pose)>,
+    ) -> CoreResult<Gradients> {
+        let render_camera = RenderCamera::new(*camera, *pose);
         let remember = self.config.loss.weighting == StaticWeighting::Mp
             && self.config.loss.keyframe_weight_memory;
         let mut first_weight = self
@@ -827,28 +979,18 @@ impl MappingLoop {
             .get_mut(&view)
             .map(|t| std::mem::take(&mut t.first_weight))
             .unwrap_or_default();
-        let cfg = &self.config;
-        let loss_cfg = &cfg.loss;
-        let target = &self.targets[&view];
-        // The adjacent keyframe in time with targets (L_edge's frame i).
-        let neighbour = self
-            .targets
-            .keys()
-            .copied()
-            .filter(|&id| id < view)
-            .max()
-            .or_else(|| self.targets.keys().copied().filter(|&id| id > view).min());
-        let neighbour_pose = neighbour.and_then(|id| {
-            poses
-                .get(&id)
-                .copied()
-                .or_else(|| map.keyframes.get(id).map(|k| k.camera_from_world))
-        });
+        let loss_cfg = &self.config.loss;
         let rasterizer = &mut self.rasterizer;
         let options = &self.options;
         let targets = &self.targets;
-        let rendered = map.gaussians.with_render_view(|g| {
-            let render = rasterizer.forward(g, &render_camera, options)?;
+        let rendered = (|| {
+            let target = targets
+                .get(&view)
+                .ok_or_else(|| CoreError::InvalidParameter {
+                    what: "mapping view".into(),
+                    reason: format!("keyframe {view} has no targets"),
+                })?;
+            let render = rasterizer.forward(gaussians, &render_camera, options)?;
             let mut w = pixel_weights(&render, &target.targets, loss_cfg.weighting);
             if remember {
                 remember_first_weight(&mut w, &mut first_weight);
@@ -869,9 +1011,9 @@ impl MappingLoop {
                 depth_pixels,
                 ..LossTerms::default()
             };
-            if let (Some(i), Some(pose_i)) = (neighbour, neighbour_pose) {
+            if let Some((i, pose_i)) = neighbour {
                 if loss_cfg.edge > 0.0 {
-                    let j_from_i = pose * pose_i.inverse();
+                    let j_from_i = *pose * pose_i.inverse();
                     let (edge, samples) = edge_loss(
                         &render,
                         camera,
@@ -889,16 +1031,44 @@ impl MappingLoop {
                     terms.edge_samples = samples;
                 }
             }
-            let grads = rasterizer.backward(g, &render_camera, options, &out)?;
-            Ok::<_, CoreError>((render, grads, terms))
-        });
+            let grads = rasterizer.backward(gaussians, &render_camera, options, &out)?;
+            Ok::<_, CoreError>(Gradients {
+                render,
+                grads,
+                terms,
+            })
+        })();
         // Put the memory back before any error leaves: a reset would make the next render
         // the "first" one, after the keyframe's people may have been carved.
         if let Some(t) = self.targets.get_mut(&view) {
             t.first_weight = first_weight;
         }
-        let (render, grads, mut terms) = rendered?;
-        let mut grads = grads;
+        rendered
+    }
+
+    /// L_MP on the map's means, the densification statistics and the Adam steps of one
+    /// view's [`Gradients`].
+    #[allow(clippy::too_many_arguments)]
+    fn apply(
+        &mut self,
+        map: &mut SlamMap,
+        camera: &PinholeCamera,
+        view: usize,
+        pose: &Pose,
+        gradients: Gradients,
+        poses: &mut HashMap<usize, Pose>,
+        previous_means: &[[f32; 3]],
+        lambda_mp: f64,
+        scene_scale: f64,
+        fixed: bool,
+    ) -> CoreResult<LossTerms> {
+        let cfg = &self.config;
+        let loss_cfg = &cfg.loss;
+        let Gradients {
+            render,
+            mut grads,
+            mut terms,
+        } = gradients;
         terms.mp = motion_regulariser(
             &map.gaussians.params().means,
             previous_means,
@@ -910,8 +1080,7 @@ impl MappingLoop {
             + loss_cfg.depth * terms.depth
             + lambda_mp * terms.mp
             + loss_cfg.edge * terms.edge;
-        accumulate_view(map, camera, &pose, &render, &grads)?;
-
+        accumulate_view(map, camera, pose, &render, &grads)?;
         // Sparse Adam over the Gaussians this view rendered. A Gaussian out of view keeps its
         // parameters and moments: stepping it on L_MP's gradient alone would let its stale
         // first moments drive every group (colour, opacity, scale) with no image behind them,
@@ -1005,11 +1174,84 @@ impl MappingLoop {
                 lr.pose_rotation,
             ];
             let state = self.pose_adam.entry(view).or_default();
-            let updated = state.step(&pose, &g, &rates, &h);
+            let updated = state.step(pose, &g, &rates, &h);
             poses.insert(view, updated);
         }
         Ok(terms)
     }
+}
+
+/// The view of an iteration and whether its pose is held fixed.
+#[derive(Debug, Clone, Copy)]
+struct Plan {
+    view: usize,
+    fixed: bool,
+}
+
+/// What one view's render gives the update: the render (for the densification statistics),
+/// the parameter and pose gradients, the image losses.
+struct Gradients {
+    render: RenderOutput,
+    grads: ParamGrads,
+    terms: LossTerms,
+}
+
+impl Gradients {
+    /// Moves every per-Gaussian value to row `rows[i]` of a set of `n` Gaussians with
+    /// `coeffs` SH coefficients each; rows nothing maps to get zeros (no gradient, no weight).
+    fn remap_rows(&mut self, rows: &[Option<u32>], n: usize, coeffs: usize) {
+        fn moved<T: Copy + Default>(v: &[T], rows: &[Option<u32>], n: usize, k: usize) -> Vec<T> {
+            let mut out = vec![T::default(); n * k];
+            for (i, r) in rows.iter().enumerate() {
+                if let Some(j) = r.map(|j| j as usize).filter(|&j| j < n) {
+                    if (i + 1) * k <= v.len() {
+                        out[j * k..(j + 1) * k].copy_from_slice(&v[i * k..(i + 1) * k]);
+                    }
+                }
+            }
+            out
+        }
+        let g = &mut self.grads;
+        g.means = moved(&g.means, rows, n, 1);
+        g.log_scales = moved(&g.log_scales, rows, n, 1);
+        g.quats = moved(&g.quats, rows, n, 1);
+        g.opacity_logits = moved(&g.opacity_logits, rows, n, 1);
+        g.sh = moved(&g.sh, rows, n, coeffs);
+        g.means2d = moved(&g.means2d, rows, n, 1);
+        self.render.gaussian_weight = moved(&self.render.gaussian_weight, rows, n, 1);
+        // Per-pixel contributor ids would point at old rows; the update does not read them.
+        self.render.contributors.clear();
+    }
+}
+
+/// A mapping iteration's inputs copied from the map ([`MappingLoop::snapshot_iteration`]).
+pub struct IterationInput {
+    plan: Plan,
+    gaussians: Gaussians,
+    pose: Pose,
+    neighbour: Option<(usize, Pose)>,
+    start: Instant,
+    /// [`SlamMap::row_generation`] of the copy.
+    generation: u64,
+}
+
+/// A rendered snapshot waiting for its update ([`MappingLoop::apply_iteration`]).
+pub struct IterationGradients {
+    plan: Plan,
+    pose: Pose,
+    gradients: Gradients,
+    start: Instant,
+    /// The snapshot's Gaussian count and row generation.
+    gaussians: usize,
+    generation: u64,
+}
+
+/// Keyframe `id`'s working pose, else the store's.
+fn neighbour_pose(poses: &HashMap<usize, Pose>, map: &SlamMap, id: usize) -> Option<Pose> {
+    poses
+        .get(&id)
+        .copied()
+        .or_else(|| map.keyframes.get(id).map(|k| k.camera_from_world))
 }
 
 #[cfg(test)]
@@ -1185,6 +1427,137 @@ mod tests {
         refine.on_keyframe(&mut map, &cam, id, 0.0, 0.5).unwrap();
         let e1 = error(&map);
         assert!(e1 < 0.5 * e0, "pose misalignment {e0} → {e1} px");
+    }
+
+    /// A map of a few keyframes (mapped with 2 iterations each), its mapping loop and the
+    /// newest keyframe.
+    fn mapped_scene() -> (SlamMap, MappingLoop, usize) {
+        let cam = camera();
+        let mut map = SlamMap::new(MapConfig::default()).unwrap();
+        let mut tracker = Tracker::new(cam, TrackingConfig::default()).unwrap();
+        let mut mp_loop = MpLoop::new(MpConfig::default(), Box::new(CpuRasterizer::new())).unwrap();
+        let config = MappingConfig {
+            iterations: 2,
+            downscale: 1,
+            ..MappingConfig::default()
+        };
+        let mut mapping = MappingLoop::with_rasterizer(config, Box::new(CpuRasterizer::new()));
+        let ids = run(&mut map, &mut mapping, 0..12, &mut tracker, &mut mp_loop);
+        assert!(ids.len() >= 2, "keyframes {ids:?}");
+        (map, mapping, *ids.last().unwrap())
+    }
+
+    /// The same map and mapping state twice, each with a job begun on `keyframe`.
+    fn twins() -> [(SlamMap, MappingLoop, KeyframeJob); 2] {
+        let (map, mapping, id) = mapped_scene();
+        let twin = MappingLoop::from_state(mapping.state()).unwrap();
+        [(map.clone(), mapping), (map, twin)].map(|(map, mut mapping)| {
+            let job = mapping.begin_keyframe(&map, &camera(), id, 0.0).unwrap();
+            (map, mapping, job)
+        })
+    }
+
+    fn rows(map: &SlamMap) -> Vec<String> {
+        let p = map.gaussians.params();
+        (0..map.gaussians.len())
+            .map(|i| {
+                format!(
+                    "{:?} {:?} {:?} {:?} {:?}",
+                    p.means[i], p.log_scales[i], p.quats[i], p.opacity_logits[i], p.sh[i]
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_snapshot_rendered_apart_and_applied_equals_the_iteration_in_place() {
+        let [(mut map_a, mut loop_a, mut job_a), (mut map_b, mut loop_b, mut job_b)] = twins();
+        assert_eq!(job_a.window, job_b.window);
+        for _ in 0..2 {
+            loop_a.iterate(&mut map_a, &mut job_a).unwrap();
+            let input = loop_b.snapshot_iteration(&map_b, &job_b).unwrap().unwrap();
+            let rendered = loop_b.render_iteration(input, &job_b).unwrap();
+            assert!(loop_b
+                .apply_iteration(&mut map_b, &mut job_b, rendered)
+                .unwrap()
+                .is_some());
+        }
+        assert_eq!(rows(&map_a), rows(&map_b), "bit-identical parameters");
+        assert_eq!(job_a.done(), job_b.done());
+        assert!(
+            loop_b.snapshot_iteration(&map_b, &job_b).unwrap().is_none(),
+            "the job's two iterations are done"
+        );
+    }
+
+    #[test]
+    fn an_update_landing_after_carving_and_seeding_moves_each_gaussian_as_before_them() {
+        let [(mut before, mut loop_a, mut job_a), (mut after, mut loop_b, mut job_b)] = twins();
+        let n = before.gaussians.len();
+        assert!(n > 20, "{n} Gaussians");
+        let keep: Vec<bool> = (0..n).map(|i| i % 3 != 1).collect();
+        // Truth: the update applied at once, then every third Gaussian dropped.
+        let input = loop_a.snapshot_iteration(&before, &job_a).unwrap().unwrap();
+        let rendered = loop_a.render_iteration(input, &job_a).unwrap();
+        loop_a
+            .apply_iteration(&mut before, &mut job_a, rendered)
+            .unwrap()
+            .unwrap();
+        before.retain_gaussians(&keep).unwrap();
+        let survivors = rows(&before);
+        // The same render landing after the drop and five Gaussians appended.
+        let input = loop_b.snapshot_iteration(&after, &job_b).unwrap().unwrap();
+        let rendered = loop_b.render_iteration(input, &job_b).unwrap();
+        after.retain_gaussians(&keep).unwrap();
+        let kept = after.gaussians.len();
+        let p = after.gaussians.params();
+        let extra = Gaussians {
+            means: p.means[..5]
+                .iter()
+                .map(|m| [m[0] + 0.01, m[1], m[2]])
+                .collect(),
+            log_scales: p.log_scales[..5].to_vec(),
+            quats: p.quats[..5].to_vec(),
+            opacity_logits: p.opacity_logits[..5].to_vec(),
+            sh: p.sh[..5].to_vec(),
+            motion_prob: vec![0.1; 5],
+        };
+        let origin = vec![
+            crate::map::GaussianOrigin {
+                keyframe: 0,
+                pixel: [0, 0],
+            };
+            5
+        ];
+        after.gaussians.extend(extra.clone(), &origin).unwrap();
+        assert!(loop_b
+            .apply_iteration(&mut after, &mut job_b, rendered)
+            .unwrap()
+            .is_some());
+        let now = rows(&after);
+        assert_eq!(now.len(), kept + 5);
+        assert_eq!(
+            &now[..kept],
+            &survivors[..],
+            "survivors moved as if before the change"
+        );
+        let p = after.gaussians.params();
+        assert_eq!(
+            &p.means[kept..],
+            &extra.means[..],
+            "appended rows untouched"
+        );
+        assert_eq!(&p.sh[kept..], &extra.sh[..]);
+        // A render older than the map's row log cannot land.
+        let input = loop_b.snapshot_iteration(&after, &job_b).unwrap().unwrap();
+        let rendered = loop_b.render_iteration(input, &job_b).unwrap();
+        for _ in 0..9 {
+            after.reorder_gaussians().unwrap();
+        }
+        assert!(loop_b
+            .apply_iteration(&mut after, &mut job_b, rendered)
+            .unwrap()
+            .is_none());
     }
 
     #[test]

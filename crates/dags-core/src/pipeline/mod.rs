@@ -13,8 +13,8 @@ pub mod mp_loop;
 pub mod slam;
 
 pub use mapping_loop::{
-    carve_keyframe, downscaled_camera, static_gaussians, KeyframeJob, MappingLoop,
-    MappingLoopState, MappingReport,
+    carve_keyframe, downscaled_camera, static_gaussians, IterationGradients, IterationInput,
+    KeyframeJob, MappingLoop, MappingLoopState, MappingReport,
 };
 pub use mp_loop::{KeyframeReport, MpLoop, MpLoopState};
 pub use slam::{FrameOutcome, PipelineParts, SlamPipeline};

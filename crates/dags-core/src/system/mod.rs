@@ -128,6 +128,9 @@ pub struct SystemStats {
     pub max_mapping_queue: usize,
     /// Keyframes whose iterations the back-log rule cut.
     pub cut_keyframes: usize,
+    /// Mapping iterations rendered a second time because the tracking thread changed the
+    /// Gaussian set while they rendered (concurrent mode).
+    pub rerendered_iterations: usize,
 }
 
 /// A finished run: the pipeline (tracker, map, MP loop, mapping) for queries, the events not

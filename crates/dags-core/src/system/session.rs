@@ -26,8 +26,9 @@ use super::{Finished, FrontState, SystemStats};
 const MAGIC: &[u8; 8] = b"DAGSSESS";
 /// Bumped whenever the saved state's layout changes; older files are refused by name.
 // 2: the front state keeps the scheduler's staleness signal; 3: map.mp_update and
-// map.recovery.same_surface_m in the map config.
-const FORMAT_VERSION: u32 = 3;
+// map.recovery.same_surface_m in the map config; 4: the run counters count re-rendered mapping
+// iterations.
+const FORMAT_VERSION: u32 = 4;
 
 /// A run's state between two runs of the system (module header).
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -13,9 +13,10 @@ use crate::map::{KeyframePacket, SlamMap};
 use crate::mapping::MappingConfig;
 use crate::mp::{Decision, MpConfig, Scheduler};
 use crate::pipeline::{
-    carve_keyframe, KeyframeJob, KeyframeReport, MappingLoop, MappingReport, MpLoop,
+    carve_keyframe, IterationGradients, IterationInput, KeyframeJob, KeyframeReport, MappingLoop,
+    MappingReport, MpLoop,
 };
-use crate::tracking::{FrameInput, Tracker};
+use crate::tracking::{ExtractedFrame, FrameInput, Tracker};
 
 use super::prior::{PriorInForce, SegmentationRequest, Segmenter};
 use super::{FrameData, MappedKeyframe, TrackedFrame};
@@ -125,19 +126,31 @@ impl Front {
         frame: &FrameData,
         signals: MpSignals,
     ) -> CoreResult<(TrackedFrame, Option<KeyframeWork>)> {
+        let extracted = self.extract(frame)?;
+        self.track_extracted(map, frame, signals, extracted)
+    }
+
+    /// The part of [`Self::track`] that needs no map (the threaded runner runs it before
+    /// taking the map's lock): the frame's grey image and ORB features.
+    pub fn extract(&self, frame: &FrameData) -> CoreResult<ExtractedFrame> {
+        self.tracker
+            .extract(&frame_input(self.prior.as_deref(), frame))
+    }
+
+    /// [`Self::track`] on what [`Self::extract`] took from `frame`.
+    pub fn track_extracted(
+        &mut self,
+        map: &mut SlamMap,
+        frame: &FrameData,
+        signals: MpSignals,
+        extracted: ExtractedFrame,
+    ) -> CoreResult<(TrackedFrame, Option<KeyframeWork>)> {
         let t = Instant::now();
+        let extract_ms = extracted.features_ms();
         let prior = self.prior.clone();
         let refreshed_here = prior.as_ref().is_some_and(|p| p.frame_index == frame.index);
-        let input = FrameInput {
-            timestamp: frame.timestamp,
-            rgb: &frame.rgb,
-            depth: &frame.depth,
-            motion_prior: prior.as_ref().map(|p| p.motion_prior.as_slice()),
-            instance_prior: prior.as_ref().map(|p| &p.instances),
-            prior_refreshed: refreshed_here,
-            known_camera_from_world: frame.known_camera_from_world,
-        };
-        let mut result = self.tracker.track(map, &input)?;
+        let input = frame_input(prior.as_deref(), frame);
+        let mut result = self.tracker.track_extracted(map, &input, extracted)?;
         let packet = result.keyframe.take();
         // The frame's reference: its own keyframe, else the newest.
         let reference = map.keyframes.last().map(|k| {
@@ -177,9 +190,22 @@ impl Front {
             decision,
             segmentation_requested: work.as_ref().is_some_and(|w| w.segment),
             prior_frame: prior.as_ref().map(|p| p.frame_index),
-            track_ms: ms(t),
+            track_ms: ms(t) + extract_ms,
         };
         Ok((tracked, work))
+    }
+}
+
+/// The tracker's view of `frame` under `prior` (the prior in force).
+fn frame_input<'a>(prior: Option<&'a PriorInForce>, frame: &'a FrameData) -> FrameInput<'a> {
+    FrameInput {
+        timestamp: frame.timestamp,
+        rgb: &frame.rgb,
+        depth: &frame.depth,
+        motion_prior: prior.map(|p| p.motion_prior.as_slice()),
+        instance_prior: prior.map(|p| &p.instances),
+        prior_refreshed: prior.is_some_and(|p| p.frame_index == frame.index),
+        known_camera_from_world: frame.known_camera_from_world,
     }
 }
 
@@ -335,6 +361,39 @@ impl Back {
         match self.mapping.as_mut() {
             Some(m) => m.iterate(map, job),
             None => Ok(false),
+        }
+    }
+
+    /// [`MappingLoop::snapshot_iteration`]: the next iteration's inputs copied from the map.
+    pub fn snapshot(&self, map: &SlamMap, job: &KeyframeJob) -> CoreResult<Option<IterationInput>> {
+        match self.mapping.as_ref() {
+            Some(m) => m.snapshot_iteration(map, job),
+            None => Ok(None),
+        }
+    }
+
+    /// [`MappingLoop::render_iteration`], without the map.
+    pub fn render(
+        &mut self,
+        input: IterationInput,
+        job: &KeyframeJob,
+    ) -> Option<CoreResult<IterationGradients>> {
+        self.mapping
+            .as_mut()
+            .map(|m| m.render_iteration(input, job))
+    }
+
+    /// [`MappingLoop::apply_iteration`]: whether iterations remain, None when the rendered
+    /// rows no longer map onto the map's.
+    pub fn apply(
+        &mut self,
+        map: &mut SlamMap,
+        job: &mut KeyframeJob,
+        rendered: IterationGradients,
+    ) -> CoreResult<Option<bool>> {
+        match self.mapping.as_mut() {
+            Some(m) => m.apply_iteration(map, job, rendered),
+            None => Ok(Some(false)),
         }
     }
 

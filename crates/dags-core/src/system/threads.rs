@@ -1,7 +1,10 @@
 //! The concurrent runner (module header of [`super`]): the tracking thread runs tracking, the
 //! scheduler and the MP stage (carving, MP update, insertion), the semantic thread the
 //! segmenter, the mapping thread the optimisation. The map is shared under a mutex that
-//! tracking takes per frame and per MP update, mapping per optimisation iteration.
+//! tracking takes per frame (after its feature extraction) and per MP update, and mapping
+//! twice per optimisation iteration: to copy what the iteration renders and to apply its
+//! update. The render and backward pass, most of mapping's time, run outside it
+//! ([`map_iteration`]).
 //!
 //! A keyframe that requested segmentation waits for it before its MP update. With
 //! `wait_for_segmentation` (the default) tracking waits too, so the next frame reads the
@@ -24,7 +27,7 @@ use super::{
 };
 use crate::error::{CoreError, CoreResult};
 use crate::map::SlamMap;
-use crate::pipeline::SlamPipeline;
+use crate::pipeline::{KeyframeJob, SlamPipeline};
 
 type PriorReply = CoreResult<(Arc<PriorInForce>, f64)>;
 
@@ -53,6 +56,8 @@ struct Shared {
     seg_us: AtomicUsize,
     cut: AtomicUsize,
     mapped: AtomicUsize,
+    /// Mapping iterations rendered again because the Gaussian set changed under them.
+    rerendered: AtomicUsize,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -155,10 +160,12 @@ impl TrackingThread {
                     }
                 }
             }
-            let tracked = {
+            // Feature extraction needs no map: it runs beside the mapping thread's render.
+            let tracked = self.front.extract(&frame).and_then(|extracted| {
                 let mut map = lock(&self.shared.map);
-                self.front.track(&mut map, &frame, self.stage.signals)
-            };
+                self.front
+                    .track_extracted(&mut map, &frame, self.stage.signals, extracted)
+            });
             let (tracked, work) = match tracked {
                 Ok(x) => x,
                 Err(error) => {
@@ -249,6 +256,56 @@ impl TrackingThread {
     }
 }
 
+/// One mapping iteration of `job`; false once its iterations are done. The map's lock is
+/// held only to copy the iteration's inputs and to apply its update: the render and the
+/// backward pass run without it, beside tracking. When the tracking thread changed the
+/// Gaussian set during the render, the update follows the rows to where they went
+/// ([`crate::map::SlamMap::rows_since`]); if the map no longer knows, the iteration is
+/// rendered again (`lost` counts those), and after two lost renders it runs whole under
+/// the lock.
+fn map_iteration(
+    back: &mut Back,
+    shared: &Shared,
+    job: &mut KeyframeJob,
+    epoch: &mut u64,
+    lost: &mut usize,
+) -> CoreResult<bool> {
+    let input = {
+        let mut map = lock(&shared.map);
+        let now = shared.epoch.load(Ordering::SeqCst);
+        if now != *epoch {
+            job.rebase(&map);
+            *epoch = now;
+        }
+        if *lost >= 2 {
+            *lost = 0;
+            return back.iterate(&mut map, job);
+        }
+        match back.snapshot(&map, job)? {
+            Some(input) => input,
+            None => return Ok(false),
+        }
+    };
+    let Some(rendered) = back.render(input, job) else {
+        return Ok(false);
+    };
+    let rendered = rendered?;
+    let mut map = lock(&shared.map);
+    match back.apply(&mut map, job, rendered)? {
+        Some(more) => {
+            // The update rebased the job itself if the rows moved.
+            *epoch = shared.epoch.load(Ordering::SeqCst);
+            *lost = 0;
+            Ok(more)
+        }
+        None => {
+            shared.rerendered.fetch_add(1, Ordering::Relaxed);
+            *lost += 1;
+            Ok(true)
+        }
+    }
+}
+
 fn mapping_thread(
     mut back: Back,
     shared: Arc<Shared>,
@@ -271,17 +328,9 @@ fn mapping_thread(
             Some(Err(e)) => report.mapping = Some(Err(e)),
             Some(Ok(mut j)) => {
                 let mut failed = None;
+                let mut lost = 0;
                 loop {
-                    let step = {
-                        let mut map = lock(&shared.map);
-                        let now = shared.epoch.load(Ordering::SeqCst);
-                        if now != epoch {
-                            j.rebase(&map);
-                            epoch = now;
-                        }
-                        back.iterate(&mut map, &mut j)
-                    };
-                    match step {
+                    match map_iteration(&mut back, &shared, &mut j, &mut epoch, &mut lost) {
                         Ok(true) => {}
                         Ok(false) => break,
                         Err(e) => {
@@ -343,6 +392,7 @@ impl Threaded {
             seg_us: AtomicUsize::new(0),
             cut: AtomicUsize::new(0),
             mapped: AtomicUsize::new(0),
+            rerendered: AtomicUsize::new(0),
         });
         let (input_tx, input_rx) = sync_channel::<FrameData>(config.input_queue);
         let (event_tx, event_rx) = channel::<SystemEvent>();
@@ -458,6 +508,7 @@ impl Threaded {
             segmentation_ms: shared.seg_us.load(Ordering::Relaxed) as f64 / 1e3,
             max_mapping_queue: shared.max_waiting.load(Ordering::Relaxed),
             cut_keyframes: shared.cut.load(Ordering::Relaxed),
+            rerendered_iterations: shared.rerendered.load(Ordering::Relaxed),
         };
         let decisions = front.decisions().to_vec();
         let front_state = front.state(stage.signals);

@@ -20,7 +20,7 @@ pub mod tracker;
 
 pub use crate::map::MapPoint;
 pub use config::{KeyframeConfig, TrackingConfig};
-pub use tracker::{FrameInput, FrameResult, Tracker, TrackerState, TrackingState};
+pub use tracker::{ExtractedFrame, FrameInput, FrameResult, Tracker, TrackerState, TrackingState};
 
 /// Procedural RGB-D test scene (tests and benches only).
 #[doc(hidden)]

@@ -152,6 +152,20 @@ fn correspondence_uvs(corrs: &[Correspondence]) -> Vec<[f32; 2]> {
         .collect()
 }
 
+/// A frame's grey image and ORB features ([`Tracker::extract`]).
+pub struct ExtractedFrame {
+    gray: Vec<u8>,
+    features: Features,
+    features_ms: f64,
+}
+
+impl ExtractedFrame {
+    /// Time the extraction took (ms).
+    pub fn features_ms(&self) -> f64 {
+        self.features_ms
+    }
+}
+
 /// The tracker's front-end state: camera, configuration, extractor and motion model. The map
 /// it tracks against is the [`SlamMap`] passed to [`Tracker::track`].
 pub struct Tracker {
@@ -388,18 +402,49 @@ impl Tracker {
 
     /// Tracks one frame against `map` (which it extends at keyframes).
     pub fn track(&mut self, map: &mut SlamMap, frame: &FrameInput<'_>) -> CoreResult<FrameResult> {
+        let extracted = self.extract(frame)?;
+        self.track_extracted(map, frame, extracted)
+    }
+
+    /// The half of [`Self::track`] that needs no map: the input checks, the grey image and
+    /// its ORB features (the threaded system runs it before taking the map's lock).
+    pub fn extract(&self, frame: &FrameInput<'_>) -> CoreResult<ExtractedFrame> {
         let t_start = Instant::now();
         self.check_input(frame)?;
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
-        let gray_buf = rgb_to_gray(frame.rgb, w, h)?;
-        let features = self.extractor.extract(&gray_buf, w, h)?;
+        let gray = rgb_to_gray(frame.rgb, w, h)?;
+        let features = self.extractor.extract(&gray, w, h)?;
+        Ok(ExtractedFrame {
+            gray,
+            features,
+            features_ms: ms(t_start),
+        })
+    }
+
+    /// [`Self::track`] on features [`Self::extract`] took from the same `frame`.
+    pub fn track_extracted(
+        &mut self,
+        map: &mut SlamMap,
+        frame: &FrameInput<'_>,
+        extracted: ExtractedFrame,
+    ) -> CoreResult<FrameResult> {
+        let t_start = Instant::now();
+        let ExtractedFrame {
+            gray: gray_buf,
+            features,
+            features_ms,
+        } = extracted;
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
         // `rgb_to_gray` returned exactly w·h bytes.
         let gray = GrayView::new(&gray_buf, w, h).ok_or_else(|| CoreError::Shape {
             what: "grey image".into(),
             expected: format!("{h}x{w}"),
             got: format!("{} bytes", gray_buf.len()),
         })?;
-        let features_ms = ms(t_start);
+        // Total time includes the extraction, wherever it ran.
+        let t_start = t_start
+            .checked_sub(std::time::Duration::from_secs_f64(features_ms / 1e3))
+            .unwrap_or(t_start);
         self.motion.frame_index += 1;
 
         let mut result = FrameResult {
