@@ -2,9 +2,8 @@
 //! scheduler and the MP stage (carving, MP update, insertion), the semantic thread the
 //! segmenter, the mapping thread the optimisation. The map is shared under a mutex that
 //! tracking takes per frame (after its feature extraction) and per MP update, and mapping
-//! twice per optimisation iteration: to copy what the iteration renders and to apply its
-//! update. The render and backward pass, most of mapping's time, run outside it
-//! ([`map_iteration`]).
+//! once per optimisation iteration, to apply its update and copy what the next one renders.
+//! The render and backward pass, most of mapping's time, run outside it ([`run_job`]).
 //!
 //! A keyframe that requested segmentation waits for it before its MP update. With
 //! `wait_for_segmentation` (the default) tracking waits too, so the next frame reads the
@@ -256,52 +255,78 @@ impl TrackingThread {
     }
 }
 
-/// One mapping iteration of `job`; false once its iterations are done. The map's lock is
-/// held only to copy the iteration's inputs and to apply its update: the render and the
-/// backward pass run without it, beside tracking. When the tracking thread changed the
-/// Gaussian set during the render, the update follows the rows to where they went
+/// Runs `job`'s iterations; returns whether the back-log rule cut them (another keyframe
+/// waits and `backlog` iterations are done). The map's lock is held only to apply an
+/// iteration's update and to copy what the next one renders, both under one lock: the
+/// render and the backward pass run without it, beside tracking. When the tracking thread
+/// changed the Gaussian set during a render, the update follows the rows to where they went
 /// ([`crate::map::SlamMap::rows_since`]); if the map no longer knows, the iteration is
-/// rendered again (`lost` counts those), and after two lost renders it runs whole under
-/// the lock.
-fn map_iteration(
+/// rendered again (counted), and after two such losses it runs whole under the lock.
+fn run_job(
     back: &mut Back,
     shared: &Shared,
     job: &mut KeyframeJob,
     epoch: &mut u64,
-    lost: &mut usize,
+    backlog: usize,
 ) -> CoreResult<bool> {
-    let input = {
-        let mut map = lock(&shared.map);
-        let now = shared.epoch.load(Ordering::SeqCst);
-        if now != *epoch {
-            job.rebase(&map);
-            *epoch = now;
-        }
-        if *lost >= 2 {
-            *lost = 0;
-            return back.iterate(&mut map, job);
-        }
-        match back.snapshot(&map, job)? {
+    let cut = |job: &KeyframeJob| {
+        backlog > 0 && job.done() >= backlog && shared.waiting.load(Ordering::SeqCst) > 0
+    };
+    let mut lost = 0;
+    let mut next = None;
+    loop {
+        let input = match next.take() {
             Some(input) => input,
-            None => return Ok(false),
-        }
-    };
-    let Some(rendered) = back.render(input, job) else {
-        return Ok(false);
-    };
-    let rendered = rendered?;
-    let mut map = lock(&shared.map);
-    match back.apply(&mut map, job, rendered)? {
-        Some(more) => {
-            // The update rebased the job itself if the rows moved.
-            *epoch = shared.epoch.load(Ordering::SeqCst);
-            *lost = 0;
-            Ok(more)
-        }
-        None => {
-            shared.rerendered.fetch_add(1, Ordering::Relaxed);
-            *lost += 1;
-            Ok(true)
+            None => {
+                let mut map = lock(&shared.map);
+                let now = shared.epoch.load(Ordering::SeqCst);
+                if now != *epoch {
+                    job.rebase(&map);
+                    *epoch = now;
+                }
+                if lost >= 2 {
+                    lost = 0;
+                    if !back.iterate(&mut map, job)? {
+                        return Ok(false);
+                    }
+                    if cut(job) {
+                        job.stop();
+                        return Ok(true);
+                    }
+                    continue;
+                }
+                match back.snapshot(&map, job)? {
+                    Some(input) => input,
+                    None => return Ok(false),
+                }
+            }
+        };
+        let Some(rendered) = back.render(input, job) else {
+            return Ok(false);
+        };
+        let rendered = rendered?;
+        let map = &mut *lock(&shared.map);
+        match back.apply(map, job, rendered)? {
+            Some(more) => {
+                // The update rebased the job itself if the rows moved.
+                *epoch = shared.epoch.load(Ordering::SeqCst);
+                lost = 0;
+                if !more {
+                    return Ok(false);
+                }
+                if cut(job) {
+                    job.stop();
+                    return Ok(true);
+                }
+                next = back.snapshot(map, job)?;
+                if next.is_none() {
+                    return Ok(false);
+                }
+            }
+            None => {
+                shared.rerendered.fetch_add(1, Ordering::Relaxed);
+                lost += 1;
+            }
         }
     }
 }
@@ -328,25 +353,14 @@ fn mapping_thread(
             Some(Err(e)) => report.mapping = Some(Err(e)),
             Some(Ok(mut j)) => {
                 let mut failed = None;
-                let mut lost = 0;
-                loop {
-                    match map_iteration(&mut back, &shared, &mut j, &mut epoch, &mut lost) {
-                        Ok(true) => {}
-                        Ok(false) => break,
-                        Err(e) => {
-                            failed = Some(e);
-                            break;
+                match run_job(&mut back, &shared, &mut j, &mut epoch, backlog) {
+                    Ok(cut) => {
+                        if cut {
+                            report.stopped_early = true;
+                            shared.cut.fetch_add(1, Ordering::Relaxed);
                         }
                     }
-                    if backlog > 0
-                        && j.done() >= backlog
-                        && shared.waiting.load(Ordering::SeqCst) > 0
-                    {
-                        j.stop();
-                        report.stopped_early = true;
-                        shared.cut.fetch_add(1, Ordering::Relaxed);
-                        break;
-                    }
+                    Err(e) => failed = Some(e),
                 }
                 report.mapping = match failed {
                     Some(e) => Some(Err(e)),
