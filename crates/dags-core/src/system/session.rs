@@ -7,7 +7,7 @@
 //! Adam moments), the MP loop's τ, the mapping loop's targets, pose moments, counters and
 //! random state, the scheduler with its decisions, the prior in force and Ū. Rasterisers and
 //! scratch buffers are rebuilt. File: the 8-byte magic `DAGSSESS`, a little-endian u32
-//! format version (3), then the state in postcard (serde) encoding; floats are stored exactly.
+//! format version (4), then the state in postcard (serde) encoding; floats are stored exactly.
 
 use std::io::{Read, Write};
 use std::path::Path;
