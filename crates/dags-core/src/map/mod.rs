@@ -56,7 +56,8 @@ pub struct MapMemory {
     /// Keyframe images and instance priors.
     pub image_bytes: usize,
     pub gaussians: usize,
-    /// Parameters, M state, optimiser moments, densification statistics and origins.
+    /// Parameters, M state, optimiser moments, densification statistics, origins and the row
+    /// log ([`SlamMap::keep_row_log`]).
     pub gaussian_bytes: usize,
 }
 
@@ -83,6 +84,8 @@ pub struct SlamMap {
 #[derive(Debug, Clone, Default)]
 struct RowLog {
     generation: u64,
+    /// Off (the default) the generation still counts but no remap is kept.
+    enabled: bool,
     remaps: std::collections::VecDeque<(u64, Vec<Option<u32>>)>,
 }
 
@@ -92,6 +95,9 @@ const ROW_LOG_LEN: usize = 8;
 impl RowLog {
     fn push(&mut self, remap: Vec<Option<u32>>) {
         self.generation += 1;
+        if !self.enabled {
+            return;
+        }
         if self.remaps.len() == ROW_LOG_LEN {
             self.remaps.pop_front();
         }
@@ -111,6 +117,15 @@ impl SlamMap {
         })
     }
 
+    /// Keeps (or, `false`, drops) the row remaps [`Self::rows_since`] reads: a holder of row
+    /// indices outside the map turns it on (the threaded system's mapping thread).
+    pub fn keep_row_log(&mut self, on: bool) {
+        self.row_log.enabled = on;
+        if !on {
+            self.row_log.remaps.clear();
+        }
+    }
+
     /// Counts the changes of the Gaussian rows that moved or dropped a row (retain, reorder,
     /// relocation at the budget); appending rows is not one.
     pub fn row_generation(&self) -> u64 {
@@ -120,7 +135,7 @@ impl SlamMap {
     /// Where the `rows` Gaussians of generation `since` ([`Self::row_generation`]) are now:
     /// old index → current index, None for a Gaussian that went or whose slot now holds
     /// another. Rows appended since are simply beyond the mapped ones. None when the log no
-    /// longer reaches back to `since`.
+    /// longer reaches back to `since` or is off ([`Self::keep_row_log`]).
     pub fn rows_since(&self, since: u64, rows: usize) -> Option<Vec<Option<u32>>> {
         let log = &self.row_log;
         let mut map: Vec<Option<u32>> = (0..rows as u32).map(Some).collect();
@@ -196,7 +211,13 @@ impl SlamMap {
             point_bytes: store.point_bytes(),
             image_bytes: store.image_bytes() + store.prior_bytes(),
             gaussians: self.gaussians.len(),
-            gaussian_bytes: self.gaussians.heap_bytes(),
+            gaussian_bytes: self.gaussians.heap_bytes()
+                + self
+                    .row_log
+                    .remaps
+                    .iter()
+                    .map(|(_, r)| vec_bytes(r))
+                    .sum::<usize>(),
         }
     }
 
@@ -293,7 +314,13 @@ mod tests {
         .unwrap();
         let (g, o) = tagged(10, 0);
         map.gaussians.extend(g, &o).unwrap();
+        // Off by default: the generation counts, nothing is kept.
+        let g_off = map.row_generation();
+        map.reorder_gaussians().unwrap();
+        assert_eq!(map.rows_since(g_off, 10), None);
+        map.keep_row_log(true);
         let (g0, n0) = (map.row_generation(), map.gaussians.len());
+        let tags = ids(&map);
         let keep: Vec<bool> = (0..10).map(|i| i % 4 != 2).collect();
         map.retain_gaussians(&keep).unwrap();
         let (g, o) = tagged(3, 100);
@@ -308,8 +335,8 @@ mod tests {
         let rows = map.rows_since(g0, n0).unwrap();
         for (old, r) in rows.iter().enumerate() {
             match r {
-                Some(j) => assert_eq!(now[*j as usize], old, "Gaussian {old} followed"),
-                None => assert!(!now.contains(&old), "Gaussian {old} is gone"),
+                Some(j) => assert_eq!(now[*j as usize], tags[old], "row {old} followed"),
+                None => assert!(!now.contains(&tags[old]), "row {old}'s Gaussian is gone"),
             }
         }
         assert!(

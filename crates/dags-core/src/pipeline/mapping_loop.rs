@@ -150,6 +150,8 @@ pub struct KeyframeJob {
     first_keyframe: Option<usize>,
     poses: HashMap<usize, Pose>,
     previous_means: Vec<[f32; 3]>,
+    /// [`SlamMap::row_generation`] of the rows `previous_means` belongs to.
+    rows_generation: u64,
     lambda_mp: f64,
     scene_scale: f64,
     iterations: usize,
@@ -178,6 +180,14 @@ impl KeyframeJob {
     /// job (the threaded system's tracking thread carved or seeded between two iterations).
     pub fn rebase(&mut self, map: &SlamMap) {
         self.previous_means = map.gaussians.params().means.clone();
+        self.rows_generation = map.row_generation();
+    }
+
+    /// Whether the map's Gaussian rows are no longer the ones the L_MP reference belongs to
+    /// (rows moved, dropped, relocated or appended since): [`Self::rebase`] first.
+    pub fn is_stale(&self, map: &SlamMap) -> bool {
+        self.rows_generation != map.row_generation()
+            || self.previous_means.len() != map.gaussians.len()
     }
 }
 
@@ -597,6 +607,7 @@ impl MappingLoop {
             first_keyframe,
             poses,
             previous_means,
+            rows_generation: map.row_generation(),
             lambda_mp,
             scene_scale,
             iterations,
@@ -660,8 +671,8 @@ impl MappingLoop {
     /// The first half of [`Self::iterate`] for a runner that renders without holding the map:
     /// a copy of what `job`'s next iteration renders (the Gaussians with their M, the view's
     /// working pose and its neighbour's), None once the iterations are done. Render it with
-    /// [`Self::render_iteration`] and hand the result to [`Self::apply_iteration`] while the
-    /// Gaussian set is still the copied one.
+    /// [`Self::render_iteration`] and hand the result to [`Self::apply_iteration`], which
+    /// follows the rows if the Gaussian set changed meanwhile.
     pub fn snapshot_iteration(
         &self,
         map: &SlamMap,
@@ -1449,7 +1460,8 @@ mod tests {
 
     /// The same map and mapping state twice, each with a job begun on `keyframe`.
     fn twins() -> [(SlamMap, MappingLoop, KeyframeJob); 2] {
-        let (map, mapping, id) = mapped_scene();
+        let (mut map, mapping, id) = mapped_scene();
+        map.keep_row_log(true);
         let twin = MappingLoop::from_state(mapping.state()).unwrap();
         [(map.clone(), mapping), (map, twin)].map(|(map, mut mapping)| {
             let job = mapping.begin_keyframe(&map, &camera(), id, 0.0).unwrap();

@@ -245,8 +245,6 @@ pub(crate) struct MapWork {
     pub tau: f32,
     /// Whether the MP update succeeded (mapping runs only then).
     pub map: bool,
-    /// Whether carving or seeding changed the Gaussian set.
-    pub changed: bool,
 }
 
 /// The keyframe half of the MP loop in the front: the keyframe's own prior, free-space
@@ -294,7 +292,6 @@ impl MpStage {
         }
         let t = Instant::now();
         let camera = self.camera;
-        let before = map.gaussians.len();
         let carved = self
             .carving
             .as_ref()
@@ -303,7 +300,6 @@ impl MpStage {
             .mp_loop
             .as_mut()
             .map(|l| l.on_keyframe(map, &camera, &work.packet));
-        let mut changed = map.gaussians.len() != before;
         if let Some(Ok(r)) = &mp {
             self.tau = r.update.tau;
             // Without the MP update (SPEC's w/o backend) there is no Ū: the scheduler runs
@@ -316,7 +312,6 @@ impl MpStage {
                 staleness: Some(r.uncovered_in_front),
             };
             report.u_bar = self.signals.u_bar;
-            changed |= r.seeded > 0;
         }
         report.mp_ms = ms(t);
         let mut map_it = matches!(mp, Some(Ok(_)));
@@ -334,7 +329,6 @@ impl MpStage {
             inconsistency: work.packet.inconsistency,
             tau: self.tau,
             map: map_it,
-            changed,
         }
     }
 }

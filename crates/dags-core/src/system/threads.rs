@@ -13,7 +13,7 @@
 //! set under a mapping job, the job takes the new means as its L_MP reference
 //! ([`crate::pipeline::KeyframeJob::rebase`]).
 
-use std::sync::atomic::{AtomicU32, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicUsize, Ordering};
 use std::sync::mpsc::{channel, sync_channel, Receiver, Sender, SyncSender, TryRecvError};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
@@ -43,8 +43,6 @@ struct MapJob {
 /// State every thread reads.
 struct Shared {
     map: Mutex<SlamMap>,
-    /// Bumped by the tracking thread whenever it changes the Gaussian set.
-    epoch: AtomicU64,
     /// τ of the last MP update (f32 bits).
     tau_bits: AtomicU32,
     /// Keyframes queued for mapping and not yet taken.
@@ -228,13 +226,9 @@ impl TrackingThread {
     fn mp_update(&mut self, work: KeyframeWork, prior: Option<PriorReply>, queued: Instant) {
         let done = {
             let mut map = lock(&self.shared.map);
-            let done = self.stage.run(&mut map, &work, prior);
-            // Under the lock: the mapping thread's next iteration sees the change and the
-            // new epoch together.
-            if done.changed {
-                self.shared.epoch.fetch_add(1, Ordering::SeqCst);
-            }
-            done
+            // The mapping thread sees a changed Gaussian set through the map's row
+            // generation and count (`KeyframeJob::is_stale`, `SlamMap::rows_since`).
+            self.stage.run(&mut map, &work, prior)
         };
         self.shared
             .tau_bits
@@ -266,7 +260,6 @@ fn run_job(
     back: &mut Back,
     shared: &Shared,
     job: &mut KeyframeJob,
-    epoch: &mut u64,
     backlog: usize,
 ) -> CoreResult<bool> {
     let cut = |job: &KeyframeJob| {
@@ -279,10 +272,8 @@ fn run_job(
             Some(input) => input,
             None => {
                 let mut map = lock(&shared.map);
-                let now = shared.epoch.load(Ordering::SeqCst);
-                if now != *epoch {
+                if job.is_stale(&map) {
                     job.rebase(&map);
-                    *epoch = now;
                 }
                 if lost >= 2 {
                     lost = 0;
@@ -309,7 +300,6 @@ fn run_job(
         match back.apply(map, job, rendered)? {
             Some(more) => {
                 // The update rebased the job itself if the rows moved.
-                *epoch = shared.epoch.load(Ordering::SeqCst);
                 lost = 0;
                 if !more {
                     return Ok(false);
@@ -342,9 +332,9 @@ fn mapping_thread(
     while let Ok(job) = jobs.recv() {
         shared.waiting.fetch_sub(1, Ordering::SeqCst);
         let work = job.work;
-        let (begun, mut epoch) = {
+        let begun = {
             let map = lock(&shared.map);
-            (back.begin(&map, &work), shared.epoch.load(Ordering::SeqCst))
+            back.begin(&map, &work)
         };
         let tau = work.tau;
         let mut report = work.report;
@@ -353,7 +343,7 @@ fn mapping_thread(
             Some(Err(e)) => report.mapping = Some(Err(e)),
             Some(Ok(mut j)) => {
                 let mut failed = None;
-                match run_job(&mut back, &shared, &mut j, &mut epoch, backlog) {
+                match run_job(&mut back, &shared, &mut j, backlog) {
                     Ok(cut) => {
                         if cut {
                             report.stopped_early = true;
@@ -366,7 +356,7 @@ fn mapping_thread(
                     Some(e) => Some(Err(e)),
                     None => {
                         let mut map = lock(&shared.map);
-                        if shared.epoch.load(Ordering::SeqCst) != epoch {
+                        if j.is_stale(&map) {
                             j.rebase(&map);
                         }
                         back.finish(&mut map, j, tau)
@@ -396,9 +386,11 @@ impl Threaded {
         config: SystemConfig,
         after_mapping: Option<MappedHook>,
     ) -> CoreResult<Self> {
+        // The mapping thread renders copies and lands them through the row log.
+        let mut map = map;
+        map.keep_row_log(true);
         let shared = Arc::new(Shared {
             map: Mutex::new(map),
-            epoch: AtomicU64::new(0),
             tau_bits: AtomicU32::new(stage.tau.to_bits()),
             waiting: AtomicUsize::new(0),
             max_waiting: AtomicUsize::new(0),
@@ -511,10 +503,11 @@ impl Threaded {
         };
         let events = self.poll();
         let shared = Arc::try_unwrap(self.shared).map_err(|_| stopped("system"))?;
-        let map = shared
+        let mut map = shared
             .map
             .into_inner()
             .unwrap_or_else(PoisonError::into_inner);
+        map.keep_row_log(false);
         let stats = SystemStats {
             frames: self.frames,
             keyframes: shared.mapped.load(Ordering::Relaxed),

@@ -403,7 +403,7 @@ impl Tracker {
     /// Tracks one frame against `map` (which it extends at keyframes).
     pub fn track(&mut self, map: &mut SlamMap, frame: &FrameInput<'_>) -> CoreResult<FrameResult> {
         let extracted = self.extract(frame)?;
-        self.track_extracted(map, frame, extracted)
+        self.track_checked(map, frame, extracted)
     }
 
     /// The half of [`Self::track`] that needs no map: the input checks, the grey image and
@@ -421,8 +421,19 @@ impl Tracker {
         })
     }
 
-    /// [`Self::track`] on features [`Self::extract`] took from the same `frame`.
+    /// [`Self::track`] on features [`Self::extract`] took from the same `frame` (whose
+    /// input checks run again, as the frame is passed twice).
     pub fn track_extracted(
+        &mut self,
+        map: &mut SlamMap,
+        frame: &FrameInput<'_>,
+        extracted: ExtractedFrame,
+    ) -> CoreResult<FrameResult> {
+        self.check_input(frame)?;
+        self.track_checked(map, frame, extracted)
+    }
+
+    fn track_checked(
         &mut self,
         map: &mut SlamMap,
         frame: &FrameInput<'_>,
