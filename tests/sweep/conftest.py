@@ -51,12 +51,21 @@ def sweep_command(spec: Path, out: Path, *flags: str) -> List[str]:
     return [sys.executable, "-m", "dags_slam", "sweep", str(spec), "--out", str(out), *flags]
 
 
+def job_environment(env=None):
+    """The package's job environment with Ray's token authentication off: the tests'
+    throwaway clusters listen on 127.0.0.1 only, and a Ray that defaults to tokens refuses to
+    start them without one."""
+    env = package_environment(env)
+    env.setdefault("RAY_AUTH_MODE", "disabled")
+    return env
+
+
 def run_sweep_cli(spec: Path, out: Path, *flags: str, timeout: float = 400,
                   env: Dict[str, str] = None) -> SweepRun:
     """``dags-slam sweep SPEC --out OUT FLAGS`` as a child process of this test."""
     start = time.perf_counter()
     proc = subprocess.run(sweep_command(spec, out, *flags), capture_output=True, text=True,
-                          timeout=timeout, env=package_environment(env), stdin=subprocess.DEVNULL)
+                          timeout=timeout, env=job_environment(env), stdin=subprocess.DEVNULL)
     return SweepRun(out, proc.returncode, proc.stderr, time.perf_counter() - start)
 
 
@@ -91,7 +100,7 @@ class SweepTools:
     run = staticmethod(run_sweep_cli)
     command = staticmethod(sweep_command)
     done_records = staticmethod(done_records)
-    environment = staticmethod(package_environment)
+    environment = staticmethod(job_environment)
 
 
 @pytest.fixture(scope="session")
