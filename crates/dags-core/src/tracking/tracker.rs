@@ -321,19 +321,23 @@ impl Tracker {
         };
         check("rgb", frame.rgb.len(), 3)?;
         check("depth", frame.depth.len(), 1)?;
-        if let Some(i) = frame.depth.iter().position(|d| !d.is_finite()) {
-            return Err(CoreError::NonFinite {
-                what: "depth".into(),
-                index: i,
-            });
-        }
-        if let Some(i) = frame.depth.iter().position(|d| *d < 0.0) {
-            return Err(CoreError::OutOfRange {
-                what: "depth".into(),
-                index: i,
-                value: f64::from(frame.depth[i]),
-                expected: "depth must be >= 0 metres (0 = missing)".into(),
-            });
+        // One vectorised pass over the frame; the scans that name the bad pixel run only
+        // when it fails.
+        if !all_within(frame.depth, 0.0, f32::MAX) {
+            if let Some(i) = frame.depth.iter().position(|d| !d.is_finite()) {
+                return Err(CoreError::NonFinite {
+                    what: "depth".into(),
+                    index: i,
+                });
+            }
+            if let Some(i) = frame.depth.iter().position(|d| *d < 0.0) {
+                return Err(CoreError::OutOfRange {
+                    what: "depth".into(),
+                    index: i,
+                    value: f64::from(frame.depth[i]),
+                    expected: "depth must be >= 0 metres (0 = missing)".into(),
+                });
+            }
         }
         if let Some(prior) = frame.instance_prior {
             if (prior.width(), prior.height()) != (w, h) {
@@ -346,9 +350,13 @@ impl Tracker {
         }
         if let Some(prior) = frame.motion_prior {
             check("motion prior", prior.len(), 1)?;
-            if let Some(i) = prior
-                .iter()
-                .position(|m| !(m.is_finite() && (0.0..=1.0).contains(m)))
+            if let Some(i) = (!all_within(prior, 0.0, 1.0))
+                .then(|| {
+                    prior
+                        .iter()
+                        .position(|m| !(m.is_finite() && (0.0..=1.0).contains(m)))
+                })
+                .flatten()
             {
                 return Err(CoreError::OutOfRange {
                     what: "motion prior".into(),
@@ -1078,6 +1086,14 @@ fn inlier_map(owners: &[(u64, usize)], corrs: &[Correspondence], est: &PoseEstim
         .collect()
 }
 
+/// Whether every value lies in `[lo, hi]` (NaN fails): branch-free over fixed chunks, so it
+/// vectorises, unlike a short-circuiting `position` scan.
+fn all_within(values: &[f32], lo: f32, hi: f32) -> bool {
+    values
+        .chunks(256)
+        .all(|chunk| chunk.iter().fold(true, |ok, &v| ok & (v >= lo) & (v <= hi)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1375,6 +1391,37 @@ mod tests {
         assert!(tracker
             .track(&mut map, &input(&r, Some(&prior), 0.0))
             .is_err());
+        // Each bad value is named at its own index, wherever it falls in the fast check's
+        // chunks (the last pixel included).
+        let last = r.depth.len() - 1;
+        for (index, value) in [
+            (300, -0.5f32),
+            (last, f32::INFINITY),
+            (257, f32::NEG_INFINITY),
+        ] {
+            let mut bad_depth = r.depth.clone();
+            bad_depth[index] = value;
+            let frame = FrameInput {
+                depth: &bad_depth,
+                ..input(&r, None, 0.0)
+            };
+            let e = tracker.track(&mut map, &frame).unwrap_err();
+            let named = match e {
+                CoreError::NonFinite { index: i, .. } => value.is_infinite() && i == index,
+                CoreError::OutOfRange { index: i, .. } => value < 0.0 && i == index,
+                _ => false,
+            };
+            assert!(named, "{value} at {index}: {e}");
+        }
+        let mut nan_prior = vec![0.5f32; r.depth.len()];
+        nan_prior[last] = f32::NAN;
+        let e = tracker
+            .track(&mut map, &input(&r, Some(&nan_prior), 0.0))
+            .unwrap_err();
+        assert!(
+            matches!(e, CoreError::OutOfRange { index, .. } if index == last),
+            "{e}"
+        );
         assert!(map
             .keyframes
             .set_point_motion_probabilities(&[(0, 1.5)])
