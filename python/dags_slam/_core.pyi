@@ -277,6 +277,10 @@ class Tracker:
     def mapping(self) -> bool:
         """Whether the mapping back-end runs."""
     @property
+    def mapping_backend(self) -> str | None:
+        """The rasteriser backend mapping runs on: "cpu" or "wgpu" (``mapping.backend: auto``
+        resolved on this machine); None without mapping."""
+    @property
     def tau(self) -> float:
         """τ of the MP engine's last update: the static map holds the Gaussians with M ≤ τ."""
     def render(

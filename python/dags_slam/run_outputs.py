@@ -39,6 +39,8 @@ METRIC_KEYS: Dict[str, str] = {
                              "changed the Gaussian set under them (concurrent mode)",
     "mapping_iterations_per_keyframe": "mean optimisation iterations per mapped keyframe",
     "mapping_downscale": "mapping resolution = image / this",
+    "mapping_backend": "rasteriser backend mapping ran on: cpu or wgpu (mapping.backend: auto "
+                       "resolved on this machine)",
     "gaussians": "Gaussians in the map at the end",
     "static_gaussians": "Gaussians written to map.ply (M <= tau)",
     "tau": "tau of the last MP update",
@@ -185,6 +187,8 @@ def run_metrics(run, sequence, mode: str, mapping_downscale: Optional[int]) -> D
     }
     if mapping_downscale is not None:
         m["mapping_downscale"] = int(mapping_downscale)
+    if run.tracker.mapping_backend is not None:
+        m["mapping_backend"] = str(run.tracker.mapping_backend)
     if flips:
         m["flip_ratio"] = float(np.mean(flips))
     gt = sequence.groundtruth

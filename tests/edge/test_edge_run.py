@@ -157,6 +157,7 @@ def test_the_wgpu_backend_runs_on_the_vulkan_adapter(edge_bin, walking, tmp_path
                    "--backend", "wgpu")
     assert gpu["frames_tracked"] == cpu["frames_tracked"] == 12
     assert gpu["errors"] == []
+    assert (cpu["mapping_backend"], gpu["mapping_backend"]) == ("cpu", "wgpu")
     # Same tracking, a map built by another rasteriser: the trajectories agree to the
     # millimetre, not to the bit.
     assert abs(gpu["ate_rmse_cm"] - cpu["ate_rmse_cm"]) < 0.1

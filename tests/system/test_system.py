@@ -52,6 +52,7 @@ def test_run_writes_every_output(walking, tmp_path):
     assert metrics["frames"] == FRAMES and metrics["tracked_share"] == 1.0
     assert 1 <= metrics["segmentation_calls"] <= metrics["keyframes"] + 1
     assert metrics["max_mapping_queue"] <= 2
+    assert metrics["mapping_backend"] == "cpu"  # configs/mapping.yaml's default
     for key in ("fps", "latency_ms", "gaussians", "peak_rss_mb", "static_psnr", "psnr",
                 "depth_l1_cm", "flip_ratio"):
         assert key in metrics, key

@@ -294,6 +294,14 @@ pub fn metrics(
     if let Some(d) = mapping_downscale {
         m.insert("mapping_downscale".into(), json!(d));
     }
+    if let Some(backend) = report
+        .pipeline
+        .as_ref()
+        .and_then(|p| p.mapping())
+        .map(|m| m.backend())
+    {
+        m.insert("mapping_backend".into(), json!(backend));
+    }
     if !flips.is_empty() {
         m.insert("flip_ratio".into(), json!(mean(flips.into_iter())));
     }

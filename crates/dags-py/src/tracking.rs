@@ -452,6 +452,13 @@ impl PyTracker {
         self.locked().mapping().is_some()
     }
 
+    /// The rasteriser backend mapping runs on ("cpu" or "wgpu"; `backend: auto` resolved),
+    /// None without mapping.
+    #[getter]
+    fn mapping_backend(&self) -> Option<&'static str> {
+        self.locked().mapping().map(|m| m.backend())
+    }
+
     /// τ of the MP engine's last update: the static map holds the Gaussians with M ≤ τ.
     #[getter]
     fn tau(&self) -> f32 {
