@@ -262,8 +262,17 @@ fn run_job(
     job: &mut KeyframeJob,
     backlog: usize,
 ) -> CoreResult<bool> {
-    let cut = |job: &KeyframeJob| {
-        backlog > 0 && job.done() >= backlog && shared.waiting.load(Ordering::SeqCst) > 0
+    // After an iteration: Some(false) once the job's iterations are done, Some(true) when the
+    // back-log rule cuts it, None to go on.
+    let end = |job: &mut KeyframeJob, more: bool| {
+        if !more {
+            return Some(false);
+        }
+        let cut = backlog > 0 && job.done() >= backlog && shared.waiting.load(Ordering::SeqCst) > 0;
+        if cut {
+            job.stop();
+        }
+        cut.then_some(true)
     };
     let mut lost = 0;
     let mut next = None;
@@ -277,14 +286,11 @@ fn run_job(
                 }
                 if lost >= 2 {
                     lost = 0;
-                    if !back.iterate(&mut map, job)? {
-                        return Ok(false);
+                    let more = back.iterate(&mut map, job)?;
+                    match end(job, more) {
+                        Some(cut) => return Ok(cut),
+                        None => continue,
                     }
-                    if cut(job) {
-                        job.stop();
-                        return Ok(true);
-                    }
-                    continue;
                 }
                 match back.snapshot(&map, job)? {
                     Some(input) => input,
@@ -301,12 +307,8 @@ fn run_job(
             Some(more) => {
                 // The update rebased the job itself if the rows moved.
                 lost = 0;
-                if !more {
-                    return Ok(false);
-                }
-                if cut(job) {
-                    job.stop();
-                    return Ok(true);
+                if let Some(cut) = end(job, more) {
+                    return Ok(cut);
                 }
                 next = back.snapshot(map, job)?;
                 if next.is_none() {

@@ -350,14 +350,12 @@ impl Tracker {
         }
         if let Some(prior) = frame.motion_prior {
             check("motion prior", prior.len(), 1)?;
-            if let Some(i) = (!all_within(prior, 0.0, 1.0))
-                .then(|| {
-                    prior
-                        .iter()
-                        .position(|m| !(m.is_finite() && (0.0..=1.0).contains(m)))
-                })
-                .flatten()
-            {
+            if !all_within(prior, 0.0, 1.0) {
+                // NaN is outside the range too, so this finds the value the pass failed on.
+                let i = prior
+                    .iter()
+                    .position(|m| !(0.0..=1.0).contains(m))
+                    .unwrap_or(0);
                 return Err(CoreError::OutOfRange {
                     what: "motion prior".into(),
                     index: i,
