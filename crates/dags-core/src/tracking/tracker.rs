@@ -157,6 +157,27 @@ pub struct ExtractedFrame {
     gray: Vec<u8>,
     features: Features,
     features_ms: f64,
+    /// The pixel buffers the features came from, whose checks passed.
+    source: FrameIdentity,
+}
+
+/// Which pixel buffers a [`FrameInput`] lends (addresses and lengths) and its timestamp:
+/// equal identities mean the same frame, so its pixel checks need not run twice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct FrameIdentity {
+    rgb: (usize, usize),
+    depth: (usize, usize),
+    timestamp_bits: u64,
+}
+
+impl FrameIdentity {
+    fn of(frame: &FrameInput<'_>) -> Self {
+        Self {
+            rgb: (frame.rgb.as_ptr() as usize, frame.rgb.len()),
+            depth: (frame.depth.as_ptr() as usize, frame.depth.len()),
+            timestamp_bits: frame.timestamp.to_bits(),
+        }
+    }
 }
 
 impl ExtractedFrame {
@@ -307,20 +328,27 @@ impl Tracker {
     }
 
     fn check_input(&self, frame: &FrameInput<'_>) -> CoreResult<()> {
+        self.check_pixels(frame)?;
+        self.check_priors(frame)
+    }
+
+    /// That `len` values are the image's pixels times `per` channels.
+    fn check_len(&self, what: &str, len: usize, per: usize) -> CoreResult<()> {
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
-        let check = |what: &str, len: usize, per: usize| {
-            if len != w * h * per {
-                Err(CoreError::Shape {
-                    what: what.into(),
-                    expected: format!("{h}x{w}{}", if per == 3 { "x3" } else { "" }),
-                    got: format!("{len} values"),
-                })
-            } else {
-                Ok(())
-            }
-        };
-        check("rgb", frame.rgb.len(), 3)?;
-        check("depth", frame.depth.len(), 1)?;
+        if len != w * h * per {
+            return Err(CoreError::Shape {
+                what: what.into(),
+                expected: format!("{h}x{w}{}", if per == 3 { "x3" } else { "" }),
+                got: format!("{len} values"),
+            });
+        }
+        Ok(())
+    }
+
+    /// The frame's own data: image sizes, depth values, timestamp.
+    fn check_pixels(&self, frame: &FrameInput<'_>) -> CoreResult<()> {
+        self.check_len("rgb", frame.rgb.len(), 3)?;
+        self.check_len("depth", frame.depth.len(), 1)?;
         // One vectorised pass over the frame; the scans that name the bad pixel run only
         // when it fails.
         if !all_within(frame.depth, 0.0, f32::MAX) {
@@ -339,6 +367,19 @@ impl Tracker {
                 });
             }
         }
+        if !frame.timestamp.is_finite() {
+            return Err(CoreError::NonFinite {
+                what: "timestamp".into(),
+                index: 0,
+            });
+        }
+        Ok(())
+    }
+
+    /// The priors the frame is tracked with, which the caller may refresh between
+    /// [`Self::extract`] and [`Self::track_extracted`].
+    fn check_priors(&self, frame: &FrameInput<'_>) -> CoreResult<()> {
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
         if let Some(prior) = frame.instance_prior {
             if (prior.width(), prior.height()) != (w, h) {
                 return Err(CoreError::Shape {
@@ -349,7 +390,7 @@ impl Tracker {
             }
         }
         if let Some(prior) = frame.motion_prior {
-            check("motion prior", prior.len(), 1)?;
+            self.check_len("motion prior", prior.len(), 1)?;
             if !all_within(prior, 0.0, 1.0) {
                 // NaN is outside the range too, so this finds the value the pass failed on.
                 let i = prior
@@ -363,12 +404,6 @@ impl Tracker {
                     expected: "a probability must lie in [0, 1]".into(),
                 });
             }
-        }
-        if !frame.timestamp.is_finite() {
-            return Err(CoreError::NonFinite {
-                what: "timestamp".into(),
-                index: 0,
-            });
         }
         Ok(())
     }
@@ -424,18 +459,23 @@ impl Tracker {
             gray,
             features,
             features_ms: ms(t_start),
+            source: FrameIdentity::of(frame),
         })
     }
 
-    /// [`Self::track`] on features [`Self::extract`] took from the same `frame` (whose
-    /// input checks run again, as the frame is passed twice).
+    /// [`Self::track`] on features [`Self::extract`] took from the same `frame`. Its priors
+    /// are checked again (the caller may have refreshed them in between); its pixels only
+    /// when `frame` lends other buffers than the extraction read.
     pub fn track_extracted(
         &mut self,
         map: &mut SlamMap,
         frame: &FrameInput<'_>,
         extracted: ExtractedFrame,
     ) -> CoreResult<FrameResult> {
-        self.check_input(frame)?;
+        if extracted.source != FrameIdentity::of(frame) {
+            self.check_pixels(frame)?;
+        }
+        self.check_priors(frame)?;
         self.track_checked(map, frame, extracted)
     }
 
@@ -450,6 +490,7 @@ impl Tracker {
             gray: gray_buf,
             features,
             features_ms,
+            source: _,
         } = extracted;
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
         // `rgb_to_gray` returned exactly w·h bytes.
@@ -1424,6 +1465,44 @@ mod tests {
             .keyframes
             .set_point_motion_probabilities(&[(0, 1.5)])
             .is_err());
+    }
+
+    #[test]
+    fn tracking_extracted_features_checks_what_the_extraction_did_not_see() {
+        let cam = camera();
+        let mut tracker = Tracker::new(cam, small_config()).unwrap();
+        let mut map = prior_map();
+        let r = render(&cam, &path(0), None);
+        // A prior that arrives between the extraction and the tracking is checked.
+        let extracted = tracker.extract(&input(&r, None, 0.0)).unwrap();
+        let bad_prior = vec![2.0f32; r.depth.len()];
+        let e = tracker
+            .track_extracted(&mut map, &input(&r, Some(&bad_prior), 0.0), extracted)
+            .unwrap_err();
+        assert!(e.to_string().contains("motion prior"), "{e}");
+        // Features handed over with other pixel buffers: those pixels are checked.
+        let extracted = tracker.extract(&input(&r, None, 0.0)).unwrap();
+        let mut nan_depth = r.depth.clone();
+        nan_depth[11] = f32::NAN;
+        let other = FrameInput {
+            depth: &nan_depth,
+            ..input(&r, None, 0.0)
+        };
+        let e = tracker
+            .track_extracted(&mut map, &other, extracted)
+            .unwrap_err();
+        assert!(matches!(e, CoreError::NonFinite { index: 11, .. }), "{e}");
+        // The frame the features came from tracks as `track` does.
+        let extracted = tracker.extract(&input(&r, None, 0.0)).unwrap();
+        let res = tracker
+            .track_extracted(&mut map, &input(&r, None, 0.0), extracted)
+            .unwrap();
+        let mut fresh = Tracker::new(cam, small_config()).unwrap();
+        let direct = fresh
+            .track(&mut prior_map(), &input(&r, None, 0.0))
+            .unwrap();
+        assert_eq!(res.camera_from_world, direct.camera_from_world);
+        assert_eq!(res.state, direct.state);
     }
 
     #[test]
