@@ -39,6 +39,10 @@ seeding:
   # there (space the map saw through is now occupied: a free-space violation). 0 = the
   # keyframe's observation alone; the run profile (configs/slam.yaml) raises it.
   in_front_motion_prob: 0.0
+  # The initial M observation reads only the features inside the same instance mask as the
+  # seeded pixel (or, outside every mask, only those outside every mask): along a mask's
+  # boundary neither side averages the other's M_p (docs/mapping.md, Insertion).
+  same_instance_observation: true
 
 # Hard Gaussian budget (docs/mapping.md): past it, a new Gaussian (seeded or densified) takes
 # the slot of the least-contributing one, so the count never exceeds it and memory stays flat.

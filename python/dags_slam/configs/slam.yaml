@@ -19,6 +19,12 @@ map:
     # Between segmentations the masks in force are the last ones, and a walker has moved out
     # of them: what is seeded in front of the mapped scene starts dynamic (docs/system.md).
     in_front_motion_prob: 0.7
+    # The side rule of configs/map.yaml (initial M from the features on the pixel's side of
+    # the masks) is off here: at this profile's seeding it did not raise the map's static
+    # PSNR (walking_xyz s0 anti-aliased, deterministic: 19.42 dB with it, 19.84 without) and
+    # moved the ATE by -28 % to +34 % across nine deterministic runs, 3 % higher on average
+    # (docs/system.md, Configuration). `dags-slam map` keeps it (+1.0 dB, docs/mapping.md).
+    same_instance_observation: false
 
 mp:
   scheduler:

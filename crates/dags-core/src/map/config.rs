@@ -75,6 +75,11 @@ pub struct SeedingConfig {
     /// occupied, a free-space violation, which a static scene does not produce. 0 = the
     /// keyframe's observation alone.
     pub in_front_motion_prob: f32,
+    /// The initial M observation reads only the features on the same side of the instance
+    /// masks as the seeded pixel (inside the same mask, or outside every mask). false: every
+    /// feature within r_s, so Gaussians along a mask's boundary average the person's and the
+    /// background's M_p.
+    pub same_instance_observation: bool,
 }
 
 impl Default for SeedingConfig {
@@ -89,6 +94,7 @@ impl Default for SeedingConfig {
             depth_min_m: 0.1,
             depth_max_m: 8.0,
             in_front_motion_prob: 0.0,
+            same_instance_observation: true,
         }
     }
 }

@@ -25,7 +25,13 @@ pub struct AssociatedFeature {
     pub m: f32,
     /// e(p) or NaN.
     pub e: f32,
+    /// The instance mask the feature lies in ([`NO_INSTANCE`] outside every mask, or when the
+    /// grid was built without labels).
+    pub instance: u32,
 }
+
+/// [`AssociatedFeature::instance`] of a feature outside every instance mask.
+pub const NO_INSTANCE: u32 = u32::MAX;
 
 /// Spatial hash of features over the image. Its buffers are reused when it is rebuilt
 /// ([`Self::rebuild`]), so one grid kept across keyframes allocates nothing in steady state.
@@ -101,6 +107,21 @@ impl FeatureGrid {
         grid
     }
 
+    /// [`Self::build`] with each feature labelled by `instance_of` (the instance mask it lies
+    /// in, [`NO_INSTANCE`] for none), for [`Self::associate_within`].
+    pub fn build_labelled(
+        cfg: &MpConfig,
+        width: usize,
+        height: usize,
+        features: &[FeatureObservation],
+        mps: &[FeatureMp],
+        instance_of: impl Fn(&FeatureObservation) -> u32,
+    ) -> Self {
+        let mut grid = Self::default();
+        grid.fill_cells(cfg, width, height, features, mps, instance_of);
+        grid
+    }
+
     /// [`Self::build`] into this grid's buffers.
     pub fn rebuild(
         &mut self,
@@ -109,6 +130,18 @@ impl FeatureGrid {
         height: usize,
         features: &[FeatureObservation],
         mps: &[FeatureMp],
+    ) {
+        self.fill_cells(cfg, width, height, features, mps, |_| NO_INSTANCE);
+    }
+
+    fn fill_cells(
+        &mut self,
+        cfg: &MpConfig,
+        width: usize,
+        height: usize,
+        features: &[FeatureObservation],
+        mps: &[FeatureMp],
+        instance_of: impl Fn(&FeatureObservation) -> u32,
     ) {
         let cell = cfg.association.grid_cell_px;
         let nx = ((width as f32 / cell).ceil() as usize).max(1);
@@ -141,6 +174,7 @@ impl FeatureGrid {
                     sigma,
                     m: mp.m,
                     e: f.reprojection_error.unwrap_or(f32::NAN),
+                    instance: instance_of(f),
                 };
                 self.entries.push((item, [x0, x1, y0, y1]));
             }
@@ -168,6 +202,7 @@ impl FeatureGrid {
             sigma: 1.0,
             m: 0.0,
             e: f32::NAN,
+            instance: NO_INSTANCE,
         };
         self.items.clear();
         self.items.resize(self.starts[ncells] as usize, placeholder);
@@ -199,6 +234,25 @@ impl FeatureGrid {
     /// The sums over N(G) for a Gaussian projecting to `uv`.
     #[inline]
     pub fn associate(&self, uv: [f32; 2]) -> Association {
+        self.associate_where(uv, |_| true)
+    }
+
+    /// The sums over the features of N(G) that lie in the same instance mask as `uv`
+    /// (`instance`, [`NO_INSTANCE`] outside every mask): a grid built with
+    /// [`Self::build_labelled`] then keeps a pixel inside a person from averaging the
+    /// background's features across the mask's boundary, and the background from averaging
+    /// the person's.
+    #[inline]
+    pub fn associate_within(&self, uv: [f32; 2], instance: u32) -> Association {
+        self.associate_where(uv, |f| f.instance == instance)
+    }
+
+    #[inline(always)]
+    fn associate_where(
+        &self,
+        uv: [f32; 2],
+        keep: impl Fn(&AssociatedFeature) -> bool,
+    ) -> Association {
         let mut acc = Association::default();
         let (x, y) = (uv[0] * self.inv_cell, uv[1] * self.inv_cell);
         // trunc(x) < nx ⇔ x < nx for x ≥ 0: bounds in floating point, then plain truncations.
@@ -212,7 +266,7 @@ impl FeatureGrid {
             let du = f.u - uv[0];
             let dv = f.v - uv[1];
             let d2 = du * du + dv * dv;
-            if d2 <= f.radius_sq {
+            if d2 <= f.radius_sq && keep(f) {
                 let w = association_weight(d2, f.sigma);
                 acc.count += 1;
                 acc.weight_sum += w;
@@ -304,6 +358,49 @@ mod tests {
         }
         assert_eq!(grid.associate([-1.0, 5.0]), Association::default());
         assert_eq!(grid.associate([f32::NAN, 5.0]), Association::default());
+    }
+
+    #[test]
+    fn associate_within_keeps_the_features_of_the_pixel_s_own_instance() {
+        let cfg = MpConfig::default();
+        // A person's mask covers u < 10; one feature each side of its boundary, 1 px from the
+        // pixel, with very different M_p.
+        let f = [
+            feat(9.0, 10.0, 0, Some(0.5)),
+            feat(11.0, 10.0, 0, Some(6.0)),
+        ];
+        let mps = feature_motion(&cfg, &f, None);
+        assert!(
+            (mps[0].m - mps[1].m).abs() > 0.1,
+            "the test needs distinct M_p"
+        );
+        let inside = |uv: [f32; 2]| if uv[0] < 10.0 { 0 } else { NO_INSTANCE };
+        let grid = FeatureGrid::build_labelled(&cfg, 64, 48, &f, &mps, |p| inside(p.uv));
+        // Both lie within r_0 = 3 px of (10, 10): unlabelled, the observation is their mean
+        // (equal weights at equal distance).
+        let both = grid.associate([10.0, 10.0]);
+        assert_eq!(both.count, 2);
+        assert_abs_diff_eq!(
+            both.observation().unwrap(),
+            (mps[0].m + mps[1].m) / 2.0,
+            epsilon = 1e-6
+        );
+        // From inside the mask only the person's feature counts, from outside only the other.
+        let person = grid.associate_within([9.5, 10.0], 0);
+        assert_eq!(person.count, 1);
+        assert_abs_diff_eq!(person.observation().unwrap(), mps[0].m, epsilon = 1e-6);
+        let background = grid.associate_within([10.5, 10.0], NO_INSTANCE);
+        assert_eq!(background.count, 1);
+        assert_abs_diff_eq!(background.observation().unwrap(), mps[1].m, epsilon = 1e-6);
+        // Another instance's pixel sees neither.
+        assert_eq!(
+            grid.associate_within([10.0, 10.0], 3),
+            Association::default()
+        );
+        // A grid built without labels puts every feature outside the masks.
+        let plain = FeatureGrid::build(&cfg, 64, 48, &f, &mps);
+        assert_eq!(plain.associate_within([10.0, 10.0], NO_INSTANCE), both);
+        assert_eq!(plain.associate_within([10.0, 10.0], 0).count, 0);
     }
 
     #[test]

@@ -8,9 +8,12 @@
 //!    recovery's checks ([`recovery`]); `map.mp_update: false` (SPEC's w/o backend) skips
 //!    both, so the Gaussians keep the M they were seeded with;
 //! 4. insertion: Gaussians seeded from the keyframe's depth where the map does not explain it,
-//!    within the map's Gaussian budget (relocating the least-contributing ones past it), initial M = the keyframe's observation at the pixel: the
-//!    association-weighted M_p of the features within r_s, else MP_ins of the covering
-//!    instance, else μ(bg) (the engine's own observation rule); where the sensor sees
+//!    within the map's Gaussian budget (relocating the least-contributing ones past it),
+//!    initial M = the keyframe's observation at the pixel: the association-weighted M_p of
+//!    the features within r_s (with `map.seeding.same_instance_observation`, only those in
+//!    the pixel's own instance mask, or outside every mask for a pixel outside them), else
+//!    MP_ins of the covering instance, else μ(bg) (the engine's own observation rule); where
+//!    the sensor sees
 //!    something in front of a surface the map renders (a free-space violation), at least
 //!    `map.seeding.in_front_motion_prob`, features nearby or not (a walker entering the view
 //!    unmasked has features whose fused M is low: no mask, no match in t* yet);
@@ -27,7 +30,7 @@ use crate::map::seeding::seed_from_depth;
 use crate::map::views::{depth_agreement, feature_links, project_views, DepthAgreement};
 use crate::map::{KeyframePacket, SlamMap};
 use crate::mapping::densify::densify_recovered_region;
-use crate::mp::association::FeatureGrid;
+use crate::mp::association::{FeatureGrid, NO_INSTANCE};
 use crate::mp::{self, GaussianViews, KeyframeInput, MpConfig, MpState, MpWorkspace, UpdateReport};
 use crate::raster::{PixelContributors, Rasterizer, RenderCamera, RenderOptions};
 
@@ -311,7 +314,21 @@ impl MpLoop {
 
         // 4. Seeding with the keyframe's observation as initial M.
         let t = Instant::now();
-        let grid = FeatureGrid::build(&self.config, w, h, &packet.features, &update.features);
+        let same_instance = map.config().seeding.same_instance_observation;
+        let label = |uv: [f32; 2]| {
+            prior
+                .filter(|_| same_instance)
+                .and_then(|p| p.instance_at(uv))
+                .map_or(NO_INSTANCE, |k| k as u32)
+        };
+        let grid = FeatureGrid::build_labelled(
+            &self.config,
+            w,
+            h,
+            &packet.features,
+            &update.features,
+            |f| label(f.uv),
+        );
         let semantic = &self.config.semantic;
         let in_front_floor = map.config().seeding.in_front_motion_prob;
         let uncovered = std::cell::Cell::new(0usize);
@@ -320,7 +337,8 @@ impl MpLoop {
             if in_front && covering.is_none() {
                 uncovered.set(uncovered.get() + 1);
             }
-            let observed = grid.associate(uv).observation().unwrap_or_else(|| {
+            let association = grid.associate_within(uv, label(uv));
+            let observed = association.observation().unwrap_or_else(|| {
                 covering.map_or(semantic.background, |info| {
                     semantic.class_prior(info.class_id)
                 })

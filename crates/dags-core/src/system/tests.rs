@@ -452,6 +452,57 @@ fn what_is_seeded_in_front_of_the_map_outside_the_masks_starts_dynamic() {
     assert!(without >= 0.5, "without the rule: {without}");
 }
 
+/// `map.seeding.same_instance_observation`: a Gaussian seeded inside the person's mask takes
+/// its initial M from the features inside that mask only, and one seeded outside every mask
+/// from the features outside them. At the first keyframe no feature has a reprojection error
+/// yet, so each carries its side's prior (μ(person) in the mask, μ(bg) outside), and the
+/// Gaussians seeded there keep their initial M (no update follows in a one-frame run).
+#[test]
+fn a_seeded_gaussian_reads_the_features_on_its_own_side_of_the_mask() {
+    let semantic = MpConfig::default().semantic;
+    let (person, background) = (semantic.class_prior(0), semantic.background);
+    // (Gaussians seeded inside the mask below μ(person), outside it above μ(bg), inside, all)
+    let crossed = |same: bool| {
+        let mut map = MapConfig::default();
+        map.seeding.same_instance_observation = same;
+        let segmenter = PersonSegmenter {
+            moving: true,
+            frozen_at: None,
+        };
+        let p = run_person_system(map, segmenter, 1).pipeline;
+        let map = p.map();
+        let prior = map.keyframes.last().and_then(|k| k.prior.clone()).unwrap();
+        let (mut low_inside, mut high_outside, mut inside) = (0, 0, 0);
+        let m = map.gaussians.motion_prob();
+        for (o, &m) in map.gaussians.origin().iter().zip(m) {
+            if prior
+                .instance_at([o.pixel[0] as f32, o.pixel[1] as f32])
+                .is_some()
+            {
+                inside += 1;
+                low_inside += usize::from(m < person - 1e-6);
+            } else {
+                high_outside += usize::from(m > background + 1e-6);
+            }
+        }
+        (low_inside, high_outside, inside, m.len())
+    };
+    let with = crossed(true);
+    let without = crossed(false);
+    eprintln!("(inside below mu(person), outside above mu(bg), inside, all): with the rule {with:?}, without {without:?}");
+    assert!(with.2 > 20 && with.3 > with.2, "{with:?}");
+    assert_eq!(
+        (with.2, with.3),
+        (without.2, without.3),
+        "the same Gaussians are seeded"
+    );
+    assert!(
+        without.0 + without.1 > 0,
+        "nothing crosses the boundary to test: {without:?}"
+    );
+    assert_eq!((with.0, with.1), (0, 0), "with the rule: {with:?}");
+}
+
 /// `map.mp_update: false` (SPEC's w/o backend): no association-based update, so every
 /// Gaussian keeps the M it was seeded with from the prior alone, μ(person) inside the masks
 /// and μ(bg) outside; with the update on, M takes the fused values in between.
