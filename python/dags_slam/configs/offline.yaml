@@ -1,6 +1,6 @@
 # Offline-quality profile for `dags-slam run --config configs/offline.yaml`: applied on top of
 # configs/slam.yaml. Serialised stages, the mapping defaults of configs/mapping.yaml (40
-# iterations at full resolution, pose refinement) and dense seeding.
+# iterations at full resolution, pose refinement), dense seeding and the seeding side rule.
 
 system:
   mode: deterministic
@@ -8,6 +8,10 @@ system:
 map:
   seeding:
     stride: 2
+    # The mapper's side rule for the initial M (configs/map.yaml), off in the run profile:
+    # walking_xyz s1 anti-aliased, 120 frames: static PSNR 26.62 dB with it, 25.99 without;
+    # ATE 0.219 / 0.273 cm (docs/system.md, Offline profile).
+    same_instance_observation: true
 
 mapping:
   iterations: 40

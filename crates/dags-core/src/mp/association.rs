@@ -25,12 +25,9 @@ pub struct AssociatedFeature {
     pub m: f32,
     /// e(p) or NaN.
     pub e: f32,
-    /// The instance mask the feature lies in ([`NO_INSTANCE`] outside every mask, or when the
-    /// grid was built without labels).
-    pub instance: u32,
 }
 
-/// [`AssociatedFeature::instance`] of a feature outside every instance mask.
+/// The label ([`FeatureGrid::build_labelled`]) of a feature outside every instance mask.
 pub const NO_INSTANCE: u32 = u32::MAX;
 
 /// Spatial hash of features over the image. Its buffers are reused when it is rebuilt
@@ -46,8 +43,12 @@ pub struct FeatureGrid {
     /// Cell c's features are `items[starts[c]..starts[c + 1]]`.
     starts: Vec<u32>,
     items: Vec<AssociatedFeature>,
-    /// Scratch: each used feature with its cell span [x0, x1, y0, y1].
-    entries: Vec<(AssociatedFeature, [usize; 4])>,
+    /// `labels[i]`: the instance mask `items[i]` lies in; empty for a grid built without
+    /// labels (every feature outside the masks). Apart from `items`, which the MP update
+    /// reads per Gaussian, so that its cells stay as small.
+    labels: Vec<u32>,
+    /// Scratch: each used feature with its label and cell span [x0, x1, y0, y1].
+    entries: Vec<(AssociatedFeature, u32, [usize; 4])>,
     /// Scratch: next free slot of each cell while filling.
     fill: Vec<u32>,
 }
@@ -107,18 +108,17 @@ impl FeatureGrid {
         grid
     }
 
-    /// [`Self::build`] with each feature labelled by `instance_of` (the instance mask it lies
-    /// in, [`NO_INSTANCE`] for none), for [`Self::associate_within`].
+    /// [`Self::build`] with each feature labelled by the instance mask it lies in
+    /// ([`FeatureMp::instance`]; [`NO_INSTANCE`] for none), for [`Self::associate_within`].
     pub fn build_labelled(
         cfg: &MpConfig,
         width: usize,
         height: usize,
         features: &[FeatureObservation],
         mps: &[FeatureMp],
-        instance_of: impl Fn(&FeatureObservation) -> u32,
     ) -> Self {
         let mut grid = Self::default();
-        grid.fill_cells(cfg, width, height, features, mps, instance_of);
+        grid.fill_cells(cfg, width, height, features, mps, true);
         grid
     }
 
@@ -131,7 +131,7 @@ impl FeatureGrid {
         features: &[FeatureObservation],
         mps: &[FeatureMp],
     ) {
-        self.fill_cells(cfg, width, height, features, mps, |_| NO_INSTANCE);
+        self.fill_cells(cfg, width, height, features, mps, false);
     }
 
     fn fill_cells(
@@ -141,7 +141,7 @@ impl FeatureGrid {
         height: usize,
         features: &[FeatureObservation],
         mps: &[FeatureMp],
-        instance_of: impl Fn(&FeatureObservation) -> u32,
+        labelled: bool,
     ) {
         let cell = cfg.association.grid_cell_px;
         let nx = ((width as f32 / cell).ceil() as usize).max(1);
@@ -174,16 +174,17 @@ impl FeatureGrid {
                     sigma,
                     m: mp.m,
                     e: f.reprojection_error.unwrap_or(f32::NAN),
-                    instance: instance_of(f),
                 };
-                self.entries.push((item, [x0, x1, y0, y1]));
+                // An instance index is far below u32::MAX (masks hold u16 ids).
+                let label = mp.instance.map_or(NO_INSTANCE, |k| k as u32);
+                self.entries.push((item, label, [x0, x1, y0, y1]));
             }
         }
         // Counting sort of the copies by cell.
         let counts = &mut self.starts;
         counts.clear();
         counts.resize(ncells + 1, 0);
-        for (_, [x0, x1, y0, y1]) in &self.entries {
+        for (_, _, [x0, x1, y0, y1]) in &self.entries {
             for y in *y0..=*y1 {
                 for x in *x0..=*x1 {
                     counts[y * nx + x + 1] += 1;
@@ -202,15 +203,23 @@ impl FeatureGrid {
             sigma: 1.0,
             m: 0.0,
             e: f32::NAN,
-            instance: NO_INSTANCE,
         };
+        let copies = self.starts[ncells] as usize;
         self.items.clear();
-        self.items.resize(self.starts[ncells] as usize, placeholder);
-        for (item, [x0, x1, y0, y1]) in &self.entries {
+        self.items.resize(copies, placeholder);
+        self.labels.clear();
+        if labelled {
+            self.labels.resize(copies, NO_INSTANCE);
+        }
+        for (item, label, [x0, x1, y0, y1]) in &self.entries {
             for y in *y0..=*y1 {
                 for x in *x0..=*x1 {
                     let c = y * nx + x;
-                    self.items[self.fill[c] as usize] = *item;
+                    let slot = self.fill[c] as usize;
+                    self.items[slot] = *item;
+                    if labelled {
+                        self.labels[slot] = *label;
+                    }
                     self.fill[c] += 1;
                 }
             }
@@ -234,53 +243,67 @@ impl FeatureGrid {
     /// The sums over N(G) for a Gaussian projecting to `uv`.
     #[inline]
     pub fn associate(&self, uv: [f32; 2]) -> Association {
-        self.associate_where(uv, |_| true)
+        let mut acc = Association::default();
+        if let Some(range) = self.cell_range(uv) {
+            for f in &self.items[range] {
+                acc.add(f, uv);
+            }
+        }
+        acc
     }
 
     /// The sums over the features of N(G) that lie in the same instance mask as `uv`
-    /// (`instance`, [`NO_INSTANCE`] outside every mask): a grid built with
-    /// [`Self::build_labelled`] then keeps a pixel inside a person from averaging the
-    /// background's features across the mask's boundary, and the background from averaging
+    /// (`instance`, [`NO_INSTANCE`] outside every mask; a grid built without labels has
+    /// every feature outside): with [`Self::build_labelled`], a pixel inside a person does
+    /// not average the background's features across the mask's boundary, nor the background
     /// the person's.
-    #[inline]
     pub fn associate_within(&self, uv: [f32; 2], instance: u32) -> Association {
-        self.associate_where(uv, |f| f.instance == instance)
-    }
-
-    #[inline(always)]
-    fn associate_where(
-        &self,
-        uv: [f32; 2],
-        keep: impl Fn(&AssociatedFeature) -> bool,
-    ) -> Association {
         let mut acc = Association::default();
-        let (x, y) = (uv[0] * self.inv_cell, uv[1] * self.inv_cell);
-        // trunc(x) < nx ⇔ x < nx for x ≥ 0: bounds in floating point, then plain truncations.
-        if !(x >= 0.0 && y >= 0.0 && x < self.nx_f && y < self.ny_f) {
-            return acc;
-        }
-        let (cx, cy) = (x as u32 as usize, y as u32 as usize);
-        let c = cy * self.nx + cx;
-        let range = self.starts[c] as usize..self.starts[c + 1] as usize;
-        for f in &self.items[range] {
-            let du = f.u - uv[0];
-            let dv = f.v - uv[1];
-            let d2 = du * du + dv * dv;
-            if d2 <= f.radius_sq && keep(f) {
-                let w = association_weight(d2, f.sigma);
-                acc.count += 1;
-                acc.weight_sum += w;
-                acc.weighted_m_sum += w * f.m;
-                acc.m_sum += f.m;
-                acc.m_sq_sum += f.m * f.m;
-                if !f.e.is_nan() {
-                    acc.e_count += 1;
-                    acc.e_sum += f.e;
-                    acc.e_sq_sum += f.e * f.e;
+        if let Some(range) = self.cell_range(uv) {
+            for i in range {
+                let label = self.labels.get(i).copied().unwrap_or(NO_INSTANCE);
+                if label == instance {
+                    acc.add(&self.items[i], uv);
                 }
             }
         }
         acc
+    }
+
+    /// The copies in the cell holding `uv`, or `None` outside the image.
+    #[inline(always)]
+    fn cell_range(&self, uv: [f32; 2]) -> Option<std::ops::Range<usize>> {
+        let (x, y) = (uv[0] * self.inv_cell, uv[1] * self.inv_cell);
+        // trunc(x) < nx ⇔ x < nx for x ≥ 0: bounds in floating point, then plain truncations.
+        if !(x >= 0.0 && y >= 0.0 && x < self.nx_f && y < self.ny_f) {
+            return None;
+        }
+        let (cx, cy) = (x as u32 as usize, y as u32 as usize);
+        let c = cy * self.nx + cx;
+        Some(self.starts[c] as usize..self.starts[c + 1] as usize)
+    }
+}
+
+impl Association {
+    /// Adds `f` when `uv` lies within its radius.
+    #[inline(always)]
+    fn add(&mut self, f: &AssociatedFeature, uv: [f32; 2]) {
+        let du = f.u - uv[0];
+        let dv = f.v - uv[1];
+        let d2 = du * du + dv * dv;
+        if d2 <= f.radius_sq {
+            let w = association_weight(d2, f.sigma);
+            self.count += 1;
+            self.weight_sum += w;
+            self.weighted_m_sum += w * f.m;
+            self.m_sum += f.m;
+            self.m_sq_sum += f.m * f.m;
+            if !f.e.is_nan() {
+                self.e_count += 1;
+                self.e_sum += f.e;
+                self.e_sq_sum += f.e * f.e;
+            }
+        }
     }
 }
 
@@ -362,22 +385,29 @@ mod tests {
 
     #[test]
     fn associate_within_keeps_the_features_of_the_pixel_s_own_instance() {
+        use crate::mp::types::{InstanceInfo, InstancePrior};
         let cfg = MpConfig::default();
-        // A person's mask covers u < 10; one feature each side of its boundary, 1 px from the
-        // pixel, with very different M_p.
+        // A person's mask covers the columns u < 10 of a 64×48 image; one feature each side
+        // of its boundary, 1 px from the query pixel.
+        let ids: Vec<u16> = (0..64 * 48).map(|i| u16::from(i % 64 < 10)).collect();
+        let info = InstanceInfo {
+            class_id: 0,
+            confidence: 0.9,
+        };
+        let prior = InstancePrior::new(64, 48, &ids, &[(1, info)]).unwrap();
         let f = [
             feat(9.0, 10.0, 0, Some(0.5)),
-            feat(11.0, 10.0, 0, Some(6.0)),
+            feat(11.0, 10.0, 0, Some(0.5)),
         ];
-        let mps = feature_motion(&cfg, &f, None);
+        let mps = feature_motion(&cfg, &f, Some(&prior));
+        assert_eq!((mps[0].instance, mps[1].instance), (Some(0), None));
         assert!(
             (mps[0].m - mps[1].m).abs() > 0.1,
             "the test needs distinct M_p"
         );
-        let inside = |uv: [f32; 2]| if uv[0] < 10.0 { 0 } else { NO_INSTANCE };
-        let grid = FeatureGrid::build_labelled(&cfg, 64, 48, &f, &mps, |p| inside(p.uv));
-        // Both lie within r_0 = 3 px of (10, 10): unlabelled, the observation is their mean
-        // (equal weights at equal distance).
+        let grid = FeatureGrid::build_labelled(&cfg, 64, 48, &f, &mps);
+        // Both lie within r_0 = 3 px of (10, 10): every feature counts, equally weighted at
+        // equal distance.
         let both = grid.associate([10.0, 10.0]);
         assert_eq!(both.count, 2);
         assert_abs_diff_eq!(
@@ -401,6 +431,7 @@ mod tests {
         let plain = FeatureGrid::build(&cfg, 64, 48, &f, &mps);
         assert_eq!(plain.associate_within([10.0, 10.0], NO_INSTANCE), both);
         assert_eq!(plain.associate_within([10.0, 10.0], 0).count, 0);
+        assert_eq!(plain.associate([10.0, 10.0]), both);
     }
 
     #[test]

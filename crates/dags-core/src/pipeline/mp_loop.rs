@@ -13,10 +13,10 @@
 //!    the features within r_s (with `map.seeding.same_instance_observation`, only those in
 //!    the pixel's own instance mask, or outside every mask for a pixel outside them), else
 //!    MP_ins of the covering instance, else μ(bg) (the engine's own observation rule); where
-//!    the sensor sees
-//!    something in front of a surface the map renders (a free-space violation), at least
-//!    `map.seeding.in_front_motion_prob`, features nearby or not (a walker entering the view
-//!    unmasked has features whose fused M is low: no mask, no match in t* yet);
+//!    the sensor sees something in front of a surface the map renders (a free-space
+//!    violation), at least `map.seeding.in_front_motion_prob`, features nearby or not (a
+//!    walker entering the view unmasked has features whose fused M is low: no mask, no match
+//!    in t* yet);
 //! 5. each map point seen by the keyframe is linked to its Gaussians (association weights, or
 //!    the blend weights at the keypoint: [`crate::map::views::feature_links`]); tracking reads
 //!    its MP live from M through those links until the point's next keyframe.
@@ -314,30 +314,26 @@ impl MpLoop {
 
         // 4. Seeding with the keyframe's observation as initial M.
         let t = Instant::now();
-        let same_instance = map.config().seeding.same_instance_observation;
-        let label = |uv: [f32; 2]| {
-            prior
-                .filter(|_| same_instance)
-                .and_then(|p| p.instance_at(uv))
-                .map_or(NO_INSTANCE, |k| k as u32)
+        let labelled = map.config().seeding.same_instance_observation && prior.is_some();
+        let grid = if labelled {
+            FeatureGrid::build_labelled(&self.config, w, h, &packet.features, &update.features)
+        } else {
+            FeatureGrid::build(&self.config, w, h, &packet.features, &update.features)
         };
-        let grid = FeatureGrid::build_labelled(
-            &self.config,
-            w,
-            h,
-            &packet.features,
-            &update.features,
-            |f| label(f.uv),
-        );
         let semantic = &self.config.semantic;
         let in_front_floor = map.config().seeding.in_front_motion_prob;
         let uncovered = std::cell::Cell::new(0usize);
         let initial = |uv: [f32; 2], in_front: bool| {
-            let covering = prior.and_then(|p| p.instance_at(uv).map(|k| p.instances()[k].1));
+            let instance = prior.and_then(|p| p.instance_at(uv));
+            let covering = prior.zip(instance).map(|(p, k)| p.instances()[k].1);
             if in_front && covering.is_none() {
                 uncovered.set(uncovered.get() + 1);
             }
-            let association = grid.associate_within(uv, label(uv));
+            let association = if labelled {
+                grid.associate_within(uv, instance.map_or(NO_INSTANCE, |k| k as u32))
+            } else {
+                grid.associate(uv)
+            };
             let observed = association.observation().unwrap_or_else(|| {
                 covering.map_or(semantic.background, |info| {
                     semantic.class_prior(info.class_id)

@@ -161,8 +161,10 @@ pub struct ExtractedFrame {
     source: FrameIdentity,
 }
 
-/// Which pixel buffers a [`FrameInput`] lends (addresses and lengths) and its timestamp:
-/// equal identities mean the same frame, so its pixel checks need not run twice.
+/// Which pixel buffers a [`FrameInput`] lends (addresses and lengths) and its timestamp. Equal
+/// identities stand for the same frame, so its pixel checks need not run twice: the caller of
+/// [`Tracker::extract`] and [`Tracker::track_extracted`] must neither change nor reuse those
+/// buffers in between (the system's stages hand one `FrameData` to both).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct FrameIdentity {
     rgb: (usize, usize),
