@@ -43,6 +43,10 @@ seeding:
   # seeded pixel (or, outside every mask, only those outside every mask): along a mask's
   # boundary neither side averages the other's M_p (docs/mapping.md, Insertion).
   same_instance_observation: true
+  # A pixel inside an instance mask whose sensor depth lies more than this (m) behind the
+  # mask's median sensor depth is seeded as outside every mask: the background that a mask's
+  # edge, or a mask spread by a detector, covers behind the person. 0 = off.
+  mask_depth_margin_m: 0.5
 
 # Hard Gaussian budget (docs/mapping.md): past it, a new Gaussian (seeded or densified) takes
 # the slot of the least-contributing one, so the count never exceeds it and memory stays flat.

@@ -12,6 +12,7 @@ map:
     # walking_xyz s1 anti-aliased, 120 frames: static PSNR 26.62 dB with it, 25.99 without;
     # ATE 0.219 / 0.273 cm (docs/system.md, Offline profile).
     same_instance_observation: true
+    mask_depth_margin_m: 0.5
 
 mapping:
   iterations: 40

@@ -25,6 +25,10 @@ map:
     # moved the ATE by -28 % to +34 % across nine deterministic runs, 3 % higher on average
     # (docs/system.md, Configuration). `dags-slam map` keeps it (+1.0 dB, docs/mapping.md).
     same_instance_observation: false
+    # Likewise the depth rule for mask pixels behind the person (configs/map.yaml): dags-slam
+    # map gains 1.2 dB under Severe masks with it, but here it moved the ATE by -16 % to
+    # +20 % across eight deterministic runs, 2 % higher on average (docs/system.md).
+    mask_depth_margin_m: 0.0
 
 mp:
   scheduler:

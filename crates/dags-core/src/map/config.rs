@@ -80,6 +80,10 @@ pub struct SeedingConfig {
     /// feature within r_s, so Gaussians along a mask's boundary average the person's and the
     /// background's M_p.
     pub same_instance_observation: bool,
+    /// A pixel inside an instance mask whose sensor depth lies more than this behind the
+    /// median sensor depth of the mask is seeded as outside every mask (m): what a mask's
+    /// edge or a spread mask covers of the background behind the person. 0 = off.
+    pub mask_depth_margin_m: f32,
 }
 
 impl Default for SeedingConfig {
@@ -95,6 +99,7 @@ impl Default for SeedingConfig {
             depth_max_m: 8.0,
             in_front_motion_prob: 0.0,
             same_instance_observation: true,
+            mask_depth_margin_m: 0.5,
         }
     }
 }
@@ -184,6 +189,12 @@ impl MapConfig {
             return Err(invalid(
                 "seeding.min_alpha",
                 format!("must be in [0, 1], got {}", s.min_alpha),
+            ));
+        }
+        if !(s.mask_depth_margin_m >= 0.0 && s.mask_depth_margin_m.is_finite()) {
+            return Err(invalid(
+                "seeding.mask_depth_margin_m",
+                format!("must be a finite value >= 0, got {}", s.mask_depth_margin_m),
             ));
         }
         if !(0.0..=1.0).contains(&s.in_front_motion_prob) {

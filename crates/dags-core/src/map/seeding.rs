@@ -10,6 +10,8 @@
 //! comparator's instance masks) are never seeded. Each new Gaussian: mean = the back-projected pixel, isotropic
 //! σ = scale_factor · stride · z / f, colour from RGB as the SH DC term (INRIA convention),
 //! opacity `opacity`, and an initial M given by the caller (the keyframe's observation).
+//! [`instance_median_depths`] gives the caller each mask's median sensor depth, against which
+//! it tells a mask pixel on the person from the background behind it.
 
 use nalgebra::Point3;
 
@@ -18,6 +20,7 @@ use super::gaussians::GaussianOrigin;
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::geometry::se3::Pose;
+use crate::mp::InstancePrior;
 use crate::raster::{sh::SH_C0, Gaussians, RenderOutput};
 
 /// New Gaussians for keyframe `keyframe` and where each came from. `render` is the map
@@ -155,9 +158,63 @@ pub fn seed_from_depth(
     Ok((g, origin))
 }
 
+/// Per instance of `prior` (in [`InstancePrior::instances`] order), the median of the
+/// sensor depths > 0 its mask covers in `depth` (row-major, the prior's size); `None` for an
+/// instance with no valid depth. Errors when the sizes differ.
+pub fn instance_median_depths(
+    prior: &InstancePrior,
+    depth: &[f32],
+) -> CoreResult<Vec<Option<f32>>> {
+    let (w, h) = (prior.width(), prior.height());
+    if depth.len() != w * h {
+        return Err(CoreError::Shape {
+            what: "depth for the instance medians".into(),
+            expected: format!("{h}x{w}"),
+            got: format!("{} values", depth.len()),
+        });
+    }
+    let mut per_instance: Vec<Vec<f32>> = vec![Vec::new(); prior.instances().len()];
+    for (i, &z) in depth.iter().enumerate() {
+        if z > 0.0 {
+            if let Some(k) = prior.instance_at([(i % w) as f32, (i / w) as f32]) {
+                per_instance[k].push(z);
+            }
+        }
+    }
+    Ok(per_instance
+        .into_iter()
+        .map(|mut zs| {
+            if zs.is_empty() {
+                return None;
+            }
+            let mid = zs.len() / 2;
+            let (_, median, _) = zs.select_nth_unstable_by(mid, f32::total_cmp);
+            Some(*median)
+        })
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn instance_medians_take_each_mask_s_valid_depths() {
+        use crate::mp::{InstanceInfo, InstancePrior};
+        // 4×2: instance 1 covers x < 2 (depths 1, 2, 0 (missing), 5), instance 2 the pixel
+        // (3, 1) with no depth; the rest is background.
+        let ids = [1u16, 1, 0, 0, 1, 1, 0, 2];
+        let info = InstanceInfo {
+            class_id: 0,
+            confidence: 0.9,
+        };
+        let prior = InstancePrior::new(4, 2, &ids, &[(1, info), (2, info)]).unwrap();
+        let depth = [1.0f32, 2.0, 9.0, 9.0, 0.0, 5.0, 9.0, 0.0];
+        let medians = instance_median_depths(&prior, &depth).unwrap();
+        // Valid depths of instance 1: {1, 2, 5}, median 2.
+        assert_eq!(medians, vec![Some(2.0), None]);
+        assert!(instance_median_depths(&prior, &depth[..7]).is_err());
+    }
 
     #[test]
     fn seeds_unexplained_pixels_with_back_projected_means() {

@@ -12,7 +12,9 @@
 //!    initial M = the keyframe's observation at the pixel: the association-weighted M_p of
 //!    the features within r_s (with `map.seeding.same_instance_observation`, only those in
 //!    the pixel's own instance mask, or outside every mask for a pixel outside them), else
-//!    MP_ins of the covering instance, else μ(bg) (the engine's own observation rule); where
+//!    MP_ins of the covering instance, else μ(bg) (the engine's own observation rule); a mask
+//!    pixel whose sensor depth lies `map.seeding.mask_depth_margin_m` behind the mask's median
+//!    ([`instance_median_depths`]) counts as outside it; where
 //!    the sensor sees something in front of a surface the map renders (a free-space
 //!    violation), at least `map.seeding.in_front_motion_prob`, features nearby or not (a
 //!    walker entering the view unmasked has features whose fused M is low: no mask, no match
@@ -26,7 +28,7 @@ use std::time::Instant;
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::map::recovery;
-use crate::map::seeding::seed_from_depth;
+use crate::map::seeding::{instance_median_depths, seed_from_depth};
 use crate::map::views::{depth_agreement, feature_links, project_views, DepthAgreement};
 use crate::map::{KeyframePacket, SlamMap};
 use crate::mapping::densify::densify_recovered_region;
@@ -323,8 +325,30 @@ impl MpLoop {
         let semantic = &self.config.semantic;
         let in_front_floor = map.config().seeding.in_front_motion_prob;
         let uncovered = std::cell::Cell::new(0usize);
+        let depth_margin = map.config().seeding.mask_depth_margin_m;
+        let median_depths = match prior {
+            Some(p) if depth_margin > 0.0 => instance_median_depths(p, &images.depth)?,
+            _ => Vec::new(),
+        };
+        // The mask covering a seeded pixel (integer coordinates), unless its sensor depth lies
+        // more than the margin behind the mask's median: the background behind the person.
+        let instance_of = |uv: [f32; 2]| {
+            let k = prior.and_then(|p| p.instance_at(uv))?;
+            let behind = median_depths
+                .get(k)
+                .copied()
+                .flatten()
+                .is_some_and(|median| {
+                    let pixel = uv[1] as usize * w + uv[0] as usize;
+                    images
+                        .depth
+                        .get(pixel)
+                        .is_some_and(|&z| z > median + depth_margin)
+                });
+            (!behind).then_some(k)
+        };
         let initial = |uv: [f32; 2], in_front: bool| {
-            let instance = prior.and_then(|p| p.instance_at(uv));
+            let instance = instance_of(uv);
             let covering = prior.zip(instance).map(|(p, k)| p.instances()[k].1);
             if in_front && covering.is_none() {
                 uncovered.set(uncovered.get() + 1);

@@ -7,7 +7,7 @@
 //! Adam moments), the MP loop's τ, the mapping loop's targets, pose moments, counters and
 //! random state, the scheduler with its decisions, the prior in force and Ū. Rasterisers and
 //! scratch buffers are rebuilt. File: the 8-byte magic `DAGSSESS`, a little-endian u32
-//! format version (5), then the state in postcard (serde) encoding; floats are stored exactly.
+//! format version (6), then the state in postcard (serde) encoding; floats are stored exactly.
 
 use std::io::{Read, Write};
 use std::path::Path;
@@ -27,8 +27,9 @@ const MAGIC: &[u8; 8] = b"DAGSSESS";
 /// Bumped whenever the saved state's layout changes; older files are refused by name.
 // 2: the front state keeps the scheduler's staleness signal; 3: map.mp_update and
 // map.recovery.same_surface_m in the map config; 4: the run counters count re-rendered mapping
-// iterations; 5: map.seeding.same_instance_observation in the map config.
-const FORMAT_VERSION: u32 = 5;
+// iterations; 5: map.seeding.same_instance_observation in the map config; 6:
+// map.seeding.mask_depth_margin_m.
+const FORMAT_VERSION: u32 = 6;
 
 /// A run's state between two runs of the system (module header).
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -327,6 +327,9 @@ fn static_share_in(p: &SlamPipeline, box_: &Actor) -> (f64, usize) {
 struct PersonSegmenter {
     moving: bool,
     frozen_at: Option<usize>,
+    /// The mask grown by this many pixels in each direction (a mask spread onto the
+    /// background, as the Severe corruption does).
+    dilate_px: usize,
 }
 
 fn person_actor(i: usize, moving: bool) -> Actor {
@@ -342,7 +345,23 @@ impl Segmenter for PersonSegmenter {
         let cam = camera();
         let i = self.frozen_at.unwrap_or(request.frame_index);
         let r = render(&cam, &small_path(i), Some(&person_actor(i, self.moving)));
-        let ids: Vec<u16> = r.actor_mask.iter().map(|&m| u16::from(m)).collect();
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let d = self.dilate_px as isize;
+        let covered = |x: usize, y: usize| {
+            (-d..=d).any(|dy| {
+                (-d..=d).any(|dx| {
+                    let (xx, yy) = (x as isize + dx, y as isize + dy);
+                    xx >= 0
+                        && yy >= 0
+                        && (xx as usize) < w
+                        && (yy as usize) < h
+                        && r.actor_mask[yy as usize * w + xx as usize]
+                })
+            })
+        };
+        let ids: Vec<u16> = (0..w * h)
+            .map(|i| u16::from(covered(i % w, i / w)))
+            .collect();
         let info = InstanceInfo {
             class_id: 0,
             confidence: 0.9,
@@ -394,6 +413,7 @@ fn uncovered_shares(frozen_at: Option<usize>, frames: usize) -> Vec<f32> {
     let segmenter = PersonSegmenter {
         moving: true,
         frozen_at,
+        dilate_px: 0,
     };
     run_person_system(MapConfig::default(), segmenter, frames)
         .events
@@ -441,6 +461,7 @@ fn what_is_seeded_in_front_of_the_map_outside_the_masks_starts_dynamic() {
         let segmenter = PersonSegmenter {
             moving: true,
             frozen_at: Some(0),
+            dilate_px: 0,
         };
         static_share_in(&run_person_system(map, segmenter, frames).pipeline, &clear)
     };
@@ -465,9 +486,13 @@ fn a_seeded_gaussian_reads_the_features_on_its_own_side_of_the_mask() {
     let crossed = |same: bool| {
         let mut map = MapConfig::default();
         map.seeding.same_instance_observation = same;
+        // The mask's own edge pixels that see the wall would count as outside: the side rule
+        // alone here.
+        map.seeding.mask_depth_margin_m = 0.0;
         let segmenter = PersonSegmenter {
             moving: true,
             frozen_at: None,
+            dilate_px: 0,
         };
         let p = run_person_system(map, segmenter, 1).pipeline;
         let map = p.map();
@@ -503,6 +528,52 @@ fn a_seeded_gaussian_reads_the_features_on_its_own_side_of_the_mask() {
     assert_eq!((with.0, with.1), (0, 0), "with the rule: {with:?}");
 }
 
+/// `map.seeding.mask_depth_margin_m`: a mask spread 6 px onto the wall behind the person. At
+/// the first keyframe (each feature carries its side's prior, nothing updates M after), the
+/// wall pixels under the spread seed at μ(bg) with the margin, at μ(person) without it.
+#[test]
+fn a_spread_mask_s_background_behind_the_person_seeds_as_background() {
+    let semantic = MpConfig::default().semantic;
+    let (person, background) = (semantic.class_prior(0), semantic.background);
+    let exact = render(&camera(), &small_path(0), Some(&person_actor(0, true))).actor_mask;
+    let w = camera().width as usize;
+    // (wall Gaussians under the spread at μ(bg), at μ(person), all of them)
+    let under_spread = |margin: f32| {
+        let mut map = MapConfig::default();
+        map.seeding.mask_depth_margin_m = margin;
+        let segmenter = PersonSegmenter {
+            moving: true,
+            frozen_at: None,
+            dilate_px: 6,
+        };
+        let p = run_person_system(map, segmenter, 1).pipeline;
+        let map = p.map();
+        let prior = map.keyframes.last().and_then(|k| k.prior.clone()).unwrap();
+        let (mut at_bg, mut at_person, mut n) = (0, 0, 0);
+        for (o, &m) in map
+            .gaussians
+            .origin()
+            .iter()
+            .zip(map.gaussians.motion_prob())
+        {
+            let (x, y) = (o.pixel[0] as usize, o.pixel[1] as usize);
+            let spread = prior.instance_at([x as f32, y as f32]).is_some() && !exact[y * w + x];
+            if spread {
+                n += 1;
+                at_bg += usize::from((m - background).abs() < 1e-6);
+                at_person += usize::from(m >= person - 1e-6);
+            }
+        }
+        (at_bg, at_person, n)
+    };
+    let with = under_spread(0.5);
+    let without = under_spread(0.0);
+    eprintln!("wall Gaussians under the spread (at mu(bg), at mu(person), all): margin 0.5 {with:?}, off {without:?}");
+    assert!(with.2 > 10 && with.2 == without.2, "{with:?} / {without:?}");
+    assert_eq!(with.0, with.2, "with the margin: {with:?}");
+    assert!(without.1 * 2 > without.2, "without the margin: {without:?}");
+}
+
 /// `map.mp_update: false` (SPEC's w/o backend): no association-based update, so every
 /// Gaussian keeps the M it was seeded with from the prior alone, μ(person) inside the masks
 /// and μ(bg) outside; with the update on, M takes the fused values in between.
@@ -518,6 +589,7 @@ fn without_the_mp_update_gaussians_keep_the_prior_they_were_seeded_with() {
         let segmenter = PersonSegmenter {
             moving: true,
             frozen_at: None,
+            dilate_px: 0,
         };
         run_person_system(map, segmenter, 16).pipeline
     };
@@ -566,6 +638,7 @@ fn run_person(moving: bool, recovery: bool, frames: usize) -> SlamPipeline {
     let segmenter = PersonSegmenter {
         moving,
         frozen_at: None,
+        dilate_px: 0,
     };
     run_person_system(map, segmenter, frames).pipeline
 }
