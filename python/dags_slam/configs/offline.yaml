@@ -8,9 +8,9 @@ system:
 map:
   seeding:
     stride: 2
-    # The mapper's side rule for the initial M (configs/map.yaml), off in the run profile:
-    # walking_xyz s1 anti-aliased, 120 frames: static PSNR 26.62 dB with it, 25.99 without;
-    # ATE 0.219 / 0.273 cm (docs/system.md, Offline profile).
+    # The mapper's two seeding rules for the initial M (configs/map.yaml), off in the run
+    # profile: walking_xyz s1 anti-aliased, 120 frames: static PSNR 27.01 dB with both, 26.62
+    # with the side rule alone, 25.99 with neither (docs/system.md, Offline profile).
     same_instance_observation: true
     mask_depth_margin_m: 0.5
 
