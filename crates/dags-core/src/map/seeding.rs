@@ -92,12 +92,7 @@ pub fn seed_from_depth(
                     }
                 }
             }
-            let median = if errors.is_empty() {
-                0.0
-            } else {
-                let mid = errors.len() / 2;
-                *errors.select_nth_unstable_by(mid, f32::total_cmp).1
-            };
+            let median = upper_median(&mut errors).unwrap_or(0.0);
             cfg.max_depth_gap_m
                 .max(cfg.depth_error_median_factor * median)
         }
@@ -181,17 +176,17 @@ pub fn instance_median_depths(
             }
         }
     }
-    Ok(per_instance
-        .into_iter()
-        .map(|mut zs| {
-            if zs.is_empty() {
-                return None;
-            }
-            let mid = zs.len() / 2;
-            let (_, median, _) = zs.select_nth_unstable_by(mid, f32::total_cmp);
-            Some(*median)
-        })
-        .collect())
+    Ok(per_instance.iter_mut().map(|zs| upper_median(zs)).collect())
+}
+
+/// The value at index n / 2 of the sorted values (the median for an odd count, the upper of
+/// the two middle ones for an even count), in linear time; `None` when empty.
+fn upper_median(values: &mut [f32]) -> Option<f32> {
+    if values.is_empty() {
+        return None;
+    }
+    let mid = values.len() / 2;
+    Some(*values.select_nth_unstable_by(mid, f32::total_cmp).1)
 }
 
 #[cfg(test)]

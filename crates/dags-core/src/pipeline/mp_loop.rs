@@ -14,11 +14,10 @@
 //!    the pixel's own instance mask, or outside every mask for a pixel outside them), else
 //!    MP_ins of the covering instance, else μ(bg) (the engine's own observation rule); a mask
 //!    pixel whose sensor depth lies `map.seeding.mask_depth_margin_m` behind the mask's median
-//!    ([`instance_median_depths`]) counts as outside it; where
-//!    the sensor sees something in front of a surface the map renders (a free-space
-//!    violation), at least `map.seeding.in_front_motion_prob`, features nearby or not (a
-//!    walker entering the view unmasked has features whose fused M is low: no mask, no match
-//!    in t* yet);
+//!    ([`instance_median_depths`]) counts as outside it; where the sensor sees something in
+//!    front of a surface the map renders (a free-space violation), at least
+//!    `map.seeding.in_front_motion_prob`, features nearby or not (a walker entering the view
+//!    unmasked has features whose fused M is low: no mask, no match in t* yet);
 //! 5. each map point seen by the keyframe is linked to its Gaussians (association weights, or
 //!    the blend weights at the keypoint: [`crate::map::views::feature_links`]); tracking reads
 //!    its MP live from M through those links until the point's next keyframe.

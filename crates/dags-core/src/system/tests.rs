@@ -473,6 +473,31 @@ fn what_is_seeded_in_front_of_the_map_outside_the_masks_starts_dynamic() {
     assert!(without >= 0.5, "without the rule: {without}");
 }
 
+/// One frame of the person system (its first keyframe; no MP update follows, so every
+/// Gaussian keeps its initial M), the mask segmented grown by `dilate_px`: the keyframe's
+/// instance prior and each seeded Gaussian's pixel with its M.
+fn first_keyframe_seeds(
+    map: MapConfig,
+    dilate_px: usize,
+) -> (InstancePrior, Vec<([usize; 2], f32)>) {
+    let segmenter = PersonSegmenter {
+        moving: true,
+        frozen_at: None,
+        dilate_px,
+    };
+    let p = run_person_system(map, segmenter, 1).pipeline;
+    let map = p.map();
+    let prior = map.keyframes.last().and_then(|k| k.prior.clone()).unwrap();
+    let seeds = map
+        .gaussians
+        .origin()
+        .iter()
+        .zip(map.gaussians.motion_prob())
+        .map(|(o, &m)| ([o.pixel[0] as usize, o.pixel[1] as usize], m))
+        .collect();
+    (prior, seeds)
+}
+
 /// `map.seeding.same_instance_observation`: a Gaussian seeded inside the person's mask takes
 /// its initial M from the features inside that mask only, and one seeded outside every mask
 /// from the features outside them. At the first keyframe no feature has a reprojection error
@@ -489,28 +514,17 @@ fn a_seeded_gaussian_reads_the_features_on_its_own_side_of_the_mask() {
         // The mask's own edge pixels that see the wall would count as outside: the side rule
         // alone here.
         map.seeding.mask_depth_margin_m = 0.0;
-        let segmenter = PersonSegmenter {
-            moving: true,
-            frozen_at: None,
-            dilate_px: 0,
-        };
-        let p = run_person_system(map, segmenter, 1).pipeline;
-        let map = p.map();
-        let prior = map.keyframes.last().and_then(|k| k.prior.clone()).unwrap();
+        let (prior, seeds) = first_keyframe_seeds(map, 0);
         let (mut low_inside, mut high_outside, mut inside) = (0, 0, 0);
-        let m = map.gaussians.motion_prob();
-        for (o, &m) in map.gaussians.origin().iter().zip(m) {
-            if prior
-                .instance_at([o.pixel[0] as f32, o.pixel[1] as f32])
-                .is_some()
-            {
+        for &([x, y], m) in &seeds {
+            if prior.instance_at([x as f32, y as f32]).is_some() {
                 inside += 1;
                 low_inside += usize::from(m < person - 1e-6);
             } else {
                 high_outside += usize::from(m > background + 1e-6);
             }
         }
-        (low_inside, high_outside, inside, m.len())
+        (low_inside, high_outside, inside, seeds.len())
     };
     let with = crossed(true);
     let without = crossed(false);
@@ -541,22 +555,9 @@ fn a_spread_mask_s_background_behind_the_person_seeds_as_background() {
     let under_spread = |margin: f32| {
         let mut map = MapConfig::default();
         map.seeding.mask_depth_margin_m = margin;
-        let segmenter = PersonSegmenter {
-            moving: true,
-            frozen_at: None,
-            dilate_px: 6,
-        };
-        let p = run_person_system(map, segmenter, 1).pipeline;
-        let map = p.map();
-        let prior = map.keyframes.last().and_then(|k| k.prior.clone()).unwrap();
+        let (prior, seeds) = first_keyframe_seeds(map, 6);
         let (mut at_bg, mut at_person, mut n) = (0, 0, 0);
-        for (o, &m) in map
-            .gaussians
-            .origin()
-            .iter()
-            .zip(map.gaussians.motion_prob())
-        {
-            let (x, y) = (o.pixel[0] as usize, o.pixel[1] as usize);
+        for &([x, y], m) in &seeds {
             let spread = prior.instance_at([x as f32, y as f32]).is_some() && !exact[y * w + x];
             if spread {
                 n += 1;
