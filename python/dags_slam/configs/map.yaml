@@ -47,6 +47,11 @@ seeding:
   # mask's median sensor depth is seeded as outside every mask: the background that a mask's
   # edge, or a mask spread by a detector, covers behind the person. 0 = off.
   mask_depth_margin_m: 0.5
+  # At a keyframe segmented afresh, dynamic Gaussians explain a pixel at their depth only
+  # inside an instance mask; outside every mask only the static part of the map does, so the
+  # background that Gaussians labelled dynamic still cover is seeded again as static
+  # (docs/mapping.md, Insertion). Off in the run profile (a walker the detector misses).
+  dynamic_cover_needs_mask: true
 
 # Hard Gaussian budget (docs/mapping.md): past it, a new Gaussian (seeded or densified) takes
 # the slot of the least-contributing one, so the count never exceeds it and memory stays flat.

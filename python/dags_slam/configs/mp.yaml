@@ -9,6 +9,10 @@ association:
   num_levels: 8              # pyramid levels of the tracker (SPEC Tracking, proposed)
   kernel_sigma_ratio: 0.5    # sigma_s = r_s / 2 of the weight exp(-d^2 / 2 sigma_s^2) (SPEC, proposed)
   grid_cell_px: 4.0          # spatial-hash cell side, performance only (proposed)
+  same_instance: false       # true: N(G) only from the features on the Gaussian's side of the instance masks
+                             # (inside its mask / outside every mask); false: every feature within r_s (SPEC).
+                             # dags-slam map, walking_xyz s1 120 frames: clean 29.46 -> 29.78 dB static PSNR,
+                             # Severe 23.82 -> 23.27 (a corrupted mask puts features on the wrong side): off
 
 semantic:
   person: 1.0                # mu(person) (SPEC, proposed)

@@ -25,6 +25,11 @@ map:
     # moved the ATE by -28 % to +34 % across nine deterministic runs, 3 % higher on average
     # (docs/system.md, Configuration). `dags-slam map` keeps it (+1.0 dB, docs/mapping.md).
     same_instance_observation: false
+    # configs/map.yaml's rule that outside every freshly segmented mask only static Gaussians
+    # explain a pixel is off here: a walker the detector misses is covered by its own dynamic
+    # Gaussians outside every mask, and the rule would seed it again, static
+    # (system::tests::what_is_seeded_in_front_of_the_map_outside_the_masks_starts_dynamic).
+    dynamic_cover_needs_mask: false
     # Likewise the depth rule for mask pixels behind the person (configs/map.yaml): dags-slam
     # map gains 1.2 dB under Severe masks with it, but here it moved the ATE by -16 % to
     # +20 % across eight deterministic runs, 2 % higher on average (docs/system.md).

@@ -84,6 +84,13 @@ pub struct SeedingConfig {
     /// median sensor depth of the mask is seeded as outside every mask (m): what a mask's
     /// edge or a spread mask covers of the background behind the person. 0 = off.
     pub mask_depth_margin_m: f32,
+    /// At a keyframe segmented afresh, dynamic Gaussians explain a pixel (at their depth) only
+    /// inside an instance mask, where the person they are is still seen. Outside every mask the
+    /// static part of the map must explain it, so background that Gaussians labelled dynamic
+    /// cover (the mask's edge, a person's former place) is seeded again as static. Masks reused
+    /// from an earlier keyframe do not count (a walker has left them). false: dynamic coverage
+    /// explains a pixel anywhere its depth matches.
+    pub dynamic_cover_needs_mask: bool,
 }
 
 impl Default for SeedingConfig {
@@ -100,6 +107,7 @@ impl Default for SeedingConfig {
             in_front_motion_prob: 0.0,
             same_instance_observation: true,
             mask_depth_margin_m: 0.5,
+            dynamic_cover_needs_mask: true,
         }
     }
 }

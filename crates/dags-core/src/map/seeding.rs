@@ -3,10 +3,12 @@
 //! whose rendered alpha is below `min_alpha`, or whose sensor depth lies in front of the
 //! rendered expected depth by more than max(`max_depth_gap_m`, `depth_error_median_factor` ×
 //! the median depth error of the explained grid pixels) (something new in front of the map,
-//! e.g. a person walking in; SplaTAM's rule is 50 × the median). With `static_alpha` the alpha
-//! that explains a pixel in full is the static part A · w(u) = Σ wᵢ(1 − Mᵢ): a pixel that
-//! dynamic Gaussians cover is explained only while its sensor depth matches theirs, so the
-//! background they hid is seeded once it shows and a person still there is not seeded again. Pixels `exclude` names (the hard-mask
+//! e.g. a person walking in; SplaTAM's rule is 50 × the median). Under [`Coverage::Static`]
+//! the alpha that explains a pixel in full is the static part A · w(u) = Σ wᵢ(1 − Mᵢ): a pixel
+//! that dynamic Gaussians cover is explained only while its sensor depth matches theirs and
+//! the caller says a dynamic object may be there (inside an instance mask), so the background
+//! they hid is seeded once it shows, background mislabelled dynamic outside the masks is
+//! seeded again as static, and a person still there is not seeded again. Pixels `exclude` names (the hard-mask
 //! comparator's instance masks) are never seeded. Each new Gaussian: mean = the back-projected pixel, isotropic
 //! σ = scale_factor · stride · z / f, colour from RGB as the SH DC term (INRIA convention),
 //! opacity `opacity`, and an initial M given by the caller (the keyframe's observation).
@@ -23,6 +25,24 @@ use crate::geometry::se3::Pose;
 use crate::mp::InstancePrior;
 use crate::raster::{sh::SH_C0, Gaussians, RenderOutput};
 
+/// Which part of the rendered map explains a pixel in full.
+pub enum Coverage<'a> {
+    /// Every Gaussian's alpha A.
+    All,
+    /// The static part A · w(u). Dynamic Gaussians explain a pixel only while its sensor depth
+    /// matches theirs, and only where `dynamic_may_cover([u, v])` holds (e.g. inside an
+    /// instance mask, where the person they are is still seen).
+    Static {
+        dynamic_may_cover: &'a dyn Fn([f32; 2]) -> bool,
+    },
+}
+
+impl Coverage<'_> {
+    fn is_static(&self) -> bool {
+        matches!(self, Coverage::Static { .. })
+    }
+}
+
 /// New Gaussians for keyframe `keyframe` and where each came from. `render` is the map
 /// rendered at the keyframe pose (`None` when the map is empty: every pixel is unexplained).
 #[allow(clippy::too_many_arguments)]
@@ -36,7 +56,7 @@ pub fn seed_from_depth(
     render: Option<&RenderOutput>,
     initial_motion_prob: impl Fn([f32; 2], bool) -> f32,
     exclude: impl Fn([f32; 2]) -> bool,
-    static_alpha: bool,
+    coverage_rule: Coverage<'_>,
 ) -> CoreResult<(Gaussians, Vec<GaussianOrigin>)> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     let sizes = [
@@ -82,7 +102,7 @@ pub fn seed_from_depth(
                 for u in (offset..w).step_by(cfg.stride) {
                     let i = v * w + u;
                     let a = r.alpha[i];
-                    let covered = if static_alpha {
+                    let covered = if coverage_rule.is_static() {
                         a * r.static_weight.get(i).copied().unwrap_or(1.0)
                     } else {
                         a
@@ -116,7 +136,7 @@ pub fn seed_from_depth(
                 // The expected depth stays depth / A: dividing by A · w(u) would place a
                 // mapped wall behind itself and re-seed it on every keyframe.
                 let alpha = r.alpha[i];
-                let coverage = if static_alpha {
+                let coverage = if coverage_rule.is_static() {
                     alpha * r.static_weight.get(i).copied().unwrap_or(1.0)
                 } else {
                     alpha
@@ -125,7 +145,13 @@ pub fn seed_from_depth(
                 let explained = if coverage >= cfg.min_alpha {
                     z + gap >= expected_depth
                 } else {
-                    alpha >= cfg.min_alpha && (z - expected_depth).abs() <= gap
+                    let dynamic_may_cover = match &coverage_rule {
+                        Coverage::All => true,
+                        Coverage::Static { dynamic_may_cover } => {
+                            dynamic_may_cover([u as f32, v as f32])
+                        }
+                    };
+                    alpha >= cfg.min_alpha && (z - expected_depth).abs() <= gap && dynamic_may_cover
                 };
                 if explained {
                     continue;
@@ -231,7 +257,7 @@ mod tests {
             None,
             |_, _| 0.25,
             |_| false,
-            false,
+            Coverage::All,
         )
         .unwrap();
         assert_eq!(g.len(), 15);
@@ -269,7 +295,7 @@ mod tests {
             Some(&r),
             |_, in_front| if in_front { 0.9 } else { 0.1 },
             |_| false,
-            false,
+            Coverage::All,
         )
         .unwrap();
         assert_eq!(g.len(), 2);
@@ -287,7 +313,7 @@ mod tests {
             None,
             |_, _| 0.0,
             |_| false,
-            false,
+            Coverage::All,
         );
         assert!(short.unwrap_err().to_string().contains("rgb"));
         // Excluded pixels (an instance mask under the hard-mask comparator) are not seeded.
@@ -301,7 +327,7 @@ mod tests {
             None,
             |_, _| 0.0,
             |uv| uv[0] < 8.0,
-            false,
+            Coverage::All,
         )
         .unwrap();
         assert_eq!(g.len(), 8);
@@ -330,7 +356,7 @@ mod tests {
                 Some(&r),
                 |_, _| 0.0,
                 |_| false,
-                false,
+                Coverage::All,
             )
             .unwrap()
             .0
@@ -351,7 +377,15 @@ mod tests {
             max_depth_gap_m: 0.1,
             ..cfg.clone()
         };
+        let anywhere = |_: [f32; 2]| true;
         let with = |static_alpha: bool, rendered: f32| {
+            let rule = if static_alpha {
+                Coverage::Static {
+                    dynamic_may_cover: &anywhere,
+                }
+            } else {
+                Coverage::All
+            };
             seed_from_depth(
                 &tight,
                 &k,
@@ -362,7 +396,7 @@ mod tests {
                 Some(&dynamic(rendered)),
                 |_, _| 0.0,
                 |_| false,
-                static_alpha,
+                rule,
             )
             .unwrap()
             .0
@@ -370,6 +404,27 @@ mod tests {
         };
         assert_eq!((with(true, 1.5), with(false, 1.5)), (15, 0));
         assert_eq!((with(true, 2.0), with(false, 2.0)), (0, 0));
+        // Where dynamic coverage may not explain a pixel (here u >= 8, "outside every mask"),
+        // only the static part does: at the sensor's depth the 8 grid pixels right of u = 8
+        // are seeded, the 7 left of it (one has no depth) are not.
+        let left = |uv: [f32; 2]| uv[0] < 8.0;
+        let (_, right_only) = seed_from_depth(
+            &tight,
+            &k,
+            &Pose::identity(),
+            3,
+            &rgb,
+            &depth,
+            Some(&dynamic(2.0)),
+            |_, _| 0.0,
+            |_| false,
+            Coverage::Static {
+                dynamic_may_cover: &left,
+            },
+        )
+        .unwrap();
+        assert_eq!(right_only.len(), 8);
+        assert!(right_only.iter().all(|o| o.pixel[0] >= 10));
         // A mostly static map (w(u) = 0.95) whose depth matches the sensor explains the frame
         // under `static_alpha` too: nothing is seeded again.
         let mostly_static = RenderOutput {
@@ -387,7 +442,9 @@ mod tests {
             Some(&mostly_static),
             |_, _| 0.0,
             |_| false,
-            true,
+            Coverage::Static {
+                dynamic_may_cover: &anywhere,
+            },
         )
         .unwrap()
         .0

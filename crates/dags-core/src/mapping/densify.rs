@@ -355,7 +355,7 @@ pub fn densify_recovered_region(
         None,
         |_, _| motion_prob,
         |uv| !region[uv[1] as usize * w + uv[0] as usize],
-        false,
+        crate::map::seeding::Coverage::All,
     )?;
     let added = g.len();
     if added > 0 {

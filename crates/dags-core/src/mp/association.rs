@@ -122,6 +122,18 @@ impl FeatureGrid {
         grid
     }
 
+    /// [`Self::build_labelled`] into this grid's buffers.
+    pub fn rebuild_labelled(
+        &mut self,
+        cfg: &MpConfig,
+        width: usize,
+        height: usize,
+        features: &[FeatureObservation],
+        mps: &[FeatureMp],
+    ) {
+        self.fill_cells(cfg, width, height, features, mps, true);
+    }
+
     /// [`Self::build`] into this grid's buffers.
     pub fn rebuild(
         &mut self,

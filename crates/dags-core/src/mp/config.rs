@@ -43,6 +43,11 @@ pub struct AssociationConfig {
     pub kernel_sigma_ratio: f32,
     /// Side of the spatial-hash cells, level-0 pixels (performance only).
     pub grid_cell_px: f32,
+    /// N(G) holds only the features on the Gaussian's side of the instance masks: inside the
+    /// mask its projected mean falls in, the features in that mask; outside every mask, the
+    /// features outside them. false: every feature within r_s (SPEC), so the background just
+    /// outside a silhouette averages in the person's M_p.
+    pub same_instance: bool,
 }
 
 /// MP_ins: class-to-motion prior table and semantic confidences.
@@ -194,6 +199,7 @@ impl Default for AssociationConfig {
             num_levels: 8,
             kernel_sigma_ratio: 0.5,
             grid_cell_px: 4.0,
+            same_instance: false,
         }
     }
 }

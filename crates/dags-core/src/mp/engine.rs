@@ -23,7 +23,7 @@
 
 use rayon::prelude::*;
 
-use super::association::FeatureGrid;
+use super::association::{FeatureGrid, NO_INSTANCE};
 use super::config::{MpConfig, TemporalMode, UncertaintyNorm};
 use super::equations::{
     adaptive_alpha, geometric_consistency, label_threshold, minmax_uncertainty, modulated_alpha,
@@ -190,6 +190,8 @@ struct Pass<'a> {
     /// SPEC's fixed normalisation: update in the same pass.
     fused: bool,
     floor: f32,
+    /// N(G) from the features on the Gaussian's side of the masks (`association.same_instance`).
+    labelled: bool,
 }
 
 impl Pass<'_> {
@@ -197,7 +199,13 @@ impl Pass<'_> {
     #[inline]
     fn observe(&self, uv: [f32; 2], m_prev: f32) -> (f32, Option<(f32, f32)>) {
         let t = &self.temporal;
-        let a = self.grid.associate(uv);
+        let a = if self.labelled {
+            let instance = self.semantic.prior.and_then(|p| p.instance_at(uv));
+            self.grid
+                .associate_within(uv, instance.map_or(NO_INSTANCE, |k| k as u32))
+        } else {
+            self.grid.associate(uv)
+        };
         match a.observation() {
             Some(m_hat) => {
                 let u = self.entropy.eval(m_prev) + t.lambda_u * a.mp_variance();
@@ -383,18 +391,29 @@ pub fn update_with_workspace(
         median,
     } = workspace;
     let entropy = cached_entropy(entropy, cfg.temporal.epsilon);
+    let labelled = cfg.association.same_instance && input.prior.is_some();
     // The per-feature step is serial; it overlaps the projection check.
     let (bad, (features, per_instance)) = rayon::join(
         || first_bad_projection(&input.gaussians),
         || {
             let features = feature_motion(cfg, input.features, input.prior);
-            grid.rebuild(
-                cfg,
-                input.image_width,
-                input.image_height,
-                input.features,
-                &features,
-            );
+            if labelled {
+                grid.rebuild_labelled(
+                    cfg,
+                    input.image_width,
+                    input.image_height,
+                    input.features,
+                    &features,
+                );
+            } else {
+                grid.rebuild(
+                    cfg,
+                    input.image_width,
+                    input.image_height,
+                    input.features,
+                    &features,
+                );
+            }
             let per_instance = (
                 instance_motion(cfg, input.features, &features, input.prior),
                 instance_consistency(cfg, input.features, &features, input.prior),
@@ -427,6 +446,7 @@ pub fn update_with_workspace(
         keyframe,
         fused,
         floor,
+        labelled,
     };
 
     // Pass 1 (with SPEC's fixed normalisation the only pass over the state before the labels).
@@ -609,6 +629,49 @@ mod tests {
         assert_eq!(r.visible_dynamic, 0);
         assert_eq!(r.flip_ratio, None);
         assert_abs_diff_eq!(r.median_uncertainty, u_tilde, epsilon = 1e-5);
+    }
+
+    #[test]
+    fn same_instance_association_keeps_each_side_of_the_mask_apart() {
+        // A person feature just inside the mask (x < 10) and a background feature just outside;
+        // G0 lies outside the mask, G1 inside, each within r_0 = 3 px of both features.
+        let features = [feat(9.0, 10.0, Some(6.0)), feat(11.5, 10.0, Some(0.2))];
+        let uv = [[11.0, 10.0], [8.8, 10.0]];
+        let prior = person_prior();
+        let run = |same_instance: bool| {
+            let mut cfg = MpConfig::default();
+            cfg.temporal.mode = TemporalMode::Instant;
+            cfg.association.same_instance = same_instance;
+            let mut state = MpState::new(2, 0.2).unwrap();
+            let r = update(
+                &cfg,
+                &mut state,
+                &KeyframeInput {
+                    image_width: 40,
+                    image_height: 20,
+                    features: &features,
+                    prior: Some(&prior),
+                    prior_refreshed: true,
+                    gaussians: GaussianViews {
+                        uv: &uv,
+                        visible: &[true, true],
+                    },
+                },
+            )
+            .unwrap();
+            (state.motion_prob, [r.features[0].m, r.features[1].m])
+        };
+        let (m, [person, background]) = run(true);
+        assert!(person > background + 0.3, "{person} {background}");
+        assert_abs_diff_eq!(m[0], background, epsilon = 1e-6);
+        assert_abs_diff_eq!(m[1], person, epsilon = 1e-6);
+        // SPEC's association averages both sides: each Gaussian lands strictly between, at the
+        // kernel-weighted mean w = exp(-d^2 / 2 sigma^2), sigma = 1.5 px.
+        let (m, _) = run(false);
+        let w = |d: f32| (-d * d / (2.0 * 1.5 * 1.5)).exp();
+        let mean = |dp: f32, db: f32| (w(dp) * person + w(db) * background) / (w(dp) + w(db));
+        assert_abs_diff_eq!(m[0], mean(2.0, 0.5), epsilon = 1e-5);
+        assert_abs_diff_eq!(m[1], mean(0.2, 2.7), epsilon = 1e-5);
     }
 
     #[test]

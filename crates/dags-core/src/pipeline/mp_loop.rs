@@ -27,7 +27,7 @@ use std::time::Instant;
 use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::map::recovery;
-use crate::map::seeding::{instance_median_depths, seed_from_depth};
+use crate::map::seeding::{instance_median_depths, seed_from_depth, Coverage};
 use crate::map::views::{depth_agreement, feature_links, project_views, DepthAgreement};
 use crate::map::{KeyframePacket, SlamMap};
 use crate::mapping::densify::densify_recovered_region;
@@ -368,6 +368,17 @@ impl MpLoop {
                 observed
             }
         };
+        // Only a segmentation of this keyframe says where no person is: a walker outside masks
+        // reused from an earlier keyframe is still covered by its own dynamic Gaussians.
+        let needs_mask = map.config().seeding.dynamic_cover_needs_mask && kf.prior_refreshed;
+        let dynamic_may_cover = |uv: [f32; 2]| !needs_mask || instance_of(uv).is_some();
+        let coverage_rule = if self.exclude_instances {
+            Coverage::All
+        } else {
+            Coverage::Static {
+                dynamic_may_cover: &dynamic_may_cover,
+            }
+        };
         let (seeded, origin) = seed_from_depth(
             &map.config().seeding,
             camera,
@@ -378,7 +389,7 @@ impl MpLoop {
             render.as_ref(),
             initial,
             |uv| self.exclude_instances && prior.is_some_and(|p| p.instance_at(uv).is_some()),
-            !self.exclude_instances,
+            coverage_rule,
         )?;
         let stride = map.config().seeding.stride.max(1);
         let grid_samples = w.div_ceil(stride) * h.div_ceil(stride);

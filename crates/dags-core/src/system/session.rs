@@ -28,8 +28,9 @@ const MAGIC: &[u8; 8] = b"DAGSSESS";
 // 2: the front state keeps the scheduler's staleness signal; 3: map.mp_update and
 // map.recovery.same_surface_m in the map config; 4: the run counters count re-rendered mapping
 // iterations; 5: map.seeding.same_instance_observation in the map config; 6:
-// map.seeding.mask_depth_margin_m.
-const FORMAT_VERSION: u32 = 6;
+// map.seeding.mask_depth_margin_m; 7: map.seeding.dynamic_cover_needs_mask and
+// mp.association.same_instance.
+const FORMAT_VERSION: u32 = 7;
 
 /// A run's state between two runs of the system (module header).
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -445,6 +445,10 @@ fn a_walker_outside_the_masks_in_force_shows_as_uncovered_in_front() {
 /// in force (the first frame's) stands in front of the mapped wall; what is seeded on it starts
 /// at the floor even where features near it carry a low fused observation, so at the end its
 /// Gaussians are dynamic. Without the rule they take the unmasked observation and stay static.
+/// The segmenter here returns the first frame's mask at every call (a detector that misses the
+/// walker), so `seeding.dynamic_cover_needs_mask` takes the walker, covered by its own dynamic
+/// Gaussians outside every fresh mask, for mislabelled background and seeds it again from the
+/// unmasked observation: the run profile keeps that rule off.
 #[test]
 fn what_is_seeded_in_front_of_the_map_outside_the_masks_starts_dynamic() {
     let frames = 30;
@@ -455,9 +459,10 @@ fn what_is_seeded_in_front_of_the_map_outside_the_masks_starts_dynamic() {
         min: Vector3::new(first.max.x + 0.05, last.min.y, last.min.z),
         max: last.max,
     };
-    let share = |floor: f32| {
+    let share_with = |floor: f32, cover_needs_mask: bool| {
         let mut map = MapConfig::default();
         map.seeding.in_front_motion_prob = floor;
+        map.seeding.dynamic_cover_needs_mask = cover_needs_mask;
         let segmenter = PersonSegmenter {
             moving: true,
             frozen_at: Some(0),
@@ -465,12 +470,14 @@ fn what_is_seeded_in_front_of_the_map_outside_the_masks_starts_dynamic() {
         };
         static_share_in(&run_person_system(map, segmenter, frames).pipeline, &clear)
     };
-    let (with, n_with) = share(0.7);
-    let (without, n_without) = share(0.0);
-    eprintln!("walker outside the stale mask: static share {with:.3} ({n_with}) with the rule, {without:.3} ({n_without}) without");
+    let (with, n_with) = share_with(0.7, false);
+    let (without, n_without) = share_with(0.0, false);
+    let (reseeded, _) = share_with(0.7, true);
+    eprintln!("walker outside the stale mask: static share {with:.3} ({n_with}) with the rule, {without:.3} ({n_without}) without, {reseeded:.3} with dynamic_cover_needs_mask");
     assert!(n_with > 20 && n_without > 20, "{n_with} / {n_without}");
     assert!(with <= 0.2, "with the rule: {with}");
     assert!(without >= 0.5, "without the rule: {without}");
+    assert!(reseeded > with + 0.15, "{reseeded} against {with}");
 }
 
 /// One frame of the person system (its first keyframe; no MP update follows, so every
