@@ -8,11 +8,13 @@ system:
 map:
   seeding:
     stride: 2
-    # The mapper's two seeding rules for the initial M (configs/map.yaml), off in the run
-    # profile: walking_xyz s1 anti-aliased, 120 frames: static PSNR 27.01 dB with both, 26.62
-    # with the side rule alone, 25.99 with neither (docs/system.md, Offline profile).
+    # The mapper's seeding rules (configs/map.yaml), off in the run profile: walking_xyz s1
+    # anti-aliased, 120 frames: static PSNR 28.63 dB with all three, 27.01 without the
+    # dynamic-cover rule, 26.62 with the side rule alone, 25.99 with none (docs/system.md,
+    # Offline profile).
     same_instance_observation: true
     mask_depth_margin_m: 0.5
+    dynamic_cover_needs_mask: true
 
 mapping:
   iterations: 40
