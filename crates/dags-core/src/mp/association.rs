@@ -122,18 +122,6 @@ impl FeatureGrid {
         grid
     }
 
-    /// [`Self::build_labelled`] into this grid's buffers.
-    pub fn rebuild_labelled(
-        &mut self,
-        cfg: &MpConfig,
-        width: usize,
-        height: usize,
-        features: &[FeatureObservation],
-        mps: &[FeatureMp],
-    ) {
-        self.fill_cells(cfg, width, height, features, mps, true);
-    }
-
     /// [`Self::build`] into this grid's buffers.
     pub fn rebuild(
         &mut self,
@@ -146,7 +134,8 @@ impl FeatureGrid {
         self.fill_cells(cfg, width, height, features, mps, false);
     }
 
-    fn fill_cells(
+    /// [`Self::build`] (or, `labelled`, [`Self::build_labelled`]) into this grid's buffers.
+    pub(crate) fn fill_cells(
         &mut self,
         cfg: &MpConfig,
         width: usize,

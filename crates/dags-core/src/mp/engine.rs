@@ -397,23 +397,14 @@ pub fn update_with_workspace(
         || first_bad_projection(&input.gaussians),
         || {
             let features = feature_motion(cfg, input.features, input.prior);
-            if labelled {
-                grid.rebuild_labelled(
-                    cfg,
-                    input.image_width,
-                    input.image_height,
-                    input.features,
-                    &features,
-                );
-            } else {
-                grid.rebuild(
-                    cfg,
-                    input.image_width,
-                    input.image_height,
-                    input.features,
-                    &features,
-                );
-            }
+            grid.fill_cells(
+                cfg,
+                input.image_width,
+                input.image_height,
+                input.features,
+                &features,
+                labelled,
+            );
             let per_instance = (
                 instance_motion(cfg, input.features, &features, input.prior),
                 instance_consistency(cfg, input.features, &features, input.prior),
