@@ -564,6 +564,11 @@ class Undistorter:
 
 # --- PLY io -----------------------------------------------------------------------------------
 
+def read_png(path: str | os.PathLike[str]) -> npt.NDArray[np.uint8] | npt.NDArray[np.uint16]:
+    """Decodes a PNG: uint8 or uint16, (H, W) for grey, else (H, W, C) with the channels as
+    stored (RGB, not OpenCV's BGR). ``FileNotFoundError`` / ``OSError`` for a file that cannot
+    be read, ``ValueError`` naming the path for one that does not decode."""
+
 def read_ply(path: str | os.PathLike[str]) -> dict[str, npt.NDArray[np.float32]]:
     """Gaussian map PLY (INRIA 3DGS layout, ascii or binary, float or double; motion_prob
     optional, 0 when absent) as float32 means (N,3), log_scales (N,3), quats (N,4),
@@ -591,7 +596,8 @@ def write_points_ply(
 
 class SystemConfig:
     """System scheduling (``configs/system.yaml``): ``mode`` ('concurrent' | 'deterministic'),
-    ``max_mapping_queue``, ``input_queue``, ``backlog_iterations``, ``wait_for_segmentation``."""
+    ``max_mapping_queue``, ``input_queue``, ``backlog_iterations``, ``wait_for_segmentation``,
+    ``deterministic_iterations_per_frame`` (deterministic mode's paced mapping budget)."""
 
     def __init__(self) -> None: ...
     @staticmethod

@@ -34,7 +34,8 @@ METRIC_KEYS: Dict[str, str] = {
                   "keyframe; keyframe latency from queueing to mapped",
     "segmentation_calls": "segmenter calls (the scheduler's refreshes plus the first)",
     "max_mapping_queue": "most keyframes waiting for mapping at once",
-    "cut_keyframes": "keyframes whose iterations the back-log rule cut",
+    "cut_keyframes": "keyframes whose iterations the back-log rule (deterministic: the paced "
+                     "budget, system.deterministic_iterations_per_frame) cut",
     "rerendered_iterations": "mapping iterations rendered again because the tracking thread "
                              "changed the Gaussian set under them (concurrent mode)",
     "mapping_iterations_per_keyframe": "mean optimisation iterations per mapped keyframe",

@@ -1,6 +1,7 @@
 //! PLY bindings (`dags_core::io::ply`; the Python API is `dags_slam.io`): the Gaussian map in
 //! the INRIA 3DGS layout plus `motion_prob`, as the dict of float32 arrays that
-//! `dags_slam.raster.render` takes, and `x y z` point clouds as (N, 3) float32 arrays.
+//! `dags_slam.raster.render` takes, and `x y z` point clouds as (N, 3) float32 arrays. PNG
+//! decoding (`dags_core::io::png`) for the sequence readers (`dags_slam.datasets.images`).
 //!
 //! A file that cannot be opened, read or written raises `OSError` (`FileNotFoundError`,
 //! `PermissionError`); malformed content or bad arrays raise `ValueError`. Both messages start
@@ -133,7 +134,36 @@ fn write_points_ply(
         .map_err(to_py)
 }
 
+/// Decodes the PNG at `path`: uint8 or uint16 (native order), shape (H, W) for grey and
+/// (H, W, C) otherwise, channels as stored (grey + alpha, RGB, RGBA); palettes and sub-byte
+/// depths expand to uint8.
+#[pyfunction]
+fn read_png(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, PyAny>> {
+    let img = py.detach(|| core_io::read_png(&path)).map_err(to_py)?;
+    let (h, w, c) = (img.height, img.width, img.channels);
+    let shape_err = |e: numpy::ndarray::ShapeError| PyValueError::new_err(e.to_string());
+    Ok(match img.samples {
+        core_io::PngSamples::U8(v) if c == 1 => Array2::from_shape_vec((h, w), v)
+            .map_err(shape_err)?
+            .into_pyarray(py)
+            .into_any(),
+        core_io::PngSamples::U8(v) => Array3::from_shape_vec((h, w, c), v)
+            .map_err(shape_err)?
+            .into_pyarray(py)
+            .into_any(),
+        core_io::PngSamples::U16(v) if c == 1 => Array2::from_shape_vec((h, w), v)
+            .map_err(shape_err)?
+            .into_pyarray(py)
+            .into_any(),
+        core_io::PngSamples::U16(v) => Array3::from_shape_vec((h, w, c), v)
+            .map_err(shape_err)?
+            .into_pyarray(py)
+            .into_any(),
+    })
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(read_png, m)?)?;
     m.add_function(wrap_pyfunction!(read_ply, m)?)?;
     m.add_function(wrap_pyfunction!(write_ply, m)?)?;
     m.add_function(wrap_pyfunction!(read_points_ply, m)?)?;

@@ -27,7 +27,8 @@ use crate::tracking::{
 };
 
 /// System scheduling (`configs/system.yaml`): `mode` (concurrent | deterministic),
-/// `max_mapping_queue`, `input_queue`, `backlog_iterations`.
+/// `max_mapping_queue`, `input_queue`, `backlog_iterations`, `wait_for_segmentation`,
+/// `deterministic_iterations_per_frame`.
 #[pyclass(name = "SystemConfig", module = "dags_slam._core", from_py_object)]
 #[derive(Clone)]
 pub struct PySystemConfig {

@@ -4,6 +4,9 @@
 
 system:
   mode: deterministic
+  # Every keyframe maps all its iterations (the run profile's pacing models a real-time
+  # budget).
+  deterministic_iterations_per_frame: 0.0
 
 map:
   seeding:

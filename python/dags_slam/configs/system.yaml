@@ -16,3 +16,9 @@ backlog_iterations: 2
 # before the next frame (false: the semantic call overlaps tracking, and the frames tracked
 # meanwhile read the new map points' creation prior instead of M).
 wait_for_segmentation: true
+# Deterministic mode: mapping iterations per input frame that the concurrent runner reaches
+# (0 = off: every keyframe maps all of mapping.iterations). With it a keyframe maps
+# round(rate x frames since the previous keyframe) iterations, at least backlog_iterations and
+# at most mapping.iterations, the budget the back-log rule leaves it where mapping sets the
+# pace, so deterministic runs model concurrent ones on the machine measured.
+deterministic_iterations_per_frame: 0.0

@@ -17,6 +17,7 @@ from typing import Optional, Union
 import cv2
 import numpy as np
 
+from dags_slam import _core
 from dags_slam.datasets.intrinsics import Intrinsics
 from dags_slam.errors import DatasetError
 
@@ -24,11 +25,30 @@ PathLike = Union[str, Path]
 
 
 def _read(path: Path) -> np.ndarray:
+    """The image with its channels as stored (RGB order for colour).
+
+    PNG files go through the engine's decoder (``_core.read_png``, the `png` crate: ~3x faster
+    than OpenCV's on the generator's 640x480 frames, docs/datasets.md); anything else through
+    OpenCV.
+    """
     if not path.is_file():
         raise DatasetError(f"{path}: image file not found")
+    png_error = None
+    if path.suffix.lower() == ".png":
+        try:
+            return _core.read_png(path)
+        except ValueError as e:  # not a PNG after all: OpenCV sniffs the format
+            png_error = e
+        except OSError as e:
+            raise DatasetError(f"{path}: unreadable image ({e})") from None
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
-        raise DatasetError(f"{path}: unreadable image (not a valid PNG/JPEG file)")
+        detail = f": {png_error}" if png_error else ""
+        raise DatasetError(f"{path}: unreadable image (not a valid PNG/JPEG file{detail})")
+    if image.ndim == 3 and image.shape[2] == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    elif image.ndim == 3 and image.shape[2] == 4:
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGBA)
     return image
 
 
@@ -51,11 +71,11 @@ def load_rgb(path: PathLike, intrinsics: Optional[Intrinsics] = None) -> np.ndar
         raise DatasetError(f"{path}: colour image must be 8-bit, got {image.dtype}")
     if image.ndim == 2:
         image = np.repeat(image[:, :, None], 3, axis=2)
+    elif image.shape[2] == 2:  # grey + alpha
+        image = np.repeat(image[:, :, :1], 3, axis=2)
     elif image.shape[2] == 4:
-        image = cv2.cvtColor(image, cv2.COLOR_BGRA2RGB)
-    elif image.shape[2] == 3:
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-    else:
+        image = image[:, :, :3]
+    elif image.shape[2] != 3:
         raise DatasetError(f"{path}: colour image has {image.shape[2]} channels")
     _check_size(path, image, intrinsics)
     return np.ascontiguousarray(image)
@@ -72,7 +92,13 @@ def load_depth(path: PathLike, intrinsics: Intrinsics) -> np.ndarray:
             f"of {image.dtype}"
         )
     _check_size(path, image, intrinsics)
-    return (image.astype(np.float64) / intrinsics.depth_scale).astype(np.float32)
+    scale = intrinsics.depth_scale
+    if float(np.float32(scale)) == scale:
+        # uint16 and the scale are exact in float32, so one correctly rounded float32 division
+        # equals the float64 division rounded to float32 (double rounding is innocuous at
+        # 53 >= 2 * 24 + 2 bits), at a quarter of the time.
+        return np.divide(image, np.float32(scale), dtype=np.float32)
+    return (image.astype(np.float64) / scale).astype(np.float32)
 
 
 def load_instance_mask(path: PathLike, intrinsics: Optional[Intrinsics] = None) -> np.ndarray:

@@ -176,6 +176,17 @@ impl KeyframeJob {
         self.iterations = self.done;
     }
 
+    /// Lowers the job's iterations to at most `n` (never below those done): the deterministic
+    /// runner's paced budget ([`crate::system::SystemConfig::deterministic_iterations`]).
+    pub fn limit_iterations(&mut self, n: usize) {
+        self.iterations = self.iterations.min(n.max(self.done));
+    }
+
+    /// The iterations the job runs in all (fewer once stopped or limited).
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
+
     /// Takes the map's current means as the L_MP reference: the Gaussians changed under the
     /// job (the threaded system's tracking thread carved or seeded between two iterations).
     pub fn rebase(&mut self, map: &SlamMap) {

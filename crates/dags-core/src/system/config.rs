@@ -22,7 +22,7 @@ pub enum ExecutionMode {
 }
 
 /// Scheduling of the stages (defaults in `configs/system.yaml`).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SystemConfig {
     pub mode: ExecutionMode,
@@ -39,6 +39,12 @@ pub struct SystemConfig {
     /// its MP update) before the next frame. Without it the semantic call overlaps tracking,
     /// and the frames tracked meanwhile read the new points' creation prior instead of M.
     pub wait_for_segmentation: bool,
+    /// Deterministic mode: the mapping iterations per input frame that the concurrent runner
+    /// reaches on the machine being modelled (0 = off: every keyframe maps all of
+    /// `mapping.iterations`). With it, a keyframe maps round(rate × frames since the previous
+    /// keyframe) iterations, at least `backlog_iterations` and at most `mapping.iterations`:
+    /// the budget the concurrent back-log rule leaves a keyframe when mapping sets the pace.
+    pub deterministic_iterations_per_frame: f64,
 }
 
 impl Default for SystemConfig {
@@ -49,6 +55,7 @@ impl Default for SystemConfig {
             input_queue: 2,
             backlog_iterations: 2,
             wait_for_segmentation: true,
+            deterministic_iterations_per_frame: 0.0,
         }
     }
 }
@@ -67,7 +74,32 @@ impl SystemConfig {
                 });
             }
         }
+        let rate = self.deterministic_iterations_per_frame;
+        if !(rate.is_finite() && (0.0..=1000.0).contains(&rate)) {
+            return Err(CoreError::InvalidParameter {
+                what: "system config field `deterministic_iterations_per_frame`".into(),
+                reason: format!("must be finite and in 0..=1000, got {rate}"),
+            });
+        }
         Ok(())
+    }
+
+    /// The iterations a keyframe maps in deterministic mode, `frames_since_previous` input
+    /// frames after the previous keyframe (None for the first), of `iterations` configured.
+    pub fn deterministic_iterations(
+        &self,
+        iterations: usize,
+        frames_since_previous: Option<usize>,
+    ) -> usize {
+        let rate = self.deterministic_iterations_per_frame;
+        match frames_since_previous {
+            // backlog_iterations 0: the concurrent runner never cuts a keyframe.
+            Some(gap) if rate > 0.0 && self.backlog_iterations > 0 => {
+                let paced = (rate * gap as f64).round() as usize;
+                paced.max(self.backlog_iterations).min(iterations)
+            }
+            _ => iterations,
+        }
     }
 
     /// Parses and validates YAML text; `origin` names the source in errors.
@@ -117,5 +149,42 @@ mod tests {
         assert!(e.to_string().contains("parallel"), "{e}");
         let e = SystemConfig::from_yaml_str("threads: 3\n", "u").unwrap_err();
         assert!(e.to_string().contains("threads"), "{e}");
+        let e = SystemConfig::from_yaml_str("deterministic_iterations_per_frame: -1\n", "v")
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("deterministic_iterations_per_frame"),
+            "{e}"
+        );
+        let e = SystemConfig::from_yaml_str("deterministic_iterations_per_frame: .nan\n", "w")
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("deterministic_iterations_per_frame"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn paced_iterations_follow_the_keyframe_gap_within_the_backlog_floor_and_the_budget() {
+        let off = SystemConfig::default();
+        assert_eq!(off.deterministic_iterations(4, Some(1)), 4);
+        let paced = SystemConfig {
+            deterministic_iterations_per_frame: 0.55,
+            ..SystemConfig::default()
+        };
+        // The first keyframe has no gap: the whole budget.
+        assert_eq!(paced.deterministic_iterations(4, None), 4);
+        // 0.55 × gap rounded: 1 → 0.55 → 1, floored at backlog_iterations (2).
+        assert_eq!(paced.deterministic_iterations(4, Some(1)), 2);
+        assert_eq!(paced.deterministic_iterations(4, Some(5)), 3); // 2.75
+        assert_eq!(paced.deterministic_iterations(4, Some(7)), 4); // 3.85
+        assert_eq!(paced.deterministic_iterations(4, Some(40)), 4); // capped at the budget
+                                                                    // A budget below the back-log floor stays the budget.
+        assert_eq!(paced.deterministic_iterations(1, Some(9)), 1);
+        // No back-log cut in the modelled runner: no pacing either.
+        let never_cut = SystemConfig {
+            backlog_iterations: 0,
+            ..paced
+        };
+        assert_eq!(never_cut.deterministic_iterations(4, Some(1)), 4);
     }
 }

@@ -15,7 +15,10 @@
 //! `max_mapping_queue` keyframes wait for mapping (tracking waits past it); with one waiting,
 //! the keyframe being mapped stops after `backlog_iterations` iterations. Deterministic mode
 //! runs the same stages in order, each frame finished before the next, so two runs agree bit
-//! for bit and equal [`crate::pipeline::SlamPipeline`] driven with the same priors.
+//! for bit and equal [`crate::pipeline::SlamPipeline`] driven with the same priors. With
+//! `deterministic_iterations_per_frame` it maps each keyframe the budget the concurrent
+//! back-log rule would leave it at that mapping throughput
+//! ([`SystemConfig::deterministic_iterations`]).
 //!
 //! Errors: a frame that cannot be tracked gives [`SystemEvent::FrameFailed`] (the system goes
 //! on); a segmentation error is reported with the keyframe ([`MappedKeyframe`]) and the prior
@@ -126,7 +129,7 @@ pub struct SystemStats {
     pub segmentation_ms: f64,
     /// Most keyframes that waited for mapping at once.
     pub max_mapping_queue: usize,
-    /// Keyframes whose iterations the back-log rule cut.
+    /// Keyframes whose iterations the back-log rule (deterministic mode: the paced budget) cut.
     pub cut_keyframes: usize,
     /// Mapping iterations rendered a second time because the tracking thread changed the
     /// Gaussian set while they rendered (concurrent mode).
@@ -208,6 +211,7 @@ impl System {
                 events: VecDeque::new(),
                 stats: SystemStats::default(),
                 after_mapping,
+                config: config.clone(),
             })),
             ExecutionMode::Concurrent => Runner::Threaded(threads::Threaded::spawn(
                 front,
@@ -271,6 +275,7 @@ struct Serial {
     events: VecDeque<SystemEvent>,
     stats: SystemStats,
     after_mapping: Option<MappedHook>,
+    config: SystemConfig,
 }
 
 impl Serial {
@@ -325,14 +330,18 @@ impl Serial {
             }
             _ => None,
         };
+        let gap = work.frames_since_previous;
         let work = self.stage.run(&mut self.map, &work, prior);
-        let mut report = map_serially(&mut self.back, &mut self.map, work);
+        let mut report = map_serially(&mut self.back, &mut self.map, work, |iterations| {
+            self.config.deterministic_iterations(iterations, gap)
+        });
         if report.mapping.is_some() {
             if let Some(hook) = self.after_mapping {
                 hook();
             }
         }
         report.latency_ms = stages::ms(start);
+        self.stats.cut_keyframes += usize::from(report.stopped_early);
         self.events.push_back(SystemEvent::Mapped(Box::new(report)));
     }
 
@@ -358,14 +367,24 @@ impl Serial {
     }
 }
 
-/// Maps one keyframe start to end on `map` (the serial runner's back).
-fn map_serially(back: &mut Back, map: &mut SlamMap, work: stages::MapWork) -> MappedKeyframe {
+/// Maps one keyframe start to end on `map` (the serial runner's back), with `budget` turning
+/// the job's configured iterations into the ones it runs
+/// ([`SystemConfig::deterministic_iterations`]).
+fn map_serially(
+    back: &mut Back,
+    map: &mut SlamMap,
+    work: stages::MapWork,
+    budget: impl FnOnce(usize) -> usize,
+) -> MappedKeyframe {
     let begun = back.begin(map, &work);
     let mut report = work.report;
     match begun {
         None => {}
         Some(Err(e)) => report.mapping = Some(Err(e)),
         Some(Ok(mut job)) => {
+            let configured = job.iterations();
+            job.limit_iterations(budget(configured));
+            report.stopped_early = job.iterations() < configured;
             let mut failed = None;
             loop {
                 match back.iterate(map, &mut job) {

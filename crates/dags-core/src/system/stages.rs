@@ -34,17 +34,20 @@ pub(crate) struct KeyframeWork {
     pub segment: bool,
     /// Already segmented (the first frame's prior is its own).
     pub prior: Option<Arc<PriorInForce>>,
+    /// Input frames since the previous keyframe (None for the first keyframe).
+    pub frames_since_previous: Option<usize>,
 }
 
 /// What the front and the MP stage carry from a run to its continuation (a saved session,
 /// [`super::Session`]): the scheduler, the prior in force, the keyframe count it decided for,
-/// and Ū of the last MP update.
+/// Ū of the last MP update, and the input frame of the last keyframe.
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct FrontState {
     pub scheduler: Option<Scheduler>,
     pub prior: Option<PriorInForce>,
     pub decided: u32,
     pub signals: MpSignals,
+    pub last_keyframe_frame: Option<usize>,
 }
 
 /// What the last MP update tells the scheduler: Ū (None without MP) and the share of the
@@ -65,6 +68,8 @@ pub(crate) struct Front {
     pub prior: Option<Arc<PriorInForce>>,
     /// Keyframes decided for (the scheduler's keyframe index).
     decided: u32,
+    /// The input frame the last keyframe was made from.
+    last_keyframe_frame: Option<usize>,
 }
 
 impl Front {
@@ -77,6 +82,7 @@ impl Front {
             mp_config,
             prior: None,
             decided: 0,
+            last_keyframe_frame: None,
         }
     }
 
@@ -97,6 +103,7 @@ impl Front {
             front.prior = state.prior.map(Arc::new);
         }
         front.decided = state.decided;
+        front.last_keyframe_frame = state.last_keyframe_frame;
         front
     }
 
@@ -107,6 +114,7 @@ impl Front {
             prior: self.prior.as_deref().cloned(),
             decided: self.decided,
             signals,
+            last_keyframe_frame: self.last_keyframe_frame,
         }
     }
 
@@ -179,7 +187,11 @@ impl Front {
                 packet,
                 segment,
                 prior: if refreshed_here { prior.clone() } else { None },
+                frames_since_previous: self
+                    .last_keyframe_frame
+                    .map(|last| frame.index.saturating_sub(last)),
             });
+            self.last_keyframe_frame = Some(frame.index);
         }
         let tracked = TrackedFrame {
             index: frame.index,

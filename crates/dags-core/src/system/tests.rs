@@ -685,6 +685,17 @@ fn tracked_poses(events: impl IntoIterator<Item = SystemEvent>) -> Vec<Pose> {
         .collect()
 }
 
+/// Each mapped keyframe's iterations, in keyframe order.
+fn mapped_iterations(events: &[SystemEvent]) -> Vec<usize> {
+    events
+        .iter()
+        .filter_map(|e| match e {
+            SystemEvent::Mapped(m) => m.mapping.as_ref()?.as_ref().ok().map(|r| r.iterations),
+            _ => None,
+        })
+        .collect()
+}
+
 fn feed(system: &mut System, frames: std::ops::Range<usize>) -> Vec<SystemEvent> {
     let mut events = Vec::new();
     for i in frames {
@@ -701,16 +712,17 @@ fn feed(system: &mut System, frames: std::ops::Range<usize>) -> Vec<SystemEvent>
 #[test]
 fn a_saved_session_continues_as_the_uninterrupted_run() {
     let (frames, cut) = (12, 6);
-    let whole = run(
-        ExecutionMode::Deterministic,
-        Some(ActorSegmenter::new()),
-        frames,
-    );
+    // Paced, so the continuation must also carry the last keyframe's frame over.
     let config = SystemConfig {
         mode: ExecutionMode::Deterministic,
+        deterministic_iterations_per_frame: 0.3,
         ..SystemConfig::default()
     };
     let seg = || Some(Box::new(ActorSegmenter::new()) as Box<dyn Segmenter>);
+    let mut uninterrupted = System::start(pipeline(), seg(), config.clone(), None).unwrap();
+    let mut whole_events = feed(&mut uninterrupted, 0..frames);
+    let whole = uninterrupted.finish().unwrap();
+    whole_events.extend(whole.events.iter().cloned());
     let mut first = System::start(pipeline(), seg(), config.clone(), None).unwrap();
     let mut events = feed(&mut first, 0..cut);
     let finished = first.finish().unwrap();
@@ -728,13 +740,14 @@ fn a_saved_session_continues_as_the_uninterrupted_run() {
     let done = second.finish().unwrap();
     events.extend(done.events.iter().cloned());
 
-    assert_eq!(tracked_poses(events), whole.poses);
-    let (a, b) = (done.pipeline.map(), whole.finished.pipeline.map());
+    assert_eq!(mapped_iterations(&events), mapped_iterations(&whole_events));
+    assert_eq!(tracked_poses(events), tracked_poses(whole_events));
+    let (a, b) = (done.pipeline.map(), whole.pipeline.map());
     assert_eq!(a.gaussians.params().means, b.gaussians.params().means);
     assert_eq!(a.gaussians.motion_prob(), b.gaussians.motion_prob());
     assert_eq!(a.keyframes.len(), b.keyframes.len());
     // The scheduler carried over: the continued run's decisions are the uninterrupted run's.
-    assert_eq!(done.decisions, whole.finished.decisions);
+    assert_eq!(done.decisions, whole.decisions);
 
     // Damaged files are refused with the file named.
     let bytes = std::fs::read(&path).unwrap();
@@ -763,4 +776,49 @@ fn a_saved_session_continues_as_the_uninterrupted_run() {
         }
     ));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_paced_deterministic_run_maps_each_keyframe_the_budget_of_its_gap() {
+    let rate = 0.3;
+    let config = SystemConfig {
+        mode: ExecutionMode::Deterministic,
+        deterministic_iterations_per_frame: rate,
+        ..SystemConfig::default()
+    };
+    let mut system = System::start(pipeline(), None, config, None).unwrap();
+    for i in 0..24 {
+        system.push(frame(i)).unwrap();
+    }
+    let finished = system.finish().unwrap();
+    let mut keyframe_frames = Vec::new();
+    let mut mapped = Vec::new();
+    for e in &finished.events {
+        match e {
+            SystemEvent::Tracked(t) if t.keyframe.is_some() => keyframe_frames.push(t.index),
+            SystemEvent::Mapped(m) => mapped.push(m),
+            _ => {}
+        }
+    }
+    assert!(mapped.len() >= 3, "{} keyframes", mapped.len());
+    assert_eq!(mapped.len(), keyframe_frames.len());
+    let mut cut = 0;
+    for (k, m) in mapped.iter().enumerate() {
+        assert_eq!(m.frame_index, keyframe_frames[k]);
+        let its = m.mapping.as_ref().unwrap().as_ref().unwrap().iterations;
+        // By hand: the first keyframe maps the whole budget (4), the others
+        // clamp(round(0.3 × gap), 2, 4).
+        let expected = if k == 0 {
+            4
+        } else {
+            let gap = (keyframe_frames[k] - keyframe_frames[k - 1]) as f64;
+            ((rate * gap).round() as usize).clamp(2, 4)
+        };
+        assert_eq!(its, expected, "keyframe {k} (frame {})", m.frame_index);
+        assert_eq!(m.stopped_early, its < 4);
+        cut += usize::from(its < 4);
+    }
+    assert_eq!(finished.stats.cut_keyframes, cut);
+    // The scene's keyframes come every few frames: pacing cuts some of them.
+    assert!(cut >= 1, "no keyframe cut: {keyframe_frames:?}");
 }
