@@ -140,25 +140,30 @@ fn write_points_ply(
 #[pyfunction]
 fn read_png(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, PyAny>> {
     let img = py.detach(|| core_io::read_png(&path)).map_err(to_py)?;
-    let (h, w, c) = (img.height, img.width, img.channels);
+    let shape = (img.height, img.width, img.channels);
+    match img.samples {
+        core_io::PngSamples::U8(v) => image_array(py, shape, v),
+        core_io::PngSamples::U16(v) => image_array(py, shape, v),
+    }
+}
+
+/// `samples` as an (H, W) array for one channel, else (H, W, C).
+fn image_array<T: numpy::Element>(
+    py: Python<'_>,
+    (h, w, c): (usize, usize, usize),
+    samples: Vec<T>,
+) -> PyResult<Bound<'_, PyAny>> {
     let shape_err = |e: numpy::ndarray::ShapeError| PyValueError::new_err(e.to_string());
-    Ok(match img.samples {
-        core_io::PngSamples::U8(v) if c == 1 => Array2::from_shape_vec((h, w), v)
+    Ok(if c == 1 {
+        Array2::from_shape_vec((h, w), samples)
             .map_err(shape_err)?
             .into_pyarray(py)
-            .into_any(),
-        core_io::PngSamples::U8(v) => Array3::from_shape_vec((h, w, c), v)
+            .into_any()
+    } else {
+        Array3::from_shape_vec((h, w, c), samples)
             .map_err(shape_err)?
             .into_pyarray(py)
-            .into_any(),
-        core_io::PngSamples::U16(v) if c == 1 => Array2::from_shape_vec((h, w), v)
-            .map_err(shape_err)?
-            .into_pyarray(py)
-            .into_any(),
-        core_io::PngSamples::U16(v) => Array3::from_shape_vec((h, w, c), v)
-            .map_err(shape_err)?
-            .into_pyarray(py)
-            .into_any(),
+            .into_any()
     })
 }
 
