@@ -2,7 +2,7 @@
 `dags_slam.datasets` reads PNG files with) against OpenCV's `cv2.imread` (libpng + zlib), on
 a sequence folder's colour and depth images. Files are read once before timing (page cache).
 
-    PYTHONPATH=python python benches/image_decode.py SEQ [--frames 60] [--tum-frame DIR]
+    PYTHONPATH=python python benches/image_decode.py SEQ [--frames 60]
 """
 
 from __future__ import annotations

@@ -57,6 +57,15 @@ def test_palette_and_grey_alpha_expand(tmp_path, rng):
     np.testing.assert_array_equal(load_rgb(tmp_path / "la.png"), np.repeat(la[:, :, :1], 3, 2))
 
 
+def test_a_transparent_grey_value_adds_no_channel(tmp_path, rng):
+    # Pillow writes a tRNS chunk for `transparency`; OpenCV's unchanged read keeps one channel.
+    dyn = (rng.random((7, 9)) > 0.5).astype(np.uint8) * 255
+    Image.fromarray(dyn, mode="L").save(tmp_path / "d.png", transparency=0)
+    ours = _core.read_png(tmp_path / "d.png")
+    np.testing.assert_array_equal(ours, _opencv(tmp_path / "d.png"))
+    np.testing.assert_array_equal(load_dynamic_mask(tmp_path / "d.png"), dyn > 127)
+
+
 def test_the_real_tum_frame_matches_opencv(shared):
     frame = shared / "data" / "tum_frame"
     rgb = load_rgb(frame / "TUM_color.png")

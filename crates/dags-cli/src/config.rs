@@ -203,7 +203,12 @@ mod tests {
         assert_eq!(profile.map.seeding.stride, 8);
         // Untouched fields keep the defaults.
         assert_eq!(profile.tracking, defaults.tracking);
-        assert_eq!(profile.system, defaults.system);
+        // The profile paces deterministic mapping; the rest of the system section is default.
+        assert_eq!(defaults.system.deterministic_iterations_per_frame, 0.0);
+        assert_eq!(profile.system.deterministic_iterations_per_frame, 0.55);
+        let mut paced_defaults = defaults.system.clone();
+        paced_defaults.deterministic_iterations_per_frame = 0.55;
+        assert_eq!(profile.system, paced_defaults);
     }
 
     #[test]

@@ -55,7 +55,9 @@ mapping:
 system:
   # Deterministic runs model the concurrent runner's mapping budget on a 2-core machine:
   # there mapping sets the pace and the back-log rule leaves a keyframe 2.1-3.0 of its 4
-  # iterations, about 0.55 per input frame since the previous keyframe (walking_xyz s0/s3/s4:
-  # 2.50 / 3.04 / 3.00 iterations at a keyframe every 5.2 / 5.8 / 5.8 frames). Without it the
-  # deterministic ATE ran 19 % above the concurrent one on walking_xyz (docs/system.md).
+  # iterations on average, 0.48-0.52 per frame since the previous keyframe (walking_xyz
+  # s0/s3/s4: 2.50 / 3.04 / 3.00 iterations at a keyframe every 5.2 / 5.8 / 5.8 frames);
+  # 0.55 maps 0.1-0.4 iterations a keyframe more than the concurrent runs. Unpaced, the
+  # deterministic ATE ran 18 % above the concurrent one on walking_xyz, paced 1 %
+  # (docs/system.md).
   deterministic_iterations_per_frame: 0.55

@@ -20,5 +20,6 @@ wait_for_segmentation: true
 # (0 = off: every keyframe maps all of mapping.iterations). With it a keyframe maps
 # round(rate x frames since the previous keyframe) iterations, at least backlog_iterations and
 # at most mapping.iterations, the budget the back-log rule leaves it where mapping sets the
-# pace, so deterministic runs model concurrent ones on the machine measured.
+# pace, so deterministic runs model concurrent ones on the machine measured (frames counted are
+# those that reached tracking; with backlog_iterations 0 there is no pacing).
 deterministic_iterations_per_frame: 0.0

@@ -17,7 +17,6 @@ from typing import Optional, Union
 import cv2
 import numpy as np
 
-from dags_slam import _core
 from dags_slam.datasets.intrinsics import Intrinsics
 from dags_slam.errors import DatasetError
 
@@ -27,24 +26,28 @@ PathLike = Union[str, Path]
 def _read(path: Path) -> np.ndarray:
     """The image with its channels as stored (RGB order for colour).
 
-    PNG files go through the engine's decoder (``_core.read_png``, the `png` crate: ~3x faster
-    than OpenCV's on the generator's 640x480 frames, docs/datasets.md); anything else through
-    OpenCV.
+    PNG files go through the compiled core's decoder (``_core.read_png``, the `png` crate:
+    2.5x faster than OpenCV's on the generator's 640x480 frames, docs/datasets.md), imported
+    here so that the pure-Python modules load without it; anything else, and every file when
+    the core is not built, through OpenCV.
     """
     if not path.is_file():
         raise DatasetError(f"{path}: image file not found")
-    png_error = None
     if path.suffix.lower() == ".png":
         try:
-            return _core.read_png(path)
-        except ValueError as e:  # not a PNG after all: OpenCV sniffs the format
-            png_error = e
-        except OSError as e:
-            raise DatasetError(f"{path}: unreadable image ({e})") from None
+            from dags_slam._core import read_png
+        except ImportError:
+            read_png = None
+        if read_png is not None:
+            try:
+                return read_png(path)
+            except ValueError:
+                pass  # not a PNG after all: OpenCV sniffs the format
+            except OSError as e:
+                raise DatasetError(f"{path}: unreadable image ({e.strerror or e})") from None
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
-        detail = f": {png_error}" if png_error else ""
-        raise DatasetError(f"{path}: unreadable image (not a valid PNG/JPEG file{detail})")
+        raise DatasetError(f"{path}: unreadable image (not a valid PNG/JPEG file)")
     if image.ndim == 3 and image.shape[2] == 3:
         image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
     elif image.ndim == 3 and image.shape[2] == 4:

@@ -39,11 +39,13 @@ pub struct SystemConfig {
     /// its MP update) before the next frame. Without it the semantic call overlaps tracking,
     /// and the frames tracked meanwhile read the new points' creation prior instead of M.
     pub wait_for_segmentation: bool,
-    /// Deterministic mode: the mapping iterations per input frame that the concurrent runner
+    /// Deterministic mode: the mapping iterations per tracked frame that the concurrent runner
     /// reaches on the machine being modelled (0 = off: every keyframe maps all of
-    /// `mapping.iterations`). With it, a keyframe maps round(rate × frames since the previous
-    /// keyframe) iterations, at least `backlog_iterations` and at most `mapping.iterations`:
-    /// the budget the concurrent back-log rule leaves a keyframe when mapping sets the pace.
+    /// `mapping.iterations`). With it, a keyframe maps round(rate × frames tracked since the
+    /// previous keyframe) iterations, at least `backlog_iterations` and at most
+    /// `mapping.iterations`: the budget the concurrent back-log rule leaves a keyframe when
+    /// mapping sets the pace. With `backlog_iterations` 0 (the concurrent runner never cuts)
+    /// there is no pacing either.
     pub deterministic_iterations_per_frame: f64,
 }
 
@@ -84,7 +86,7 @@ impl SystemConfig {
         Ok(())
     }
 
-    /// The iterations a keyframe maps in deterministic mode, `frames_since_previous` input
+    /// The iterations a keyframe maps in deterministic mode, `frames_since_previous` tracked
     /// frames after the previous keyframe (None for the first), of `iterations` configured.
     pub fn deterministic_iterations(
         &self,

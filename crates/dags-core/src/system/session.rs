@@ -5,8 +5,8 @@
 //! The state: the tracker's motion model and counters, the map (keyframe store with its
 //! images and map points, Gaussians with M, MP state, origins, densification statistics and
 //! Adam moments), the MP loop's τ, the mapping loop's targets, pose moments, counters and
-//! random state, the scheduler with its decisions, the prior in force, Ū and the last
-//! keyframe's input frame. Rasterisers and scratch buffers are rebuilt. File: the 8-byte magic
+//! random state, the scheduler with its decisions, the prior in force, Ū and the frames
+//! tracked since the last keyframe. Rasterisers and scratch buffers are rebuilt. File: the 8-byte magic
 //! `DAGSSESS`, a little-endian u32 format version (8), then the state in postcard (serde) encoding; floats are stored exactly.
 
 use std::io::{Read, Write};
@@ -29,8 +29,8 @@ const MAGIC: &[u8; 8] = b"DAGSSESS";
 // map.recovery.same_surface_m in the map config; 4: the run counters count re-rendered mapping
 // iterations; 5: map.seeding.same_instance_observation in the map config; 6:
 // map.seeding.mask_depth_margin_m; 7: map.seeding.dynamic_cover_needs_mask and
-// mp.association.same_instance; 8: the front state keeps the last keyframe's input frame
-// (the deterministic runner's paced mapping budget).
+// mp.association.same_instance; 8: the front state keeps the frames tracked since the last
+// keyframe (the deterministic runner's paced mapping budget).
 const FORMAT_VERSION: u32 = 8;
 
 /// A run's state between two runs of the system (module header).

@@ -34,20 +34,21 @@ pub(crate) struct KeyframeWork {
     pub segment: bool,
     /// Already segmented (the first frame's prior is its own).
     pub prior: Option<Arc<PriorInForce>>,
-    /// Input frames since the previous keyframe (None for the first keyframe).
+    /// Frames tracked since the previous keyframe, this one included (None for the first
+    /// keyframe).
     pub frames_since_previous: Option<usize>,
 }
 
 /// What the front and the MP stage carry from a run to its continuation (a saved session,
 /// [`super::Session`]): the scheduler, the prior in force, the keyframe count it decided for,
-/// Ū of the last MP update, and the input frame of the last keyframe.
+/// Ū of the last MP update, and the frames tracked since the last keyframe.
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct FrontState {
     pub scheduler: Option<Scheduler>,
     pub prior: Option<PriorInForce>,
     pub decided: u32,
     pub signals: MpSignals,
-    pub last_keyframe_frame: Option<usize>,
+    pub frames_since_keyframe: Option<usize>,
 }
 
 /// What the last MP update tells the scheduler: Ū (None without MP) and the share of the
@@ -68,8 +69,9 @@ pub(crate) struct Front {
     pub prior: Option<Arc<PriorInForce>>,
     /// Keyframes decided for (the scheduler's keyframe index).
     decided: u32,
-    /// The input frame the last keyframe was made from.
-    last_keyframe_frame: Option<usize>,
+    /// Frames that reached tracking since the last keyframe (None before the first): frames
+    /// skipped as unreadable never reach it and do not count.
+    frames_since_keyframe: Option<usize>,
 }
 
 impl Front {
@@ -82,7 +84,7 @@ impl Front {
             mp_config,
             prior: None,
             decided: 0,
-            last_keyframe_frame: None,
+            frames_since_keyframe: None,
         }
     }
 
@@ -103,7 +105,7 @@ impl Front {
             front.prior = state.prior.map(Arc::new);
         }
         front.decided = state.decided;
-        front.last_keyframe_frame = state.last_keyframe_frame;
+        front.frames_since_keyframe = state.frames_since_keyframe;
         front
     }
 
@@ -114,7 +116,7 @@ impl Front {
             prior: self.prior.as_deref().cloned(),
             decided: self.decided,
             signals,
-            last_keyframe_frame: self.last_keyframe_frame,
+            frames_since_keyframe: self.frames_since_keyframe,
         }
     }
 
@@ -158,6 +160,9 @@ impl Front {
         let prior = self.prior.clone();
         let refreshed_here = prior.as_ref().is_some_and(|p| p.frame_index == frame.index);
         let input = frame_input(prior.as_deref(), frame);
+        if let Some(n) = self.frames_since_keyframe.as_mut() {
+            *n += 1;
+        }
         let mut result = self.tracker.track_extracted(map, &input, extracted)?;
         let packet = result.keyframe.take();
         // The frame's reference: its own keyframe, else the newest.
@@ -187,11 +192,9 @@ impl Front {
                 packet,
                 segment,
                 prior: if refreshed_here { prior.clone() } else { None },
-                frames_since_previous: self
-                    .last_keyframe_frame
-                    .map(|last| frame.index.saturating_sub(last)),
+                frames_since_previous: self.frames_since_keyframe,
             });
-            self.last_keyframe_frame = Some(frame.index);
+            self.frames_since_keyframe = Some(0);
         }
         let tracked = TrackedFrame {
             index: frame.index,
