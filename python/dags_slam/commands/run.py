@@ -50,7 +50,8 @@ def add_run_arguments(parser: argparse.ArgumentParser, out_default: str = "dags-
     parser.add_argument("--frames", type=positive_int, default=None,
                         help="process only the first N frames (synth: frames to generate)")
     parser.add_argument("--deterministic", action="store_true",
-                        help="serialise the stages (bit-identical repeated runs)")
+                        help="serialise the stages (bit-identical repeated runs; mapping "
+                             "paced by system.deterministic_iterations_per_frame)")
     parser.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
                         help="also write a rerun recording (rerun-sdk) here")
     parser.add_argument("--no-eval", action="store_true",
