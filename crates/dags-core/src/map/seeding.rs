@@ -8,9 +8,9 @@
 //! that dynamic Gaussians cover is explained only while its sensor depth matches theirs and
 //! the caller says a dynamic object may be there (inside an instance mask), so the background
 //! they hid is seeded once it shows, background mislabelled dynamic outside the masks is
-//! seeded again as static, and a person still there is not seeded again. Pixels `exclude` names (the hard-mask
-//! comparator's instance masks) are never seeded. Each new Gaussian: mean = the back-projected pixel, isotropic
-//! σ = scale_factor · stride · z / f, colour from RGB as the SH DC term (INRIA convention),
+//! seeded again as static, and a person still there is not seeded again. Pixels `exclude`
+//! names (the hard-mask comparator's instance masks) are never seeded. Each new Gaussian:
+//! mean = the back-projected pixel, isotropic σ = scale_factor · stride · z / f, colour from RGB as the SH DC term (INRIA convention),
 //! opacity `opacity`, and an initial M given by the caller (the keyframe's observation).
 //! [`instance_median_depths`] gives the caller each mask's median sensor depth, against which
 //! it tells a mask pixel on the person from the background behind it.
@@ -38,8 +38,12 @@ pub enum Coverage<'a> {
 }
 
 impl Coverage<'_> {
-    fn is_static(&self) -> bool {
-        matches!(self, Coverage::Static { .. })
+    /// The alpha that explains pixel `i` of `r` in full: A, or its static part A · w(u).
+    fn explaining_alpha(&self, r: &RenderOutput, i: usize) -> f32 {
+        match self {
+            Coverage::All => r.alpha[i],
+            Coverage::Static { .. } => r.alpha[i] * r.static_weight.get(i).copied().unwrap_or(1.0),
+        }
     }
 }
 
@@ -101,14 +105,9 @@ pub fn seed_from_depth(
             for v in (offset..h).step_by(cfg.stride) {
                 for u in (offset..w).step_by(cfg.stride) {
                     let i = v * w + u;
-                    let a = r.alpha[i];
-                    let covered = if coverage_rule.is_static() {
-                        a * r.static_weight.get(i).copied().unwrap_or(1.0)
-                    } else {
-                        a
-                    };
+                    let covered = coverage_rule.explaining_alpha(r, i);
                     if in_range(depth[i]) && covered >= cfg.min_alpha {
-                        errors.push((depth[i] - r.depth[i] / a).abs());
+                        errors.push((depth[i] - r.depth[i] / r.alpha[i]).abs());
                     }
                 }
             }
@@ -136,11 +135,7 @@ pub fn seed_from_depth(
                 // The expected depth stays depth / A: dividing by A · w(u) would place a
                 // mapped wall behind itself and re-seed it on every keyframe.
                 let alpha = r.alpha[i];
-                let coverage = if coverage_rule.is_static() {
-                    alpha * r.static_weight.get(i).copied().unwrap_or(1.0)
-                } else {
-                    alpha
-                };
+                let coverage = coverage_rule.explaining_alpha(r, i);
                 let expected_depth = r.depth[i] / alpha.max(f32::MIN_POSITIVE);
                 let explained = if coverage >= cfg.min_alpha {
                     z + gap >= expected_depth
