@@ -16,7 +16,9 @@ import pytest
 
 from dags_slam.sweep.jobs import package_environment
 
-#: Two short generated sequences x three variants, the generator's masks as the prior.
+#: Two short generated sequences x three variants, the generator's masks as the prior. A
+#: keyframe at least every 4 frames, so that each 14-frame cell maps several whatever its
+#: camera motion (seed 1 moves less than the motion triggers in its first 14 frames).
 SPEC_2X3 = """\
 name: test-2x3
 eval: false
@@ -26,10 +28,13 @@ sequences:
     size: 160x120
     seeds: [0, 1]
 variants:
-  full: {}
+  full:
+    tracking: {keyframe: {max_frames: 4}}
   no_backend:
+    tracking: {keyframe: {max_frames: 4}}
     mapping: null
   short_mapping:
+    tracking: {keyframe: {max_frames: 4}}
     mapping:
       iterations: 2
 priors:

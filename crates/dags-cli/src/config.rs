@@ -201,8 +201,11 @@ mod tests {
             mapping.iterations
         );
         assert_eq!(profile.map.seeding.stride, 8);
-        // Untouched fields keep the defaults.
-        assert_eq!(profile.tracking, defaults.tracking);
+        // The profile's keyframe trigger; the rest of tracking keeps the defaults.
+        assert_eq!(defaults.tracking.keyframe.min_tracked_ratio, 0.3);
+        let mut profile_tracking = defaults.tracking.clone();
+        profile_tracking.keyframe.min_tracked_ratio = 0.15;
+        assert_eq!(profile.tracking, profile_tracking);
         // The profile paces deterministic mapping; the rest of the system section is default.
         assert_eq!(defaults.system.deterministic_iterations_per_frame, 0.0);
         assert_eq!(profile.system.deterministic_iterations_per_frame, 0.55);
