@@ -62,3 +62,5 @@ scheduler:
   e_ref_px: 4.0              # R_t = clip(e_bar / e_ref, 0, 1) (SPEC Tracking, proposed)
   staleness_trigger: 0.0     # On-Demand also segments when the last keyframe's uncovered in-front
                              # share exceeds this (0 = off, the paper's rule; docs/system.md)
+  warmup_keyframes: 0        # On-Demand / Fixed-N segment each of the first this many keyframes
+                             # (0 or 1 = only the first, the paper's rule; docs/system.md)

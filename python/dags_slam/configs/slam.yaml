@@ -54,6 +54,13 @@ mp:
     # the share stays at or below 0.4 %; people_photo with YOLOv8n-seg went 1.68 -> 0.57 cm with
     # 26 instead of 28 calls.
     staleness_trigger: 0.01
+    # The first 3 keyframes all segment. The first call may return nothing (the corrupted
+    # prior's delay gives frame 0 no masks; a detector that answers late does the same), and
+    # with the 15 % keyframe trigger the next On-Demand call may come keyframes later (the
+    # demo clip: at frame 16), while walkers are seeded static. Deterministic, seeds 0, 1, 3, 4, Severe means, 0 -> 3:
+    # walking_xyz 0.759 -> 0.481 cm, walking_halfsphere 0.952 -> 1.039, person_tracking s0
+    # 2.638 -> 1.971 (docs/system.md, "The keyframe rule").
+    warmup_keyframes: 3
 
 mapping:
   # Real-time budget: 4 iterations a keyframe at half resolution.

@@ -189,6 +189,9 @@ pub struct SchedulerConfig {
     /// On-Demand also segments when the last MP update's uncovered in-front share exceeds this
     /// (0: off, the paper's rule; [`super::scheduler`]).
     pub staleness_trigger: f32,
+    /// On-Demand and Fixed-N segment each of the first this many keyframes (0 or 1: only the
+    /// first, the paper's rule; [`super::scheduler`]).
+    pub warmup_keyframes: u32,
 }
 
 impl Default for AssociationConfig {
@@ -267,6 +270,7 @@ impl Default for SchedulerConfig {
             rho: 0.5,
             e_ref_px: 4.0,
             staleness_trigger: 0.0,
+            warmup_keyframes: 0,
         }
     }
 }

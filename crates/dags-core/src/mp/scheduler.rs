@@ -11,6 +11,10 @@
 //! the last MP update saw more than `staleness_trigger` of its keyframe standing in front of the
 //! mapped surface outside every mask in force (`KeyframeReport::uncovered_in_front`): a walker
 //! that left the masks, which neither Ū nor R_t registers (docs/system.md).
+//!
+//! Extension (off unless `warmup_keyframes` > 1): the first `warmup_keyframes` keyframes all
+//! segment. Until the MP state has seen a few keyframes, Ū and R_t say little, and the first
+//! call may have returned nothing (a delayed detector; the corrupted-prior protocol's delay).
 
 use serde::Serialize;
 
@@ -34,6 +38,8 @@ pub enum DecisionReason {
     MaxInterval,
     /// On-Demand: the staleness signal above `staleness_trigger`.
     Staleness,
+    /// One of the first `warmup_keyframes` keyframes.
+    Warmup,
     /// Prior reused.
     Skip,
 }
@@ -113,6 +119,9 @@ impl Scheduler {
         let reason = match (dt, self.cfg.policy) {
             (None, _) => DecisionReason::Initial,
             (Some(_), SchedulerPolicy::Always) => DecisionReason::Always,
+            (Some(_), _) if self.decisions.len() < self.cfg.warmup_keyframes as usize => {
+                DecisionReason::Warmup
+            }
             (Some(d), SchedulerPolicy::FixedN) if d >= self.cfg.fixed_interval => {
                 DecisionReason::FixedInterval
             }
@@ -194,6 +203,32 @@ mod tests {
         );
         assert_eq!(s.calls(), 3);
         assert_eq!(s.decisions().len(), 13);
+    }
+
+    #[test]
+    fn the_first_warmup_keyframes_segment_whatever_s() {
+        for policy in [SchedulerPolicy::OnDemand, SchedulerPolicy::FixedN] {
+            let mut s = Scheduler::new(SchedulerConfig {
+                warmup_keyframes: 3,
+                ..cfg(policy)
+            });
+            let reasons: Vec<_> = (0..5)
+                .map(|k| s.decide(k, Some(0.0), 0.0, None).unwrap().reason)
+                .collect();
+            assert_eq!(
+                reasons,
+                [
+                    DecisionReason::Initial,
+                    DecisionReason::Warmup,
+                    DecisionReason::Warmup,
+                    DecisionReason::Skip,
+                    DecisionReason::Skip
+                ],
+                "{policy:?}"
+            );
+            // Δt restarts at the last warm-up call.
+            assert_eq!(s.decisions()[4].keyframes_since_refresh, Some(2));
+        }
     }
 
     #[test]
