@@ -8,6 +8,17 @@ system:
   # budget).
   deterministic_iterations_per_frame: 0.0
 
+tracking:
+  keyframe:
+    # The tracker's covisibility trigger, as the offline figures were measured (the run
+    # profile's 15 % trades ATE for speed: docs/system.md, The keyframe rule).
+    min_tracked_ratio: 0.3
+
+mp:
+  scheduler:
+    # The paper's rule, as measured (no warm-up).
+    warmup_keyframes: 0
+
 map:
   seeding:
     stride: 2

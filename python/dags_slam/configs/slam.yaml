@@ -7,7 +7,7 @@ tracking:
   keyframe:
     # A keyframe when the frame matches fewer than 15 % of the last keyframe's map points
     # (configs/tracking.yaml: 30 %). At 30 % this trigger, not motion, made a keyframe every
-    # 2.4 frames on walking_halfsphere (5 cm / 5 degrees alone: every ~5), and mapping set the
+    # 2.5-3.6 frames on walking_halfsphere (5 cm / 5 degrees alone: every ~5), and mapping set the
     # pace. 300 frames 640x480, concurrent, two batches: 20.1-41.8 FPS in every run instead of
     # 11.8-34.7; clean ATE means walking_halfsphere 1.11 -> 0.88 cm, walking_xyz 0.26 -> 0.32,
     # person_tracking 0.33 -> 0.40 (the masks in force are older between keyframes); the

@@ -7,7 +7,7 @@
 //! Adam moments), the MP loop's τ, the mapping loop's targets, pose moments, counters and
 //! random state, the scheduler with its decisions, the prior in force, Ū and the frames
 //! tracked since the last keyframe. Rasterisers and scratch buffers are rebuilt. File: the 8-byte magic
-//! `DAGSSESS`, a little-endian u32 format version (8), then the state in postcard (serde) encoding; floats are stored exactly.
+//! `DAGSSESS`, a little-endian u32 format version (9), then the state in postcard (serde) encoding; floats are stored exactly.
 
 use std::io::{Read, Write};
 use std::path::Path;
@@ -30,8 +30,9 @@ const MAGIC: &[u8; 8] = b"DAGSSESS";
 // iterations; 5: map.seeding.same_instance_observation in the map config; 6:
 // map.seeding.mask_depth_margin_m; 7: map.seeding.dynamic_cover_needs_mask and
 // mp.association.same_instance; 8: the front state keeps the frames tracked since the last
-// keyframe (the deterministic runner's paced mapping budget).
-const FORMAT_VERSION: u32 = 8;
+// keyframe (the deterministic runner's paced mapping budget); 9: mp.scheduler.warmup_keyframes
+// and the scheduler's `Warmup` decision reason.
+const FORMAT_VERSION: u32 = 9;
 
 /// A run's state between two runs of the system (module header).
 #[derive(Debug, Clone, Serialize, Deserialize)]
