@@ -6,6 +6,9 @@ readers, corruption with numpy's generator and scipy's distance transform, and i
 from __future__ import annotations
 
 import json
+import os
+import pty
+import select
 import shutil
 import signal
 import subprocess
@@ -211,13 +214,37 @@ def test_too_little_ground_truth_is_no_ate_and_no_failure(edge_bin, walking, tmp
 
 
 def test_ctrl_c_ends_the_run_with_its_outputs(edge_bin, tmp_path):
+    """SIGINT mid-run: exit status 130, outputs written, frames not reached noted as such.
+    stderr is a terminal here so the progress line comes after every frame, and the signal is
+    sent once the first frame is done, however fast the machine."""
     seq = generate("walking_xyz", tmp_path / "seq", frames=60, size=(320, 240), seed=1)
     out = tmp_path / "out"
+    leader, follower = pty.openpty()
     proc = subprocess.Popen([str(edge_bin), "run", str(seq), "--out", str(out), "--gt-masks",
-                             "--threads", "1"], stderr=subprocess.PIPE, text=True)
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=120)
+                             "--threads", "1"], stderr=follower)
+    os.close(follower)
+    seen = b""
+    signalled = False
+    deadline = time.monotonic() + 120
+    # Read the terminal until the run closes it (EIO), interrupting after the first frame.
+    while time.monotonic() < deadline:
+        if not signalled and b"frame " in seen:
+            proc.send_signal(signal.SIGINT)
+            signalled = True
+        ready, _, _ = select.select([leader], [], [], 1.0)
+        if not ready:
+            continue
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        seen += chunk
+    os.close(leader)
+    proc.wait(timeout=120)
+    stderr = seen.decode(errors="replace")
+    assert signalled, stderr
     assert proc.returncode == 130, stderr
     assert "interrupted" in stderr
     rows = (out / "frames.tsv").read_text().splitlines()
