@@ -200,17 +200,23 @@ def test_prior_source_makes_no_gaussians(walking):
     np.testing.assert_array_equal(runs[0].world_from_camera, runs[1].world_from_camera)
 
 
-def background_motion_probabilities(walking, occlusion_margin_m):
+def background_motion_probabilities(walking, occlusion_margin_m, corruption=None, **map_fields):
     """M of the Gaussians seeded on pixels that the generator's dynamic mask calls background,
-    after the MP loop ran over the sequence with clean masks."""
+    after the MP loop ran over the sequence with the generator's masks (``corruption``: a
+    corrupted-prior preset name), ``map_fields`` set in the map config."""
     seq = open_sequence(walking)
     from dags_slam.mapping import load_mapping_config
+    from dags_slam.semantics.corruption import preset
 
     settings = settings_for("map")
     settings.map.set("occlusion_margin_m", occlusion_margin_m)
+    for key, value in map_fields.items():
+        settings.map.set(key, value)
     settings.mapping = load_mapping_config()
     settings.mapping.set("iterations", 2)
-    prior = prior_from_segmenter(make_segmenter(gt_masks=True, sequence_dir=walking), settings)
+    segmenter = make_segmenter(gt_masks=True, sequence_dir=walking, frames=seq,
+                               corruption=preset(corruption, 0) if corruption else None)
+    prior = prior_from_segmenter(segmenter, settings)
     run = track_sequence(seq, prior=prior, settings=settings)
     g = run.tracker.gaussian_map()
     frames = [i for i, s in enumerate(run.stats) if s["is_keyframe"]]
@@ -232,3 +238,33 @@ def test_background_hidden_by_a_person_takes_no_dynamic_observation(tmp_path):
     share, share_without = float(np.mean(with_check > 0.5)), float(np.mean(without > 0.5))
     assert share < 0.6 * share_without, (share, share_without)
     assert share < 0.06
+
+
+@pytest.fixture(scope="module")
+def walking_crossing(tmp_path_factory):
+    return generate("walking_xyz", tmp_path_factory.mktemp("crossing") / "seq", frames=40,
+                    size=SIZE, seed=1)
+
+
+def test_background_in_a_depth_hole_beside_a_person_is_occluded(walking_crossing):
+    # The generator's sensor loses depth along the actors' outlines. Background there is
+    # hidden by the person next to the hole, which the pixel alone cannot tell.
+    pixel_only = background_motion_probabilities(walking_crossing, 0.1,
+                                                 occlusion_hole_radius_px=0,
+                                                 observation_depth_margin_m=0.0)
+    window = background_motion_probabilities(walking_crossing, 0.1,
+                                             occlusion_hole_radius_px=3,
+                                             observation_depth_margin_m=0.0)
+    share, share_pixel = float(np.mean(window > 0.5)), float(np.mean(pixel_only > 0.5))
+    assert share < 0.7 * share_pixel, (share, share_pixel)
+
+
+def test_a_spread_mask_gives_the_background_behind_the_person_no_observation(walking_crossing):
+    # Severe corruption dilates the masks onto the background behind the actors: read without
+    # the pixels well behind each mask's median depth, that background keeps a low M.
+    as_given = background_motion_probabilities(walking_crossing, 0.1, "severe",
+                                               observation_depth_margin_m=0.0)
+    refined = background_motion_probabilities(walking_crossing, 0.1, "severe",
+                                              observation_depth_margin_m=0.5)
+    share, share_given = float(np.mean(refined > 0.5)), float(np.mean(as_given > 0.5))
+    assert share < 0.6 * share_given, (share, share_given)

@@ -61,6 +61,15 @@ max_gaussians: 200000
 # at that keyframe and takes no MP observation: a person walking in front of the background is
 # in the image before the map holds them. 0 = off (render-based visibility alone).
 occlusion_margin_m: 0.1
+# Where a Gaussian's pixel has no sensor depth, the nearest depth within this many pixels decides
+# whether it is occluded: sensors lose depth along a person's silhouette, and the background
+# there would otherwise take the person's observation. 0 = the pixel alone.
+occlusion_hole_radius_px: 3
+# The MP update reads each instance mask without its pixels whose sensor depth lies more than
+# this (m) behind the mask's median sensor depth: the background a mask's edge, a reused mask or
+# a spread mask covers behind the person (seeding.mask_depth_margin_m does the same for seeding).
+# 0 = the masks as given.
+observation_depth_margin_m: 0.5
 
 # The MP loop's association-based update of M at each keyframe (paper §A), static recovery
 # included. false: SPEC's "w/o backend" (with feature_mp: prior and mapping.loss mp: 0,

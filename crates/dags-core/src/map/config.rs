@@ -132,6 +132,15 @@ pub struct MapConfig {
     /// render-based visibility alone). Such a Gaussian is also out of the within-r_s feature
     /// links; the links' fallback to the render's contributors at a keypoint still counts it.
     pub occlusion_margin_m: f64,
+    /// Where a Gaussian's pixel has no sensor depth, the nearest depth within this many
+    /// pixels (a square window) decides whether it is occluded (`map::views::occlusion_agreement`):
+    /// sensors lose depth along a person's silhouette. 0 = the pixel alone.
+    pub occlusion_hole_radius_px: usize,
+    /// The MP update reads each instance mask without its pixels whose sensor depth lies more
+    /// than this (m) behind the mask's median sensor depth: the background that a mask's edge,
+    /// a mask reused from an earlier keyframe or a spread mask covers behind the person (the
+    /// rule `seeding.mask_depth_margin_m` applies to seeding). 0 = the masks as given.
+    pub observation_depth_margin_m: f64,
     /// Epipolar verification and static recovery in the MP loop ([`super::recovery`]).
     pub recovery: super::recovery::RecoveryConfig,
     /// The MP loop's association-based update of M at each keyframe (paper §A) and with it
@@ -151,11 +160,17 @@ impl Default for MapConfig {
             seeding: SeedingConfig::default(),
             max_gaussians: 200_000,
             occlusion_margin_m: 0.1,
+            occlusion_hole_radius_px: 3,
+            observation_depth_margin_m: 0.5,
             recovery: super::recovery::RecoveryConfig::default(),
             mp_update: true,
         }
     }
 }
+
+/// Largest `occlusion_hole_radius_px`: a depth hole wider than this is a surface without
+/// depth, not a silhouette.
+const MAX_HOLE_RADIUS_PX: usize = 32;
 
 fn invalid(field: &str, reason: String) -> CoreError {
     CoreError::InvalidParameter {
@@ -243,6 +258,25 @@ impl MapConfig {
             return Err(invalid(
                 "occlusion_margin_m",
                 format!("must be finite and >= 0, got {}", self.occlusion_margin_m),
+            ));
+        }
+        if !(self.observation_depth_margin_m.is_finite() && self.observation_depth_margin_m >= 0.0)
+        {
+            return Err(invalid(
+                "observation_depth_margin_m",
+                format!(
+                    "must be finite and >= 0, got {}",
+                    self.observation_depth_margin_m
+                ),
+            ));
+        }
+        if self.occlusion_hole_radius_px > MAX_HOLE_RADIUS_PX {
+            return Err(invalid(
+                "occlusion_hole_radius_px",
+                format!(
+                    "must be at most {MAX_HOLE_RADIUS_PX}, got {}",
+                    self.occlusion_hole_radius_px
+                ),
             ));
         }
         self.recovery.validate()

@@ -5,7 +5,8 @@
 //! - [`depth_agreement`]: where the keyframe's sensor depth puts each mean (seen through,
 //!   agreeing, occluded): the MP loop takes an occluded Gaussian out of the update (SPEC's
 //!   render-based visibility cannot know of a person the map does not hold yet), mapping
-//!   carves what the depth sees through;
+//!   carves what the depth sees through; [`occlusion_agreement`] also reads a depth hole's
+//!   neighbourhood for the occlusion;
 //! - [`feature_links`]: SPEC's Feature-MP rule (the Gaussian → feature direction) evaluated at
 //!   the keyframe's keypoints only: the visible Gaussians whose projected mean lies within r_s
 //!   of the keypoint, with association weight exp(−d²/2σ_s²); where none is, the Gaussians
@@ -97,6 +98,24 @@ pub fn depth_agreement(
     depth: &[f32],
     margin_m: f64,
 ) -> CoreResult<Vec<DepthAgreement>> {
+    occlusion_agreement(means, camera, camera_from_world, depth, margin_m, 0)
+}
+
+/// [`depth_agreement`], except that a mean whose pixel has no depth is
+/// [`DepthAgreement::Occluded`] when the nearest depth within `hole_radius_px` (a square
+/// window) lies more than the margin in front of it. Sensors lose depth along silhouettes
+/// (mixed pixels) and on dark or shiny surfaces, so a person walking in front of the map
+/// leaves holes at their outline where the centre pixel alone cannot tell that the background
+/// is hidden; that background would take the person's observation there. Such a pixel is
+/// never `SeenThrough` or `Agrees` from its neighbours (carving keeps the centre-pixel rule).
+pub fn occlusion_agreement(
+    means: &[[f32; 3]],
+    camera: &PinholeCamera,
+    camera_from_world: &Pose,
+    depth: &[f32],
+    margin_m: f64,
+    hole_radius_px: usize,
+) -> CoreResult<Vec<DepthAgreement>> {
     let (w, h) = (camera.width as usize, camera.height as usize);
     if depth.len() != w * h {
         return Err(CoreError::Shape {
@@ -105,6 +124,19 @@ pub fn depth_agreement(
             got: depth.len().to_string(),
         });
     }
+    let valid = |d: f32| d.is_finite() && d > 0.0;
+    let nearest_around = |u: usize, v: usize| {
+        let r = hole_radius_px;
+        let mut nearest: Option<f32> = None;
+        for y in v.saturating_sub(r)..=(v + r).min(h - 1) {
+            for &d in &depth[y * w + u.saturating_sub(r)..=y * w + (u + r).min(w - 1)] {
+                if valid(d) && nearest.is_none_or(|n| d < n) {
+                    nearest = Some(d);
+                }
+            }
+        }
+        nearest
+    };
     Ok(means
         .iter()
         .map(|m| {
@@ -117,10 +149,16 @@ pub fn depth_agreement(
             if !(u >= 0.0 && v >= 0.0 && u < w as f64 && v < h as f64) {
                 return DepthAgreement::Unknown;
             }
-            let d = f64::from(depth[v as usize * w + u as usize]);
-            if !(d.is_finite() && d > 0.0) {
-                DepthAgreement::Unknown
-            } else if d > pc.z + margin_m {
+            let (u, v) = (u as usize, v as usize);
+            let d = depth[v * w + u];
+            if !valid(d) {
+                return match (hole_radius_px > 0).then(|| nearest_around(u, v)).flatten() {
+                    Some(n) if f64::from(n) < pc.z - margin_m => DepthAgreement::Occluded,
+                    _ => DepthAgreement::Unknown,
+                };
+            }
+            let d = f64::from(d);
+            if d > pc.z + margin_m {
                 DepthAgreement::SeenThrough
             } else if d >= pc.z - margin_m {
                 DepthAgreement::Agrees
@@ -270,6 +308,45 @@ mod tests {
         assert_eq!(v.uv[3], [36.5, 23.5]);
         let all = project_views(&camera(), &Pose::identity(), &means, None, 0.01);
         assert_eq!(all.visible, [true, false, false, true]);
+    }
+
+    #[test]
+    fn a_depth_hole_is_occluded_by_the_nearest_depth_around_it() {
+        // The wall at 3 m; a person at 1 m covers columns 0..=33; the sensor lost the depth
+        // along the person's outline (columns 34..=36) and on a patch of wall (column 50).
+        let (w, h) = (64usize, 48usize);
+        let mut depth = vec![3.0f32; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                if u <= 33 {
+                    depth[v * w + u] = 1.0;
+                }
+                if (34..=36).contains(&u) || u == 50 {
+                    depth[v * w + u] = 0.0;
+                }
+            }
+        }
+        let cam = camera();
+        // Means on the wall (z = 3) at columns 34, 36, 50 and 60.
+        let at = |u: f64, z: f64| [((u - 31.5) * z / 100.0) as f32, 0.0, z as f32];
+        let means = [at(34.0, 3.0), at(36.0, 3.0), at(50.0, 3.0), at(60.0, 3.0)];
+        use DepthAgreement::*;
+        let pixel_only = depth_agreement(&means, &cam, &Pose::identity(), &depth, 0.1).unwrap();
+        assert_eq!(pixel_only, [Unknown, Unknown, Unknown, Agrees]);
+        let agreement = |radius| {
+            occlusion_agreement(&means, &cam, &Pose::identity(), &depth, 0.1, radius).unwrap()
+        };
+        // Column 34 has the person's 1 m at column 33 beside it; column 36 reaches it at 3 px.
+        assert_eq!(agreement(0), pixel_only);
+        assert_eq!(agreement(1), [Occluded, Unknown, Unknown, Agrees]);
+        assert_eq!(agreement(2), [Occluded, Unknown, Unknown, Agrees]);
+        assert_eq!(agreement(3), [Occluded, Occluded, Unknown, Agrees]);
+        // A mean in front of everything around its hole stays unknown, never seen through:
+        // the person's own outline.
+        let outline = [at(35.0, 1.0)];
+        let r = occlusion_agreement(&outline, &cam, &Pose::identity(), &depth, 0.1, 3).unwrap();
+        assert_eq!(r, [Unknown]);
+        assert!(occlusion_agreement(&means, &cam, &Pose::identity(), &depth[1..], 0.1, 1).is_err());
     }
 
     #[test]

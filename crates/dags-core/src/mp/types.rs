@@ -116,6 +116,28 @@ impl InstancePrior {
         })
     }
 
+    /// The same prior with the pixels where `drop(pixel index, instance index)` holds taken
+    /// out of their masks (the instance table is kept, empty masks included).
+    pub fn without_pixels(&self, drop: impl Fn(usize, usize) -> bool) -> Self {
+        let dense = self
+            .dense
+            .iter()
+            .enumerate()
+            .map(|(i, &d)| {
+                if d != 0 && drop(i, d as usize - 1) {
+                    0
+                } else {
+                    d
+                }
+            })
+            .collect();
+        Self {
+            dense,
+            instances: self.instances.clone(),
+            ..*self
+        }
+    }
+
     pub fn width(&self) -> usize {
         self.width
     }
@@ -270,6 +292,24 @@ impl MpState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn without_pixels_leaves_the_rest_and_the_table() {
+        let ids = [0u16, 7, 7, 0, 3, 3];
+        let info = InstanceInfo {
+            class_id: 0,
+            confidence: 0.9,
+        };
+        let p = InstancePrior::new(3, 2, &ids, &[(7, info), (3, info)]).unwrap();
+        // Drop pixel 2 of instance 0 (id 7) and every pixel of instance 1 (id 3).
+        let q = p.without_pixels(|i, k| k == 1 || i == 2);
+        assert_eq!(q.instance_at([1.0, 0.0]), Some(0));
+        assert_eq!(q.instance_at([2.0, 0.0]), None);
+        assert_eq!(q.instance_at([1.0, 1.0]), None);
+        assert_eq!(q.instances(), p.instances());
+        assert_eq!((q.width(), q.height()), (3, 2));
+        assert_eq!(p.without_pixels(|_, _| false), p);
+    }
 
     #[test]
     fn instance_prior_lookup_and_errors() {

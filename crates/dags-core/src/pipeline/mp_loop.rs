@@ -28,7 +28,7 @@ use crate::error::{CoreError, CoreResult};
 use crate::geometry::camera::PinholeCamera;
 use crate::map::recovery;
 use crate::map::seeding::{instance_median_depths, seed_from_depth, Coverage};
-use crate::map::views::{depth_agreement, feature_links, project_views, DepthAgreement};
+use crate::map::views::{feature_links, occlusion_agreement, project_views, DepthAgreement};
 use crate::map::{KeyframePacket, SlamMap};
 use crate::mapping::densify::densify_recovered_region;
 use crate::mp::association::{FeatureGrid, NO_INSTANCE};
@@ -214,12 +214,13 @@ impl MpLoop {
         );
         let margin = map.config().occlusion_margin_m;
         if margin > 0.0 {
-            let agreement = depth_agreement(
+            let agreement = occlusion_agreement(
                 &map.gaussians.params().means,
                 camera,
                 &pose,
                 &images.depth,
                 margin,
+                map.config().occlusion_hole_radius_px,
             )?;
             for (visible, a) in views.visible.iter_mut().zip(agreement) {
                 *visible &= a != DepthAgreement::Occluded;
@@ -262,11 +263,24 @@ impl MpLoop {
             }
             _ => None,
         };
+        // The MP update reads the masks without the background they cover behind the person.
+        let observed_prior = match prior {
+            Some(p) if map.config().observation_depth_margin_m > 0.0 => {
+                let margin = map.config().observation_depth_margin_m as f32;
+                let medians = instance_median_depths(p, &images.depth)?;
+                Some(p.without_pixels(|i, k| {
+                    medians.get(k).copied().flatten().is_some_and(|median| {
+                        images.depth.get(i).is_some_and(|&z| z > median + margin)
+                    })
+                }))
+            }
+            _ => None,
+        };
         let input = KeyframeInput {
             image_width: w,
             image_height: h,
             features: &packet.features,
-            prior,
+            prior: observed_prior.as_ref().or(prior),
             prior_refreshed: kf.prior_refreshed,
             gaussians: GaussianViews {
                 uv: &views.uv,

@@ -7,7 +7,7 @@
 //! Adam moments), the MP loop's τ, the mapping loop's targets, pose moments, counters and
 //! random state, the scheduler with its decisions, the prior in force, Ū and the frames
 //! tracked since the last keyframe. Rasterisers and scratch buffers are rebuilt. File: the 8-byte magic
-//! `DAGSSESS`, a little-endian u32 format version (9), then the state in postcard (serde) encoding; floats are stored exactly.
+//! `DAGSSESS`, a little-endian u32 format version (10), then the state in postcard (serde) encoding; floats are stored exactly.
 
 use std::io::{Read, Write};
 use std::path::Path;
@@ -31,8 +31,9 @@ const MAGIC: &[u8; 8] = b"DAGSSESS";
 // map.seeding.mask_depth_margin_m; 7: map.seeding.dynamic_cover_needs_mask and
 // mp.association.same_instance; 8: the front state keeps the frames tracked since the last
 // keyframe (the deterministic runner's paced mapping budget); 9: mp.scheduler.warmup_keyframes
-// and the scheduler's `Warmup` decision reason.
-const FORMAT_VERSION: u32 = 9;
+// and the scheduler's `Warmup` decision reason; 10: map.occlusion_hole_radius_px and
+// map.observation_depth_margin_m.
+const FORMAT_VERSION: u32 = 10;
 
 /// A run's state between two runs of the system (module header).
 #[derive(Debug, Clone, Serialize, Deserialize)]
