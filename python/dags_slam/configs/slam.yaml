@@ -45,6 +45,13 @@ map:
     # map gains 1.2 dB under Severe masks with it, but here it moved the ATE by -16 % to
     # +20 % across eight deterministic runs, 2 % higher on average (docs/system.md).
     mask_depth_margin_m: 0.0
+  # The MP update's two depth rules (configs/map.yaml; dags-slam map's static PSNR on
+  # walking_xyz s1: +0.8 dB clean from the hole rule, +0.6 dB Severe from the mask rule) moved
+  # the ATE the wrong way here: deterministic Severe means on walking_halfsphere seeds 0, 1, 3,
+  # 4 1.039 cm without them, 1.061 with the hole rule alone, 1.464 with both
+  # (docs/system.md, "The MP update's depth rules").
+  occlusion_hole_radius_px: 0
+  observation_depth_margin_m: 0.0
 
 mp:
   scheduler:
