@@ -226,23 +226,28 @@ def test_ctrl_c_ends_the_run_with_its_outputs(edge_bin, tmp_path):
     seen = b""
     signalled = False
     deadline = time.monotonic() + 120
-    # Read the terminal until the run closes it (EIO), interrupting after the first frame.
-    while time.monotonic() < deadline:
-        if not signalled and b"frame " in seen:
-            proc.send_signal(signal.SIGINT)
-            signalled = True
-        ready, _, _ = select.select([leader], [], [], 1.0)
-        if not ready:
-            continue
-        try:
-            chunk = os.read(leader, 4096)
-        except OSError:
-            break
-        if not chunk:
-            break
-        seen += chunk
-    os.close(leader)
-    proc.wait(timeout=120)
+    try:
+        # Read the terminal until the run closes it (EIO), interrupting after the first frame.
+        while time.monotonic() < deadline:
+            if not signalled and b"frame " in seen:
+                proc.send_signal(signal.SIGINT)
+                signalled = True
+            ready, _, _ = select.select([leader], [], [], 1.0)
+            if not ready:
+                continue
+            try:
+                chunk = os.read(leader, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            seen += chunk
+        proc.wait(timeout=120)
+    finally:
+        os.close(leader)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     stderr = seen.decode(errors="replace")
     assert signalled, stderr
     assert proc.returncode == 130, stderr

@@ -227,23 +227,22 @@ def background_motion_probabilities(walking, occlusion_margin_m, corruption=None
     return g.motion_prob[background]
 
 
-def test_background_hidden_by_a_person_takes_no_dynamic_observation(tmp_path):
-    # A person walks in front of mapped background before the map holds them: the render
-    # alone calls the background visible inside their mask. With the depth check it is
-    # occluded and keeps its M (40 frames in which the actors cross the mapped room).
-    walking = generate("walking_xyz", tmp_path / "seq", frames=40, size=SIZE, seed=1)
-    with_check = background_motion_probabilities(walking, 0.1)
-    without = background_motion_probabilities(walking, 0.0)
-    assert len(with_check) > 10000
-    share, share_without = float(np.mean(with_check > 0.5)), float(np.mean(without > 0.5))
-    assert share < 0.6 * share_without, (share, share_without)
-    assert share < 0.06
-
-
 @pytest.fixture(scope="module")
 def walking_crossing(tmp_path_factory):
     return generate("walking_xyz", tmp_path_factory.mktemp("crossing") / "seq", frames=40,
                     size=SIZE, seed=1)
+
+
+def test_background_hidden_by_a_person_takes_no_dynamic_observation(walking_crossing):
+    # A person walks in front of mapped background before the map holds them: the render
+    # alone calls the background visible inside their mask. With the depth check it is
+    # occluded and keeps its M (40 frames in which the actors cross the mapped room).
+    with_check = background_motion_probabilities(walking_crossing, 0.1)
+    without = background_motion_probabilities(walking_crossing, 0.0)
+    assert len(with_check) > 10000
+    share, share_without = float(np.mean(with_check > 0.5)), float(np.mean(without > 0.5))
+    assert share < 0.6 * share_without, (share, share_without)
+    assert share < 0.06
 
 
 def test_background_in_a_depth_hole_beside_a_person_is_occluded(walking_crossing):

@@ -61,9 +61,10 @@ max_gaussians: 200000
 # at that keyframe and takes no MP observation: a person walking in front of the background is
 # in the image before the map holds them. 0 = off (render-based visibility alone).
 occlusion_margin_m: 0.1
-# Where a Gaussian's pixel has no sensor depth, the nearest depth within this many pixels decides
-# whether it is occluded: sensors lose depth along a person's silhouette, and the background
-# there would otherwise take the person's observation. 0 = the pixel alone.
+# Where a Gaussian's pixel has no sensor depth, the smallest valid depth within this many pixels
+# decides whether it is occluded: sensors lose depth along a person's silhouette, and the
+# background there would otherwise take the person's observation. 0 = the pixel alone. Only
+# with occlusion_margin_m > 0.
 occlusion_hole_radius_px: 3
 # The MP update reads each instance mask without its pixels whose sensor depth lies more than
 # this (m) behind the mask's median sensor depth: the background a mask's edge, a reused mask or

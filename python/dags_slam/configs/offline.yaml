@@ -23,16 +23,14 @@ map:
   seeding:
     stride: 2
     # The mapper's seeding rules (configs/map.yaml), off in the run profile: walking_xyz s1
-    # anti-aliased, 120 frames: static PSNR 28.63 dB with all three (28.52 with the depth rules
-    # below as well), 27.01 without the
+    # anti-aliased, 120 frames: static PSNR 28.63 dB with all three, 27.01 without the
     # dynamic-cover rule, 26.62 with the side rule alone, 25.99 with none (docs/system.md,
     # Offline profile).
     same_instance_observation: true
     mask_depth_margin_m: 0.5
     dynamic_cover_needs_mask: true
-  # The MP update's depth rules, off in the run profile, back to configs/map.yaml's values.
-  occlusion_hole_radius_px: 3
-  observation_depth_margin_m: 0.5
+  # The MP update's depth rules (configs/map.yaml) stay off as in the run profile: on, this
+  # profile gave 28.52 dB and ATE 0.236 cm on that sequence instead of 28.63 dB and 0.227 cm.
 
 mapping:
   iterations: 40

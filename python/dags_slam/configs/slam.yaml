@@ -46,10 +46,10 @@ map:
     # +20 % across eight deterministic runs, 2 % higher on average (docs/system.md).
     mask_depth_margin_m: 0.0
   # The MP update's two depth rules (configs/map.yaml; dags-slam map's static PSNR on
-  # walking_xyz s1: +0.8 dB clean from the hole rule, +0.6 dB Severe from the mask rule) moved
-  # the ATE the wrong way here: deterministic Severe means on walking_halfsphere seeds 0, 1, 3,
-  # 4 1.039 cm without them, 1.061 with the hole rule alone, 1.464 with both
-  # (docs/system.md, "The MP update's depth rules").
+  # walking_xyz s1: +0.8 dB clean from the hole rule, +0.6 dB Severe from the mask rule on top
+  # of it) raised the Severe ATE here (clean ATE fell a little): deterministic, walking_halfsphere
+  # seeds 0, 1, 3, 4 mean 1.039 cm without them, 1.061 with the hole rule alone, 1.464 with
+  # both; person_tracking s0 1.971, 5.059, 2.000 cm (docs/system.md, Configuration).
   occlusion_hole_radius_px: 0
   observation_depth_margin_m: 0.0
 

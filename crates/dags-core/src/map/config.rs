@@ -132,9 +132,10 @@ pub struct MapConfig {
     /// render-based visibility alone). Such a Gaussian is also out of the within-r_s feature
     /// links; the links' fallback to the render's contributors at a keypoint still counts it.
     pub occlusion_margin_m: f64,
-    /// Where a Gaussian's pixel has no sensor depth, the nearest depth within this many
-    /// pixels (a square window) decides whether it is occluded (`map::views::occlusion_agreement`):
-    /// sensors lose depth along a person's silhouette. 0 = the pixel alone.
+    /// Where a Gaussian's pixel has no sensor depth, the smallest valid depth within this
+    /// many pixels (a square window) decides whether it is occluded
+    /// (`map::views::occlusion_agreement`): sensors lose depth along a person's silhouette.
+    /// 0 = the pixel alone. Only with `occlusion_margin_m` > 0.
     pub occlusion_hole_radius_px: usize,
     /// The MP update reads each instance mask without its pixels whose sensor depth lies more
     /// than this (m) behind the mask's median sensor depth: the background that a mask's edge,
@@ -328,5 +329,22 @@ mod tests {
         let e = MapConfig::from_yaml_str("feature_mp: both\n", "z.yaml").unwrap_err();
         assert!(e.to_string().contains("both"), "{e}");
         assert!(MapConfig::from_yaml_str("images: {window: 0}\n", "w").is_err());
+        for (text, field) in [
+            ("occlusion_hole_radius_px: 33\n", "occlusion_hole_radius_px"),
+            (
+                "observation_depth_margin_m: -0.1\n",
+                "observation_depth_margin_m",
+            ),
+            (
+                "observation_depth_margin_m: .nan\n",
+                "observation_depth_margin_m",
+            ),
+        ] {
+            let e = MapConfig::from_yaml_str(text, "m.yaml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("m.yaml") && e.contains(field), "{e}");
+        }
+        assert!(MapConfig::from_yaml_str("occlusion_hole_radius_px: 32\n", "m").is_ok());
     }
 }

@@ -102,12 +102,14 @@ pub fn depth_agreement(
 }
 
 /// [`depth_agreement`], except that a mean whose pixel has no depth is
-/// [`DepthAgreement::Occluded`] when the nearest depth within `hole_radius_px` (a square
-/// window) lies more than the margin in front of it. Sensors lose depth along silhouettes
-/// (mixed pixels) and on dark or shiny surfaces, so a person walking in front of the map
-/// leaves holes at their outline where the centre pixel alone cannot tell that the background
-/// is hidden; that background would take the person's observation there. Such a pixel is
-/// never `SeenThrough` or `Agrees` from its neighbours (carving keeps the centre-pixel rule).
+/// [`DepthAgreement::Occluded`] when the smallest valid depth within `hole_radius_px` (a
+/// square window) lies more than the margin in front of it. Sensors lose depth along
+/// silhouettes (mixed pixels) and on dark or shiny surfaces, so a person walking in front of
+/// the map leaves holes at their outline where the centre pixel alone cannot tell that the
+/// background is hidden; that background would take the person's observation there. (A
+/// projector shadow, visible background beside a nearer edge, is also called occluded: it
+/// only loses an observation.) Such a pixel is never `SeenThrough` or `Agrees` from its
+/// neighbours (carving keeps the centre-pixel rule).
 pub fn occlusion_agreement(
     means: &[[f32; 3]],
     camera: &PinholeCamera,
@@ -128,8 +130,9 @@ pub fn occlusion_agreement(
     let nearest_around = |u: usize, v: usize| {
         let r = hole_radius_px;
         let mut nearest: Option<f32> = None;
-        for y in v.saturating_sub(r)..=(v + r).min(h - 1) {
-            for &d in &depth[y * w + u.saturating_sub(r)..=y * w + (u + r).min(w - 1)] {
+        for y in v.saturating_sub(r)..=v.saturating_add(r).min(h - 1) {
+            let row = y * w;
+            for &d in &depth[row + u.saturating_sub(r)..=row + u.saturating_add(r).min(w - 1)] {
                 if valid(d) && nearest.is_none_or(|n| d < n) {
                     nearest = Some(d);
                 }
@@ -341,11 +344,11 @@ mod tests {
         assert_eq!(agreement(1), [Occluded, Unknown, Unknown, Agrees]);
         assert_eq!(agreement(2), [Occluded, Unknown, Unknown, Agrees]);
         assert_eq!(agreement(3), [Occluded, Occluded, Unknown, Agrees]);
-        // A mean in front of everything around its hole stays unknown, never seen through:
-        // the person's own outline.
-        let outline = [at(35.0, 1.0)];
+        // A mean at or in front of everything around its hole stays unknown, never seen
+        // through: the person's own outline, and something 0.5 m in front of the person.
+        let outline = [at(35.0, 1.0), at(35.0, 0.5)];
         let r = occlusion_agreement(&outline, &cam, &Pose::identity(), &depth, 0.1, 3).unwrap();
-        assert_eq!(r, [Unknown]);
+        assert_eq!(r, [Unknown, Unknown]);
         assert!(occlusion_agreement(&means, &cam, &Pose::identity(), &depth[1..], 0.1, 1).is_err());
     }
 

@@ -293,14 +293,15 @@ impl MpState {
 mod tests {
     use super::*;
 
+    const PERSON: InstanceInfo = InstanceInfo {
+        class_id: 0,
+        confidence: 0.9,
+    };
+
     #[test]
     fn without_pixels_leaves_the_rest_and_the_table() {
         let ids = [0u16, 7, 7, 0, 3, 3];
-        let info = InstanceInfo {
-            class_id: 0,
-            confidence: 0.9,
-        };
-        let p = InstancePrior::new(3, 2, &ids, &[(7, info), (3, info)]).unwrap();
+        let p = InstancePrior::new(3, 2, &ids, &[(7, PERSON), (3, PERSON)]).unwrap();
         // Drop pixel 2 of instance 0 (id 7) and every pixel of instance 1 (id 3).
         let q = p.without_pixels(|i, k| k == 1 || i == 2);
         assert_eq!(q.instance_at([1.0, 0.0]), Some(0));
@@ -314,10 +315,7 @@ mod tests {
     #[test]
     fn instance_prior_lookup_and_errors() {
         let ids = [0u16, 7, 7, 0, 0, 3];
-        let info = InstanceInfo {
-            class_id: 0,
-            confidence: 0.9,
-        };
+        let info = PERSON;
         let p = InstancePrior::new(3, 2, &ids, &[(7, info), (3, info)]).unwrap();
         assert_eq!(p.instance_at([1.0, 0.0]), Some(0));
         assert_eq!(p.instance_at([1.6, 0.4]), Some(0)); // nearest pixel (2, 0)

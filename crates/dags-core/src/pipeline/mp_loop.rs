@@ -2,9 +2,13 @@
 //!
 //! 1. render the Gaussian map at the keyframe pose (the one full render per keyframe), with
 //!    the blending contributors recorded at the keyframe's keypoints;
-//! 2. projected means and SPEC's visibility (summed blending weight > 0.5);
+//! 2. projected means and SPEC's visibility (summed blending weight > 0.5), less the
+//!    Gaussians the keyframe's depth shows occluded (`map.occlusion_margin_m`; in a depth hole,
+//!    by the smallest depth within `map.occlusion_hole_radius_px`);
 //! 3. the MP engine's update from the tracker's [`KeyframePacket`] as it is, with the instance
-//!    prior stored in the keyframe ([`mp::update_with_workspace`]), after the static
+//!    prior stored in the keyframe, read without the mask pixels more than
+//!    `map.observation_depth_margin_m` behind their mask's median depth
+//!    ([`mp::update_with_workspace`]), after the static
 //!    recovery's checks ([`recovery`]); `map.mp_update: false` (SPEC's w/o backend) skips
 //!    both, so the Gaussians keep the M they were seeded with;
 //! 4. insertion: Gaussians seeded from the keyframe's depth where the map does not explain it,
@@ -263,11 +267,20 @@ impl MpLoop {
             }
             _ => None,
         };
+        // Each mask's median sensor depth, for the observation's and the seeding's depth rules.
+        let depth_margin = map.config().seeding.mask_depth_margin_m;
+        let observation_margin = map.config().observation_depth_margin_m;
+        let median_depths = match prior {
+            Some(p) if depth_margin > 0.0 || observation_margin > 0.0 => {
+                instance_median_depths(p, &images.depth)?
+            }
+            _ => Vec::new(),
+        };
         // The MP update reads the masks without the background they cover behind the person.
         let observed_prior = match prior {
-            Some(p) if map.config().observation_depth_margin_m > 0.0 => {
-                let margin = map.config().observation_depth_margin_m as f32;
-                let medians = instance_median_depths(p, &images.depth)?;
+            Some(p) if observation_margin > 0.0 => {
+                let margin = observation_margin as f32;
+                let medians = &median_depths;
                 Some(p.without_pixels(|i, k| {
                     medians.get(k).copied().flatten().is_some_and(|median| {
                         images.depth.get(i).is_some_and(|&z| z > median + margin)
@@ -338,26 +351,22 @@ impl MpLoop {
         let semantic = &self.config.semantic;
         let in_front_floor = map.config().seeding.in_front_motion_prob;
         let uncovered = std::cell::Cell::new(0usize);
-        let depth_margin = map.config().seeding.mask_depth_margin_m;
-        let median_depths = match prior {
-            Some(p) if depth_margin > 0.0 => instance_median_depths(p, &images.depth)?,
-            _ => Vec::new(),
-        };
         // The mask covering a seeded pixel (integer coordinates), unless its sensor depth lies
         // more than the margin behind the mask's median: the background behind the person.
         let instance_of = |uv: [f32; 2]| {
             let k = prior.and_then(|p| p.instance_at(uv))?;
-            let behind = median_depths
-                .get(k)
-                .copied()
-                .flatten()
-                .is_some_and(|median| {
-                    let pixel = uv[1] as usize * w + uv[0] as usize;
-                    images
-                        .depth
-                        .get(pixel)
-                        .is_some_and(|&z| z > median + depth_margin)
-                });
+            let behind = depth_margin > 0.0
+                && median_depths
+                    .get(k)
+                    .copied()
+                    .flatten()
+                    .is_some_and(|median| {
+                        let pixel = uv[1] as usize * w + uv[0] as usize;
+                        images
+                            .depth
+                            .get(pixel)
+                            .is_some_and(|&z| z > median + depth_margin)
+                    });
             (!behind).then_some(k)
         };
         let initial = |uv: [f32; 2], in_front: bool| {
