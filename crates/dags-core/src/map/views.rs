@@ -127,18 +127,18 @@ pub fn occlusion_agreement(
         });
     }
     let valid = |d: f32| d.is_finite() && d > 0.0;
-    let nearest_around = |u: usize, v: usize| {
+    let closest_depth_around = |u: usize, v: usize| {
         let r = hole_radius_px;
-        let mut nearest: Option<f32> = None;
+        let mut closest: Option<f32> = None;
         for y in v.saturating_sub(r)..=v.saturating_add(r).min(h - 1) {
             let row = y * w;
             for &d in &depth[row + u.saturating_sub(r)..=row + u.saturating_add(r).min(w - 1)] {
-                if valid(d) && nearest.is_none_or(|n| d < n) {
-                    nearest = Some(d);
+                if valid(d) && closest.is_none_or(|n| d < n) {
+                    closest = Some(d);
                 }
             }
         }
-        nearest
+        closest
     };
     Ok(means
         .iter()
@@ -155,7 +155,10 @@ pub fn occlusion_agreement(
             let (u, v) = (u as usize, v as usize);
             let d = depth[v * w + u];
             if !valid(d) {
-                return match (hole_radius_px > 0).then(|| nearest_around(u, v)).flatten() {
+                return match (hole_radius_px > 0)
+                    .then(|| closest_depth_around(u, v))
+                    .flatten()
+                {
                     Some(n) if f64::from(n) < pc.z - margin_m => DepthAgreement::Occluded,
                     _ => DepthAgreement::Unknown,
                 };
@@ -314,7 +317,7 @@ mod tests {
     }
 
     #[test]
-    fn a_depth_hole_is_occluded_by_the_nearest_depth_around_it() {
+    fn a_depth_hole_is_occluded_by_the_closest_depth_around_it() {
         // The wall at 3 m; a person at 1 m covers columns 0..=33; the sensor lost the depth
         // along the person's outline (columns 34..=36) and on a patch of wall (column 50).
         let (w, h) = (64usize, 48usize);

@@ -276,16 +276,24 @@ impl MpLoop {
             }
             _ => Vec::new(),
         };
+        // Whether the sensor depth at a pixel lies more than the margin behind mask k's median:
+        // the background behind the person.
+        let behind_mask = |k: usize, pixel: usize, margin: f32| {
+            median_depths
+                .get(k)
+                .copied()
+                .flatten()
+                .is_some_and(|median| {
+                    images
+                        .depth
+                        .get(pixel)
+                        .is_some_and(|&z| z > median + margin)
+                })
+        };
         // The MP update reads the masks without the background they cover behind the person.
         let observed_prior = match prior {
             Some(p) if observation_margin > 0.0 => {
-                let margin = observation_margin as f32;
-                let medians = &median_depths;
-                Some(p.without_pixels(|i, k| {
-                    medians.get(k).copied().flatten().is_some_and(|median| {
-                        images.depth.get(i).is_some_and(|&z| z > median + margin)
-                    })
-                }))
+                Some(p.without_pixels(|i, k| behind_mask(k, i, observation_margin as f32)))
             }
             _ => None,
         };
@@ -355,18 +363,8 @@ impl MpLoop {
         // more than the margin behind the mask's median: the background behind the person.
         let instance_of = |uv: [f32; 2]| {
             let k = prior.and_then(|p| p.instance_at(uv))?;
-            let behind = depth_margin > 0.0
-                && median_depths
-                    .get(k)
-                    .copied()
-                    .flatten()
-                    .is_some_and(|median| {
-                        let pixel = uv[1] as usize * w + uv[0] as usize;
-                        images
-                            .depth
-                            .get(pixel)
-                            .is_some_and(|&z| z > median + depth_margin)
-                    });
+            let pixel = uv[1] as usize * w + uv[0] as usize;
+            let behind = depth_margin > 0.0 && behind_mask(k, pixel, depth_margin);
             (!behind).then_some(k)
         };
         let initial = |uv: [f32; 2], in_front: bool| {
